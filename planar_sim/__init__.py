@@ -1,0 +1,1 @@
+"""planar_sim: planar terramechanic simulator and closed-loop host for qprover."""

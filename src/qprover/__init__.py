@@ -1,0 +1,1 @@
+"""qprover: model-based control of skid-steering rovers on soft soil."""

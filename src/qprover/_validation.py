@@ -1,0 +1,71 @@
+"""Small validators shared by the parameter dataclasses.
+
+Each raises :class:`qprover.errors.ParameterError` with a message that names the field,
+the value and the allowed range, e.g. ``Soil.phi = 2.0 is out of range: expected
+0 < phi < pi/2 [rad]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+
+
+def check_finite(owner: str, name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise if it is not a finite real number."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"{owner}.{name} = {value!r} is not a real number: expected a finite float"
+        ) from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{owner}.{name} = {value!r} is not finite: expected a finite float")
+    return x
+
+
+def check_range(
+    owner: str,
+    name: str,
+    value: Any,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    unit: str = "",
+) -> float:
+    """Check that ``value`` is finite and inside the stated open/closed bounds."""
+    x = check_finite(owner, name, value)
+    ok = True
+    parts = []
+    if gt is not None:
+        ok &= x > gt
+        parts.append(f"{name} > {gt:g}")
+    if ge is not None:
+        ok &= x >= ge
+        parts.append(f"{name} >= {ge:g}")
+    if lt is not None:
+        ok &= x < lt
+        parts.append(f"{name} < {lt:g}")
+    if le is not None:
+        ok &= x <= le
+        parts.append(f"{name} <= {le:g}")
+    if not ok:
+        u = f" [{unit}]" if unit else ""
+        raise ParameterError(
+            f"{owner}.{name} = {value!r} is out of range: expected {' and '.join(parts)}{u}"
+        )
+    return x
+
+
+def as_finite_array(name: str, value: Any) -> np.ndarray:
+    """Return ``value`` as a float ndarray, or raise if any element is NaN or infinite."""
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} = {value!r} contains NaN or inf: expected finite values")
+    return arr
