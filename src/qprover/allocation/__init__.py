@@ -1,0 +1,65 @@
+"""Force allocation: from the desired body wrench F* to the four wheel drawbar pulls.
+
+Allocators are looked up by name in :data:`REGISTRY`, in the manner of qpsolvers'
+solver table::
+
+    from qprover import allocation
+    alloc = allocation.get("qp", weights=(1.0, 4.0))
+    res = alloc.allocate(wrench, lateral, lower, upper)
+
+Adding an allocator is one module with a class satisfying
+:class:`~qprover.allocation.base.Allocator` and one line in :data:`REGISTRY`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from ..errors import ParameterError
+from ..vehicle import VehicleParams
+from .base import AllocationResult, Allocator
+from .pseudo_inverse import ClosedFormAllocator, PseudoInverseAllocator
+
+__all__ = ["REGISTRY", "AllocationResult", "Allocator", "available", "get"]
+
+#: name -> factory(vehicle, **options) returning an Allocator.
+REGISTRY: dict[str, Callable[..., Allocator]] = {
+    "pinv": PseudoInverseAllocator,
+    "closed-form": ClosedFormAllocator,
+}
+
+
+def available() -> list[str]:
+    """Names of the registered allocators."""
+    return list(REGISTRY)
+
+
+def get(name: str, vehicle: VehicleParams | None = None, **options: Any) -> Allocator:
+    """Build the allocator ``name`` for one vehicle's geometry.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`REGISTRY` (see :func:`available`).
+    vehicle : VehicleParams, optional
+        The geometry (a, b); default :meth:`VehicleParams.paper`.
+    **options
+        Passed to the allocator's constructor; unknown options raise.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (the message lists the valid ones) or an unknown option.
+    """
+    try:
+        factory = REGISTRY[name]
+    except KeyError:
+        raise ParameterError(
+            f"allocator {name!r} is unknown: expected one of {available()}"
+        ) from None
+    vehicle = vehicle if vehicle is not None else VehicleParams.paper()
+    try:
+        return factory(vehicle, **options)
+    except TypeError as exc:
+        raise ParameterError(f"allocator {name!r}: bad option(s) {sorted(options)}: {exc}") from exc
