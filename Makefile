@@ -15,7 +15,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/qprover compare paper-right-bend --out results/paper-right-bend
+	$(BIN)/qprover soil --out results/soil
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -15,6 +15,18 @@ app = typer.Typer(
 )
 
 
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", help="Print the version and exit."),
+) -> None:
+    """qprover: model-based trajectory and traction control of skid-steering rovers."""
+    if version:
+        from importlib.metadata import version as _v
+
+        typer.echo(f"qprover {_v('qprover')}")
+        raise typer.Exit(0)
+
+
 @app.command()
 def soil(
     preset: str = typer.Option("paper-dry-sand", help="Soil preset name (see --list)."),

@@ -460,6 +460,18 @@ def _check_slip(s: ArrayLike) -> NDArray[np.float64]:
     return np.clip(arr, -1.0, 1.0)
 
 
+_SCALARS = (float, int, np.floating, np.integer)
+
+
+def _scalar_load(Fn: Any) -> float | None:
+    """Fn as a float when it is a valid scalar load (fast path), else None."""
+    if isinstance(Fn, _SCALARS) and not isinstance(Fn, bool):
+        f = float(Fn)
+        if f >= 0.0 and f != math.inf:  # NaN fails f >= 0
+            return f
+    return None
+
+
 def _out(arr: NDArray[np.float64], *inputs: Any) -> FloatOrArray:
     """Return a float when every input is a scalar, the array otherwise."""
     if all(np.ndim(x) == 0 for x in inputs):
@@ -551,7 +563,7 @@ class ContactModel:
             lambda zz: self._normal_force_scalar(zz) - Fn,
             0.0,
             R,
-            xtol=1e-16,
+            xtol=1e-300,  # stop on the relative tolerance alone: tiny sinkages too
             rtol=4.0 * np.finfo(float).eps,
             maxiter=500,
         )
@@ -625,6 +637,10 @@ class ContactModel:
 
         ``F_t(s) = sign(s) F_m [1 - K/(|s| l) (1 - exp(-|s| l / K))]``, ``F_t(0) = 0``.
         """
+        f = _scalar_load(Fn)
+        if f is not None and isinstance(s, _SCALARS) and -1.0 <= s <= 1.0:
+            p = self._cache.get(f) or self.patch(f)
+            return p.traction(float(s))
         ss = _check_slip(s)
         ff = _check_load(Fn)
         ss, ff = np.broadcast_arrays(ss, ff)
@@ -666,6 +682,10 @@ class ContactModel:
         The inversion is exact to rounding (monotone Newton iteration on the closed
         form, see ``docs/theory.md``), not a general-purpose root finder.
         """
+        f = _scalar_load(Fn)
+        if f is not None and isinstance(Ft, _SCALARS) and math.isfinite(Ft):
+            p = self._cache.get(f) or self.patch(f)
+            return p.slip_for_traction(float(Ft))
         tt = as_finite_array("Ft", Ft)
         ff = _check_load(Fn)
         tt, ff = np.broadcast_arrays(tt, ff)
