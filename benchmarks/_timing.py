@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 
-def per_call_us(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], repeat: int = 1) -> tuple[float, float]:
+def per_call_us(
+    fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], repeat: int = 1
+) -> tuple[float, float]:
     """Time ``fn(*a)`` for each ``a`` in ``args`` (``repeat`` passes); return (median, p99) [us]."""
     samples = np.empty(len(args) * repeat)
     k = 0

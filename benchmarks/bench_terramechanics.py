@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import per_call_us  # noqa: E402
+from _timing import per_call_us
 
-from qprover.terramechanics import ContactModel, Soil, Wheel, slip_ratio, slip_scalar  # noqa: E402
-from qprover.vehicle import VehicleParams  # noqa: E402
+from qprover.terramechanics import ContactModel, Soil, Wheel, slip_ratio, slip_scalar
+from qprover.vehicle import VehicleParams
 
 
 def main(n: int = 20000) -> None:

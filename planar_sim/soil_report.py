@@ -15,22 +15,22 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-from rich.console import Console  # noqa: E402
-from rich.table import Table  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+from rich.console import Console
+from rich.table import Table
 
-from qprover.errors import ParameterError  # noqa: E402
-from qprover.terramechanics import (  # noqa: E402
+from qprover.errors import ParameterError
+from qprover.terramechanics import (
     ContactModel,
     ContactPatch,
     get_preset,
     presets,
     slip_ratio,
 )
-from qprover.vehicle import VehicleParams  # noqa: E402
+from qprover.vehicle import VehicleParams
 
 __all__ = [
     "SoilCurves",
@@ -171,7 +171,8 @@ def save_figure(fig: Figure, path: Path) -> Path:
 
 def _list_presets(console: Console) -> None:
     """Print one line per preset: name, parameters (SI) and source; never truncated."""
-    head = f"{'name':24s} {'n':>5s} {'k_c':>9s} {'k_phi':>9s} {'c[Pa]':>7s} {'phi[deg]':>8s} {'K[m]':>7s}  source"
+    head = (f"{'name':24s} {'n':>5s} {'k_c':>9s} {'k_phi':>9s} {'c[Pa]':>7s} "
+            f"{'phi[deg]':>8s} {'K[m]':>7s}  source")
     console.print(head, soft_wrap=True, highlight=False, markup=False)
     for p in presets():
         s = p.soil

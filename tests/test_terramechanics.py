@@ -275,7 +275,9 @@ def test_paper_sand_hand_derivation(paper: ContactModel) -> None:
     radius=st.floats(0.1, 0.5),
     width=st.floats(0.02, 0.08),
 )
-def test_bekker_closed_form_n1(kc: float, kphi: float, fn: float, radius: float, width: float) -> None:
+def test_bekker_closed_form_n1(
+    kc: float, kphi: float, fn: float, radius: float, width: float
+) -> None:
     """Bekker's classic compaction resistance for n = 1,
     R_c = 0.8585 (W^4 / ((k_c + w k_phi) D^2))^(1/3), valid where r = w (l >= w).
 
@@ -323,9 +325,9 @@ def test_soil_validation_names_field(field: str, value: float) -> None:
 
 
 def test_wheel_validation() -> None:
-    with pytest.raises(ParameterError, match="Wheel.radius"):
+    with pytest.raises(ParameterError, match=r"Wheel\.radius"):
         Wheel(radius=-0.1, width=0.06)
-    with pytest.raises(ParameterError, match="Wheel.width"):
+    with pytest.raises(ParameterError, match=r"Wheel\.width"):
         Wheel(radius=0.1, width=float("nan"))
 
 

@@ -646,7 +646,7 @@ class ContactModel:
         ss, ff = np.broadcast_arrays(ss, ff)
         out = np.empty(ss.shape)
         for idx in np.ndindex(ss.shape):
-            out[idx] = self.patch(ff[idx]).traction(float(ss[idx]))
+            out[idx] = self.patch(float(ff[idx])).traction(float(ss[idx]))
         return _out(out, s, Fn)
 
     def traction_slope(self, s: ArrayLike, Fn: ArrayLike) -> FloatOrArray:
@@ -656,7 +656,7 @@ class ContactModel:
         ss, ff = np.broadcast_arrays(ss, ff)
         out = np.empty(ss.shape)
         for idx in np.ndindex(ss.shape):
-            out[idx] = self.patch(ff[idx]).traction_slope(float(ss[idx]))
+            out[idx] = self.patch(float(ff[idx])).traction_slope(float(ss[idx]))
         return _out(out, s, Fn)
 
     def drawbar_pull(self, s: ArrayLike, Fn: ArrayLike) -> FloatOrArray:
@@ -691,7 +691,7 @@ class ContactModel:
         tt, ff = np.broadcast_arrays(tt, ff)
         out = np.empty(tt.shape)
         for idx in np.ndindex(tt.shape):
-            out[idx] = self.patch(ff[idx]).slip_for_traction(float(tt[idx]))
+            out[idx] = self.patch(float(ff[idx])).slip_for_traction(float(tt[idx]))
         return _out(out, Ft, Fn)
 
 
