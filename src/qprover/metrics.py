@@ -1,0 +1,259 @@
+"""Tracking, effort and outcome metrics of one closed-loop run, from its logged arrays.
+
+The definitions are those of ``docs/metrics.md``. The functions take plain arrays (one
+sample per control step), so they work on any log, simulated or measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import check_range
+from .errors import ParameterError
+
+__all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]
+
+
+def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
+    """Wrap angles [rad] to (-pi, pi]."""
+    x = np.asarray(a, dtype=float)
+    w = np.mod(x + math.pi, 2.0 * math.pi) - math.pi
+    return np.where(w == -math.pi, math.pi, w)
+
+
+@dataclass(frozen=True)
+class StabilityCriterion:
+    """What counts as a stable (tracking) run. Every threshold is checked at every sample.
+
+    Parameters
+    ----------
+    max_cross_track_m : float
+        The vehicle stays within this distance of the path [m].
+    max_heading_error_rad : float
+        Its heading stays within this angle of the path's heading [rad].
+    stall_speed_mps : float
+        Speed along the path below which the vehicle counts as stalled [m/s] ...
+    stall_time_s : float
+        ... for longer than this [s], while the reference moves faster than
+        ``stall_speed_mps`` (a vehicle that stops while its reference runs on is not
+        tracking).
+    runaway_rim_speed_factor : float
+        A wheel runs away when its rim speed |R omega| exceeds this factor times the
+        reference's peak speed (with a floor of ``runaway_rim_speed_floor_mps``) ...
+    runaway_rim_speed_floor_mps : float
+        ... [m/s].
+    recover_cross_track_m, recover_heading_rad : float
+        At the end of the run, within these of the path counts as ``recovered``.
+    """
+
+    max_cross_track_m: float = 1.0
+    max_heading_error_rad: float = math.pi / 2
+    stall_speed_mps: float = 0.1
+    stall_time_s: float = 1.0
+    runaway_rim_speed_factor: float = 3.0
+    runaway_rim_speed_floor_mps: float = 1.5
+    recover_cross_track_m: float = 0.25
+    recover_heading_rad: float = math.radians(20.0)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "max_cross_track_m",
+            "max_heading_error_rad",
+            "stall_speed_mps",
+            "stall_time_s",
+            "runaway_rim_speed_factor",
+            "runaway_rim_speed_floor_mps",
+            "recover_cross_track_m",
+            "recover_heading_rad",
+        ):
+            check_range("StabilityCriterion", name, getattr(self, name), gt=0.0)
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """The metrics of one run (see ``docs/metrics.md`` for each definition)."""
+
+    rms_cross_track_m: float
+    max_cross_track_m: float
+    rms_heading_error_rad: float
+    max_heading_error_rad: float
+    final_position_error_m: float
+    slip_saturated_fraction: float
+    negative_speed_time_s: float
+    energy_J: float
+    allocation_time_us_median: float
+    allocation_time_us_p99: float
+    fallback_count: int
+    saturated_fraction: float
+    max_rim_speed_mps: float
+    stable: bool
+    diverged_at_s: float | None
+    failure: str | None
+    recovered: bool
+    duration_s: float
+    wall_time_s: float
+    realtime_factor: float
+    partial: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (floats, ints, bools, None)."""
+        return asdict(self)
+
+
+def _first_sustained(mask: NDArray[np.bool_], t: NDArray[np.float64], hold: float) -> int | None:
+    """Index at which ``mask`` has been true continuously for ``hold`` seconds, or None."""
+    start: float | None = None
+    for i in range(mask.size):
+        if mask[i]:
+            if start is None:
+                start = float(t[i])
+            if t[i] - start >= hold:
+                return i
+        else:
+            start = None
+    return None
+
+
+def compute_metrics(
+    *,
+    t: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    cross_track: ArrayLike,
+    heading_error: ArrayLike,
+    path_speed: ArrayLike,
+    ref_speed: ArrayLike,
+    ref_x_final: float,
+    ref_y_final: float,
+    slips: ArrayLike,
+    rim_speeds: ArrayLike,
+    vx: ArrayLike,
+    torques: ArrayLike,
+    wheel_speeds: ArrayLike,
+    allocation_time_s: ArrayLike,
+    fallback: ArrayLike,
+    saturated: ArrayLike,
+    wall_time_s: float,
+    partial: bool = False,
+    criterion: StabilityCriterion | None = None,
+) -> RunMetrics:
+    """Compute :class:`RunMetrics` from one sample per control step.
+
+    Parameters
+    ----------
+    t : (N,) array
+        Sample times [s], increasing, uniform (the control period).
+    x, y : (N,) arrays
+        Position of G [m].
+    cross_track : (N,) array
+        Signed distance d to the path [m] (Eq. 10's d).
+    heading_error : (N,) array
+        Vehicle heading minus the path heading at the foot point [rad] (any wrap).
+    path_speed : (N,) array
+        Speed of the foot point along the path [m/s] (progress rate).
+    ref_speed : (N,) array
+        Reference speed v* [m/s].
+    ref_x_final, ref_y_final : float
+        Reference position at the last sample [m].
+    slips : (N, 4) array
+        True wheel slips [-].
+    rim_speeds : (N, 4) array
+        R omega of each wheel [m/s].
+    vx : (N,) array
+        Forward body speed [m/s].
+    torques, wheel_speeds : (N, 4) arrays
+        Applied torques [N m] and spin rates [rad/s], for the energy.
+    allocation_time_s : (N,) array
+        Allocation solve time per step [s] (NaN where no allocation ran).
+    fallback, saturated : (N,) bool arrays
+        Allocation fallback and saturation flags.
+    wall_time_s : float
+        Wall time of the run [s].
+    partial : bool
+        True when the run stopped early (divergence or interruption).
+    criterion : StabilityCriterion, optional
+        Thresholds of ``stable`` and ``recovered``; default :class:`StabilityCriterion`.
+    """
+    crit = criterion if criterion is not None else StabilityCriterion()
+    tt = np.asarray(t, dtype=float)
+    n = tt.size
+    if n < 2:
+        raise ParameterError(f"t has {n} samples: expected at least 2 to compute metrics")
+    dt = float(np.median(np.diff(tt)))
+    d = np.asarray(cross_track, dtype=float)
+    he = np.abs(wrap_angle(heading_error))
+    s = np.asarray(slips, dtype=float).reshape(n, -1)
+    rim = np.abs(np.asarray(rim_speeds, dtype=float).reshape(n, -1))
+    vs = np.asarray(vx, dtype=float)
+    vref = np.asarray(ref_speed, dtype=float)
+    vpath = np.asarray(path_speed, dtype=float)
+    power = np.sum(
+        np.abs(np.asarray(torques, dtype=float) * np.asarray(wheel_speeds, dtype=float)), axis=1
+    )
+    at = np.asarray(allocation_time_s, dtype=float) * 1e6
+    at = at[np.isfinite(at)]
+
+    # --- outcome ---------------------------------------------------------------------
+    max_rim = float(np.max(rim)) if rim.size else 0.0
+    runaway_limit = max(
+        crit.runaway_rim_speed_factor * float(np.max(vref)), crit.runaway_rim_speed_floor_mps
+    )
+    candidates: list[tuple[int, str]] = []
+    off = np.flatnonzero(np.abs(d) > crit.max_cross_track_m)
+    if off.size:
+        candidates.append((int(off[0]), f"cross-track error above {crit.max_cross_track_m} m"))
+    bad_heading = np.flatnonzero(he > crit.max_heading_error_rad)
+    if bad_heading.size:
+        candidates.append(
+            (
+                int(bad_heading[0]),
+                f"heading error above {math.degrees(crit.max_heading_error_rad):.0f} deg",
+            )
+        )
+    runaway = np.flatnonzero(np.max(rim, axis=1) > runaway_limit)
+    if runaway.size:
+        candidates.append((int(runaway[0]), f"wheel runaway (|R omega| > {runaway_limit:.2f} m/s)"))
+    stalled = (vpath < crit.stall_speed_mps) & (vref > crit.stall_speed_mps)
+    i_stall = _first_sustained(stalled, tt, crit.stall_time_s)
+    if i_stall is not None:
+        candidates.append((i_stall, f"stalled for {crit.stall_time_s:g} s"))
+    if partial:
+        candidates.append((n - 1, "run stopped early"))
+    if candidates:
+        i_fail, why = min(candidates)
+        stable, diverged_at, failure = False, float(tt[i_fail]), why
+    else:
+        stable, diverged_at, failure = True, None, None
+    recovered = bool(
+        abs(d[-1]) < crit.recover_cross_track_m and he[-1] < crit.recover_heading_rad
+    )
+    duration = float(tt[-1] - tt[0] + dt)
+    return RunMetrics(
+        rms_cross_track_m=float(np.sqrt(np.mean(d * d))),
+        max_cross_track_m=float(np.max(np.abs(d))),
+        rms_heading_error_rad=float(np.sqrt(np.mean(he * he))),
+        max_heading_error_rad=float(np.max(he)),
+        final_position_error_m=float(math.hypot(float(np.asarray(x)[-1]) - ref_x_final,
+                                                float(np.asarray(y)[-1]) - ref_y_final)),
+        slip_saturated_fraction=float(np.mean(np.any(np.abs(s) >= 0.95, axis=1))),
+        negative_speed_time_s=float(np.count_nonzero(vs < 0.0) * dt),
+        energy_J=float(np.sum(power) * dt),
+        allocation_time_us_median=float(np.median(at)) if at.size else 0.0,
+        allocation_time_us_p99=float(np.percentile(at, 99)) if at.size else 0.0,
+        fallback_count=int(np.count_nonzero(np.asarray(fallback, dtype=bool))),
+        saturated_fraction=float(np.mean(np.asarray(saturated, dtype=bool))),
+        max_rim_speed_mps=max_rim,
+        stable=stable,
+        diverged_at_s=diverged_at,
+        failure=failure,
+        recovered=recovered,
+        duration_s=duration,
+        wall_time_s=float(wall_time_s),
+        realtime_factor=float(duration / wall_time_s) if wall_time_s > 0 else math.inf,
+        partial=bool(partial),
+    )
