@@ -1,0 +1,123 @@
+"""Controller stacks: the trajectory controller (Eqs. 8-12) and what lies below F*.
+
+Stacks are built by name::
+
+    from qprover import control
+    ctrl = control.get("model-based/qp", vehicle, soil, reference, s_max=0.9)
+    torques = ctrl.step(t, measurement)
+
+* ``"baseline"``: Eqs. 22-23, ``Gamma = R A_t^+ F*``, no contact model (Section IV-A).
+* ``"model-based/<allocator>"``: Section III with any allocator of
+  :func:`qprover.allocation.available` (``pinv``, ``closed-form``, ``qp``, ...).
+
+Adding a stack is one module with a class satisfying
+:class:`~qprover.control.base.Controller` and one line in :data:`REGISTRY`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from .. import allocation
+from ..errors import ParameterError
+from ..terramechanics import Soil
+from ..trajectory.base import Reference
+from ..vehicle import VehicleParams
+from .base import Controller
+from .baseline import BaselineStack
+from .model_based import ModelBasedStack
+from .slip_servo import SlipPI
+from .stack import StackBase
+from .tracking import TrackingGains, TrajectoryController, wrap_angle
+from .traction import DEFAULT_SLIP_CAP, TractionControl
+
+__all__ = [
+    "DEFAULT_SLIP_CAP",
+    "REGISTRY",
+    "BaselineStack",
+    "Controller",
+    "ModelBasedStack",
+    "SlipPI",
+    "StackBase",
+    "TrackingGains",
+    "TractionControl",
+    "TrajectoryController",
+    "available",
+    "get",
+    "wrap_angle",
+]
+
+
+def _baseline(
+    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
+    allocator: str, **options: Any,
+) -> StackBase:
+    if allocator:
+        raise ParameterError(
+            f"stack 'baseline/{allocator}': the baseline has no allocator (it is Eq. 22)"
+        )
+    return BaselineStack(vehicle, reference, **options)  # the soil is unknown to it
+
+
+def _model_based(
+    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
+    allocator: str, **options: Any,
+) -> StackBase:
+    if allocator not in allocation.available():
+        raise ParameterError(
+            f"stack 'model-based/{allocator}': allocator {allocator!r} is unknown: expected "
+            f"one of {allocation.available()}"
+        )
+    return ModelBasedStack(vehicle, soil, reference, allocator=allocator, **options)
+
+
+#: family -> factory(vehicle, soil, reference, allocator, **options).
+REGISTRY: dict[str, Callable[..., StackBase]] = {
+    "baseline": _baseline,
+    "model-based": _model_based,
+}
+
+
+def available() -> list[str]:
+    """Names of the stacks: ``baseline`` and ``model-based/<a>`` for every allocator."""
+    return ["baseline"] + [f"model-based/{a}" for a in allocation.available()]
+
+
+def get(
+    name: str,
+    vehicle: VehicleParams | None = None,
+    soil: Soil | None = None,
+    reference: Reference | None = None,
+    **options: Any,
+) -> StackBase:
+    """Build the stack ``name``.
+
+    Parameters
+    ----------
+    name : str
+        ``"baseline"`` or ``"model-based/<allocator>"`` (see :func:`available`).
+    vehicle : VehicleParams, optional
+        The rover (default :meth:`VehicleParams.paper`).
+    soil : Soil, optional
+        The controller's soil estimate (model-based stacks; default the paper's sand).
+    reference : Reference, optional
+        The path (default: the paper's right bend, ``RightBend.paper()``).
+    **options
+        Keyword options of :class:`BaselineStack` or :class:`ModelBasedStack`
+        (gains, heading, rate_hz, s_max, slip_kp, slip_ki, slip_discretisation,
+        allocator_options, sign_speed); unknown ones raise.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name or option; the message lists the valid names.
+    """
+    family, _, allocator = name.partition("/")
+    factory = REGISTRY.get(family)
+    if factory is None or (family == "model-based" and not allocator):
+        raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
+    try:
+        return factory(vehicle, soil, reference, allocator, **options)
+    except TypeError as exc:
+        raise ParameterError(f"stack {name!r}: bad option(s) {sorted(options)}: {exc}") from exc

@@ -88,7 +88,10 @@ class Straight:
         self._s = math.sin(self.psi0)
 
     def __repr__(self) -> str:
-        return f"Straight(length={self.length:g}, x0={self.x0:g}, y0={self.y0:g}, psi0={self.psi0:g})"
+        return (
+            f"Straight(length={self.length:g}, x0={self.x0:g}, y0={self.y0:g}, "
+            f"psi0={self.psi0:g})"
+        )
 
     @property
     def kappa_start(self) -> float:

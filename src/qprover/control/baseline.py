@@ -1,0 +1,90 @@
+"""The paper's baseline stack (Section IV-A, Fig. 11): no contact model.
+
+``F_t* = A_t^+ F*`` (Eq. 22, with Eq. 20's closed form ``A_t^+ = 1/(4b) [[b, 1], [b, 1],
+[b, -1], [b, -1]]``) and ``Gamma = R F_t*`` (Eq. 23), clipped at the motor torque limit
+(the paper: "the input desired torques are saturated"). Lateral forces and rolling
+resistance are ignored (treated as perturbations), the wheel's inertia too; the soil's
+limits are not known to it. The trajectory controller is the shared one (Eqs. 8-12).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..measurement import Measurement
+from ..trajectory.base import Reference
+from ..vehicle import VehicleParams
+from .stack import StackBase
+from .tracking import TrackingGains
+
+__all__ = ["BaselineStack"]
+
+
+class BaselineStack(StackBase):
+    """Eqs. 22-23 below the shared trajectory controller.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The rover (default :meth:`VehicleParams.paper`).
+    reference : Reference, optional
+        The path (default: the paper's right bend).
+    gains : TrackingGains, optional
+        Trajectory-controller gains.
+    heading : str
+        ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
+    rate_hz : float
+        Control rate [Hz].
+    """
+
+    name = "baseline"
+
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        reference: Reference | None = None,
+        *,
+        gains: TrackingGains | None = None,
+        heading: str = "path",
+        rate_hz: float = 1000.0,
+    ) -> None:
+        super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz)
+        v = self.vehicle
+        self._inv4b = 1.0 / (4.0 * v.b)
+        self._tmax = v.torque_limit
+        f = v.torque_limit / v.radius  # the DP a saturated motor gives [N]
+        self._lower = [-f] * 4
+        self._upper = [f] * 4
+        self._status = "solved"
+
+    def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
+        """Return the four motor torques [N m] (Eqs. 8-12, 22, 23)."""
+        m = measurement
+        F_X, M = self.tracking.step(t, m, self.reference)
+        t1 = time.perf_counter()
+        self._wheel_kinematics(m.vx, m.yaw_rate, m.wheel_speeds.tolist())
+        right = 0.25 * F_X + M * self._inv4b  # Eq. 20, wheels 1-2
+        left = 0.25 * F_X - M * self._inv4b  # wheels 3-4
+        dp = self._dp
+        dp[0] = dp[1] = right
+        dp[2] = dp[3] = left
+        R = self._R
+        lim = self._tmax
+        tq = self._torques
+        sat = False
+        for i in range(4):
+            g = R * dp[i]  # Eq. 23
+            if g > lim:
+                g = lim
+                sat = True
+            elif g < -lim:
+                g = -lim
+                sat = True
+            tq[i] = g
+        self._saturated = sat
+        self._t = t
+        self._alloc_time = time.perf_counter() - t1
+        return np.array(tq)

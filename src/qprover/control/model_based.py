@@ -1,0 +1,173 @@
+"""The model-based stack of Section III (Figs. 7 and 9), with any registered allocator.
+
+One control period::
+
+    F* = (F_X*, M_psi*)        trajectory controller, Eqs. 8-12 (shared with the baseline)
+    F_l_hat, lower, upper      traction control: lateral estimate and DP bounds (III-D)
+    DP* = allocate(F*, F_l_hat, lower, upper)
+                               Eq. 19 (pinv, closed-form) or the saturated QP (qp, ...)
+    s* = slip_for_traction(DP* + sigma R_r_hat), |s*| <= s_max      Eq. 3, Eq. 5 inverted
+    Gamma = SlipPI(s* - s)     one PI per wheel, Table I gains (III-E, Fig. 9)
+
+The allocator is looked up by name in :mod:`qprover.allocation`, so every allocator
+registered there gives a stack ``model-based/<name>``. If the allocator fails (a
+result with ``fallback`` set, or an exception), the stack uses the pseudo-inverse
+clipped to the bounds, counts it in :attr:`StackBase.fallback_count` and flags
+``diagnostics["fallback"]``: the control loop never stops on a solver failure.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import allocation
+from ..measurement import Measurement
+from ..terramechanics import SLIP_SPEED_FLOOR, Soil
+from ..trajectory.base import Reference
+from ..vehicle import VehicleParams
+from .slip_servo import SlipPI
+from .stack import StackBase
+from .tracking import TrackingGains
+from .traction import DEFAULT_SLIP_CAP, TractionControl
+
+__all__ = ["ModelBasedStack"]
+
+
+class ModelBasedStack(StackBase):
+    """Trajectory controller, allocator, traction control and slip servo.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The rover (default :meth:`VehicleParams.paper`).
+    soil : Soil, optional
+        The controller's estimate of the soil (default the paper's dry sand).
+    reference : Reference, optional
+        The path (default: the paper's right bend).
+    allocator : str
+        A name from :func:`qprover.allocation.available` (default ``"pinv"``).
+    allocator_options : dict, optional
+        Options of the allocator (e.g. ``{"weights": (1.0, 4.0)}`` for ``qp``).
+    gains : TrackingGains, optional
+        Trajectory-controller gains.
+    heading : str
+        ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
+    rate_hz : float
+        Control rate [Hz] (default 1 kHz).
+    s_max : float
+        Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
+    slip_kp, slip_ki : float
+        Slip PI gains (Table I: 300 and 1000).
+    slip_discretisation : str
+        ``"implicit"`` (default) or ``"forward"`` (see :class:`SlipPI`).
+    sign_speed : float
+        Speed [m/s] over which the rolling resistance changes side (traction control).
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        soil: Soil | None = None,
+        reference: Reference | None = None,
+        *,
+        allocator: str = "pinv",
+        allocator_options: dict[str, Any] | None = None,
+        gains: TrackingGains | None = None,
+        heading: str = "path",
+        rate_hz: float = 1000.0,
+        s_max: float = DEFAULT_SLIP_CAP,
+        slip_kp: float = 300.0,
+        slip_ki: float = 1000.0,
+        slip_discretisation: str = "implicit",
+        sign_speed: float = SLIP_SPEED_FLOOR,
+    ) -> None:
+        super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz)
+        v = self.vehicle
+        self.soil = soil if soil is not None else Soil.paper_dry_sand()
+        self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
+        self.name = f"model-based/{allocator}"
+        self.traction = TractionControl(
+            v, self.soil, s_max=s_max, rate_hz=self.rate_hz, sign_speed=sign_speed
+        )
+        self.slip_servo = SlipPI(
+            slip_kp,
+            slip_ki,
+            v.torque_limit,
+            rate_hz=self.rate_hz,
+            discretisation=slip_discretisation,
+            radius=v.radius,
+            inertia=v.J,
+            patch=self.traction.patch,
+        )
+        self._a = v.a
+        self._inv4b = 1.0 / (4.0 * v.b)
+        # Persistent allocator inputs (filled in place every step).
+        self._wrench = np.zeros(2)
+        self._lat = np.zeros(4)
+        self._lo = np.zeros(4)
+        self._hi = np.zeros(4)
+        self._reset_layer()
+
+    def _reset_layer(self) -> None:
+        self.traction.reset()
+        self.slip_servo.reset()
+        self._s_ref = self.traction.s_ref
+        self._F_l = self.traction.F_l
+        self._lower = self.traction.lower
+        self._upper = self.traction.upper
+        self._torques = self.slip_servo.torque
+        self._s = self.slip_servo.s
+
+    def _clipped_pinv(self, F_X: float, M: float) -> None:
+        """The fallback: Eq. 19 clipped to the bounds, into ``self._dp``."""
+        fl = self._F_l
+        a = self._a
+        Mt = M - a * (-fl[0] + fl[1] + fl[2] - fl[3])  # M* - (A_l F_l)_psi
+        right = 0.25 * F_X + Mt * self._inv4b  # Eq. 20
+        left = 0.25 * F_X - Mt * self._inv4b
+        lo, hi, dp = self._lower, self._upper, self._dp
+        for i, x in enumerate((right, right, left, left)):
+            dp[i] = lo[i] if x < lo[i] else (hi[i] if x > hi[i] else x)
+
+    def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
+        """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
+        m = measurement
+        w = m.wheel_speeds.tolist()
+        F_X, M = self.tracking.step(t, m, self.reference)
+        tc = self.traction
+        tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
+
+        wrench, lat, lo, hi = self._wrench, self._lat, self._lo, self._hi
+        wrench[0] = F_X
+        wrench[1] = M
+        lat[:] = tc.F_l
+        lo[:] = tc.lower
+        hi[:] = tc.upper
+        fallback = False
+        try:
+            res = self.allocator.allocate(wrench, lat, lo, hi)
+            fallback = res.fallback
+            self._status = res.status
+            self._alloc_time = res.solve_time_s
+            self._saturated = res.saturated
+            if not fallback:
+                f = res.forces
+                dp = self._dp
+                dp[0], dp[1], dp[2], dp[3] = f.tolist()
+        except Exception as exc:  # the loop must never stop on a solver failure
+            fallback = True
+            self._status = f"exception: {type(exc).__name__}: {exc}"
+            self._alloc_time = 0.0
+        if fallback:
+            self._clipped_pinv(F_X, M)
+            self._saturated = True
+            self.fallback_count += 1
+        self._fallback = fallback
+
+        s_ref = tc.slip_targets(self._dp)
+        tq = self.slip_servo.step(s_ref, tc.v_x, w)  # measures the slips too
+        self._t = t
+        return np.array(tq)

@@ -1,0 +1,200 @@
+"""The slip servo of Section III-E (Fig. 9): one PI controller per wheel on the slip error.
+
+``e_i = s*_i - s_i`` and ``Gamma_i = K_p e_i + K_i int e_i`` (Table I: K_p = 300,
+K_i = 1000), saturated at the motor torque limit. There is no derivative term: the slip
+rate is a discontinuous function of (v, R omega) (Fig. 3), as the paper argues.
+
+The measured slip uses the corrected Eq. 1 of ``MODEL_NOTES.md``
+(:func:`~qprover.terramechanics.slip_scalar`) with the encoder's rim speed ``R omega_i``
+and the wheel centre's forward ground speed ``v_x,i = vx - r y_i`` (body velocity plus
+yaw rate times the wheel position).
+
+Discretisation (``discretisation=``):
+
+``"forward"``
+    The PI literally, sampled at the control rate with a zero-order hold. Its loop gain
+    per sample is about ``R K_p dt ds/domega / J``, with ``ds/domega = R / v`` near
+    s = 0: ``R^2 K_p dt / (J v)`` = 2.9 / v [m/s] with Table I at 1 kHz. Above 2, below
+    about 1.5 m/s, the sampled loop is unstable and limit-cycles (``MODEL_NOTES.md``).
+``"implicit"`` (default)
+    The proportional term acts on the slip predicted at the end of the period rather
+    than the sampled one: ``Gamma = K_p (s* - s_next) + I`` with the linearised wheel
+    ``s_next = s + g (Gamma - R F_t_hat(s))``, ``g = dt (ds/domega) / J``, solved for
+    Gamma::
+
+        Gamma = (K_p (s* - s) + K_p g R F_t_hat(s) + I) / (1 + K_p g)
+
+    (backward Euler on the wheel's spin equation, linearly implicit). ``ds/domega`` is
+    the exact derivative of the slip formula at the measured (v, R omega): ``R / |v|``
+    when the ground is faster, ``R |v| / (R omega)^2`` when the rim is, ``R / floor``
+    under the speed floor and 0 where s is clipped; ``F_t_hat`` is the estimated
+    traction (Eq. 5) when a :class:`~qprover.terramechanics.ContactPatch` is given, 0
+    otherwise. The loop gain per sample becomes ``K_p g / (1 + K_p g) < 1`` at every
+    speed; for slow sampling or fast wheels (``K_p g -> 0``) it is the forward PI.
+    At equilibrium (s = s*, Gamma = R F_t) the integrator holds the same torque in both
+    forms.
+
+Anti-windup: conditional integration (clamping). The integrator does not integrate
+while the output is saturated and the error would push it further into saturation, and
+its state is kept within the torque limit. So after a long saturation the output leaves
+the limit as soon as the error changes sign, with no wound-up overshoot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .._validation import check_range
+from ..errors import ParameterError
+from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
+
+__all__ = ["SlipPI"]
+
+DISCRETISATIONS = ("forward", "implicit")
+
+
+class SlipPI:
+    """Four PI slip controllers with clamping anti-windup and torque saturation.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain [N m] per unit slip (Table I: 300).
+    ki : float
+        Integral gain [N m/s] per unit slip (Table I: 1000).
+    torque_limit : float
+        Motor torque limit [N m]; the output is clipped to +-torque_limit.
+    rate_hz : float
+        Sample rate [Hz].
+    discretisation : str
+        ``"implicit"`` (default) or ``"forward"`` (module docstring).
+    radius : float
+        Wheel radius R [m] (implicit form and slip measurement).
+    inertia : float
+        Wheel spin inertia J [kg m^2] (implicit form).
+    patch : ContactPatch, optional
+        The estimated contact, for the traction term of the implicit form.
+    floor : float
+        Speed floor of the slip denominator [m/s].
+
+    Attributes
+    ----------
+    integral : list of float
+        Integrator states [N m] (the integral term K_i int e).
+    s : list of float
+        The last measured slips [-].
+    torque : list of float
+        The last torques [N m].
+    saturated : list of bool
+        Whether each wheel's torque was clipped on the last step.
+    """
+
+    def __init__(
+        self,
+        kp: float = 300.0,
+        ki: float = 1000.0,
+        torque_limit: float = 5.0,
+        *,
+        rate_hz: float = 1000.0,
+        discretisation: str = "implicit",
+        radius: float = 0.10,
+        inertia: float = 1.03e-2,
+        patch: ContactPatch | None = None,
+        floor: float = SLIP_SPEED_FLOOR,
+    ) -> None:
+        o = "SlipPI"
+        self.kp = check_range(o, "kp", kp, ge=0.0, unit="N m")
+        self.ki = check_range(o, "ki", ki, ge=0.0, unit="N m/s")
+        self.torque_limit = check_range(o, "torque_limit", torque_limit, gt=0.0, unit="N m")
+        self.rate_hz = check_range(o, "rate_hz", rate_hz, gt=0.0, le=1e7, unit="Hz")
+        if discretisation not in DISCRETISATIONS:
+            raise ParameterError(
+                f"SlipPI.discretisation = {discretisation!r}: expected one of {DISCRETISATIONS}"
+            )
+        self.discretisation = discretisation
+        self.radius = check_range(o, "radius", radius, gt=0.0, unit="m")
+        self.inertia = check_range(o, "inertia", inertia, gt=0.0, unit="kg m^2")
+        self.floor = check_range(o, "floor", floor, gt=0.0, unit="m/s")
+        if patch is not None and not isinstance(patch, ContactPatch):
+            raise ParameterError(f"SlipPI.patch = {patch!r}: expected a ContactPatch or None")
+        self.patch = patch
+        self._dt = 1.0 / self.rate_hz
+        self._implicit = discretisation == "implicit"
+        # g = dt * (ds/domega) / J = _g0 * (ds/d(R omega)) with ds/domega = R ds/d(R omega).
+        self._g0 = self._dt * self.radius / self.inertia
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrators and the last-step values."""
+        self.integral = [0.0, 0.0, 0.0, 0.0]
+        self.s = [0.0, 0.0, 0.0, 0.0]
+        self.torque = [0.0, 0.0, 0.0, 0.0]
+        self.saturated = [False, False, False, False]
+
+    def step(
+        self, s_ref: Sequence[float], v_x: Sequence[float], wheel_speeds: Sequence[float]
+    ) -> list[float]:
+        """One sample: desired slips (4,), wheel-centre forward speeds (4,) [m/s] and
+        encoder speeds (4,) [rad/s] to torques (4,) [N m] (the :attr:`torque` list)."""
+        R = self.radius
+        kp = self.kp
+        kidt = self.ki * self._dt
+        lim = self.torque_limit
+        floor = self.floor
+        implicit = self._implicit
+        g0 = self._g0
+        patch = self.patch
+        I_ = self.integral
+        s_out = self.s
+        tq = self.torque
+        sat = self.saturated
+        for i in range(4):
+            v = v_x[i]
+            rw = R * wheel_speeds[i]
+            arw = abs(rw)
+            av = abs(v)
+            den = arw if arw > av else av
+            if den < floor:
+                den = floor
+            raw = (rw - v) / den  # Eq. 1 (corrected), as slip_scalar
+            if raw > 1.0:
+                s = 1.0
+            elif raw < -1.0:
+                s = -1.0
+            else:
+                s = raw
+            s_out[i] = s
+            e = s_ref[i] - s
+            integ = I_[i]
+            if implicit:
+                # ds/d(R omega) of the slip formula at this point (0 where clipped).
+                if s != raw:
+                    dsd = 0.0
+                elif arw < floor and av < floor:
+                    dsd = 1.0 / floor
+                elif arw >= av:
+                    dsd = av / (arw * arw)
+                else:
+                    dsd = 1.0 / av
+                kg = kp * g0 * dsd  # K_p g with g = dt (ds/domega) / J
+                ft = patch.traction(s) if patch is not None else 0.0
+                u = (kp * e + kg * R * ft + integ) / (1.0 + kg)
+            else:
+                u = kp * e + integ
+            if u > lim:
+                out = lim
+                sat[i] = True
+                if e < 0.0:
+                    integ += kidt * e
+            elif u < -lim:
+                out = -lim
+                sat[i] = True
+                if e > 0.0:
+                    integ += kidt * e
+            else:
+                out = u
+                sat[i] = False
+                integ += kidt * e
+            I_[i] = lim if integ > lim else (-lim if integ < -lim else integ)
+            tq[i] = out
+        return tq

@@ -1,0 +1,184 @@
+"""What every controller stack shares: the trajectory controller, the rate, the reset,
+the measured wheel slips and the per-step diagnostics.
+
+Both stacks of Section IV run the same :class:`~qprover.control.tracking.TrajectoryController`
+with the same gains; only the layer below F* differs (``baseline.py``,
+``model_based.py``).
+
+Diagnostics: after each :meth:`StackBase.step`, :attr:`StackBase.diagnostics` returns a
+fresh dict (built on access, so the step itself allocates little) with these keys:
+
+=================  =========  ===========================================================
+key                unit       meaning
+=================  =========  ===========================================================
+``t``              s          time of the step
+``F_X``            N          desired force F_X* (Eq. 11)
+``M_psi``          N m        desired yaw moment M_psi* (Eq. 12)
+``e_v``            m/s        speed error (Eq. 8)
+``e_psi``          rad        heading error, wrapped (Eq. 9)
+``e_psi_dot``      rad/s      its analytic rate
+``d``              m          signed distance to the path, > 0 left (Eq. 10)
+``psi_tilde``      rad        modified heading (Eq. 10)
+``v_ref``          m/s        reference speed v*
+``s_arc``          m          foot-point arc position
+``DP``             N (4,)     desired drawbar pulls (Eq. 19 / 22 / QP)
+``F_l``            N (4,)     estimated lateral forces (0 for the baseline: ignored)
+``lower, upper``   N (4,)     bounds on DP given to the allocator
+``s_ref``          - (4,)     desired slips (NaN for the baseline: it has none)
+``s``              - (4,)     measured slips
+``torques``        N m (4,)   motor torques returned
+``saturated``      bool       allocation on a bound, or a torque clipped (baseline)
+``fallback``       bool       the allocator failed this step; clipped pseudo-inverse used
+``fallback_count`` int        failures since the last reset
+``alloc_status``   str        the allocator's status
+``alloc_time_s``   s          the allocator's solve time
+=================  =========  ===========================================================
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import check_range
+from ..errors import ParameterError
+from ..measurement import Measurement
+from ..terramechanics import SLIP_SPEED_FLOOR
+from ..trajectory.base import Reference
+from ..vehicle import VehicleParams
+from .tracking import TrackingGains, TrajectoryController
+
+__all__ = ["StackBase"]
+
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+
+
+class StackBase:
+    """Shared machinery of the controller stacks (not a stack by itself).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The rover (default :meth:`VehicleParams.paper`).
+    reference : Reference, optional
+        The path to follow (default: the paper's right bend).
+    gains : TrackingGains, optional
+        Trajectory-controller gains (default :class:`TrackingGains()`).
+    heading : str
+        Heading reference of the trajectory controller, ``"path"`` or ``"time"``.
+    rate_hz : float
+        Control rate [Hz] (default 1 kHz).
+    """
+
+    name = "stack"
+
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        reference: Reference | None = None,
+        *,
+        gains: TrackingGains | None = None,
+        heading: str = "path",
+        rate_hz: float = 1000.0,
+    ) -> None:
+        if vehicle is None:
+            vehicle = VehicleParams.paper()
+        if not isinstance(vehicle, VehicleParams):
+            raise ParameterError(f"vehicle = {vehicle!r}: expected a VehicleParams")
+        if reference is None:
+            from ..trajectory import RightBend
+
+            reference = RightBend.paper()
+        if not isinstance(reference, Reference):
+            raise ParameterError(
+                f"reference = {reference!r}: expected a qprover.trajectory Reference"
+            )
+        self.vehicle = vehicle
+        self.reference = reference
+        self.rate_hz = check_range(type(self).__name__, "rate_hz", rate_hz, gt=0.0, le=1e6,
+                                   unit="Hz")
+        self.tracking = TrajectoryController(gains, self.rate_hz, heading)
+        self._R = vehicle.radius
+        self._y = [float(vehicle.wheel_positions[i, 1]) for i in range(4)]
+        self.fallback_count = 0
+        self._t = 0.0
+        self._v_x = [0.0, 0.0, 0.0, 0.0]  # wheel-centre forward speeds [m/s]
+        self._s = [0.0, 0.0, 0.0, 0.0]  # measured slips
+        self._dp = [0.0, 0.0, 0.0, 0.0]
+        self._F_l = [0.0, 0.0, 0.0, 0.0]
+        self._lower = [0.0, 0.0, 0.0, 0.0]
+        self._upper = [0.0, 0.0, 0.0, 0.0]
+        self._s_ref: list[float] | tuple[float, ...] = _NAN4
+        self._torques = [0.0, 0.0, 0.0, 0.0]
+        self._saturated = False
+        self._fallback = False
+        self._status = ""
+        self._alloc_time = 0.0
+
+    @property
+    def gains(self) -> TrackingGains:
+        """The trajectory-controller gains."""
+        return self.tracking.gains
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, rate_hz={self.rate_hz:g})"
+
+    def reset(self) -> None:
+        """Clear every integrator and memory, as at t = 0 (and restart the projection)."""
+        self.tracking.reset()
+        self.reference.reset()
+        self.fallback_count = 0
+        self._reset_layer()
+
+    def _reset_layer(self) -> None:
+        """Reset the layer below F* (subclasses)."""
+
+    def _wheel_kinematics(self, vx: float, yaw_rate: float, w: list[float]) -> None:
+        """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` and measured slips."""
+        R = self._R
+        ys = self._y
+        vxs = self._v_x
+        ss = self._s
+        for i in range(4):
+            v = vx - yaw_rate * ys[i]
+            vxs[i] = v
+            rw = R * w[i]
+            den = max(abs(rw), abs(v), SLIP_SPEED_FLOOR)
+            s = (rw - v) / den  # Eq. 1 corrected (slip_scalar)
+            ss[i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+
+    def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
+        """Return the four motor torques [N m] for this control period."""
+        raise NotImplementedError
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """What the last step computed (a fresh dict; see the module docstring)."""
+        tr = self.tracking
+        return {
+            "t": self._t,
+            "F_X": tr.F_X,
+            "M_psi": tr.M_psi,
+            "e_v": tr.e_v,
+            "e_psi": tr.e_psi,
+            "e_psi_dot": tr.e_psi_dot,
+            "d": tr.d,
+            "psi_tilde": tr.psi_tilde,
+            "v_ref": tr.v_ref,
+            "s_arc": tr.s_arc,
+            "DP": np.array(self._dp),
+            "F_l": np.array(self._F_l),
+            "lower": np.array(self._lower),
+            "upper": np.array(self._upper),
+            "s_ref": np.array(self._s_ref),
+            "s": np.array(self._s),
+            "torques": np.array(self._torques),
+            "saturated": self._saturated,
+            "fallback": self._fallback,
+            "fallback_count": self.fallback_count,
+            "alloc_status": self._status,
+            "alloc_time_s": self._alloc_time,
+        }

@@ -1,0 +1,239 @@
+"""The trajectory controller of Section III-B: Eqs. 8-12.
+
+From the measured state and the reference it computes the desired body wrench
+F* = (F_X*, M_psi*) (Eq. 7):
+
+* speed, Eqs. 8 and 11: ``e_v = v* - v``, ``F_X* = k_pX e_v + k_iX int e_v``, with v the
+  measured forward speed ``vx`` of the centre of mass in the body frame (the Doppler
+  radar's reading, Section III-C);
+* heading, Eqs. 9, 10 and 12: ``psi~ = psi_ref - atan(k_f d)`` (Eq. 10, d the signed
+  distance to the path, > 0 to the left), ``e_psi = wrap(psi~ - psi)`` in (-pi, pi],
+  ``M_psi* = k_ppsi e_psi + k_ipsi int e_psi + k_dpsi de_psi/dt``.
+
+``psi_ref`` is the path heading at the vehicle's foot point (``heading="path"``, the
+default: the heading of the point that defines d, a path-following reading of Fig. 8)
+or the heading of the time-law reference point psi*(t) (``heading="time"``). With the
+time-law heading, a vehicle that lags behind its reference turns before it reaches a
+bend; with the path heading it turns where the path does.
+
+The derivative ``de_psi/dt`` is analytic, not a finite difference of a noisy angle:
+``de_psi/dt = dpsi~/dt - r`` with r the measured yaw rate, and
+
+* ``dpsi_ref/dt = kappa(s_p) ds_p/dt``, ``ds_p/dt = (v_w . T) / (1 - kappa d)`` for the
+  path heading (foot point s_p, world velocity v_w, tangent T), or ``kappa(s*) v*`` for
+  the time-law heading;
+* ``d atan(k_f d)/dt = k_f (v_w . N) / (1 + (k_f d)^2)`` (N the left normal).
+
+Anti-windup: both integrators are clamped so that their contribution stays within
+``i_limit_X`` [N] and ``i_limit_psi`` [N m] (forward-Euler integration at the control
+rate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from .._validation import check_range
+from ..errors import ParameterError
+from ..measurement import Measurement
+from ..trajectory.base import Reference
+
+__all__ = ["TrackingGains", "TrajectoryController", "wrap_angle"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle [rad] to (-pi, pi] (pi maps to pi, -pi to pi)."""
+    return math.pi - (math.pi - angle) % _TWO_PI
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """Gains of the trajectory controller (Eqs. 10-12), SI units.
+
+    The paper gives none. The defaults are tuned for the paper's rover (m = 18 kg,
+    I_z = 1.52 kg m^2) on the paper's sand; ``MODEL_NOTES.md`` warns that the
+    closed-loop verdicts depend on them, so every study should state its gains and
+    vary them (see ``docs/control.md``).
+
+    Parameters
+    ----------
+    k_pX : float
+        Speed proportional gain [N/(m/s)]. 45 gives a speed-loop bandwidth of about
+        k_pX / m = 2.5 rad/s.
+    k_iX : float
+        Speed integral gain [N/m] (PI zero at k_iX / k_pX = 0.67 rad/s).
+    k_ppsi : float
+        Heading proportional gain [N m/rad]; with I_z = 1.52 kg m^2, 40 gives a natural
+        frequency of about 5 rad/s (less in practice: the wheels' lateral forces resist
+        yawing).
+    k_ipsi : float
+        Heading integral gain [N m/(rad s)].
+    k_dpsi : float
+        Heading derivative gain [N m s/rad]: 8 is the moderate damping of the notes.
+    k_f : float
+        Distance gain of Eq. 10 [1/m]: the heading correction is atan(k_f d).
+    i_limit_X : float
+        Largest |k_iX int e_v| [N] (anti-windup clamp).
+    i_limit_psi : float
+        Largest |k_ipsi int e_psi| [N m] (anti-windup clamp).
+    """
+
+    k_pX: float = 45.0
+    k_iX: float = 30.0
+    k_ppsi: float = 40.0
+    k_ipsi: float = 4.0
+    k_dpsi: float = 8.0
+    k_f: float = 2.0
+    i_limit_X: float = 60.0
+    i_limit_psi: float = 10.0
+
+    def __post_init__(self) -> None:
+        units = {
+            "k_pX": "N s/m",
+            "k_iX": "N/m",
+            "k_ppsi": "N m/rad",
+            "k_ipsi": "N m/(rad s)",
+            "k_dpsi": "N m s/rad",
+            "k_f": "1/m",
+            "i_limit_X": "N",
+            "i_limit_psi": "N m",
+        }
+        for name, unit in units.items():
+            v = check_range("TrackingGains", name, getattr(self, name), ge=0.0, unit=unit)
+            object.__setattr__(self, name, v)
+
+    def replace(self, **changes: Any) -> TrackingGains:
+        """Return a copy with some gains changed (validated again)."""
+        names = [f.name for f in fields(self)]
+        unknown = sorted(set(changes) - set(names))
+        if unknown:
+            raise ParameterError(
+                f"TrackingGains has no field(s) {unknown}: expected some of {names}"
+            )
+        values = {n: getattr(self, n) for n in names}
+        values.update(changes)
+        return TrackingGains(**values)
+
+
+class TrajectoryController:
+    """Eqs. 8-12: measured state and reference to the desired wrench (F_X*, M_psi*).
+
+    Parameters
+    ----------
+    gains : TrackingGains, optional
+        The gains (default :class:`TrackingGains()`).
+    rate_hz : float
+        Control rate [Hz]; the integrators step by ``1 / rate_hz``.
+    heading : str
+        ``"path"`` (default): psi_ref is the path heading at the foot point;
+        ``"time"``: psi_ref is psi*(t) of the time-law reference point.
+
+    Attributes
+    ----------
+    e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc, F_X, M_psi : float
+        What the last :meth:`step` computed: speed error [m/s], heading error [rad],
+        its rate [rad/s], signed distance [m], modified heading psi~ [rad], reference
+        speed [m/s], foot-point arc position [m] and the wrench [N, N m].
+    """
+
+    def __init__(
+        self, gains: TrackingGains | None = None, rate_hz: float = 1000.0, heading: str = "path"
+    ) -> None:
+        if gains is None:
+            gains = TrackingGains()
+        if not isinstance(gains, TrackingGains):
+            raise ParameterError(f"gains = {gains!r}: expected a TrackingGains")
+        if heading not in ("path", "time"):
+            raise ParameterError(f"heading = {heading!r}: expected 'path' or 'time'")
+        self.gains = gains
+        self.rate_hz = check_range("TrajectoryController", "rate_hz", rate_hz, gt=0.0,
+                                   le=1e6, unit="Hz")
+        self.heading = heading
+        self._dt = 1.0 / self.rate_hz
+        g = gains
+        # Integrator state limits [m] and [rad s] from the contribution limits.
+        self._iX_max = g.i_limit_X / g.k_iX if g.k_iX > 0.0 else 0.0
+        self._ipsi_max = g.i_limit_psi / g.k_ipsi if g.k_ipsi > 0.0 else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero both integrators and the last-step values."""
+        self.int_e_v = 0.0  # int e_v dt [m]
+        self.int_e_psi = 0.0  # int e_psi dt [rad s]
+        self.e_v = 0.0
+        self.e_psi = 0.0
+        self.e_psi_dot = 0.0
+        self.d = 0.0
+        self.psi_tilde = 0.0
+        self.v_ref = 0.0
+        self.s_arc = 0.0
+        self.F_X = 0.0
+        self.M_psi = 0.0
+
+    def step(self, t: float, m: Measurement, ref: Reference) -> tuple[float, float]:
+        """One control period: return (F_X* [N], M_psi* [N m]).
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (selects the reference point and v*).
+        m : Measurement
+            The sensors (pose, body velocities, yaw rate).
+        ref : Reference
+            The reference; its projector is advanced by this call.
+        """
+        g = self.gains
+        rp = ref.sample(t)
+        pr = ref.project(m.x, m.y)
+        psi = m.psi
+        c = math.cos(psi)
+        s_ = math.sin(psi)
+        vwx = m.vx * c - m.vy * s_  # world velocity of G [m/s]
+        vwy = m.vx * s_ + m.vy * c
+        cp = math.cos(pr.psi)
+        sp = math.sin(pr.psi)
+        d = pr.d
+        d_dot = -vwx * sp + vwy * cp  # v_w . N
+        if self.heading == "path":
+            psi_ref = pr.psi
+            den = 1.0 - pr.curvature * d
+            if den < 0.1:
+                den = 0.1  # beyond the centre of curvature: keep the rate finite
+            psi_ref_dot = pr.curvature * (vwx * cp + vwy * sp) / den
+        else:
+            psi_ref = rp.psi
+            psi_ref_dot = rp.curvature * rp.v
+        kd = g.k_f * d
+        psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
+        psi_tilde_dot = psi_ref_dot - g.k_f * d_dot / (1.0 + kd * kd)
+        e_psi = wrap_angle(psi_tilde - psi)  # Eq. 9
+        e_psi_dot = psi_tilde_dot - m.yaw_rate
+        e_v = rp.v - m.vx  # Eq. 8
+
+        dt = self._dt
+        iv = self.int_e_v + e_v * dt
+        lim = self._iX_max
+        iv = lim if iv > lim else (-lim if iv < -lim else iv)
+        ip = self.int_e_psi + e_psi * dt
+        lim = self._ipsi_max
+        ip = lim if ip > lim else (-lim if ip < -lim else ip)
+        self.int_e_v = iv
+        self.int_e_psi = ip
+
+        F_X = g.k_pX * e_v + g.k_iX * iv  # Eq. 11
+        M_psi = g.k_ppsi * e_psi + g.k_ipsi * ip + g.k_dpsi * e_psi_dot  # Eq. 12
+
+        self.e_v = e_v
+        self.e_psi = e_psi
+        self.e_psi_dot = e_psi_dot
+        self.d = d
+        self.psi_tilde = psi_tilde
+        self.v_ref = rp.v
+        self.s_arc = pr.s_arc
+        self.F_X = F_X
+        self.M_psi = M_psi
+        return F_X, M_psi

@@ -1,0 +1,276 @@
+"""Model-based traction control (Section III-D): the controller's own contact model.
+
+Three jobs, all with the controller's *estimated* soil (which need not be the terrain's),
+at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
+
+1. **Bounds on the drawbar pulls** for the allocator. The soil gives a raw traction
+   ``|F_t| <= F_tmax`` (Eq. 5 at s = +-1) and the motor ``|F_t| <= torque_limit / R`` at
+   steady state; the rolling resistance R_r (Eq. 4) opposes travel. So per wheel
+   ``lower, upper = -+min(F_tmax, torque_limit / R) - sigma R_r``, where
+   ``sigma = clip(v_x,i / sign_speed, -1, 1)`` is a regularised sign of the wheel
+   centre's forward speed (``sign_speed`` = 0.05 m/s by default): in forward travel
+   this is the issue's ``-+F_tmax - R_r``, in reverse R_r changes side, and the bounds
+   are continuous through a stop.
+2. **Lateral force estimate** ``F_l_hat`` (Eq. 6, corrected), the lateral model run on
+   the measured velocities. Each wheel keeps its own estimate of the patch's lateral
+   displacement d_l [m] with the simulator's relaxation law (``docs/simulator.md``)::
+
+       d(d_l)/dt = v_lat,i - max(|R omega_i|, |v_x,i|) / l * d_l
+
+   ``v_lat,i = vy + r x_i`` and ``v_x,i = vx - r y_i`` are the wheel centre's body-frame
+   velocity (r the yaw rate, (x_i, y_i) the wheel position, l the contact length): d_l
+   grows with lateral sliding and relaxes as the wheel meets fresh soil, at the rim or
+   the ground speed, whichever is larger (``MODEL_NOTES.md``: relaxing with |R omega|
+   alone locks the stack). It is integrated by backward (implicit) Euler at the control
+   rate, unconditionally stable:
+   ``d_l <- (d_l + dt v_lat) / (1 + dt max(|R omega|, |v_x|) / l)``. Then
+   ``F_l_hat,i = ContactPatch.lateral_force(d_l,i)``.
+3. **Force to slip**: ``F_t* = DP* + sigma R_r`` (Eq. 3 with R_r opposing travel), then
+   ``s* = slip_for_traction(F_t*)`` (Eq. 5 inverted), capped at ``|s*| <= s_max``. The
+   inversion is read from a table of 1024 cubic Hermite pieces over [0, F_tmax] built
+   once from the exact inverse and its slope (within 1e-9 of the exact inversion on
+   every built-in soil, about 5x faster than the Newton iteration; tested). The
+   default cap 0.9 is deliberate: asking a wheel for s = +-1 asks it to spin (or lock)
+   without bound (Fig. 3), and ``MODEL_NOTES.md`` reports that letting s* reach 1 made
+   the model-based stack unstable on most gain sets while 0.9-0.95 kept it stable.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from .._validation import check_range
+from ..errors import ParameterError
+from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
+from ..vehicle import VehicleParams
+
+__all__ = ["DEFAULT_SLIP_CAP", "SlipTable", "TractionControl"]
+
+#: Default cap on the desired slip |s*| [-] (see the module docstring).
+DEFAULT_SLIP_CAP = 0.9
+
+
+class SlipTable:
+    """Eq. 5 inverted, ``s(F_t)``, as a cubic Hermite table on [0, F_tmax] (odd in F_t).
+
+    Knots hold the exact inverse (:meth:`ContactPatch.slip_for_traction`) and its slope
+    ``1 / (dF_t/ds)``; beyond ``+-F_tmax`` the slip is ``+-1``, as the exact inverse.
+
+    Parameters
+    ----------
+    patch : ContactPatch
+        The contact to invert.
+    pieces : int
+        Number of Hermite pieces (default 1024).
+    """
+
+    __slots__ = ("_ds", "_f_max", "_h", "_inv_h", "_n", "_s")
+
+    def __init__(self, patch: ContactPatch, pieces: int = 1024) -> None:
+        if pieces < 1:
+            raise ParameterError(f"SlipTable.pieces = {pieces!r}: expected pieces >= 1")
+        self._n = pieces
+        self._f_max = patch.F_tmax
+        self._h = patch.F_tmax / pieces  # [N]
+        self._inv_h = 1.0 / self._h if self._h > 0.0 else 0.0
+        s = [patch.slip_for_traction(i * self._h) for i in range(pieces)] + [1.0]
+        self._s = s
+        self._ds = [self._h / patch.traction_slope(x) for x in s]  # ds/dF_t * h
+
+    def __call__(self, Ft: float) -> float:
+        """Slip s in [-1, 1] with F_t(s) = Ft [N]; +-1 beyond +-F_tmax."""
+        a = -Ft if Ft < 0.0 else Ft
+        if a >= self._f_max:
+            return 1.0 if Ft > 0.0 else (-1.0 if Ft < 0.0 else 0.0)
+        x = a * self._inv_h
+        i = int(x)
+        if i >= self._n:
+            i = self._n - 1
+        t = x - i
+        u = 1.0 - t
+        s = self._s
+        ds = self._ds
+        v = (
+            (1.0 + 2.0 * t) * u * u * s[i]
+            + t * u * u * ds[i]
+            + t * t * (3.0 - 2.0 * t) * s[i + 1]
+            - t * t * u * ds[i + 1]
+        )
+        return v if Ft >= 0.0 else -v
+
+
+class TractionControl:
+    """Bounds, lateral-force estimate and desired slips from the estimated soil.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        Geometry, wheel, load (Eq. 21) and torque limit.
+    soil : Soil
+        The controller's estimate of the soil.
+    s_max : float
+        Cap on the desired slip, ``0 < s_max <= 1`` (default 0.9; 1 is the literal
+        inversion of Eq. 5, see the module docstring).
+    rate_hz : float
+        Control rate [Hz] of the lateral estimate's implicit update.
+    sign_speed : float
+        Speed [m/s] over which the sign of the wheel's travel ramps from -1 to 1.
+
+    Attributes
+    ----------
+    patch : ContactPatch
+        The estimated contact at the Eq. 21 load (R_r, F_tmax, l, ...).
+    force_cap : float
+        ``min(F_tmax, torque_limit / R)`` [N], the largest raw traction a wheel gets.
+    d_l, F_l : list of float
+        Lateral displacement estimates [m] and lateral force estimates [N], wheels 1-4.
+    v_x, sigma : list of float
+        Wheel-centre forward speeds [m/s] and regularised travel signs of the last update.
+    lower, upper : list of float
+        The last bounds on DP [N].
+    s_ref : list of float
+        The last desired slips [-].
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        soil: Soil,
+        *,
+        s_max: float = DEFAULT_SLIP_CAP,
+        rate_hz: float = 1000.0,
+        sign_speed: float = SLIP_SPEED_FLOOR,
+    ) -> None:
+        if not isinstance(vehicle, VehicleParams):
+            raise ParameterError(f"vehicle = {vehicle!r}: expected a VehicleParams")
+        if not isinstance(soil, Soil):
+            raise ParameterError(f"soil = {soil!r}: expected a qprover.terramechanics.Soil")
+        self.vehicle = vehicle
+        self.soil = soil
+        self.s_max = check_range("TractionControl", "s_max", s_max, gt=0.0, le=1.0, unit="-")
+        self.rate_hz = check_range("TractionControl", "rate_hz", rate_hz, gt=0.0, le=1e6,
+                                   unit="Hz")
+        self.sign_speed = check_range("TractionControl", "sign_speed", sign_speed, gt=0.0,
+                                      le=1.0, unit="m/s")
+        self.patch: ContactPatch = ContactModel(soil, vehicle.wheel).patch(vehicle.normal_load)
+        self.slip_table = SlipTable(self.patch)
+        self._lat_max = self.patch.mu_ls * self.patch.Fn  # Eq. 6 saturation [N]
+        self._inv_dls = 1.0 / self.patch.d_ls
+        self.force_cap = min(self.patch.F_tmax, vehicle.torque_limit / vehicle.radius)
+        self._dt = 1.0 / self.rate_hz
+        self._R = vehicle.radius
+        self._inv_l = 1.0 / self.patch.l if self.patch.l > 0.0 else 0.0
+        pos = vehicle.wheel_positions
+        self._x = [float(pos[i, 0]) for i in range(4)]
+        self._y = [float(pos[i, 1]) for i in range(4)]
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the lateral displacement estimates."""
+        self.d_l = [0.0, 0.0, 0.0, 0.0]
+        self.F_l = [0.0, 0.0, 0.0, 0.0]
+        self.sigma = [0.0, 0.0, 0.0, 0.0]
+        self.v_x = [0.0, 0.0, 0.0, 0.0]
+        Rr = self.patch.R_r
+        self.lower = [-self.force_cap - Rr] * 4
+        self.upper = [self.force_cap - Rr] * 4
+        self.s_ref = [0.0, 0.0, 0.0, 0.0]
+
+    def travel_sign(self, v_x: float) -> float:
+        """Regularised sign of a wheel's forward speed v_x [m/s], in [-1, 1]."""
+        r = v_x / self.sign_speed
+        return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+
+    def update(
+        self, vx: float, vy: float, yaw_rate: float, wheel_speeds: Sequence[float]
+    ) -> None:
+        """Advance the lateral estimates one control period and refresh the bounds.
+
+        Parameters
+        ----------
+        vx, vy : float
+            Body-frame ground velocity of G [m/s].
+        yaw_rate : float
+            Yaw rate [rad/s].
+        wheel_speeds : sequence of 4 floats
+            Encoder spin rates [rad/s].
+        """
+        dt = self._dt
+        R = self._R
+        inv_l = self._inv_l
+        patch = self.patch
+        cap = self.force_cap
+        Rr = patch.R_r
+        ss = self.sign_speed
+        fmax = self._lat_max
+        inv_dls = self._inv_dls
+        expm1 = math.expm1
+        d_l, F_l, sig, lo, hi = self.d_l, self.F_l, self.sigma, self.lower, self.upper
+        vxs = self.v_x
+        for i in range(4):
+            v_x = vx - yaw_rate * self._y[i]  # wheel-centre forward speed [m/s]
+            vxs[i] = v_x
+            v_lat = vy + yaw_rate * self._x[i]  # wheel-centre lateral speed [m/s]
+            rw = abs(R * wheel_speeds[i])
+            a = abs(v_x)
+            rate = (rw if rw > a else a) * inv_l  # relaxation rate [1/s]
+            d = (d_l[i] + dt * v_lat) / (1.0 + dt * rate)  # implicit Euler
+            d_l[i] = d
+            # Eq. 6 (corrected), ContactPatch.lateral_force inlined.
+            if d > 0.0:
+                F_l[i] = fmax * expm1(-d * inv_dls)
+            elif d < 0.0:
+                F_l[i] = -fmax * expm1(d * inv_dls)
+            else:
+                F_l[i] = 0.0
+            r = v_x / ss
+            s = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+            sig[i] = s
+            lo[i] = -cap - s * Rr
+            hi[i] = cap - s * Rr
+
+    def slip_targets(self, dp: Sequence[float]) -> list[float]:
+        """Desired slips s* (4,) for desired drawbar pulls DP* (4,) [N].
+
+        ``F_t* = DP* + sigma R_r``, ``s* = slip_for_traction(F_t*)`` capped at
+        ``+-s_max``. Uses the travel signs of the last :meth:`update`.
+        """
+        tab = self.slip_table
+        f_max = tab._f_max
+        inv_h = tab._inv_h
+        n = tab._n
+        ks = tab._s
+        kds = tab._ds
+        Rr = self.patch.R_r
+        cap = self.s_max
+        out = self.s_ref
+        sig = self.sigma
+        for i in range(4):
+            ft = dp[i] + sig[i] * Rr  # Eq. 3: F_t* = DP* + R_r (opposing travel)
+            a = -ft if ft < 0.0 else ft
+            # Eq. 5 inverted: SlipTable.__call__, inlined (hot path).
+            if a >= f_max:
+                v = 1.0
+            else:
+                x = a * inv_h
+                j = int(x)
+                if j >= n:
+                    j = n - 1
+                t = x - j
+                u = 1.0 - t
+                v = (
+                    (1.0 + 2.0 * t) * u * u * ks[j]
+                    + t * u * u * kds[j]
+                    + t * t * (3.0 - 2.0 * t) * ks[j + 1]
+                    - t * t * u * kds[j + 1]
+                )
+            if v > cap:
+                v = cap
+            out[i] = v if ft >= 0.0 else -v
+        return out
+
+    def slip_for_drawbar_pull(self, dp: float, v_x: float = 1.0) -> float:
+        """Desired slip for one wheel's DP* [N] at forward speed v_x [m/s] (capped)."""
+        s = self.slip_table(dp + self.travel_sign(v_x) * self.patch.R_r)
+        return max(-self.s_max, min(self.s_max, s))
