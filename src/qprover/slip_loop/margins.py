@@ -1,0 +1,395 @@
+"""Stability margins of the slip loop: gain and phase margins, crossover, Ms, bandwidth.
+
+:func:`loop_margins` works on any SISO python-control loop (continuous or discrete). It
+evaluates L on a dense log grid (:func:`~qprover.slip_loop._freq.frequency_grid`) and
+refines every crossing with a bracketed root finder:
+
+* gain crossover ``|L(j wc)| = 1``; the phase margin ``PM = 180 + arg L(j wc)`` [deg],
+  wrapped to (-180, 180], is the smallest over the crossovers and ``wc`` the frequency
+  that gives it;
+* phase crossover where L is real and negative; ``GM = 1 / |L|`` there, the smallest;
+  a discrete loop is also tested at the Nyquist frequency, where L is real;
+* ``Ms = max |S(j w)|`` from ``S = 1 / (1 + L)`` itself (python-control's
+  ``stability_margins`` reports an infinite stability margin for some PI loops);
+* the closed-loop bandwidth: the first frequency where ``|T| = |L / (1 + L)|`` falls
+  below ``|T(0)| / sqrt(2)`` (-3 dB);
+* stability from the closed-loop poles (roots of den + num), not from the margins.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq, minimize_scalar
+
+from .._validation import as_finite_array
+from ..errors import ParameterError
+from ..terramechanics import SLIP_SPEED_FLOOR, Soil
+from ..vehicle import VehicleParams
+from ._freq import Rational, frequency_grid
+from .loop import PIGains, SampleHold, loop_transfer, sampling_label
+from .plant import operating_point
+
+__all__ = [
+    "LoopMargins",
+    "MarginMap",
+    "MarginRow",
+    "analyze",
+    "loop_margins",
+    "margin_map",
+]
+
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of one open loop L (frequencies in rad/s).
+
+    Attributes
+    ----------
+    gm : float
+        Gain margin [-] (a ratio, not dB); ``inf`` when L never crosses the negative
+        real axis.
+    w_gm : float or None
+        Phase-crossover frequency of ``gm`` [rad/s]; None when ``gm`` is infinite.
+    pm_deg : float
+        Phase margin [deg]; ``inf`` when |L| never crosses 1.
+    wc : float or None
+        Gain-crossover frequency of ``pm_deg`` [rad/s]; None when there is none.
+    ms : float
+        Sensitivity peak ``max |S(j w)|`` [-] over the grid, refined: the H-infinity
+        norm of S, so ``inf`` when the closed loop is unstable.
+    w_ms : float or None
+        Frequency of the peak [rad/s]; None when ``ms`` is infinite.
+    bandwidth : float or None
+        Closed-loop -3 dB bandwidth [rad/s]; None when |T| stays above -3 dB up to the
+        end of the grid (the Nyquist frequency of a discrete loop).
+    stable : bool
+        All closed-loop poles in the open left half plane (inside the unit circle).
+    """
+
+    gm: float
+    w_gm: float | None
+    pm_deg: float
+    wc: float | None
+    ms: float
+    w_ms: float | None
+    bandwidth: float | None
+    stable: bool
+
+    @property
+    def gm_db(self) -> float:
+        """Gain margin in dB (``inf`` when infinite)."""
+        return 20.0 * math.log10(self.gm) if math.isfinite(self.gm) else math.inf
+
+
+def _refine(f: Any, a: float, b: float) -> float:
+    """Root of f(log w) between frequencies a and b [rad/s] (a sign change)."""
+    la, lb = math.log(a), math.log(b)
+    fa, fb = f(la), f(lb)
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    return math.exp(brentq(f, la, lb, xtol=1e-13, rtol=1e-14, maxiter=200))
+
+
+def _wrap_pm(angle_rad: float) -> float:
+    """Phase margin [deg] from arg L [rad]: 180 + arg, wrapped to (-180, 180]."""
+    pm = 180.0 + math.degrees(angle_rad)
+    while pm > 180.0:
+        pm -= 360.0
+    while pm <= -180.0:
+        pm += 360.0
+    return pm
+
+
+def loop_margins(
+    loop: control.LTI, omega: NDArray[np.float64] | None = None
+) -> LoopMargins:
+    """Gain and phase margins, crossover, Ms and bandwidth of a SISO open loop.
+
+    Parameters
+    ----------
+    loop : control.LTI
+        The open loop L (``TransferFunction`` or ``StateSpace``, continuous or
+        discrete). Negative unity feedback is assumed.
+    omega : array, optional
+        Frequency grid [rad/s] (increasing, > 0); default: a dense log grid around the
+        poles and zeros, widened until |L| is large at the low end and small at the high
+        end, ending at pi / T for a discrete loop.
+
+    Returns
+    -------
+    LoopMargins
+    """
+    L = Rational.of(loop)
+    if omega is None:
+        w = frequency_grid(L)
+    else:
+        w = as_finite_array("omega", omega)
+        if w.ndim != 1 or w.size < 3 or np.any(w <= 0.0) or np.any(np.diff(w) <= 0.0):
+            raise ParameterError(
+                "omega: expected an increasing 1-d array of at least 3 frequencies > 0 [rad/s]"
+            )
+        if L.discrete and w[-1] > L.nyquist * (1.0 + 1e-12):
+            raise ParameterError(
+                f"omega reaches {w[-1]:g} rad/s: expected <= pi / T = {L.nyquist:g} rad/s"
+            )
+    Lw = L(w)
+    mag = np.abs(Lw)
+    if not np.all(np.isfinite(mag)):
+        raise ParameterError(
+            "L is infinite on the frequency grid (a pole on the imaginary axis or the unit "
+            "circle away from 0): expected a loop with at most an integrator"
+        )
+
+    def logmag(lw: float) -> float:
+        return float(np.log(abs(L(math.exp(lw))[()])))
+
+    def imag(lw: float) -> float:
+        return float(L(math.exp(lw))[()].imag)
+
+    # gain crossovers
+    g = np.log(mag)
+    idx = np.flatnonzero((g[:-1] > 0.0) != (g[1:] > 0.0))
+    pm_deg, wc = math.inf, None
+    for i in idx:
+        wx = _refine(logmag, w[i], w[i + 1])
+        pm = _wrap_pm(float(np.angle(L(wx)[()])))
+        if pm < pm_deg:
+            pm_deg, wc = pm, wx
+
+    # phase crossovers: L real and negative
+    im = Lw.imag
+    cands: list[float] = []
+    for i in np.flatnonzero((im[:-1] > 0.0) != (im[1:] > 0.0)):
+        wx = _refine(imag, w[i], w[i + 1])
+        if L(wx)[()].real < 0.0:
+            cands.append(wx)
+    if L.discrete:
+        ln = L(L.nyquist)[()]
+        if ln.real < 0.0 and abs(ln.imag) <= 1e-9 * abs(ln):
+            cands.append(L.nyquist)
+    gm, w_gm = math.inf, None
+    for wx in cands:
+        a = float(abs(L(wx)[()]))
+        if a > 0.0 and 1.0 / a < gm:
+            gm, w_gm = 1.0 / a, wx
+
+    # sensitivity peak from S itself
+    s_mag = 1.0 / np.abs(1.0 + Lw)
+    k = int(np.argmax(s_mag))
+    ms, w_ms = float(s_mag[k]), float(w[k])  # meaningful only for a stable loop
+    if 0 < k < w.size - 1:
+        res = minimize_scalar(
+            lambda lw: -1.0 / abs(1.0 + L(math.exp(lw))[()]),
+            bounds=(math.log(w[k - 1]), math.log(w[k + 1])),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
+        if -res.fun > ms:
+            ms, w_ms = float(-res.fun), float(math.exp(res.x))
+
+    # closed-loop bandwidth (-3 dB of T)
+    t_mag = mag / np.abs(1.0 + Lw)
+    t_ref = float(t_mag[0]) * _INV_SQRT2
+    below = np.flatnonzero(t_mag < t_ref)
+    bandwidth = None
+    if below.size and below[0] > 0:
+        j = int(below[0])
+
+        def t_db(lw: float) -> float:
+            x = L(math.exp(lw))[()]
+            return float(np.log(abs(x / (1.0 + x)) / t_ref))
+
+        bandwidth = _refine(t_db, w[j - 1], w[j])
+
+    stable = L.closed_loop_stable()
+    return LoopMargins(
+        gm=gm,
+        w_gm=w_gm,
+        pm_deg=pm_deg,
+        wc=wc,
+        ms=ms if stable else math.inf,
+        w_ms=w_ms if stable else None,
+        bandwidth=bandwidth,
+        stable=stable,
+    )
+
+
+def _json_float(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+@dataclass(frozen=True)
+class MarginRow:
+    """Margins of the slip loop at one operating point and gain set (``margins.json``).
+
+    Attributes
+    ----------
+    v0 : float
+        Forward speed [m/s].
+    s0 : float
+        Slip rate [-].
+    kp, ki : float
+        PI gains [N m], [N m/s].
+    sampling : str
+        ``"continuous"`` or the hold's label (``"c2d 1000 Hz"``).
+    gm : float
+        Gain margin [-] (inf: no phase crossover).
+    pm_deg : float
+        Phase margin [deg] (inf: no gain crossover).
+    wc : float or None
+        Gain-crossover frequency [rad/s].
+    ms : float
+        Sensitivity peak [-] (inf: unstable closed loop).
+    bandwidth : float or None
+        Closed-loop -3 dB bandwidth [rad/s].
+    stable : bool
+        Closed-loop poles stable.
+    """
+
+    v0: float
+    s0: float
+    kp: float
+    ki: float
+    sampling: str
+    gm: float
+    pm_deg: float
+    wc: float | None
+    ms: float
+    bandwidth: float | None
+    stable: bool
+
+    @property
+    def gm_db(self) -> float:
+        """Gain margin in dB (inf when infinite)."""
+        return 20.0 * math.log10(self.gm) if math.isfinite(self.gm) else math.inf
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict; infinite or undefined values are ``None`` (JSON null)."""
+        d = asdict(self)
+        for key in ("gm", "pm_deg", "wc", "ms", "bandwidth"):
+            d[key] = _json_float(d[key])
+        d["gm_db"] = _json_float(self.gm_db)
+        return d
+
+
+def analyze(
+    vehicle: VehicleParams,
+    soil: Soil,
+    v0: float,
+    s0: float,
+    gains: PIGains,
+    sampling: SampleHold | None = None,
+    *,
+    floor: float = SLIP_SPEED_FLOOR,
+) -> MarginRow:
+    """Margins of the slip PI loop at one operating point.
+
+    Parameters
+    ----------
+    vehicle, soil, v0, s0, floor
+        The operating point, as in :func:`~qprover.slip_loop.plant`.
+    gains : PIGains
+        The PI gains.
+    sampling : SampleHold, optional
+        Sample-and-hold at the control rate; None for the continuous loop.
+
+    Returns
+    -------
+    MarginRow
+    """
+    op = operating_point(vehicle, soil, v0, s0, floor=floor)
+    m = loop_margins(loop_transfer(op, gains, sampling))
+    return MarginRow(
+        v0=op.v0, s0=op.s0, kp=gains.kp, ki=gains.ki, sampling=sampling_label(sampling),
+        gm=m.gm, pm_deg=m.pm_deg, wc=m.wc, ms=m.ms, bandwidth=m.bandwidth, stable=m.stable,
+    )
+
+
+#: Fields of :class:`MarginRow` that :meth:`MarginMap.field` can return.
+MAP_FIELDS = ("gm", "gm_db", "pm_deg", "wc", "ms", "bandwidth", "stable")
+
+
+@dataclass(frozen=True)
+class MarginMap:
+    """Margins over a (v0, s0) grid for one gain set and one sampling.
+
+    Attributes
+    ----------
+    v0 : tuple of float
+        Speeds [m/s] (rows of the grid).
+    s0 : tuple of float
+        Slip rates [-] (columns).
+    gains : PIGains
+        The PI gains.
+    sampling : str
+        Sampling label.
+    rows : tuple of MarginRow
+        ``len(v0) * len(s0)`` rows, v0-major.
+    """
+
+    v0: tuple[float, ...]
+    s0: tuple[float, ...]
+    gains: PIGains
+    sampling: str
+    rows: tuple[MarginRow, ...]
+
+    def field(self, name: str) -> np.ma.MaskedArray:
+        """A (len(v0), len(s0)) masked array of one field; masked where infinite/None.
+
+        ``name`` is one of :data:`MAP_FIELDS`.
+        """
+        if name not in MAP_FIELDS:
+            raise ParameterError(f"field {name!r} is unknown: expected one of {MAP_FIELDS}")
+        vals = np.empty(len(self.rows))
+        mask = np.zeros(len(self.rows), dtype=bool)
+        for i, r in enumerate(self.rows):
+            x = getattr(r, name)
+            if x is None or not math.isfinite(float(x)):
+                mask[i] = True
+                vals[i] = 0.0
+            else:
+                vals[i] = float(x)
+        shape = (len(self.v0), len(self.s0))
+        return np.ma.MaskedArray(vals.reshape(shape), mask=mask.reshape(shape))
+
+    @property
+    def all_stable(self) -> bool:
+        """True when every operating point of the map has a stable closed loop."""
+        return all(r.stable for r in self.rows)
+
+
+def _grid(name: str, values: Iterable[float]) -> tuple[float, ...]:
+    arr = as_finite_array(name, list(values))
+    if arr.ndim != 1 or arr.size == 0:
+        raise ParameterError(f"{name}: expected a non-empty 1-d sequence")
+    return tuple(float(x) for x in arr)
+
+
+def margin_map(
+    vehicle: VehicleParams,
+    soil: Soil,
+    v0: Sequence[float],
+    s0: Sequence[float],
+    gains: PIGains,
+    sampling: SampleHold | None = None,
+    *,
+    floor: float = SLIP_SPEED_FLOOR,
+) -> MarginMap:
+    """Margins of the slip loop over every (v0, s0) of a grid (see :func:`analyze`)."""
+    vs = _grid("v0", v0)
+    ss = _grid("s0", s0)
+    rows = tuple(
+        analyze(vehicle, soil, v, s, gains, sampling, floor=floor) for v in vs for s in ss
+    )
+    return MarginMap(v0=vs, s0=ss, gains=gains, sampling=sampling_label(sampling), rows=rows)
