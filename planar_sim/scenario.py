@@ -168,7 +168,7 @@ class SensorSpec(_Strict):
 class SensorsSpec(_Strict):
     """``[sensors]``: per-sensor noise; all ideal by default."""
 
-    wheel_speed: SensorSpec = SensorSpec()
+    encoders: SensorSpec = SensorSpec()
     ground_velocity: SensorSpec = SensorSpec()
     yaw_rate: SensorSpec = SensorSpec()
     position: SensorSpec = SensorSpec()

@@ -80,7 +80,7 @@ def test_stall_needs_more_than_a_second() -> None:
 def test_runaway_detected_from_rim_speed_even_with_capped_slip() -> None:
     n = 1001
     rim = np.full((n, 4), 1.1)
-    rim[700:, 2] = 20.0  # one wheel at 20 m/s while its slip reads a capped 0.9
+    rim[700:, 2] = 25.0  # one wheel at 25 m/s (> 20 v*) while its slip reads a capped 0.9
     m = compute_metrics(**_log(n, rim_speeds=rim, slips=np.full((n, 4), 0.9)))  # type: ignore[arg-type]
     assert not m.stable and "runaway" in (m.failure or "")
     assert m.slip_saturated_fraction == 0.0

@@ -45,6 +45,9 @@ class StabilityCriterion:
     runaway_rim_speed_factor : float
         A wheel runs away when its rim speed |R omega| exceeds this factor times the
         reference's peak speed (with a floor of ``runaway_rim_speed_floor_mps``) ...
+        The default 20 is the rim speed of a slip of 0.95 at that speed,
+        ``1 / (1 - 0.95)``: a slip cap of 0.9 bounds a controlled wheel at 10 times the
+        ground speed, a runaway wheel exceeds it without bound.
     runaway_rim_speed_floor_mps : float
         ... [m/s].
     recover_cross_track_m, recover_heading_rad : float
@@ -55,8 +58,8 @@ class StabilityCriterion:
     max_heading_error_rad: float = math.pi / 2
     stall_speed_mps: float = 0.1
     stall_time_s: float = 1.0
-    runaway_rim_speed_factor: float = 3.0
-    runaway_rim_speed_floor_mps: float = 1.5
+    runaway_rim_speed_factor: float = 20.0
+    runaway_rim_speed_floor_mps: float = 5.0
     recover_cross_track_m: float = 0.25
     recover_heading_rad: float = math.radians(20.0)
 

@@ -1,0 +1,441 @@
+"""The closed loop: a scenario's Simulator and Controller, run to a :class:`RunResult`.
+
+A run returns data (arrays, metrics, ``to_pandas()``); drawing lives in
+:mod:`planar_sim.plots`. The log holds one row per control step: the true state, the
+reference, the measurement, the command and everything the controller reports (its
+diagnostics: desired wrench, allocation, bounds, desired and measured slips, ...).
+
+Reliability:
+
+* a diverging plant (:class:`~planar_sim.errors.SimulationError`) or a Ctrl-C stops
+  the loop; the result keeps every row run so far and is flagged ``partial``;
+* :meth:`RunResult.save` writes each file to a temporary name, then renames it, so an
+  interrupted save never leaves a corrupt file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qprover import control, trajectory
+from qprover.control.base import Controller
+from qprover.errors import ParameterError
+from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
+from qprover.terramechanics import Soil, get_preset
+from qprover.trajectory.base import Reference
+from qprover.vehicle import VehicleParams
+
+from .errors import SimulationError
+from .scenario import Scenario, ScenarioError, SoilSpec, scenario_to_toml
+from .sensors import Noise, SensorModel
+from .simulator import Simulator
+from .terrain import Polygon, Rectangle, SoilPatch, Terrain
+
+__all__ = [
+    "ClosedLoop",
+    "RunResult",
+    "build_closed_loop",
+    "run_scenario",
+    "write_atomic",
+]
+
+_W = (1, 2, 3, 4)
+
+
+# ---------------------------------------------------------------------------------------
+# Building the parts of a scenario
+# ---------------------------------------------------------------------------------------
+
+
+def _at(path: str, fn: Callable[[], Any]) -> Any:
+    """Run a constructor; re-raise its ParameterError as a ScenarioError at ``path``."""
+    try:
+        return fn()
+    except ParameterError as exc:
+        raise ScenarioError(f"scenario key {path}: {exc}") from None
+
+
+def build_soil(spec: SoilSpec, path: str) -> Soil:
+    """The soil of a ``SoilSpec``: a preset plus field overrides."""
+    base = get_preset(spec.preset)
+    over = spec.overrides()
+    return _at(path, lambda: base.replace(**over) if over else base)
+
+
+def build_vehicle(sc: Scenario) -> VehicleParams:
+    """The scenario's rover."""
+    return _at("vehicle", lambda: VehicleParams.paper(**sc.vehicle.overrides()))
+
+
+def build_terrain(sc: Scenario) -> Soil | Terrain:
+    """The true terrain: a uniform soil, or a default soil with patches."""
+    default = build_soil(sc.terrain.soil, "terrain.soil")
+    if not sc.terrain.patches:
+        return default
+    patches = []
+    for i, p in enumerate(sc.terrain.patches):
+        soil = build_soil(p.soil, f"terrain.patches.{i}.soil")
+        if p.rectangle is not None:
+            x0, y0, x1, y1 = p.rectangle
+            shape: Any = _at(f"terrain.patches.{i}.rectangle",
+                             lambda x0=x0, y0=y0, x1=x1, y1=y1: Rectangle(x0, y0, x1, y1))
+        else:
+            verts = tuple(p.polygon or ())
+            shape = _at(f"terrain.patches.{i}.polygon", lambda v=verts: Polygon(v))
+        patches.append(SoilPatch(shape=shape, soil=soil))
+    return _at("terrain", lambda: Terrain(default=default, patches=tuple(patches)))
+
+
+def build_reference(sc: Scenario) -> Reference:
+    """A fresh reference of the scenario (each user gets its own projector state)."""
+    return _at("reference", lambda: trajectory.get(sc.reference.path, **sc.reference.params()))
+
+
+def build_sensors(sc: Scenario) -> SensorModel:
+    """The sensor noise model."""
+    s = sc.sensors
+    return _at("sensors", lambda: SensorModel(**{
+        name: Noise(sigma=n.sigma, bias=n.bias, quantum=n.quantum)
+        for name, n in (("encoders", s.encoders), ("ground_velocity", s.ground_velocity),
+                        ("yaw_rate", s.yaw_rate), ("position", s.position),
+                        ("heading", s.heading))
+    }))
+
+
+def slip_gains_for(sc: Scenario, vehicle: VehicleParams, soil: Soil) -> dict[str, Any]:
+    """The slip-PI options of the stack: fixed gains, or the loop-shaped design."""
+    g = sc.controller.slip_gains
+    if g == "loopshaped":
+        from qprover import slip_loop
+
+        design = getattr(slip_loop, "design_for_scenario", None)
+        if design is None:
+            raise ScenarioError("controller.slip_gains = 'loopshaped': the loop-shaping "
+                                "design is not available in this version")
+        ls = sc.controller.loopshaped
+        return dict(design(vehicle, soil, crossover_rad_s=ls.crossover_rad_s,
+                           min_phase_margin_deg=ls.min_phase_margin_deg,
+                           max_sensitivity=ls.max_sensitivity,
+                           rate_hz=sc.controller.rate_hz))
+    return {"slip_kp": g.kp, "slip_ki": g.ki}
+
+
+def build_controller(
+    sc: Scenario, stack: str, vehicle: VehicleParams, estimate: Soil, reference: Reference
+) -> Controller:
+    """The controller stack ``stack`` with the scenario's options."""
+    c = sc.controller
+    gains = _at("controller.gains", lambda: control.TrackingGains(**c.gains))
+    opts: dict[str, Any] = dict(gains=gains, rate_hz=c.rate_hz, **c.options)
+    if stack != "baseline":
+        opts.update(s_max=c.s_max, allocator_options=dict(c.allocator))
+        opts.update(slip_gains_for(sc, vehicle, estimate))
+    return _at("controller", lambda: control.get(stack, vehicle, estimate, reference, **opts))
+
+
+# ---------------------------------------------------------------------------------------
+# The result
+# ---------------------------------------------------------------------------------------
+
+
+def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    """Write a file through a temporary sibling and an atomic rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: the scenario, the stack, the log and the metrics.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The resolved scenario.
+    stack : str
+        The controller stack's name.
+    columns : list of str
+        Names of the log's columns (see ``docs/user-guide.md``).
+    data : ndarray (N, len(columns))
+        The log, one row per control step.
+    metrics : RunMetrics
+        The run's metrics (``docs/metrics.md``).
+    error : str or None
+        Why the run stopped early (divergence, interruption), else None.
+    """
+
+    scenario: Scenario
+    stack: str
+    columns: list[str]
+    data: NDArray[np.float64]
+    metrics: RunMetrics
+    error: str | None = None
+    _index: dict[str, int] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._index = {c: i for i, c in enumerate(self.columns)}
+
+    @property
+    def partial(self) -> bool:
+        """True when the run stopped before the scenario's duration."""
+        return self.metrics.partial
+
+    def __getitem__(self, name: str) -> NDArray[np.float64]:
+        """One column of the log."""
+        try:
+            return self.data[:, self._index[name]]
+        except KeyError:
+            raise KeyError(f"no log column {name!r}; columns: {self.columns}") from None
+
+    def wheels(self, prefix: str) -> NDArray[np.float64]:
+        """The (N, 4) block ``prefix_1 .. prefix_4``."""
+        return np.column_stack([self[f"{prefix}_{i}"] for i in _W])
+
+    def to_pandas(self) -> Any:
+        """The log as a pandas DataFrame (one row per control step)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.data, columns=self.columns)
+
+    def save(self, out: Path, *, csv: bool = False) -> list[Path]:
+        """Write ``metrics.json``, ``log.parquet`` (or ``log.csv``) and ``scenario.toml``."""
+        out = Path(out)
+        meta = {"stack": self.stack, "scenario": self.scenario.name, "error": self.error,
+                **self.metrics.to_dict()}
+        written = [
+            write_atomic(out / "metrics.json",
+                         lambda p: p.write_text(json.dumps(meta, indent=2) + "\n")),
+            write_atomic(out / "scenario.toml",
+                         lambda p: p.write_text(scenario_to_toml(self.scenario))),
+        ]
+        df = self.to_pandas()
+        if csv:
+            written.append(write_atomic(out / "log.csv", lambda p: df.to_csv(p, index=False)))
+        else:
+            written.append(write_atomic(
+                out / "log.parquet",
+                lambda p: df.to_parquet(p, index=False, engine="pyarrow")))
+        return written
+
+
+# ---------------------------------------------------------------------------------------
+# The loop
+# ---------------------------------------------------------------------------------------
+
+_DIAG_SKIP = {"t", "alloc_status"}
+
+
+@dataclass
+class ClosedLoop:
+    """The parts of one run, built from a scenario (see :func:`build_closed_loop`)."""
+
+    scenario: Scenario
+    stack: str
+    vehicle: VehicleParams
+    simulator: Simulator
+    controller: Controller
+    reference: Reference  # the runner's own copy, for the log and the metrics
+    steps_per_control: int
+    criterion: StabilityCriterion = field(default_factory=StabilityCriterion)
+
+    def run(
+        self,
+        progress: Callable[[float, float], None] | None = None,
+    ) -> RunResult:
+        """Run the loop for the scenario's duration; see the module docstring."""
+        sc = self.scenario
+        sim, ctrl, ref = self.simulator, self.controller, self.reference
+        init = sc.initial
+        sim.reset(x=init.x, y=init.y, psi=init.psi, vx=init.vx, vy=init.vy,
+                  yaw_rate=init.yaw_rate, wheel_speeds=init.wheel_speeds)
+        ctrl.reset()
+        ref.reset()
+        rate = sc.controller.rate_hz
+        n_ctrl = int(round(sc.duration_s * rate))
+        Tc = 1.0 / rate
+        nsub = self.steps_per_control
+        R = self.vehicle.radius
+
+        columns: list[str] | None = None
+        buf: NDArray[np.float64] | None = None
+        diag_keys: list[tuple[str, bool]] = []
+        error: str | None = None
+        s_prev = 0.0
+        k = 0
+        report_every = max(1, n_ctrl // 200)
+        wall0 = time.perf_counter()
+        try:
+            for k in range(n_ctrl):
+                t = k * Tc
+                m = sim.measure()
+                tau = ctrl.step(t, m)
+                st = sim.state
+                rp = ref.sample(t)
+                pr = ref.project(st.x, st.y)
+                path_speed = (pr.s_arc - s_prev) / Tc if k else 0.0
+                s_prev = pr.s_arc
+                diag = ctrl.diagnostics
+                if columns is None:
+                    columns, diag_keys = _columns(diag)
+                    buf = np.full((n_ctrl, len(columns)), np.nan)
+                row: list[float] = [
+                    t, st.x, st.y, st.psi, st.vx, st.vy, st.yaw_rate,
+                    *st.wheel_speeds, *(R * st.wheel_speeds), *st.slips, *st.d_l,
+                    *st.wheel_forces[:, 0], *st.wheel_forces[:, 1],
+                    rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
+                    pr.d, pr.psi, pr.s_arc, st.psi - pr.psi, path_speed,
+                    m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, *m.wheel_speeds,
+                    *tau,
+                ]
+                for key, is_vec in diag_keys:
+                    v = diag[key]
+                    if is_vec:
+                        row.extend(v)
+                    else:
+                        row.append(float(v))
+                assert buf is not None
+                buf[k] = row
+                for _ in range(nsub):
+                    sim.step(tau)
+                if progress is not None and k % report_every == 0:
+                    progress(t, sc.duration_s)
+            k = n_ctrl
+        except SimulationError as exc:
+            error = f"simulation diverged at t = {sim.t:.4f} s: {exc}"
+        except KeyboardInterrupt:
+            error = f"interrupted at t = {k * Tc:.4f} s"
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(min(k * Tc, sc.duration_s), sc.duration_s)
+        if columns is None or buf is None or k < 2:
+            raise SimulationError(f"the run stopped after {k} control steps: {error}",
+                                  last_state=sim.state)
+        data = buf[:k]
+        res = _result(self, columns, data, wall, error)
+        return res
+
+
+def _columns(diag: dict[str, Any]) -> tuple[list[str], list[tuple[str, bool]]]:
+    cols = ["t", "x", "y", "psi", "vx", "vy", "yaw_rate"]
+    cols += [f"omega_{i}" for i in _W] + [f"rim_speed_{i}" for i in _W]
+    cols += [f"slip_{i}" for i in _W] + [f"d_l_{i}" for i in _W]
+    cols += [f"force_x_{i}" for i in _W] + [f"force_y_{i}" for i in _W]
+    cols += ["ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
+    cols += ["cross_track", "path_psi", "path_s", "heading_error", "path_speed"]
+    cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
+    cols += [f"meas_omega_{i}" for i in _W]
+    cols += [f"torque_{i}" for i in _W]
+    keys: list[tuple[str, bool]] = []
+    for key, v in diag.items():
+        if key in _DIAG_SKIP or key == "torques":
+            continue
+        if isinstance(v, np.ndarray) and v.shape == (4,):
+            keys.append((key, True))
+            cols += [f"ctrl_{key}_{i}" for i in _W]
+        elif isinstance(v, bool | int | float | np.floating | np.integer):
+            keys.append((key, False))
+            cols.append(f"ctrl_{key}")
+    return cols, keys
+
+
+def _result(
+    loop: ClosedLoop, columns: list[str], data: NDArray[np.float64], wall: float,
+    error: str | None,
+) -> RunResult:
+    idx = {c: i for i, c in enumerate(columns)}
+
+    def col(name: str) -> NDArray[np.float64]:
+        return data[:, idx[name]]
+
+    def block(prefix: str) -> NDArray[np.float64]:
+        return np.column_stack([col(f"{prefix}_{i}") for i in _W])
+
+    ref_final = loop.reference.sample(float(col("t")[-1]))
+
+    def opt(name: str, default: float) -> NDArray[np.float64]:
+        return col(name) if name in idx else np.full(data.shape[0], default)
+
+    metrics = compute_metrics(
+        t=col("t"),
+        x=col("x"),
+        y=col("y"),
+        cross_track=col("cross_track"),
+        heading_error=col("heading_error"),
+        path_speed=col("path_speed"),
+        ref_speed=col("ref_v"),
+        ref_x_final=ref_final.x,
+        ref_y_final=ref_final.y,
+        slips=block("slip"),
+        rim_speeds=block("rim_speed"),
+        vx=col("vx"),
+        torques=block("torque"),
+        wheel_speeds=block("omega"),
+        allocation_time_s=opt("ctrl_alloc_time_s", math.nan),
+        fallback=opt("ctrl_fallback", 0.0) > 0.5,
+        saturated=opt("ctrl_saturated", 0.0) > 0.5,
+        wall_time_s=wall,
+        partial=error is not None,
+        criterion=loop.criterion,
+    )
+    return RunResult(scenario=loop.scenario, stack=loop.stack, columns=columns, data=data,
+                     metrics=metrics, error=error)
+
+
+def build_closed_loop(sc: Scenario, stack: str | None = None) -> ClosedLoop:
+    """Build the simulator, the controller and the runner's reference of a scenario.
+
+    Raises
+    ------
+    ScenarioError
+        When a value is rejected by the library (the message names the key path).
+    """
+    stack = stack or sc.controller.stack
+    if stack not in control.available():
+        raise ScenarioError(f"controller.stack = {stack!r}: expected one of "
+                            f"{control.available()}")
+    vehicle = build_vehicle(sc)
+    terrain = build_terrain(sc)
+    true_soil = terrain if isinstance(terrain, Soil) else terrain.default
+    estimate = build_soil(sc.estimate, "estimate") if sc.estimate is not None else true_soil
+    ratio = 1.0 / (sc.controller.rate_hz * sc.simulation.dt)
+    nsub = int(round(ratio))
+    if nsub < 1 or abs(ratio - nsub) > 1e-9 * ratio:
+        raise ScenarioError(
+            f"controller.rate_hz = {sc.controller.rate_hz:g} and simulation.dt = "
+            f"{sc.simulation.dt:g}: the control period must be a whole number of physics steps"
+        )
+    sim = _at("simulation", lambda: Simulator(
+        vehicle, terrain, sc.simulation.dt, sensors=build_sensors(sc), seed=sc.seed,
+        **sc.simulation.options))
+    ctrl = build_controller(sc, stack, vehicle, estimate, build_reference(sc))
+    return ClosedLoop(scenario=sc, stack=stack, vehicle=vehicle, simulator=sim,
+                      controller=ctrl, reference=build_reference(sc), steps_per_control=nsub)
+
+
+def run_scenario(
+    sc: Scenario,
+    stack: str | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> RunResult:
+    """Build and run one scenario with one stack (default: the scenario's)."""
+    return build_closed_loop(sc, stack).run(progress=progress)
