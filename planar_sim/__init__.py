@@ -1,1 +1,36 @@
-"""planar_sim: planar terramechanic simulator and closed-loop host for qprover."""
+"""planar_sim: planar terramechanic simulator and closed-loop host for qprover.
+
+The plant (:class:`Simulator`, :class:`OneWheelSimulator`), its terrain
+(:class:`Terrain` with :class:`SoilPatch` es of :class:`Rectangle` or :class:`Polygon`
+shape) and its sensors (:class:`SensorModel`, :class:`Noise`). See
+``docs/simulator.md``.
+"""
+
+from .errors import SimulationError
+from .sensors import Noise, SensorModel
+from .simulator import (
+    LOAD_QUANTUM,
+    OneWheelSimulator,
+    OneWheelState,
+    SanityLimits,
+    SimState,
+    Simulator,
+)
+from .terrain import Polygon, Rectangle, Shape, SoilPatch, Terrain
+
+__all__ = [
+    "LOAD_QUANTUM",
+    "Noise",
+    "OneWheelSimulator",
+    "OneWheelState",
+    "Polygon",
+    "Rectangle",
+    "SanityLimits",
+    "SensorModel",
+    "Shape",
+    "SimState",
+    "SimulationError",
+    "Simulator",
+    "SoilPatch",
+    "Terrain",
+]
