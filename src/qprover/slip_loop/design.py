@@ -13,8 +13,9 @@ Method (per speed node for a schedule, over the whole envelope for a single pair
 PI is ``kp (1 + r wt / s)``: its zero sits at ``r wt``, a fraction r of the target
 crossover wt. For a given r, |L| scales with kp, so the smallest kp that puts every
 point's crossover at or above wt is ``kp_need = max_i 1 / |L_i(j wt) / kp|`` (the
-slowest point sets it). Larger kp only costs robustness once the sample-and-hold
-delay is in, so the routine takes ``kp = kp_need`` and, scanning r from 1 down to
+slowest point sets it; for the implicit discrete PI, whose loop gain is not
+proportional to kp, it is found by bisection). Larger kp only costs robustness once the
+sample-and-hold delay is in, so the routine takes ``kp = kp_need`` and, scanning r from 1 down to
 ``10**-2.5``, keeps the largest r (the most integral action) at which every point meets
 the phase-margin, Ms and stability targets. When no r does, it keeps, for each r, the
 largest kp that is still robust (bisection) and returns the r that comes closest to the
@@ -306,72 +307,86 @@ def _polymul_rows(a: NDArray[Any], b: NDArray[Any]) -> NDArray[Any]:
     return out
 
 
+def _polyval_rows(c: NDArray[Any], x: NDArray[Any]) -> NDArray[Any]:
+    """Row i of c (N, k) evaluated at x (F,) or (N, F): Horner's scheme -> (N, F)."""
+    out = np.broadcast_to(c[:, :1], (c.shape[0], x.shape[-1])).astype(complex)
+    for j in range(1, c.shape[1]):
+        out = out * x + c[:, j:j + 1]
+    return out
+
+
+#: Largest kp the design considers [N m] (the implicit PI's loop gain saturates in kp).
+_KP_MAX = 1e6
+
+
 class _Family:
-    """The plants G_i = b_i / (s + p_i) of a set of operating points under one sampling."""
+    """The loops of a set of operating points under one sampling, as per-row polynomials.
+
+    Plant ``G_i = b_i / (s + p_i)``, ZOH-discretised ``g_i / (z - a_i)`` or with the Padé
+    delay; PI coefficients as in :func:`~qprover.slip_loop.loop.pi_coefficients`.
+    """
 
     def __init__(self, ops: Sequence[OperatingPoint], sampling: SampleHold | None) -> None:
-        self.b = np.array([op.gain for op in ops])
-        self.p = np.array([op.pole for op in ops])
+        n = len(ops)
+        b = np.array([op.gain for op in ops])
+        p = np.array([op.pole for op in ops])
+        self.p = p
+        self.b = b
         self.sampling = sampling
         self.T = sampling.period if sampling is not None else 0.0
         self.discrete = sampling is not None and sampling.method == "c2d"
-        self.pade: tuple[NDArray[Any], NDArray[Any]] | None = None
-        if sampling is not None and sampling.method == "pade":
-            num, den = control.pade(self.T / 2.0, sampling.pade_order)
-            self.pade = (np.asarray(num, dtype=float), np.asarray(den, dtype=float))
+        self.form = sampling.discretisation if self.discrete and sampling else "continuous"
         if self.discrete:
-            self.a = np.exp(-self.p * self.T)
-            self.g = self.b / self.p * (1.0 - self.a)  # ZOH: g / (z - a)
+            a = np.exp(-p * self.T)
+            self.pn = (b / p * (1.0 - a))[:, None]  # ZOH: g / (z - a)
+            self.pd = np.column_stack([np.ones(n), -a])
+        else:
+            self.pn = b[:, None]
+            self.pd = np.column_stack([np.ones(n), p])
+            if sampling is not None:  # Padé of the hold's mean delay T / 2
+                num, den = control.pade(self.T / 2.0, sampling.pade_order)
+                self.pn = _polymul_rows(self.pn, np.tile(np.asarray(num, float), (n, 1)))
+                self.pd = _polymul_rows(self.pd, np.tile(np.asarray(den, float), (n, 1)))
+        if self.form == "implicit":
+            self.kg_per_kp = np.array([self.T * op.ds_domega / op.J for op in ops])
+            self.Rk = np.array([op.R * op.slope for op in ops])
+
+    def controller(self, kp: float, ki: float) -> tuple[NDArray[Any], NDArray[Any]]:
+        """PI numerator and denominator rows (N, 2)."""
+        n = self.p.size
+        T = self.T
+        if self.form == "continuous":
+            cn, cd = np.array([kp, ki]), np.array([1.0, 0.0])
+        elif self.form == "forward":
+            cn, cd = np.array([kp, ki * T - kp]), np.array([1.0, -1.0])
+        elif self.form == "backward":
+            cn, cd = np.array([kp + ki * T, -kp]), np.array([1.0, -1.0])
+        else:
+            kg = kp * self.kg_per_kp
+            kq = kp - kg * self.Rk
+            return (np.column_stack([kq, ki * T - kq]),
+                    np.column_stack([1.0 + kg, -(1.0 + kg)]))
+        return np.tile(cn, (n, 1)), np.tile(cd, (n, 1))
 
     def _x(self, w: NDArray[Any]) -> NDArray[Any]:
         return np.exp(1j * w * self.T) if self.discrete else 1j * w
 
-    def plant(self, w: NDArray[Any]) -> NDArray[Any]:
-        """G_i at w: w of shape (F,) -> (N, F); w of shape (N, F) -> (N, F)."""
+    def loop(self, w: NDArray[Any], kp: float, ki: float) -> NDArray[Any]:
+        """L_i at w: w of shape (F,) or (N, F) -> (N, F)."""
         x = self._x(w)
-        if self.discrete:
-            return self.g[:, None] / (x - self.a[:, None])
-        G = self.b[:, None] / (x + self.p[:, None])
-        if self.pade is not None:
-            G = G * np.polyval(self.pade[0], x) / np.polyval(self.pade[1], x)
-        return np.asarray(G)
+        cn, cd = self.controller(kp, ki)
+        return (_polyval_rows(cn, x) * _polyval_rows(self.pn, x)) / (
+            _polyval_rows(cd, x) * _polyval_rows(self.pd, x)
+        )
 
-    def pi_unit(self, w: NDArray[Any], wi: float) -> NDArray[Any]:
-        """C / kp at w for a zero at wi = ki / kp [rad/s]."""
-        x = self._x(w)
-        if not self.discrete:
-            return 1.0 + wi / x
-        assert self.sampling is not None
-        if self.sampling.integrator == "backward":
-            return 1.0 + wi * self.T * x / (x - 1.0)
-        return 1.0 + wi * self.T / (x - 1.0)
-
-    def loop(self, w: NDArray[Any], kp: float, wi: float) -> NDArray[Any]:
-        return kp * self.pi_unit(w, wi) * self.plant(w)
-
-    def stable(self, kp: float, wi: float) -> NDArray[np.bool_]:
-        """Closed-loop stability of every point (roots of the characteristic polynomial)."""
-        n = self.b.size
-        ki = kp * wi
-        if self.discrete:
-            T = self.T
-            one = np.ones((n, 1))
-            den = _polymul_rows(np.hstack([one, -one]), np.column_stack([one, -self.a]))
-            if self.sampling is not None and self.sampling.integrator == "backward":
-                cn = np.array([[kp + ki * T, -kp]])
-            else:
-                cn = np.array([[kp, ki * T - kp]])
-            num = np.hstack([np.zeros((n, 1)), self.g[:, None] * cn])
-        else:
-            base_den = np.column_stack([np.ones(n), self.p, np.zeros(n)])  # s (s + p)
-            base_num = np.column_stack([np.zeros(n), self.b * kp, self.b * ki])
-            if self.pade is not None:
-                pn = np.tile(self.pade[0], (n, 1))
-                pd = np.tile(self.pade[1], (n, 1))
-                den, num = _polymul_rows(base_den, pd), _polymul_rows(base_num, pn)
-            else:
-                den, num = base_den, base_num
-        char = den + num
+    def stable(self, kp: float, ki: float) -> NDArray[np.bool_]:
+        """Closed-loop stability of every point (eigenvalues of companion matrices)."""
+        cn, cd = self.controller(kp, ki)
+        den = _polymul_rows(cd, self.pd)
+        num = _polymul_rows(cn, self.pn)
+        char = den.copy()
+        char[:, den.shape[1] - num.shape[1]:] += num
+        n = char.shape[0]
         lead = char[:, :1]
         if np.any(lead == 0.0):
             return np.zeros(n, dtype=bool)
@@ -392,15 +407,16 @@ class _Family:
             hi = math.pi / self.T
         else:
             hi = 1e3 * max(wt, float(self.p.max()), kp * float(self.b.max()))
-            if self.pade is not None:
-                hi = min(hi, 1e3 * 2.0 * self.sampling.pade_order / self.T)  # type: ignore[union-attr]
+            if self.sampling is not None:
+                hi = min(hi, 1e3 * 2.0 * self.sampling.pade_order / self.T)
         n = max(int(math.log10(hi / lo) * _PER_DECADE), 50)
         return np.geomspace(lo, hi, n)
 
     def robust(self, kp: float, wi: float, targets: LoopTargets) -> NDArray[np.bool_]:
         """Which points meet the phase-margin, Ms and stability targets (with allowance)."""
+        ki = kp * wi
         w = self.grid(kp, wi, targets.crossover)
-        L = self.loop(w, kp, wi)
+        L = self.loop(w, kp, ki)
         mag = np.abs(L)
         ms = np.max(1.0 / np.abs(1.0 + L), axis=1)
         lm = np.log(mag)
@@ -408,32 +424,46 @@ class _Family:
         lw = np.log(w)
         t = lm[:, :-1] / np.where(cross, lm[:, :-1] - lm[:, 1:], 1.0)
         wx = np.exp(lw[:-1] + t * (lw[1:] - lw[:-1]))
-        ang = np.degrees(np.angle(self.loop(wx, kp, wi)))
+        ang = np.degrees(np.angle(self.loop(wx, kp, ki)))
         pm = np.mod(ang + 180.0, 360.0)  # 180 + arg wrapped to [0, 360) ...
         pm = np.where(pm > 180.0, pm - 360.0, pm)  # ... then to (-180, 180]
         pm = np.where(cross, pm, np.inf).min(axis=1)
         ok = (pm >= targets.min_phase_margin_deg + _PM_ALLOWANCE) & (
             ms <= targets.max_sensitivity - _MS_ALLOWANCE
         )
-        return np.asarray(ok & self.stable(kp, wi))
+        return np.asarray(ok & self.stable(kp, ki))
+
+    def attainment(self, kp: float, wi: float, wt: float) -> float:
+        """min_i |L_i(j wt)|: at least 1 when every point crosses over at or above wt."""
+        return float(np.min(np.abs(self.loop(np.array([wt]), kp, kp * wi))))
 
     def kp_needed(self, wi: float, wt: float) -> float:
-        """Smallest kp with |L_i(j wt)| >= 1 at every point."""
-        w = np.array([wt])
-        unit = np.abs(self.pi_unit(w, wi) * self.plant(w))[:, 0]
-        return float(np.max(1.0 / unit)) * (1.0 + 1e-3)
+        """Smallest kp with |L_i(j wt)| >= 1 at every point (inf if none up to _KP_MAX)."""
+        if self.form != "implicit":  # |L| is proportional to kp at a fixed zero wi
+            return (1.0 + 1e-3) / self.attainment(1.0, wi, wt)
+        if self.attainment(_KP_MAX, wi, wt) < 1.0:
+            return math.inf  # the implicit PI's loop gain saturates below 1 at wt
+        lo, hi = math.log(1e-6), math.log(_KP_MAX)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if self.attainment(math.exp(mid), wi, wt) >= 1.0:
+                hi = mid
+            else:
+                lo = mid
+        return math.exp(hi) * (1.0 + 1e-3)
 
 
 def _design_node(fam: _Family, targets: LoopTargets) -> tuple[float, float, float]:
-    """(kp, ki, r) for one family of plants (see the module docstring)."""
+    """(kp, ki, r) for one family of loops (see the module docstring)."""
     wt = targets.crossover
     best: tuple[float, float, float, float] | None = None  # (attainment, kp, ki, r)
     for r in RATIOS:
         wi = r * wt
         kp_need = fam.kp_needed(wi, wt)
-        if bool(np.all(fam.robust(kp_need, wi, targets))):
+        if math.isfinite(kp_need) and bool(np.all(fam.robust(kp_need, wi, targets))):
             return kp_need, kp_need * wi, r
-        lo, hi = math.log(kp_need * _KP_BRACKET), math.log(kp_need)
+        top = min(kp_need, _KP_MAX)
+        lo, hi = math.log(top * _KP_BRACKET), math.log(top)
         if not bool(np.all(fam.robust(math.exp(lo), wi, targets))):
             continue
         for _ in range(14):  # 2**-14 of the log bracket: kp to 0.05 %
@@ -443,12 +473,12 @@ def _design_node(fam: _Family, targets: LoopTargets) -> tuple[float, float, floa
             else:
                 hi = mid
         kp = math.exp(lo)
-        attain = kp / kp_need
+        attain = fam.attainment(kp, wi, wt)
         if best is None or attain > best[0] * 1.01:  # ties (1 %) keep the larger r
             best = (attain, kp, kp * wi, r)
     if best is None:  # not even small gains are robust: return the smallest tried
         r = RATIOS[-1]
-        kp = fam.kp_needed(r * wt, wt) * _KP_BRACKET
+        kp = min(fam.kp_needed(r * wt, wt), _KP_MAX) * _KP_BRACKET
         return kp, kp * r * wt, r
     return best[1], best[2], best[3]
 

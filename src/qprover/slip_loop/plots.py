@@ -158,7 +158,8 @@ def margin_map_plot(
 
     ncol = min(3, len(fl))
     nrow = math.ceil(len(fl) / ncol)
-    fig = _figure(figsize=(4.6 * ncol, 3.8 * nrow), layout="constrained")
+    fig = _figure(figsize=(4.8 * ncol, 3.9 * nrow))
+    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.08, top=0.9, wspace=0.45, hspace=0.45)
     axes = np.atleast_1d(fig.subplots(nrow, ncol)).ravel()
     s0 = np.asarray(mmap.s0)
     v0 = np.asarray(mmap.v0)

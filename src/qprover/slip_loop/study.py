@@ -6,8 +6,9 @@ slip-loop`` command) run. It writes into ``out_dir``:
 * ``margins.json``: one row per operating point, gain set and sampling (v0, s0, kp, ki,
   gain margin, phase margin [deg], crossover [rad/s], Ms, bandwidth [rad/s], stable);
   infinite or undefined values are JSON null;
-* ``loopshaped.json``: the loop-shaped gains (scheduled on speed, and a single pair), their
-  targets and every point where a target is missed;
+* ``loopshaped.json``: the loop-shaped gains (scheduled on speed and a single pair for the
+  forward PI, scheduled for the implicit PI), their targets and every point where a
+  target is missed;
 * ``margin_map_<gains>_<sampling>.png``, ``bode_<gains>.png``, ``nyquist_<gains>.png``.
 """
 
@@ -60,15 +61,15 @@ class SlipLoopStudy:
     ----------
     maps : dict
         ``(gain set, sampling label) -> MarginMap``.
-    scheduled, single : LoopShapingResult
-        The loop-shaped gains, scheduled on speed and as one pair.
+    designs : dict
+        ``name -> LoopShapingResult``: ``"scheduled-forward"``, ``"single-forward"`` and
+        ``"scheduled-implicit"`` (the discretisation of the sampled PI they assume).
     files : tuple of Path
         Every file written.
     """
 
     maps: Mapping[tuple[str, str], MarginMap]
-    scheduled: LoopShapingResult
-    single: LoopShapingResult
+    designs: Mapping[str, LoopShapingResult]
     files: tuple[Path, ...]
 
     def summary(self) -> str:
@@ -80,8 +81,8 @@ class SlipLoopStudy:
             where = f" (unstable at v0 in {unstable_v} m/s)" if n_bad else ""
             lines.append(f"{name:9s} {samp:14s}: {len(m.rows) - n_bad}/{len(m.rows)} "
                          f"points stable{where}")
-        lines.append(self.scheduled.summary())
-        lines.append(self.single.summary())
+        for name, d in self.designs.items():
+            lines.append(f"[{name}] {d.summary()}")
         return "\n".join(lines)
 
 
@@ -135,20 +136,29 @@ def slip_loop_study(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     hold = SampleHold.at_rate(rate_hz)
-    samplings: list[SampleHold | None] = [None, hold, SampleHold.at_rate(rate_hz, method="pade")]
+    implicit = SampleHold.at_rate(rate_hz, discretisation="implicit")
+    samplings: list[SampleHold | None] = [
+        None, hold, implicit, SampleHold.at_rate(rate_hz, method="pade")
+    ]
 
     maps: dict[tuple[str, str], MarginMap] = {}
     for name, gains in sets.items():
         for samp in samplings:
             m = margin_map(veh, soil_obj, v0, s0, gains, samp)
             maps[(name, m.sampling)] = m
-    scheduled = loopshape(veh, soil_obj, targets, v0, s0, sampling=hold, schedule=True)
-    single = loopshape(veh, soil_obj, targets, v0, s0, sampling=hold, schedule=False)
+    designs = {
+        "scheduled-forward": loopshape(veh, soil_obj, targets, v0, s0, sampling=hold),
+        "single-forward": loopshape(veh, soil_obj, targets, v0, s0, sampling=hold,
+                                    schedule=False),
+        "scheduled-implicit": loopshape(veh, soil_obj, targets, v0, s0, sampling=implicit),
+    }
 
     rows: list[dict[str, Any]] = []
     for (name, _), m in maps.items():
         rows.extend({"gain_set": name, **r.to_dict()} for r in m.rows)
-    rows.extend({"gain_set": "loopshaped", **r.to_dict()} for r in scheduled.rows)
+    for name in ("scheduled-forward", "scheduled-implicit"):
+        rows.extend({"gain_set": f"loopshaped-{name}", **r.to_dict()}
+                    for r in designs[name].rows)
     files: list[Path] = []
     meta = {
         "soil": soil_name,
@@ -164,13 +174,14 @@ def slip_loop_study(
     p.write_text(json.dumps({**meta, "rows": rows}, indent=1))
     files.append(p)
     p = out / "loopshaped.json"
-    p.write_text(json.dumps({"soil": soil_name, "scheduled": scheduled.to_dict(),
-                             "single": single.to_dict()}, indent=1))
+    p.write_text(json.dumps(
+        {"soil": soil_name, **{k: d.to_dict() for k, d in designs.items()}}, indent=1
+    ))
     files.append(p)
 
     if figures:
         files.extend(_write_figures(out, veh, soil_obj, sets, maps, samplings))
-    return SlipLoopStudy(maps=maps, scheduled=scheduled, single=single, files=tuple(files))
+    return SlipLoopStudy(maps=maps, designs=designs, files=tuple(files))
 
 
 def _write_figures(
