@@ -22,7 +22,8 @@ gives the equations in full):
    ``d(d_l)/dt = v_y,i - (V_roll / L) d_l``;
 
 then the four wheel forces are applied to the body (resultant force and moment about G)
-and pymunk advances the body by h (semi-implicit Euler).
+and pymunk advances the body by h (Chipmunk's order: the pose with the velocity at the
+start of the sub-step, then the velocity with the forces; the forces then reset).
 
 :class:`OneWheelSimulator` is the same wheel law on a single wheel carrying a quarter
 of the vehicle in straight-line motion (the paper's Fig. 10 set-up), without pymunk.
@@ -72,7 +73,8 @@ LOAD_QUANTUM = 0.01
 #: wheel-centre velocity shrinks by at least this factor per sub-step, never reverses.
 _STICK_FACTOR = 0.5
 
-RelaxationLaw = Literal["max", "rim"]
+RelaxationLaw = Literal["max", "rim", "ground"]
+_RELAXATION_CODES = {"max": 0, "rim": 1, "ground": 2}
 
 
 # ---------------------------------------------------------------------------------------
@@ -220,7 +222,7 @@ class _WheelSet:
         "omega_n",
         "px",
         "py",
-        "rim_law",
+        "relax_law",
         "rim_limit",
     )
 
@@ -234,7 +236,7 @@ class _WheelSet:
         h: float,
         floor: float,
         m_stick: float,
-        rim_law: bool,
+        relax_law: int,
         L_fixed: float | None,
         cap: float,
         rim_limit: float,
@@ -246,7 +248,8 @@ class _WheelSet:
         self.h = h  # sub-step [s]
         self.floor = floor  # slip-denominator floor [m/s]
         self.c_stick = m_stick / h  # stick-law gain m_s / h [kg/s]
-        self.rim_law = rim_law  # True: V_roll = |R omega|; False: max(|R omega|, |v_x|)
+        # V_roll law: 0 max(|R omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)
+        self.relax_law = relax_law
         self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
         self.cap = cap  # |d_l| <= cap * d_ls
         self.rim_limit = rim_limit  # divergence bound on |R omega| [m/s]
@@ -285,7 +288,7 @@ class _WheelSet:
         J = self.J
         floor = self.floor
         c_stick = self.c_stick
-        rim_law = self.rim_law
+        relax_law = self.relax_law
         L_fixed = self.L_fixed
         cap = self.cap
         rim_limit = self.rim_limit
@@ -352,7 +355,13 @@ class _WheelSet:
             # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected).
             rw1 = R * om1
             a_rw = rw1 if rw1 >= 0.0 else -rw1
-            v_roll = a_rw if (rim_law or a_rw > avx) else avx
+            if relax_law == 0:
+                v_roll = a_rw if a_rw > avx else avx
+            elif relax_law == 1:
+                v_roll = a_rw
+            else:
+                vg = math.sqrt(vx * vx + vy * vy)
+                v_roll = a_rw if a_rw > vg else vg
             L = p.l if L_fixed is None else L_fixed
             if L > 0.0:
                 d = (dl[i] + h * vy) / (1.0 + h * v_roll / L)
@@ -402,10 +411,11 @@ def _check_int(owner: str, name: str, value: Any, lo: int) -> int:
 
 
 def _check_relaxation(owner: str, value: Any) -> RelaxationLaw:
-    if value not in ("max", "rim"):
+    if value not in _RELAXATION_CODES:
         raise ParameterError(
             f"{owner}.lateral_relaxation = {value!r}: expected 'max' (V_roll = "
-            "max(|R omega|, |v_x|)) or 'rim' (V_roll = |R omega|)"
+            "max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' (V_roll = "
+            "max(|R omega|, hypot(v_x, v_y)))"
         )
     return value  # type: ignore[no-any-return]
 
@@ -515,10 +525,12 @@ class Simulator:
     seed : int, numpy.random.Generator or None
         Seed of the sensor noise. With an integer (or None, a fresh entropy seed kept
         for the life of the simulator) every :meth:`reset` restarts the same stream.
-    lateral_relaxation : {"max", "rim"}
+    lateral_relaxation : {"max", "rim", "ground"}
         Rolling speed of the relaxation law: ``"max"`` (default) uses
         ``V_roll = max(|R omega|, |v_x|)``, the speed at which the patch meets fresh
-        soil; ``"rim"`` uses ``|R omega|`` alone.
+        soil; ``"rim"`` uses ``|R omega|`` alone; ``"ground"`` uses
+        ``max(|R omega|, hypot(v_x, v_y))``, which also relaxes d_l while the wheel
+        slides sideways without rolling (see ``docs/simulator.md``).
     relaxation_length : float or None
         Relaxation length L [m] of the lateral law; None (default) uses each wheel's
         contact length l at its current load and soil.
@@ -636,7 +648,7 @@ class Simulator:
             h=self._h,
             floor=self.slip_floor,
             m_stick=m_s,
-            rim_law=self.lateral_relaxation == "rim",
+            relax_law=_RELAXATION_CODES[self.lateral_relaxation],
             L_fixed=self.relaxation_length,
             cap=self.lateral_cap,
             rim_limit=limits.rim_speed,
@@ -974,7 +986,9 @@ class OneWheelSimulator:
 
     The paper's Fig. 10 set-up (a slip step response from rest). The wheel law is the
     four-wheel :class:`Simulator`'s (same spin update, same rolling-resistance stick
-    law); the carried mass moves by semi-implicit Euler, as pymunk does. No pymunk.
+    law); the carried mass moves as pymunk moves the body (Chipmunk's order: the
+    position with the speed at the start of the sub-step, then the speed with the
+    force). No pymunk.
 
     Parameters
     ----------
@@ -1040,7 +1054,7 @@ class OneWheelSimulator:
             h=self._h,
             floor=self.slip_floor,
             m_stick=_STICK_FACTOR * self.mass,
-            rim_law=False,
+            relax_law=0,
             L_fixed=None,
             cap=5.0,
             rim_limit=limits.rim_speed,
@@ -1094,7 +1108,7 @@ class OneWheelSimulator:
         for _ in range(self.substeps):
             v = self._v
             fx, _, _, bad = wheels.advance(self._patches, v, 0.0, 0.0, gam)
-            v1 = v + h * fx / self.mass  # semi-implicit Euler, as pymunk
+            v1 = v + h * fx / self.mass
             if not abs(v1) < vmax:
                 bad = bad or f"speed v = {v1:.6g} m/s"
             if bad:
@@ -1103,8 +1117,8 @@ class OneWheelSimulator:
                     last_state=self.state,
                 )
             wheels.commit()
-            self._v = v1
-            self._x += h * v1
+            self._x += h * v  # Chipmunk's order: the position first, with the old speed,
+            self._v = v1  # then the speed
             self._k += 1
 
     @property
