@@ -38,6 +38,8 @@ class BaselineStack(StackBase):
         ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
     rate_hz : float
         Control rate [Hz].
+    integrator_hold : bool
+        Hold the trajectory integrators while the torques were clipped (default True).
     """
 
     name = "baseline"
@@ -50,8 +52,16 @@ class BaselineStack(StackBase):
         gains: TrackingGains | None = None,
         heading: str = "path",
         rate_hz: float = 1000.0,
+        integrator_hold: bool = False,
     ) -> None:
-        super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz)
+        super().__init__(
+            vehicle,
+            reference,
+            gains=gains,
+            heading=heading,
+            rate_hz=rate_hz,
+            integrator_hold=integrator_hold,
+        )
         v = self.vehicle
         self._inv4b = 1.0 / (4.0 * v.b)
         self._tmax = v.torque_limit
@@ -63,7 +73,8 @@ class BaselineStack(StackBase):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] (Eqs. 8-12, 22, 23)."""
         m = measurement
-        F_X, M = self.tracking.step(t, m, self.reference)
+        hold = self.integrator_hold and self._saturated  # the previous period's
+        F_X, M = self.tracking.step(t, m, self.reference, hold)
         t1 = time.perf_counter()
         self._wheel_kinematics(m.vx, m.yaw_rate, m.wheel_speeds.tolist())
         right = 0.25 * F_X + M * self._inv4b  # Eq. 20, wheels 1-2

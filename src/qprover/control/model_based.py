@@ -57,6 +57,9 @@ class ModelBasedStack(StackBase):
         ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
     rate_hz : float
         Control rate [Hz] (default 1 kHz).
+    integrator_hold : bool
+        Hold the trajectory integrators while the allocation was saturated (default
+        True).
     s_max : float
         Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
     slip_kp, slip_ki : float
@@ -65,6 +68,10 @@ class ModelBasedStack(StackBase):
         ``"implicit"`` (default) or ``"forward"`` (see :class:`SlipPI`).
     sign_speed : float
         Speed [m/s] over which the rolling resistance changes side (traction control).
+    lateral_cap : float
+        Plastic limit of the lateral-displacement estimate, in units of d_ls.
+    static_band : float
+        Drawbar pull [N] over which the static rolling resistance at rest changes side.
     """
 
     def __init__(
@@ -78,19 +85,35 @@ class ModelBasedStack(StackBase):
         gains: TrackingGains | None = None,
         heading: str = "path",
         rate_hz: float = 1000.0,
+        integrator_hold: bool = False,
         s_max: float = DEFAULT_SLIP_CAP,
         slip_kp: float = 300.0,
         slip_ki: float = 1000.0,
         slip_discretisation: str = "implicit",
         sign_speed: float = SLIP_SPEED_FLOOR,
+        lateral_cap: float = 5.0,
+        static_band: float = 1.0,
     ) -> None:
-        super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz)
+        super().__init__(
+            vehicle,
+            reference,
+            gains=gains,
+            heading=heading,
+            rate_hz=rate_hz,
+            integrator_hold=integrator_hold,
+        )
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
         self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
         self.name = f"model-based/{allocator}"
         self.traction = TractionControl(
-            v, self.soil, s_max=s_max, rate_hz=self.rate_hz, sign_speed=sign_speed
+            v,
+            self.soil,
+            s_max=s_max,
+            rate_hz=self.rate_hz,
+            sign_speed=sign_speed,
+            lateral_cap=lateral_cap,
+            static_band=static_band,
         )
         self.slip_servo = SlipPI(
             slip_kp,
@@ -136,7 +159,8 @@ class ModelBasedStack(StackBase):
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
         w = m.wheel_speeds.tolist()
-        F_X, M = self.tracking.step(t, m, self.reference)
+        hold = self.integrator_hold and self._saturated  # the previous period's
+        F_X, M = self.tracking.step(t, m, self.reference, hold)
         tc = self.traction
         tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
 
@@ -168,6 +192,8 @@ class ModelBasedStack(StackBase):
         self._fallback = fallback
 
         s_ref = tc.slip_targets(self._dp)
+        if tc.capped:
+            self._saturated = True  # the soil model cannot give this DP* below s_max
         tq = self.slip_servo.step(s_ref, tc.v_x, w)  # measures the slips too
         self._t = t
         return np.array(tq)

@@ -27,7 +27,7 @@ key                unit       meaning
 ``s_ref``          - (4,)     desired slips (NaN for the baseline: it has none)
 ``s``              - (4,)     measured slips
 ``torques``        N m (4,)   motor torques returned
-``saturated``      bool       allocation on a bound, or a torque clipped (baseline)
+``saturated``      bool       allocation on a bound or a slip capped, a torque clipped
 ``fallback``       bool       the allocator failed this step; clipped pseudo-inverse used
 ``fallback_count`` int        failures since the last reset
 ``alloc_status``   str        the allocator's status
@@ -71,6 +71,9 @@ class StackBase:
         Heading reference of the trajectory controller, ``"path"`` or ``"time"``.
     rate_hz : float
         Control rate [Hz] (default 1 kHz).
+    integrator_hold : bool
+        Hold the trajectory controller's integrators while the previous period's
+        output was saturated (default True; see :mod:`qprover.control.tracking`).
     """
 
     name = "stack"
@@ -83,6 +86,7 @@ class StackBase:
         gains: TrackingGains | None = None,
         heading: str = "path",
         rate_hz: float = 1000.0,
+        integrator_hold: bool = False,
     ) -> None:
         if vehicle is None:
             vehicle = VehicleParams.paper()
@@ -101,6 +105,9 @@ class StackBase:
         self.rate_hz = check_range(type(self).__name__, "rate_hz", rate_hz, gt=0.0, le=1e6,
                                    unit="Hz")
         self.tracking = TrajectoryController(gains, self.rate_hz, heading)
+        if not isinstance(integrator_hold, bool):
+            raise ParameterError(f"integrator_hold = {integrator_hold!r}: expected a bool")
+        self.integrator_hold = integrator_hold
         self._R = vehicle.radius
         self._y = [float(vehicle.wheel_positions[i, 1]) for i in range(4)]
         self.fallback_count = 0
@@ -131,6 +138,7 @@ class StackBase:
         self.tracking.reset()
         self.reference.reset()
         self.fallback_count = 0
+        self._saturated = False
         self._reset_layer()
 
     def _reset_layer(self) -> None:

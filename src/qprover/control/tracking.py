@@ -24,9 +24,17 @@ The derivative ``de_psi/dt`` is analytic, not a finite difference of a noisy ang
   the time-law heading;
 * ``d atan(k_f d)/dt = k_f (v_w . N) / (1 + (k_f d)^2)`` (N the left normal).
 
-Anti-windup: both integrators are clamped so that their contribution stays within
-``i_limit_X`` [N] and ``i_limit_psi`` [N m] (forward-Euler integration at the control
-rate).
+Anti-windup, two mechanisms:
+
+* clamping: both integrators are held so that their contribution stays within
+  ``i_limit_X`` [N] and ``i_limit_psi`` [N m] (forward-Euler integration at the
+  control rate);
+* conditional integration: :meth:`TrajectoryController.step` takes ``hold=True`` when
+  the layer below reported on the previous period that it could not deliver F* (the
+  allocation sat on a bound, or a torque was clipped); the integrators then keep their
+  value. A stuck start (a rover at rest cannot pivot on this soil, ``MODEL_NOTES.md``)
+  or a saturated bend then no longer winds them up, which would cost seconds of
+  overshoot afterwards. The stacks do this by default (``integrator_hold=True``).
 """
 
 from __future__ import annotations
@@ -67,13 +75,15 @@ class TrackingGains:
     k_iX : float
         Speed integral gain [N/m] (PI zero at k_iX / k_pX = 0.67 rad/s).
     k_ppsi : float
-        Heading proportional gain [N m/rad]; with I_z = 1.52 kg m^2, 40 gives a natural
-        frequency of about 5 rad/s (less in practice: the wheels' lateral forces resist
-        yawing).
+        Heading proportional gain [N m/rad]; with I_z = 1.52 kg m^2, 15 gives a natural
+        frequency of about sqrt(15 / 1.52) = 3.1 rad/s (the wheels' lateral forces add
+        yaw resistance on top). Much stiffer heading loops (30 with k_f = 2) stalled the
+        model-based stack in the paper's bend (``docs/control.md``).
     k_ipsi : float
         Heading integral gain [N m/(rad s)].
     k_dpsi : float
-        Heading derivative gain [N m s/rad]: 8 is the moderate damping of the notes.
+        Heading derivative gain [N m s/rad]: 8 (damping ratio about 0.84 on the bare
+        inertia) is the "moderate damping" of ``MODEL_NOTES.md``.
     k_f : float
         Distance gain of Eq. 10 [1/m]: the heading correction is atan(k_f d).
     i_limit_X : float
@@ -84,12 +94,12 @@ class TrackingGains:
 
     k_pX: float = 45.0
     k_iX: float = 30.0
-    k_ppsi: float = 40.0
+    k_ppsi: float = 15.0
     k_ipsi: float = 4.0
     k_dpsi: float = 8.0
     k_f: float = 2.0
     i_limit_X: float = 60.0
-    i_limit_psi: float = 10.0
+    i_limit_psi: float = 5.0
 
     def __post_init__(self) -> None:
         units = {
@@ -174,7 +184,9 @@ class TrajectoryController:
         self.F_X = 0.0
         self.M_psi = 0.0
 
-    def step(self, t: float, m: Measurement, ref: Reference) -> tuple[float, float]:
+    def step(
+        self, t: float, m: Measurement, ref: Reference, hold: bool = False
+    ) -> tuple[float, float]:
         """One control period: return (F_X* [N], M_psi* [N m]).
 
         Parameters
@@ -185,6 +197,9 @@ class TrajectoryController:
             The sensors (pose, body velocities, yaw rate).
         ref : Reference
             The reference; its projector is advanced by this call.
+        hold : bool
+            Keep both integrators at their value this period (conditional
+            integration, see the module docstring).
         """
         g = self.gains
         rp = ref.sample(t)
@@ -214,7 +229,7 @@ class TrajectoryController:
         e_psi_dot = psi_tilde_dot - m.yaw_rate
         e_v = rp.v - m.vx  # Eq. 8
 
-        dt = self._dt
+        dt = 0.0 if hold else self._dt
         iv = self.int_e_v + e_v * dt
         lim = self._iX_max
         iv = lim if iv > lim else (-lim if iv < -lim else iv)

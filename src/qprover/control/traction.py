@@ -6,11 +6,19 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
 1. **Bounds on the drawbar pulls** for the allocator. The soil gives a raw traction
    ``|F_t| <= F_tmax`` (Eq. 5 at s = +-1) and the motor ``|F_t| <= torque_limit / R`` at
    steady state; the rolling resistance R_r (Eq. 4) opposes travel. So per wheel
-   ``lower, upper = -+min(F_tmax, torque_limit / R) - sigma R_r``, where
-   ``sigma = clip(v_x,i / sign_speed, -1, 1)`` is a regularised sign of the wheel
-   centre's forward speed (``sign_speed`` = 0.05 m/s by default): in forward travel
-   this is the issue's ``-+F_tmax - R_r``, in reverse R_r changes side, and the bounds
-   are continuous through a stop.
+   ``lower, upper = -+min(F_tmax, torque_limit / R) - sigma R_r``, where sigma in
+   [-1, 1] is the side R_r acts on: in forward travel (``v_x,i >= sign_speed``,
+   0.05 m/s by default) sigma = 1 and the bounds are the issue's ``-+F_tmax - R_r``; in
+   reverse sigma = -1. Near rest, the resistance is static (the simulator's stick law:
+   it opposes whatever pushes the wheel, up to R_r), so sigma blends from the travel
+   direction to the direction of the last commanded drawbar pull::
+
+       r = clip(v_x,i / sign_speed, -1, 1)
+       sigma = r + (1 - |r|) clip(DP*_prev,i / static_band, -1, 1)
+
+   (``static_band`` = 1 N). Without the second term a rover at rest would be asked for
+   F_t* = DP* < R_r, which the static resistance absorbs, and would not start until the
+   speed integrator had wound up. sigma is continuous in v_x and in DP*.
 2. **Lateral force estimate** ``F_l_hat`` (Eq. 6, corrected), the lateral model run on
    the measured velocities. Each wheel keeps its own estimate of the patch's lateral
    displacement d_l [m] with the simulator's relaxation law (``docs/simulator.md``)::
@@ -23,7 +31,10 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
    the ground speed, whichever is larger (``MODEL_NOTES.md``: relaxing with |R omega|
    alone locks the stack). It is integrated by backward (implicit) Euler at the control
    rate, unconditionally stable:
-   ``d_l <- (d_l + dt v_lat) / (1 + dt max(|R omega|, |v_x|) / l)``. Then
+   ``d_l <- (d_l + dt v_lat) / (1 + dt max(|R omega|, |v_x|) / l)``, then held within
+   the simulator's plastic limit ``|d_l| <= lateral_cap d_ls`` (default 5: beyond it
+   Eq. 6 is within 0.7 % of saturation and the soil flows, so a long slide does not
+   leave a displacement that takes seconds to unwind). Then
    ``F_l_hat,i = ContactPatch.lateral_force(d_l,i)``.
 3. **Force to slip**: ``F_t* = DP* + sigma R_r`` (Eq. 3 with R_r opposing travel), then
    ``s* = slip_for_traction(F_t*)`` (Eq. 5 inverted), capped at ``|s*| <= s_max``. The
@@ -116,6 +127,11 @@ class TractionControl:
         Control rate [Hz] of the lateral estimate's implicit update.
     sign_speed : float
         Speed [m/s] over which the sign of the wheel's travel ramps from -1 to 1.
+    lateral_cap : float
+        Plastic limit of the estimated patch displacement, ``|d_l| <= lateral_cap d_ls``
+        (``math.inf`` disables it).
+    static_band : float
+        Drawbar pull [N] over which the static rolling resistance at rest changes side.
 
     Attributes
     ----------
@@ -131,6 +147,8 @@ class TractionControl:
         The last bounds on DP [N].
     s_ref : list of float
         The last desired slips [-].
+    capped : bool
+        Whether the last :meth:`slip_targets` capped a slip at s_max.
     """
 
     def __init__(
@@ -141,6 +159,8 @@ class TractionControl:
         s_max: float = DEFAULT_SLIP_CAP,
         rate_hz: float = 1000.0,
         sign_speed: float = SLIP_SPEED_FLOOR,
+        lateral_cap: float = 5.0,
+        static_band: float = 1.0,
     ) -> None:
         if not isinstance(vehicle, VehicleParams):
             raise ParameterError(f"vehicle = {vehicle!r}: expected a VehicleParams")
@@ -153,10 +173,18 @@ class TractionControl:
                                    unit="Hz")
         self.sign_speed = check_range("TractionControl", "sign_speed", sign_speed, gt=0.0,
                                       le=1.0, unit="m/s")
+        self.lateral_cap = (
+            math.inf
+            if lateral_cap == math.inf
+            else check_range("TractionControl", "lateral_cap", lateral_cap, gt=0.0, unit="-")
+        )
+        self.static_band = check_range("TractionControl", "static_band", static_band,
+                                       gt=0.0, unit="N")
         self.patch: ContactPatch = ContactModel(soil, vehicle.wheel).patch(vehicle.normal_load)
         self.slip_table = SlipTable(self.patch)
         self._lat_max = self.patch.mu_ls * self.patch.Fn  # Eq. 6 saturation [N]
         self._inv_dls = 1.0 / self.patch.d_ls
+        self._dl_max = self.lateral_cap * self.patch.d_ls  # [m] (inf when disabled)
         self.force_cap = min(self.patch.F_tmax, vehicle.torque_limit / vehicle.radius)
         self._dt = 1.0 / self.rate_hz
         self._R = vehicle.radius
@@ -172,15 +200,21 @@ class TractionControl:
         self.F_l = [0.0, 0.0, 0.0, 0.0]
         self.sigma = [0.0, 0.0, 0.0, 0.0]
         self.v_x = [0.0, 0.0, 0.0, 0.0]
+        self.dp_prev = [0.0, 0.0, 0.0, 0.0]  # last commanded DP* [N]
         Rr = self.patch.R_r
         self.lower = [-self.force_cap - Rr] * 4
         self.upper = [self.force_cap - Rr] * 4
         self.s_ref = [0.0, 0.0, 0.0, 0.0]
+        self.capped = False
 
-    def travel_sign(self, v_x: float) -> float:
-        """Regularised sign of a wheel's forward speed v_x [m/s], in [-1, 1]."""
+    def travel_sign(self, v_x: float, dp_prev: float = 0.0) -> float:
+        """The side sigma in [-1, 1] on which R_r acts (module docstring), for a wheel
+        at forward speed v_x [m/s] whose last commanded drawbar pull was dp_prev [N]."""
         r = v_x / self.sign_speed
-        return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+        r = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+        q = dp_prev / self.static_band
+        q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+        return r + (1.0 - abs(r)) * q
 
     def update(
         self, vx: float, vy: float, yaw_rate: float, wheel_speeds: Sequence[float]
@@ -204,10 +238,13 @@ class TractionControl:
         Rr = patch.R_r
         ss = self.sign_speed
         fmax = self._lat_max
+        dl_max = self._dl_max
         inv_dls = self._inv_dls
         expm1 = math.expm1
         d_l, F_l, sig, lo, hi = self.d_l, self.F_l, self.sigma, self.lower, self.upper
         vxs = self.v_x
+        dpp = self.dp_prev
+        inv_band = 1.0 / self.static_band
         for i in range(4):
             v_x = vx - yaw_rate * self._y[i]  # wheel-centre forward speed [m/s]
             vxs[i] = v_x
@@ -216,6 +253,10 @@ class TractionControl:
             a = abs(v_x)
             rate = (rw if rw > a else a) * inv_l  # relaxation rate [1/s]
             d = (d_l[i] + dt * v_lat) / (1.0 + dt * rate)  # implicit Euler
+            if d > dl_max:
+                d = dl_max
+            elif d < -dl_max:
+                d = -dl_max
             d_l[i] = d
             # Eq. 6 (corrected), ContactPatch.lateral_force inlined.
             if d > 0.0:
@@ -225,7 +266,14 @@ class TractionControl:
             else:
                 F_l[i] = 0.0
             r = v_x / ss
-            s = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+            if r >= 1.0:
+                s = 1.0
+            elif r <= -1.0:
+                s = -1.0
+            else:  # near rest: blend in the static resistance's side
+                q = dpp[i] * inv_band
+                q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+                s = r + (1.0 - abs(r)) * q
             sig[i] = s
             lo[i] = -cap - s * Rr
             hi[i] = cap - s * Rr
@@ -234,7 +282,8 @@ class TractionControl:
         """Desired slips s* (4,) for desired drawbar pulls DP* (4,) [N].
 
         ``F_t* = DP* + sigma R_r``, ``s* = slip_for_traction(F_t*)`` capped at
-        ``+-s_max``. Uses the travel signs of the last :meth:`update`.
+        ``+-s_max``. Uses the sides sigma of the last :meth:`update`, and remembers DP*
+        for the next one.
         """
         tab = self.slip_table
         f_max = tab._f_max
@@ -246,7 +295,10 @@ class TractionControl:
         cap = self.s_max
         out = self.s_ref
         sig = self.sigma
+        dpp = self.dp_prev
+        capped = False
         for i in range(4):
+            dpp[i] = dp[i]
             ft = dp[i] + sig[i] * Rr  # Eq. 3: F_t* = DP* + R_r (opposing travel)
             a = -ft if ft < 0.0 else ft
             # Eq. 5 inverted: SlipTable.__call__, inlined (hot path).
@@ -265,12 +317,18 @@ class TractionControl:
                     + t * t * (3.0 - 2.0 * t) * ks[j + 1]
                     - t * t * u * kds[j + 1]
                 )
-            if v > cap:
+            if v >= cap:
                 v = cap
+                capped = True
             out[i] = v if ft >= 0.0 else -v
+        self.capped = capped
         return out
 
     def slip_for_drawbar_pull(self, dp: float, v_x: float = 1.0) -> float:
-        """Desired slip for one wheel's DP* [N] at forward speed v_x [m/s] (capped)."""
-        s = self.slip_table(dp + self.travel_sign(v_x) * self.patch.R_r)
+        """Desired slip for one wheel's DP* [N] at forward speed v_x [m/s] (capped).
+
+        A stateless version of :meth:`slip_targets` for one wheel (at rest, the static
+        resistance is taken on the side of ``dp`` itself).
+        """
+        s = self.slip_table(dp + self.travel_sign(v_x, dp) * self.patch.R_r)
         return max(-self.s_max, min(self.s_max, s))

@@ -1,0 +1,306 @@
+"""Reference paths: segment geometry against independent references, the time law,
+sample/project agreement for every family, the sign of d and the figure-eight crossing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+from scipy.special import fresnel
+
+from qprover import trajectory
+from qprover.errors import ParameterError
+from qprover.trajectory import (
+    FigureEight,
+    LaneChange,
+    PathBuilder,
+    Reference,
+    RightBend,
+    SpeedProfile,
+)
+from qprover.trajectory.geometry import Arc, Clothoid, Straight
+
+# ---------------------------------------------------------------------------------------
+# Segments
+# ---------------------------------------------------------------------------------------
+
+
+def test_clothoid_from_zero_curvature_matches_fresnel_integrals():
+    # k(u) = c u: psi = c u^2 / 2, x = sqrt(pi/c) C(u sqrt(c/pi)), y = sqrt(pi/c) S(...).
+    L, k1 = 0.8, 2.5
+    c = k1 / L
+    seg = Clothoid(L, 0.0, k1)
+    for u in np.linspace(0.0, L, 37):
+        S, C = fresnel(u * math.sqrt(c / math.pi))
+        x, y, psi, k = seg.pose(float(u))
+        assert x == pytest.approx(math.sqrt(math.pi / c) * C, abs=1e-13)
+        assert y == pytest.approx(math.sqrt(math.pi / c) * S, abs=1e-13)
+        assert psi == pytest.approx(0.5 * c * u * u, abs=1e-14)
+        assert k == pytest.approx(c * u, abs=1e-14)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    L=st.floats(0.05, 3.0),
+    k0=st.floats(-3.0, 3.0),
+    k1=st.floats(-3.0, 3.0),
+    psi0=st.floats(-4.0, 4.0),
+    frac=st.floats(0.0, 1.0),
+)
+def test_clothoid_position_is_the_integral_of_the_heading(L, k0, k1, psi0, frac):
+    seg = Clothoid(L, k0, k1, x0=0.3, y0=-0.2, psi0=psi0)
+    u = frac * L
+    dk = (k1 - k0) / L
+
+    def heading(v):
+        return psi0 + k0 * v + 0.5 * dk * v * v
+
+    ref_x = 0.3 + quad(lambda v: math.cos(heading(v)), 0.0, u, epsabs=1e-13, epsrel=1e-13)[0]
+    ref_y = -0.2 + quad(lambda v: math.sin(heading(v)), 0.0, u, epsabs=1e-13, epsrel=1e-13)[0]
+    x, y, psi, _ = seg.pose(u)
+    assert x == pytest.approx(ref_x, abs=1e-11)
+    assert y == pytest.approx(ref_y, abs=1e-11)
+    assert psi == pytest.approx(heading(u), abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(L=st.floats(0.1, 5.0), k=st.floats(0.05, 5.0), sign=st.sampled_from([-1, 1]),
+       psi0=st.floats(-4, 4), frac=st.floats(0, 1))
+def test_arc_stays_on_its_circle(L, k, sign, psi0, frac):
+    kk = sign * k
+    seg = Arc(L, kk, x0=1.0, y0=2.0, psi0=psi0)
+    cx = 1.0 - math.sin(psi0) / kk
+    cy = 2.0 + math.cos(psi0) / kk
+    x, y, psi, kap = seg.pose(frac * L)
+    assert math.hypot(x - cx, y - cy) == pytest.approx(1.0 / k, rel=1e-12)
+    assert psi == pytest.approx(psi0 + kk * frac * L, abs=1e-12)
+    assert kap == kk
+
+
+def test_straight_segment():
+    seg = Straight(2.0, 1.0, 1.0, math.pi / 2)
+    x, y, psi, k = seg.pose(1.5)
+    assert (x, y, psi, k) == pytest.approx((1.0, 2.5, math.pi / 2, 0.0), abs=1e-15)
+
+
+def test_path_builder_is_c1_and_its_derivatives_are_the_tangent_and_curvature():
+    path = (
+        PathBuilder(0.5, -0.5, 0.3)
+        .straight(1.0)
+        .clothoid(0.4, 2.0)
+        .arc(0.7, 2.0)
+        .clothoid(0.4, -1.0)
+        .straight(0.5)
+        .build()
+    )
+    h = 1e-6
+    for s in np.linspace(h, path.length - h, 400):
+        x0, y0, p0, k0 = path.pose(float(s - h))
+        x1, y1, p1, k1 = path.pose(float(s + h))
+        _, _, psi, k = path.pose(float(s))
+        # dp/ds = (cos psi, sin psi), dpsi/ds = curvature (central differences)
+        assert (x1 - x0) / (2 * h) == pytest.approx(math.cos(psi), abs=1e-6)
+        assert (y1 - y0) / (2 * h) == pytest.approx(math.sin(psi), abs=1e-6)
+        if abs(k1 - k0) < 1e-3:  # away from the curvature steps
+            assert (p1 - p0) / (2 * h) == pytest.approx(k, abs=1e-6)
+
+
+def test_path_extends_along_its_end_tangents():
+    path = PathBuilder().straight(1.0).arc_angle(math.pi / 2, 1.0).build()
+    xe, ye, pe, _ = path.end_pose
+    assert (xe, ye, pe) == pytest.approx((2.0, 1.0, math.pi / 2), abs=1e-12)
+    assert path.pose(path.length + 2.0) == pytest.approx((2.0, 3.0, math.pi / 2, 0.0), abs=1e-12)
+    assert path.pose(-1.5) == pytest.approx((-1.5, 0.0, 0.0, 0.0), abs=1e-12)
+
+
+def test_path_rejects_a_broken_chain():
+    with pytest.raises(ParameterError, match=r"segments\[1\]"):
+        trajectory.Path([Straight(1.0), Straight(1.0, x0=5.0)])
+
+
+# ---------------------------------------------------------------------------------------
+# Time law
+# ---------------------------------------------------------------------------------------
+
+
+@settings(max_examples=100, deadline=None)
+@given(v=st.floats(0.1, 5.0), a=st.floats(0.1, 5.0), t=st.floats(0.0, 20.0))
+def test_speed_profile_distance_is_the_integral_of_speed(v, a, t):
+    p = SpeedProfile(v, a)
+    ref = quad(p.speed, 0.0, t, points=[p.ramp_time] if p.ramp_time < t else None,
+               epsabs=1e-12, epsrel=1e-12)[0]
+    assert p.distance(t) == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert p.time_at(p.distance(t)) == pytest.approx(t, rel=1e-9, abs=1e-9)
+    assert 0.0 <= p.speed(t) <= v
+
+
+def test_speed_profile_validates():
+    with pytest.raises(ParameterError, match="cruise_speed"):
+        SpeedProfile(-1.0, 1.0)
+    with pytest.raises(ParameterError, match="accel"):
+        SpeedProfile(1.0, 0.0)
+
+
+# ---------------------------------------------------------------------------------------
+# The paper's bend
+# ---------------------------------------------------------------------------------------
+
+
+def test_right_bend_is_the_documented_paper_manoeuvre():
+    ref = RightBend.paper()
+    p = ref.params
+    assert (p.cruise_speed, p.accel, p.radius) == (1.7, 1.0, 0.54)
+    curv = ref.path.sample(20001)[:, 3]
+    assert curv.min() == pytest.approx(-1.0 / 0.54, rel=1e-12)  # minimum radius 0.54 m
+    assert curv.max() <= 1e-12  # a right bend only
+    _xe, _ye, pe, ke = ref.path.end_pose
+    assert pe == pytest.approx(-math.pi / 2, abs=1e-12)  # turned right by 90 deg
+    assert ke == 0.0
+    bend_end = ref.length - p.run_out
+    assert ref.duration - ref.time_at(bend_end) >= 4.0  # >= 4 s of straight after the bend
+    assert ref.sample(1.0).v == pytest.approx(1.0)
+    assert ref.sample(1.7).v == pytest.approx(1.7)
+    assert ref.sample(5.0).v == pytest.approx(1.7)
+    assert ref.time_at(p.lead_in) > p.cruise_speed / p.accel  # cruising before the bend
+
+
+def test_lane_change_reaches_its_offset_parallel():
+    ref = LaneChange(offset=-0.8, transition=4.0)
+    _xe, ye, pe, ke = ref.path.end_pose
+    assert ye == pytest.approx(-0.8, abs=1e-12)
+    assert pe == pytest.approx(0.0, abs=1e-12)
+    assert ke == pytest.approx(0.0, abs=1e-12)
+
+
+def test_figure_eight_closes_on_itself():
+    ref = FigureEight(laps=2)
+    x, y, psi, _ = ref.path.end_pose
+    assert (x, y, psi) == pytest.approx((0.0, 0.0, ref.params.alpha), abs=1e-9)
+    lap = ref.params.lap_length
+    assert ref.length == pytest.approx(2 * lap, rel=1e-12)
+    xm, ym, _, _ = ref.path.pose(lap / 2)
+    assert (xm, ym) == pytest.approx((0.0, 0.0), abs=1e-9)  # the crossing
+
+
+# ---------------------------------------------------------------------------------------
+# Every reference: protocol, sample vs project
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", trajectory.available())
+def test_sample_and_project_agree(name):
+    ref = trajectory.get(name)
+    assert isinstance(ref, Reference)
+    ref.reset()
+    ts = np.arange(0.0, ref.duration + 1.0, 0.01)
+    for t in ts:
+        p = ref.sample(float(t))
+        pr = ref.project(p.x, p.y)
+        assert pr.s_arc == pytest.approx(p.s_arc, abs=1e-7), f"t = {t}"
+        assert abs(pr.d) < 1e-9
+        assert (pr.x, pr.y) == pytest.approx((p.x, p.y), abs=1e-9)
+        assert pr.psi == pytest.approx(p.psi, abs=1e-9)
+    assert ref.projector.fallbacks == 0
+
+
+@pytest.mark.parametrize("name", trajectory.available())
+def test_a_point_offset_along_the_normal_projects_back_with_signed_d(name):
+    ref = trajectory.get(name)
+    ref.reset()
+    delta = 0.1  # [m], well inside every radius of curvature
+    for i, t in enumerate(np.arange(0.0, ref.duration, 0.02)):
+        p = ref.sample(float(t))
+        off = delta if i % 2 == 0 else -delta
+        # left normal N = (-sin psi, cos psi): d > 0 on the left
+        pr = ref.project(p.x - off * math.sin(p.psi), p.y + off * math.cos(p.psi))
+        assert pr.d == pytest.approx(off, abs=1e-9)
+        assert pr.s_arc == pytest.approx(p.s_arc, abs=1e-7)
+
+
+def test_signed_distance_is_positive_on_the_left():
+    ref = trajectory.get("straight")
+    assert ref.project(5.0, 0.3).d == pytest.approx(0.3)
+    assert ref.project(5.0, -0.3).d == pytest.approx(-0.3)
+    circ = trajectory.get("circle", radius=2.0)  # counter-clockwise: centre on the left
+    circ.reset()
+    assert circ.project(0.0, 0.5).d == pytest.approx(0.5)  # inside the circle: left
+    bend = RightBend.paper()  # turning right: the outside of the bend is on the left
+    bend.reset()
+    s_mid = bend.params.lead_in + 0.3 + 0.27
+    for s in np.linspace(0.0, s_mid, 200):
+        x, y, psi, k = bend.path.pose(float(s))
+        pr = bend.project(x + 0.05 * math.sin(psi), y - 0.05 * math.cos(psi))  # right side
+    assert pr.d == pytest.approx(-0.05, abs=1e-9)
+    assert k < 0.0
+
+
+def test_figure_eight_crossing_is_tracked_locally():
+    ref = FigureEight()
+    lap = ref.params.lap_length
+    ref.reset()
+    # Drive through both passes of the crossing, 1 cm left of the path.
+    s_values = []
+    for s in np.arange(0.0, lap + 0.5, 0.005):
+        x, y, psi, _ = ref.path.pose(float(s))
+        pr = ref.project(x - 0.01 * math.sin(psi), y + 0.01 * math.cos(psi))
+        s_values.append(pr.s_arc)
+        assert pr.s_arc == pytest.approx(s, abs=1e-7)
+        assert pr.d == pytest.approx(0.01, abs=1e-9)
+    assert np.all(np.diff(s_values) > 0.0)
+    # At the second pass, the crossing point itself projects on the second branch,
+    # although the first branch (s = 0) passes through the same point.
+    ref.projector.reset(lap / 2 - 0.01)
+    pr = ref.project(0.0, 0.0)
+    assert pr.s_arc == pytest.approx(lap / 2, abs=1e-7)
+    assert pr.psi == pytest.approx(math.pi - ref.params.alpha - 2 * math.pi, abs=1e-9)
+    # and a point just off the crossing, on the first pass, stays on the first branch
+    ref.projector.reset(0.0)
+    pr = ref.project(0.0, 0.02)
+    assert abs(pr.s_arc) < 0.05
+
+
+def test_projection_recovers_from_a_jump_with_the_fallback_scan():
+    ref = trajectory.get("s-curve")
+    ref.reset()
+    x, y, _, _ = ref.path.pose(1.2)  # 1.2 m ahead at once
+    pr = ref.project(x, y + 0.01)
+    assert pr.s_arc == pytest.approx(1.2, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------
+# Registry and validation
+# ---------------------------------------------------------------------------------------
+
+
+def test_registry_lists_every_family():
+    assert set(trajectory.available()) == {
+        "right-bend", "straight", "circle", "lane-change", "s-curve", "figure-eight"
+    }
+
+
+def test_unknown_reference_and_parameter_raise():
+    with pytest.raises(ParameterError, match="expected one of"):
+        trajectory.get("spiral")
+    with pytest.raises(ParameterError, match="radiuss"):
+        trajectory.get("circle", radiuss=2.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "field"),
+    [
+        ("circle", {"radius": -1.0}, "radius"),
+        ("circle", {"direction": "up"}, "direction"),
+        ("right-bend", {"angle": 0.1}, "angle"),
+        ("lane-change", {"offset": 10.0}, "offset"),
+        ("figure-eight", {"centre_distance": 1.0}, "centre_distance"),
+        ("figure-eight", {"laps": 1.5}, "laps"),
+        ("straight", {"cruise_speed": math.nan}, "cruise_speed"),
+    ],
+)
+def test_bad_parameters_name_the_field(name, params, field):
+    with pytest.raises(ParameterError, match=field):
+        trajectory.get(name, **params)
