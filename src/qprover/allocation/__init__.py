@@ -4,7 +4,7 @@ Allocators are looked up by name in :data:`REGISTRY`, in the manner of qpsolvers
 solver table::
 
     from qprover import allocation
-    alloc = allocation.get("qp", weights=(1.0, 4.0))
+    alloc = allocation.get("qp", weights=(1.0, 1.0 / 0.23), backend="osqp")
     res = alloc.allocate(wrench, lateral, lower, upper)
 
 Adding an allocator is one module with a class satisfying
@@ -19,14 +19,28 @@ from typing import Any
 from ..errors import ParameterError
 from ..vehicle import VehicleParams
 from .base import AllocationResult, Allocator
+from .exact import SaturatedQPExact
 from .pseudo_inverse import ClosedFormAllocator, PseudoInverseAllocator
+from .qp import SaturatedQP
 
-__all__ = ["REGISTRY", "AllocationResult", "Allocator", "available", "get"]
+__all__ = [
+    "REGISTRY",
+    "AllocationResult",
+    "Allocator",
+    "ClosedFormAllocator",
+    "PseudoInverseAllocator",
+    "SaturatedQP",
+    "SaturatedQPExact",
+    "available",
+    "get",
+]
 
 #: name -> factory(vehicle, **options) returning an Allocator.
 REGISTRY: dict[str, Callable[..., Allocator]] = {
     "pinv": PseudoInverseAllocator,
     "closed-form": ClosedFormAllocator,
+    "qp": SaturatedQP,
+    "qp-exact": SaturatedQPExact,
 }
 
 

@@ -8,29 +8,35 @@ and one line in :data:`REGISTRY` (see ``qprover/allocation/__init__.py``).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["AllocationResult", "Allocator"]
+__all__ = ["SAT_TOL", "AllocationResult", "Allocator", "is_saturated", "make_result"]
+
+#: Distance to a bound [N] at which a wheel counts as saturated.
+SAT_TOL = 1e-9
 
 
-@dataclass(frozen=True, slots=True)
-class AllocationResult:
-    """The outcome of one allocation.
+class AllocationResult(NamedTuple):
+    """The outcome of one allocation (immutable).
+
+    A named tuple rather than a frozen dataclass: it is built once per control step
+    (1 kHz) and a frozen dataclass costs about 1 us more to construct.
 
     Attributes
     ----------
     forces : ndarray, shape (4,)
         Wheel drawbar pulls DP_i [N], wheels 1-4.
     saturated : bool
-        True when at least one wheel sits on a bound (to 1e-9 N) or the clipped
-        fallback was used.
+        True when at least one wheel sits on or beyond a bound (to :data:`SAT_TOL`).
+        For the bound-blind ``pinv`` and ``closed-form`` it says that the request
+        asks for more than the bounds allow.
     status : str
-        The back end's status string ("solved", "unbounded-ignored", ...).
+        ``"solved"`` on success; otherwise names the failure (the back end's own
+        status, or the exception), and ``fallback`` is True.
     fallback : bool
         True when the back end failed and the clipped pseudo-inverse was returned.
     solve_time_s : float
@@ -61,4 +67,30 @@ class Allocator(Protocol):
         ...
 
 
+_tuple_new = tuple.__new__
+
+
+def make_result(
+    forces: NDArray[np.float64], saturated: bool, status: str, fallback: bool, solve_time_s: float
+) -> AllocationResult:
+    """Build an :class:`AllocationResult` without the named tuple's Python-level
+    ``__new__`` (0.3 us instead of 0.6 us: it runs once per control step)."""
+    return _tuple_new(AllocationResult, (forces, saturated, status, fallback, solve_time_s))  # type: ignore[no-any-return]
+
+
+def is_saturated(x: Sequence[float], lo: Sequence[float], hi: Sequence[float]) -> bool:
+    """True when a wheel force ``x_i`` [N] is within :data:`SAT_TOL` of, or beyond, a bound."""
+    return (
+        x[0] <= lo[0] + SAT_TOL
+        or x[0] >= hi[0] - SAT_TOL
+        or x[1] <= lo[1] + SAT_TOL
+        or x[1] >= hi[1] - SAT_TOL
+        or x[2] <= lo[2] + SAT_TOL
+        or x[2] >= hi[2] - SAT_TOL
+        or x[3] <= lo[3] + SAT_TOL
+        or x[3] >= hi[3] - SAT_TOL
+    )
+
+
+#: A registry entry: ``factory(vehicle, **options) -> Allocator``.
 AllocatorFactory = Callable[..., Any]

@@ -1,20 +1,43 @@
 """The paper's unconstrained allocation: the pseudo-inverse of A_t (Eq. 19) and its
 closed form (Eq. 20). Both ignore the per-wheel bounds: they are the baseline against
-which the saturated QP is compared."""
+which the saturated QP is compared. :func:`clipped_pseudo_inverse` is the QP's
+fallback when a back end fails."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..vehicle import VehicleParams
-from .base import AllocationResult
+from .base import AllocationResult, is_saturated, make_result
+from .problem import unpack_request
 
-__all__ = ["ClosedFormAllocator", "PseudoInverseAllocator"]
+__all__ = ["ClosedFormAllocator", "PseudoInverseAllocator", "clipped_pseudo_inverse"]
 
-_SAT_TOL = 1e-9  # [N] distance to a bound at which a wheel counts as saturated
+_perf_counter = time.perf_counter
+
+
+def clipped_pseudo_inverse(
+    b: float, t_x: float, t_psi: float, lo: Sequence[float], hi: Sequence[float]
+) -> list[float]:
+    """Eq. 20 applied to ``t = (t_X [N], t_psi [N m])``, each wheel clipped to its bounds [N].
+
+    ``x_i = t_X / 4 +- t_psi / (4 b)`` (+ for the right wheels 1, 2), then
+    ``min(max(x_i, lo_i), hi_i)``.
+    """
+    base = 0.25 * t_x
+    diff = 0.25 * t_psi / b
+    right = base + diff
+    left = base - diff
+    return [
+        min(max(right, lo[0]), hi[0]),
+        min(max(right, lo[1]), hi[1]),
+        min(max(left, lo[2]), hi[2]),
+        min(max(left, lo[3]), hi[3]),
+    ]
 
 
 class PseudoInverseAllocator:
@@ -22,7 +45,14 @@ class PseudoInverseAllocator:
 
     The bounds are not enforced; ``saturated`` reports whether the answer violates or
     touches them, so a run can count how often the paper's allocation asks for more
-    than the soil gives.
+    than the soil gives. ``allocate`` checks its input like every allocator
+    (:func:`~qprover.allocation.problem.unpack_request`; ParameterError on bad shapes,
+    NaN/inf, ``lower > upper``).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The geometry (a, b); default :meth:`VehicleParams.paper`.
     """
 
     name = "pinv"
@@ -32,6 +62,9 @@ class PseudoInverseAllocator:
         self._A_l = np.array(self.vehicle.A_l)
         self.pinv: NDArray[np.float64] = self._build_pinv()
         self.pinv.setflags(write=False)
+        (r1x, r1m), (r2x, r2m), (r3x, r3m), (r4x, r4m) = self.pinv.tolist()
+        self._rows = (r1x, r1m, r2x, r2m, r3x, r3m, r4x, r4m)
+        self._a = self.vehicle.a
 
     def _build_pinv(self) -> NDArray[np.float64]:
         return np.linalg.pinv(np.array(self.vehicle.A_t))
@@ -40,21 +73,17 @@ class PseudoInverseAllocator:
         self, wrench: ArrayLike, lateral: ArrayLike, lower: ArrayLike, upper: ArrayLike
     ) -> AllocationResult:
         """Allocate F* = (F_X [N], M_psi [N m]); bounds (4,) [N] are only reported."""
-        t0 = time.perf_counter()
-        w = np.asarray(wrench, dtype=float)
-        fl = np.asarray(lateral, dtype=float)
-        target = w - self._A_l @ fl  # F* - A_l F_l
-        x = self.pinv @ target  # Eq. 19
-        lo = np.asarray(lower, dtype=float)
-        hi = np.asarray(upper, dtype=float)
-        sat = bool(np.any(x <= lo + _SAT_TOL) or np.any(x >= hi - _SAT_TOL))
-        return AllocationResult(
-            forces=x,
-            saturated=sat,
-            status="solved",
-            fallback=False,
-            solve_time_s=time.perf_counter() - t0,
-        )
+        t0 = _perf_counter()
+        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+        r1x, r1m, r2x, r2m, r3x, r3m, r4x, r4m = self._rows
+        x = [  # Eq. 19
+            r1x * t_x + r1m * t_psi,
+            r2x * t_x + r2m * t_psi,
+            r3x * t_x + r3m * t_psi,
+            r4x * t_x + r4m * t_psi,
+        ]
+        sat = is_saturated(x, lo, hi)
+        return make_result(np.array(x), sat, "solved", False, _perf_counter() - t0)
 
 
 class ClosedFormAllocator(PseudoInverseAllocator):

@@ -1,0 +1,227 @@
+"""Per-call cost and accuracy of every allocator and QP back end, on one problem stream.
+
+Run: ``.venv/bin/python benchmarks/bench_allocation.py [--n 10000] [--quick]``.
+
+The stream (:func:`make_stream`) has ``n`` requests, a third of them saturating:
+per-wheel bounds ``-F_tmax - R_r <= DP <= F_tmax - R_r`` around the paper's sand
+(F_tmax 15-28 N, R_r 3-10 N), a third of them different per wheel, a quarter
+tightened by a motor torque limit of 1.5-5 N m; lateral forces up to 20 N; wrenches
+up to 100 N and 30 N m. Prints, for each allocator / back end: median and p99 per call
+[us], the ratio of the cvxpy reference's median to it, and the accuracy against
+``qp-exact`` (largest wheel-force error [N], largest delivered-wrench error [N, N m],
+largest bound violation [N]) and the fallback count. Then a study of OSQP's settings
+(tolerances, polishing, eps, warm start) on a random and on a smooth stream, and the
+targets of issue 4 with the measured numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import per_call_us  # noqa: E402
+
+from qprover import allocation  # noqa: E402
+from qprover.allocation.exact import SaturatedQPExact  # noqa: E402
+from qprover.allocation.qp import SaturatedQP  # noqa: E402
+from qprover.vehicle import VehicleParams  # noqa: E402
+
+Request = tuple[list[float], list[float], list[float], list[float]]
+
+VEHICLE = VehicleParams.paper()
+A, B = VEHICLE.a, VEHICLE.b
+
+
+def _bounds(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    per_wheel = rng.random() < 1.0 / 3.0
+    k = 4 if per_wheel else 1
+    f_tmax = rng.uniform(15.0, 28.0, k)  # [N]
+    r_r = rng.uniform(3.0, 10.0, k)  # [N]
+    lo = np.broadcast_to(-f_tmax - r_r, 4).copy()
+    hi = np.broadcast_to(f_tmax - r_r, 4).copy()
+    if rng.random() < 0.25:  # motor torque limit T / R on F_t, so DP in [-T/R - R_r, T/R - R_r]
+        t_over_r = rng.uniform(1.5, 5.0, k) / VEHICLE.radius
+        lo = np.maximum(lo, np.broadcast_to(-t_over_r - r_r, 4))
+        hi = np.minimum(hi, np.broadcast_to(t_over_r - r_r, 4))
+    return lo, hi
+
+
+def _pinv_sides(t_x: float, t_psi: float) -> tuple[float, float]:
+    return 0.25 * t_x + 0.25 * t_psi / B, 0.25 * t_x - 0.25 * t_psi / B
+
+
+def make_stream(n: int, seed: int = 0) -> list[Request]:
+    """``n`` random requests (wrench, lateral, lower, upper), a third of them saturating.
+
+    Unsaturating requests are built from an interior point of the box (so the
+    pseudo-inverse is feasible); saturating ones are drawn until the pseudo-inverse
+    leaves the box.
+    """
+    rng = np.random.default_rng(seed)
+    out: list[Request] = []
+    for _ in range(n):
+        lo, hi = _bounds(rng)
+        lat = rng.uniform(-20.0, 20.0, 4)
+        m_lat = A * (-lat[0] + lat[1] + lat[2] - lat[3])  # A_l F_l, Eq. 18
+        if rng.random() < 1.0 / 3.0:
+            while True:
+                w = np.array([rng.uniform(-100.0, 100.0), rng.uniform(-30.0, 30.0)])
+                r, left = _pinv_sides(w[0], w[1] - m_lat)
+                x = np.array([r, r, left, left])
+                if np.any(x < lo) or np.any(x > hi):
+                    break
+        else:
+            lo_r, hi_r = max(lo[0], lo[1]), min(hi[0], hi[1])
+            lo_l, hi_l = max(lo[2], lo[3]), min(hi[2], hi[3])
+            r = rng.uniform(0.95 * lo_r, 0.95 * hi_r) if lo_r < hi_r else 0.5 * (lo_r + hi_r)
+            left = rng.uniform(0.95 * lo_l, 0.95 * hi_l) if lo_l < hi_l else 0.5 * (lo_l + hi_l)
+            w = np.array([2.0 * (r + left), 2.0 * B * (r - left) + m_lat])
+        out.append((w.tolist(), lat.tolist(), lo.tolist(), hi.tolist()))
+    return out
+
+
+def make_smooth_stream(n: int, seed: int = 1) -> list[Request]:
+    """``n`` slowly varying requests (a 1 kHz control loop through a saturating bend)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    out: list[Request] = []
+    lo = [-28.6, -28.6, -28.6, -28.6]
+    hi = [14.6, 14.6, 14.6, 14.6]
+    for k in range(n):
+        fx = 40.0 + 35.0 * math.sin(2.0 * math.pi * 0.4 * t[k]) + rng.normal(0.0, 0.5)
+        mz = 18.0 * math.sin(2.0 * math.pi * 0.25 * t[k]) + rng.normal(0.0, 0.2)
+        lat = [8.0 * math.sin(2.0 * math.pi * 0.3 * t[k] + p) for p in (0.0, 0.5, 1.0, 1.5)]
+        out.append(([fx, mz], lat, lo, hi))
+    return out
+
+
+def _accuracy(
+    alloc: Any, oracle: SaturatedQPExact, stream: list[Request]
+) -> tuple[float, float, float, int, float]:
+    """Largest |dx| [N], wrench error, bound violation, fallbacks, saturated fraction."""
+    At = np.array(VEHICLE.A_t)
+    dx = dw = bv = 0.0
+    fallbacks = 0
+    sat = 0
+    for req in stream:
+        r = alloc.allocate(*req)
+        ref = oracle.allocate(*req)
+        dx = max(dx, float(np.max(np.abs(r.forces - ref.forces))))
+        dw = max(dw, float(np.max(np.abs(At @ (r.forces - ref.forces)))))
+        lo, hi = np.array(req[2]), np.array(req[3])
+        bv = max(bv, float(np.max(np.maximum(lo - r.forces, r.forces - hi))))
+        fallbacks += bool(r.fallback)
+        sat += bool(ref.saturated)
+    return dx, dw, max(bv, 0.0), fallbacks, sat / len(stream)
+
+
+def main(n: int = 10_000, quick: bool = False) -> None:
+    stream = make_stream(n)
+    oracle = SaturatedQPExact(VEHICLE)
+    small = min(n, 300)
+    mid = min(n, 2000)
+    rows: list[tuple[str, Any, int]] = [
+        ("pinv", allocation.get("pinv"), n),
+        ("closed-form", allocation.get("closed-form"), n),
+        ("qp-exact", allocation.get("qp-exact"), n),
+        ("qp [osqp]", allocation.get("qp"), n),
+        ("qp [cvxpy, Clarabel]", allocation.get("qp", backend="cvxpy"), small),
+    ]
+    import qpsolvers
+
+    for s in sorted(qpsolvers.available_solvers):
+        count = mid if s in ("daqp", "quadprog") else small
+        rows.append((f"qp [qpsolvers:{s}]", allocation.get("qp", backend=f"qpsolvers:{s}"), count))
+
+    print(f"stream: {n} requests, saturated fraction (qp-exact) measured below")
+    results: dict[str, tuple[float, float]] = {}
+    print(
+        f"{'allocator':26s} {'N':>6s} {'median[us]':>11s} {'p99[us]':>9s} {'x cvxpy':>9s}"
+        f" {'max|dx|[N]':>11s} {'wrench err':>11s} {'bound viol':>11s} {'fallb':>6s}"
+    )
+    lines = []
+    for name, alloc, count in rows:
+        med, p99 = per_call_us(alloc.allocate, stream[:count])
+        results[name] = (med, p99)
+        acc_n = count if quick else min(count, 3000)
+        dx, dw, bv, fb, sat = _accuracy(alloc, oracle, stream[:acc_n])
+        lines.append((name, count, med, p99, dx, dw, bv, fb))
+    ref_med = results["qp [cvxpy, Clarabel]"][0]
+    for name, count, med, p99, dx, dw, bv, fb in lines:
+        print(
+            f"{name:26s} {count:6d} {med:11.2f} {p99:9.2f} {ref_med / med:9.0f}"
+            f" {dx:11.1e} {dw:11.1e} {bv:11.1e} {fb:6d}"
+        )
+    _, _, _, _, sat = _accuracy(oracle, oracle, stream)
+    print(f"(pinv/closed-form ignore the bounds: their |dx| is the cost of ignoring them)")
+    print(f"saturated fraction of the stream (qp-exact): {sat:.3f}")
+
+    # qp-exact: cells visited
+    ex = SaturatedQPExact(VEHICLE)
+    its = []
+    for req in stream:
+        ex.allocate(*req)
+        its.append(ex.last_iterations)
+    hist = {k: its.count(k) for k in sorted(set(its))}
+    print(f"qp-exact cells visited per call (-1 = exhaustive): {hist}")
+
+    # ndarray inputs (what a numpy-based controller passes)
+    arr_stream = [tuple(np.array(v) for v in req) for req in stream[:mid]]
+    med_a, p99_a = per_call_us(ex.allocate, arr_stream)
+    print(f"qp-exact with ndarray inputs: median {med_a:.2f} us, p99 {p99_a:.2f} us")
+
+    _osqp_study(stream[:mid], make_smooth_stream(mid), oracle)
+
+    q_med = results["qp [osqp]"][0]
+    e_med = results["qp-exact"][0]
+    print("\ntargets (issue 4):")
+    print(f"  qp on OSQP median <= 25 us      : {q_med:.2f} us  {'met' if q_med <= 25 else 'MISSED'}")
+    print(f"  qp-exact median <= 5 us         : {e_med:.2f} us  {'met' if e_med <= 5 else 'MISSED'}")
+    print(f"  qp >= 50x faster than cvxpy     : {ref_med / q_med:.0f}x  "
+          f"{'met' if ref_med / q_med >= 50 else 'MISSED'}")
+    print(f"  qp-exact >= 200x faster than cvxpy: {ref_med / e_med:.0f}x  "
+          f"{'met' if ref_med / e_med >= 200 else 'MISSED'}")
+
+
+def _osqp_study(random: list[Request], smooth: list[Request], oracle: SaturatedQPExact) -> None:
+    """Accuracy and time of OSQP under several settings and regularizations."""
+    print("\nOSQP settings study (first random requests, then a smooth 1 kHz stream):")
+    print(f"{'eps':>7s} {'settings':44s} {'stream':7s} {'median[us]':>10s} {'max|dx|[N]':>11s}"
+          f" {'wrench':>9s} {'bound':>9s} {'fallb':>6s}")
+    cases: list[tuple[float, dict[str, Any], str]] = [
+        (1e-3, {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False}, "OSQP defaults (1e-3 tol)"),
+        (1e-3, {"eps_abs": 1e-6, "eps_rel": 1e-6}, "tol 1e-6, polish"),
+        (1e-3, {}, "qprover defaults (tol 1e-8, polish, warm)"),
+        (1e-3, {"warm_starting": False}, "tol 1e-8, polish, cold"),
+        (1e-3, {"polishing": False}, "tol 1e-8, no polish, warm"),
+        (1e-4, {}, "qprover defaults"),
+        (1e-4, {"warm_starting": False}, "cold"),
+        (1e-6, {}, "qprover defaults"),
+        (1e-6, {"warm_starting": False}, "cold"),
+    ]
+    for eps, opts, label in cases:
+        for sname, stream in (("random", random), ("smooth", smooth)):
+            alloc = SaturatedQP(VEHICLE, regularization=eps, backend_options=opts)
+            ref = SaturatedQPExact(VEHICLE, regularization=eps)
+            med, _ = per_call_us(alloc.allocate, stream)
+            alloc = SaturatedQP(VEHICLE, regularization=eps, backend_options=opts)
+            dx, dw, bv, fb, _ = _accuracy(alloc, ref, stream)
+            print(f"{eps:7.0e} {label:44s} {sname:7s} {med:10.2f} {dx:11.1e} {dw:9.1e}"
+                  f" {bv:9.1e} {fb:6d}")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10_000, help="requests in the stream")
+    ap.add_argument("--quick", action="store_true", help="accuracy on every timed request")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    main(args.n, args.quick)
+    print(f"\n(total {time.perf_counter() - t0:.0f} s)")

@@ -1,0 +1,110 @@
+"""``backend="qpsolvers:<name>"``: the saturated QP on any solver qpsolvers has installed.
+
+The problem is handed to :func:`qpsolvers.solve_problem` as ``P``, ``q`` and the box
+``lb <= x <= ub`` on every call (qpsolvers has no persistent workspace): a reference
+and a comparison, not the fast path. ``P`` is dense for qpsolvers' dense solvers
+(daqp, quadprog, ...) and CSC for its sparse ones (osqp, clarabel, scs, highs, ...).
+Nothing reaches stdout (see ``_quiet.py``).
+
+:data:`ACCURATE_OPTIONS` tightens the tolerances of the iterative solvers so that they
+meet the allocation's accuracy target (1e-3 N per wheel); ``backend_options`` override
+them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ...errors import ParameterError, SolverNotFoundError
+from ..problem import AllocationQP
+from ._quiet import NULL_STREAM, fd_stdout_silenced
+from .base import SOLVED, BackendSolution
+
+__all__ = ["ACCURATE_OPTIONS", "QpsolversBackend"]
+
+#: Per-solver keyword arguments that make the iterative solvers accurate enough.
+ACCURATE_OPTIONS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000},
+    "scs": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 100000},
+    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
+    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+}
+
+
+class QpsolversBackend:
+    """The saturated QP through qpsolvers.
+
+    Parameters
+    ----------
+    problem : AllocationQP
+        The QP's data.
+    solver : str
+        A name in ``qpsolvers.available_solvers``.
+    **options
+        Keyword arguments for the solver, over :data:`ACCURATE_OPTIONS`.
+
+    Raises
+    ------
+    SolverNotFoundError
+        If qpsolvers is missing or does not have ``solver`` installed (the message
+        says how to install it).
+    """
+
+    def __init__(self, problem: AllocationQP, solver: str, **options: Any) -> None:
+        try:
+            import qpsolvers
+        except ImportError as exc:  # pragma: no cover - qpsolvers is a dependency
+            raise SolverNotFoundError(
+                f"backend 'qpsolvers:{solver}' needs qpsolvers: pip install qpsolvers ({exc})"
+            ) from exc
+        if solver not in qpsolvers.available_solvers:
+            raise SolverNotFoundError(
+                f"backend 'qpsolvers:{solver}': qpsolvers has no solver {solver!r} installed "
+                f"(installed: {sorted(qpsolvers.available_solvers)}); install it with "
+                f"`pip install qpsolvers[{solver}]` or the solver's own package"
+            )
+        if "verbose" in options:
+            raise ParameterError(f"QpsolversBackend({solver}): 'verbose' is not an option")
+        self.name = f"qpsolvers:{solver}"
+        self.solver = solver
+        self.options: dict[str, Any] = {**ACCURATE_OPTIONS.get(solver, {}), **options}
+        self.problem = problem
+        self._qpsolvers = qpsolvers
+        P = problem.hessian()
+        if solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers:
+            import scipy.sparse as sp
+
+            self._P: Any = sp.csc_matrix(P)
+        else:
+            self._P = P
+        # A warm-up solve with fd 1 silenced swallows one-time banners (HiGHS prints
+        # one from C on its first use); its outcome does not matter here.
+        with fd_stdout_silenced(), contextlib.suppress(Exception):
+            self.solve(0.0, 0.0, [-1.0] * 4, [1.0] * 4)
+
+    def solve(
+        self, t_x: float, t_psi: float, lower: Sequence[float], upper: Sequence[float]
+    ) -> tuple[BackendSolution, str]:
+        """Solve one request with qpsolvers; return ``(x, status)``."""
+        qps = self._qpsolvers
+        prob = qps.Problem(
+            self._P,
+            self.problem.linear_term(t_x, t_psi),
+            lb=np.array(lower, dtype=float),
+            ub=np.array(upper, dtype=float),
+        )
+        old = sys.stdout
+        sys.stdout = NULL_STREAM  # type: ignore[assignment]
+        try:
+            sol = qps.solve_problem(prob, solver=self.solver, verbose=False, **self.options)
+        finally:
+            sys.stdout = old
+        if not sol.found or sol.x is None:
+            return np.full(4, np.nan), f"{self.name}: no solution found"
+        return sol.x, SOLVED
