@@ -11,7 +11,8 @@ quantisation step, in the sensor's unit):
 - ``heading``: the heading psi [rad], unwrapped (continuous, not folded into (-pi, pi]).
 
 A reading is ``quantise(true + bias + sigma * N(0, 1))`` with
-``quantise(u) = q * round(u / q)`` (no quantisation when ``q = 0``). Each channel of a
+``quantise(u) = q * floor(u / q + 1/2)``, the nearest level with halves rounded up
+(no quantisation when ``q = 0``). Each channel of a
 sensor (four encoders, two velocity axes, two position axes) draws its own noise with
 the same parameters. The draws come from one ``numpy.random.Generator`` in a fixed
 order (encoders 1-4, vx, vy, yaw rate, x, y, psi, skipping noiseless sensors), so a
@@ -21,6 +22,7 @@ state and draws nothing.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +66,7 @@ class Noise:
         """One reading of ``value``, given a standard normal ``draw``."""
         u = value + self.bias + self.sigma * draw
         q = self.quantum
-        return q * round(u / q) if q > 0.0 else u
+        return q * math.floor(u / q + 0.5) if q > 0.0 else u
 
 
 _SENSORS = ("encoders", "ground_velocity", "yaw_rate", "position", "heading")

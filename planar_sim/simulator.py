@@ -113,7 +113,7 @@ def _ro(values: Sequence[float] | Sequence[Sequence[float]]) -> NDArray[np.float
     return a
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class SimState:
     """An immutable snapshot of the four-wheel plant.
 
@@ -171,6 +171,17 @@ class SimState:
     def speed(self) -> float:
         """Ground speed of G [m/s]."""
         return math.hypot(self.vx, self.vy)
+
+    def __eq__(self, other: object) -> bool:
+        """Field-by-field equality, arrays compared element-wise (all equal)."""
+        if not isinstance(other, SimState):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, name), getattr(other, name))
+            for name in self.__dataclass_fields__
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # holds arrays: not hashable
 
 
 # ---------------------------------------------------------------------------------------

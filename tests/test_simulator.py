@@ -296,10 +296,9 @@ def test_state_slips_are_slip_ratio_of_the_state() -> None:
     sim = rolling(1.0)
     run(sim, (2.0, 1.0, 0.5, -0.5), 0.7)
     s = sim.state
-    for i, (x, y) in enumerate(VEH.wheel_positions):
+    for i, (_x, y) in enumerate(VEH.wheel_positions):
         vx = s.vx - s.yaw_rate * y
         assert s.slips[i] == slip_ratio(vx, R * s.wheel_speeds[i])
-    del x
 
 
 def test_state_is_an_immutable_snapshot() -> None:
@@ -309,6 +308,7 @@ def test_state_is_an_immutable_snapshot() -> None:
     sim.step((1.0,) * 4)
     b = sim.state
     assert b is not a and b.t > a.t and a.t == 0.0
+    assert a != b and a == a  # equality by value, arrays included
     with pytest.raises(AttributeError):
         a.x = 1.0  # type: ignore[misc]
     with pytest.raises(ValueError):
@@ -584,11 +584,13 @@ def test_divergence_raises_with_the_last_good_state() -> None:
     assert isinstance(last, SimState)
     assert R * abs(last.wheel_speeds[0]) < 3.0
     assert np.all(np.isfinite(last.wheel_speeds))
-    assert sim.state == last or sim.state.t == last.t
-    assert sim.state.t == last.t and sim.state.wheel_speeds[0] == last.wheel_speeds[0]
+    assert sim.state == last
     # It raises again rather than stepping past the bound.
     with pytest.raises(SimulationError):
         sim.step((5.0, 0.0, 0.0, 0.0))
+    # And stays usable: a gentler command steps on from there.
+    sim.step((0.0, 0.0, 0.0, 0.0))
+    assert sim.state.t > last.t
 
 
 def test_body_speed_bound_raises() -> None:

@@ -43,7 +43,7 @@ def _reference_rhs(torques: tuple[float, ...]):
     p = PATCH
 
     def rhs(_t: float, y: np.ndarray) -> list[float]:
-        X, Y, psi, u, w, r = y[:6]
+        _x, _y, psi, u, w, r = y[:6]
         om = y[6:10]
         dl = y[10:14]
         FX = FY = MZ = 0.0
