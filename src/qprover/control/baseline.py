@@ -39,7 +39,7 @@ class BaselineStack(StackBase):
     rate_hz : float
         Control rate [Hz].
     integrator_hold : bool
-        Hold the trajectory integrators while the torques were clipped (default True).
+        Hold the trajectory integrators while the torques were clipped (default False).
     """
 
     name = "baseline"

@@ -59,7 +59,7 @@ class ModelBasedStack(StackBase):
         Control rate [Hz] (default 1 kHz).
     integrator_hold : bool
         Hold the trajectory integrators while the allocation was saturated (default
-        True).
+        False).
     s_max : float
         Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
     slip_kp, slip_ki : float

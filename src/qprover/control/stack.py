@@ -73,7 +73,7 @@ class StackBase:
         Control rate [Hz] (default 1 kHz).
     integrator_hold : bool
         Hold the trajectory controller's integrators while the previous period's
-        output was saturated (default True; see :mod:`qprover.control.tracking`).
+        output was saturated (default False; see :mod:`qprover.control.tracking`).
     """
 
     name = "stack"

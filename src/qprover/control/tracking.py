@@ -29,12 +29,14 @@ Anti-windup, two mechanisms:
 * clamping: both integrators are held so that their contribution stays within
   ``i_limit_X`` [N] and ``i_limit_psi`` [N m] (forward-Euler integration at the
   control rate);
-* conditional integration: :meth:`TrajectoryController.step` takes ``hold=True`` when
-  the layer below reported on the previous period that it could not deliver F* (the
-  allocation sat on a bound, or a torque was clipped); the integrators then keep their
-  value. A stuck start (a rover at rest cannot pivot on this soil, ``MODEL_NOTES.md``)
-  or a saturated bend then no longer winds them up, which would cost seconds of
-  overshoot afterwards. The stacks do this by default (``integrator_hold=True``).
+* conditional integration (optional): :meth:`TrajectoryController.step` takes
+  ``hold=True`` when the layer below reported on the previous period that it could not
+  deliver F* (the allocation sat on a bound, a slip was capped, or a torque was
+  clipped); the integrators then keep their value. The stacks do this only with
+  ``integrator_hold=True`` (default False, as the paper): with the pseudo-inverse
+  allocation, the wound-up speed integral is what frees a rover stuck at rest with a
+  heading error (it cannot pivot on this soil, ``MODEL_NOTES.md``), and holding it
+  left the rover stuck (``docs/control.md``).
 """
 
 from __future__ import annotations
