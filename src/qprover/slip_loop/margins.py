@@ -67,7 +67,9 @@ class LoopMargins:
         Sensitivity peak ``max |S(j w)|`` [-] over the grid, refined: the H-infinity
         norm of S, so ``inf`` when the closed loop is unstable.
     w_ms : float or None
-        Frequency of the peak [rad/s]; None when ``ms`` is infinite.
+        Frequency of the peak [rad/s]; ``inf`` when the supremum is the limit at infinite
+        frequency (``|S| -> 1`` for a strictly proper continuous L); None when ``ms`` is
+        infinite.
     bandwidth : float or None
         Closed-loop -3 dB bandwidth [rad/s]; None when |T| stays above -3 dB up to the
         end of the grid (the Nyquist frequency of a discrete loop).
@@ -197,6 +199,13 @@ def loop_margins(
         )
         if -res.fun > ms:
             ms, w_ms = float(-res.fun), float(math.exp(res.x))
+    if not L.discrete:  # the supremum may sit at w -> infinity: |S| -> 1 / |1 + L(inf)|
+        n_num = np.trim_zeros(L.num, "f").size
+        n_den = np.trim_zeros(L.den, "f").size
+        l_inf = 0.0 if n_num < n_den else float(L.num[-n_num] / L.den[-n_den])
+        s_inf = 1.0 / abs(1.0 + l_inf) if l_inf != -1.0 else math.inf
+        if s_inf > ms:
+            ms, w_ms = s_inf, math.inf
 
     # closed-loop bandwidth (-3 dB of T)
     t_mag = mag / np.abs(1.0 + Lw)
