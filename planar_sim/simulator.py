@@ -279,18 +279,39 @@ class _WheelSet:
         self.fx_n = [0.0] * n
         self.fy_n = [0.0] * n
 
+    def constants(self, p: ContactPatch) -> tuple[float, ...]:
+        """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
+
+        ``(l/K, F_m, F_tmax, R_r, L, d_l max, -mu_ls F_n, d_ls, z, F_n)``, with L the
+        relaxation length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
+        """
+        L = p.l if self.L_fixed is None else self.L_fixed
+        return (
+            p.l_over_K,
+            p.F_m,
+            p.F_tmax,
+            p.R_r,
+            L,
+            self.cap * p.d_ls,
+            -p.mu_ls * p.Fn,
+            p.d_ls,
+            p.z,
+            p.Fn,
+        )
+
     def advance(
         self,
-        patches: list[ContactPatch],
+        consts: list[tuple[float, ...]],
         u: float,
         w: float,
         r: float,
-        gam: list[float],
+        gam: Sequence[float],
     ) -> tuple[float, float, float, str]:
         """One sub-step of every wheel; return (F_X, F_Y, M_z, problem).
 
-        ``(u, w)`` is G's velocity in the body frame [m/s], ``r`` the yaw rate [rad/s],
-        ``gam`` the motor torques [N m]. F_X, F_Y [N] and M_z [N m] are the resultant
+        ``consts`` holds each wheel's :meth:`constants`, ``(u, w)`` is G's velocity in
+        the body frame [m/s], ``r`` the yaw rate [rad/s], ``gam`` the motor torques
+        [N m]. F_X, F_Y [N] and M_z [N m] are the resultant
         of the wheel forces on the body, in the body frame and about G. ``problem`` is
         empty, or says which wheel's rim speed left the bound (or became NaN).
         """
@@ -300,8 +321,6 @@ class _WheelSet:
         floor = self.floor
         c_stick = self.c_stick
         relax_law = self.relax_law
-        L_fixed = self.L_fixed
-        cap = self.cap
         rim_limit = self.rim_limit
         omega = self.omega
         dl = self.dl
@@ -315,7 +334,8 @@ class _WheelSet:
         MZ = 0.0
         problem = ""
         i = 0
-        for p, xi, yi, g in zip(patches, self.px, self.py, gam, strict=True):
+        for c, xi, yi, g in zip(consts, self.px, self.py, gam, strict=True):
+            lk, fm, fmax, rr, L, dmax, c_lat, d_ls, _, _ = c
             vx = u - r * yi  # contact-point velocity, body frame [m/s]
             vy = w + r * xi
             om = omega[i]
@@ -338,7 +358,6 @@ class _WheelSet:
                 dsd = 0.0
             # Eq. 5 (odd extension) and its slope, x = |s| l / K: F_t = F_m g(x),
             # dF_t/ds = F_m (l/K) g'(x), g(x) = 1 - (1 - e^-x)/x (series near 0).
-            lk = p.l_over_K
             x = (s if s >= 0.0 else -s) * lk
             if x < 1e-3:
                 gx = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
@@ -347,21 +366,18 @@ class _WheelSet:
                 em = math.expm1(-x)
                 gx = 1.0 + em / x
                 gd = (-em - x * (em + 1.0)) / (x * x)
-            fm = p.F_m
             ft = fm * gx if s >= 0.0 else -fm * gx
             k = fm * lk * gd * dsd * R  # dF_t/domega [N s], >= 0
             # Spin, linearly implicit: J domega/dt = Gamma - R F_t.
             d_om = h * (g - R * ft) / (J + h * R * k)
             om1 = om + d_om
             ft += k * d_om
-            fmax = p.F_tmax
             if ft > fmax:
                 ft = fmax
             elif ft < -fmax:
                 ft = -fmax
             # Eqs. 3-4: DP = F_t - R_r, R_r by the stick law.
             q = ft + c_stick * vx
-            rr = p.R_r
             fx = ft - rr if q > rr else (ft + rr if q < -rr else -c_stick * vx)
             # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected).
             rw1 = R * om1
@@ -373,14 +389,19 @@ class _WheelSet:
             else:
                 vg = math.sqrt(vx * vx + vy * vy)
                 v_roll = a_rw if a_rw > vg else vg
-            L = p.l if L_fixed is None else L_fixed
             if L > 0.0:
                 d = (dl[i] + h * vy) / (1.0 + h * v_roll / L)
-                dmax = cap * p.d_ls
                 d = dmax if d > dmax else (-dmax if d < -dmax else d)
             else:
                 d = 0.0  # no contact (zero load): nothing to shear
-            fy = p.lateral_force(d)
+            # Eq. 6 (corrected), the float operations of ContactPatch.lateral_force:
+            # F_l = -sign(d_l) mu_ls F_n (1 - exp(-|d_l| / d_ls)).
+            if d > 0.0:
+                fy = -(c_lat * math.expm1(-d / d_ls))
+            elif d < 0.0:
+                fy = c_lat * math.expm1(d / d_ls)
+            else:
+                fy = 0.0
             if not a_rw < rim_limit:
                 problem = problem or f"wheel {i + 1} rim speed |R omega| = {a_rw:.6g} m/s"
             om_n[i] = om1
@@ -669,13 +690,18 @@ class Simulator:
         self._load_cx = [-mh * xi / (4.0 * v.a * v.a) for xi in self._px]
         self._load_cy = [-mh * yi / (4.0 * v.b * v.b) for yi in self._py]
 
-        # Wheel-soil constants, cached per soil (and per load in the ContactModel).
-        self._models: dict[Soil, ContactModel] = {}
-        self._static: dict[Soil, ContactPatch] = {}
-        for soil in self.terrain.soils:
-            self._contact_for(soil)
-            if load_transfer:
-                self._models[soil].patch(4.0 * self._Fn0)  # the heaviest load must fit
+        # Wheel-soil constants, cached per soil: the ContactModel, the constants at the
+        # static load (Eq. 21) and, under load transfer, per quantised load.
+        self._soils = self.terrain.soils  # index 0: the default soil
+        self._models = [ContactModel(soil, v.wheel) for soil in self._soils]
+        self._static_consts = [
+            self._wheels.constants(cm.patch(self._Fn0))  # raises if a soil cannot carry it
+            for cm in self._models
+        ]
+        self._load_consts: list[dict[int, tuple[float, ...]]] = [{} for _ in self._soils]
+        if load_transfer:
+            for cm in self._models:
+                cm.patch(4.0 * self._Fn0)  # the heaviest transferred load must fit too
         self._uniform = self.terrain.is_uniform
 
         # pymunk: one body, zero gravity (top view).
@@ -687,15 +713,6 @@ class Simulator:
         self.reset()
 
     # -- set-up -------------------------------------------------------------------------
-
-    def _contact_for(self, soil: Soil) -> ContactPatch:
-        p = self._static.get(soil)
-        if p is None:
-            cm = ContactModel(soil, self.vehicle.wheel)
-            p = cm.patch(self._Fn0)  # raises if the soil cannot carry the wheel
-            self._models[soil] = cm
-            self._static[soil] = p
-        return p
 
     def reset(
         self,
@@ -763,9 +780,9 @@ class Simulator:
         self._wheels.reset(omegas, dls)
         self._ax = 0.0  # body-frame acceleration of G over the last sub-step [m/s^2]
         self._ay = 0.0
-        default = self.terrain.default
-        self._soil = [default] * 4
-        self._patch = [self._static[default]] * 4
+        self._soil = [self._soils[0]] * 4  # the soil under each wheel
+        self._soil_idx = [0] * 4  # its index in self._soils
+        self._consts = [self._static_consts[0]] * 4  # each wheel's constants
         if not self._uniform:
             self._update_soils(x, y, psi)
         if self.load_transfer:
@@ -784,8 +801,10 @@ class Simulator:
             xi, yi = self._px[i], self._py[i]
             soil = soil_at(X + c * xi - s * yi, Y + s * xi + c * yi)
             if soil is not self._soil[i]:
+                j = self._soils.index(soil)
                 self._soil[i] = soil
-                self._patch[i] = self._static[soil]
+                self._soil_idx[i] = j
+                self._consts[i] = self._static_consts[j]
 
     def _update_loads(self) -> None:
         """Quasi-static load transfer from the last sub-step's body acceleration.
@@ -803,10 +822,17 @@ class Simulator:
         q = LOAD_QUANTUM
         cx = self._load_cx
         cy = self._load_cy
+        consts = self._consts
         for i in range(4):
             fn = f0 + cx[i] * ax + cy[i] * ay
             fn = 0.0 if fn < 0.0 else (fmax if fn > fmax else fn)
-            self._patch[i] = self._models[self._soil[i]].patch(q * round(fn / q))
+            j = self._soil_idx[i]
+            key = round(fn / q)
+            c = self._load_consts[j].get(key)
+            if c is None:
+                c = self._wheels.constants(self._models[j].patch(q * key))
+                self._load_consts[j][key] = c
+            consts[i] = c
 
     # -- stepping -----------------------------------------------------------------------
 
@@ -834,15 +860,21 @@ class Simulator:
         """
         g = _check_torques(torques)
         lim = self._tau_max
-        gam = [lim if gi > lim else (-lim if gi < -lim else gi) for gi in g]
+        g1, g2, g3, g4 = g
+        gam: tuple[float, ...] = g
+        if not (-lim <= g1 <= lim and -lim <= g2 <= lim and -lim <= g3 <= lim and -lim <= g4 <= lim):  # saturate at the torque limit
+            gam = tuple(lim if gi > lim else (-lim if gi < -lim else gi) for gi in g)
         if not self._uniform:
             body = self._body
             X, Y = body.position
             self._update_soils(X, Y, body.angle)
-        for _ in range(self.substeps):
+        if self.substeps == 1:
             self._substep(gam)
+        else:
+            for _ in range(self.substeps):
+                self._substep(gam)
 
-    def _substep(self, gam: list[float]) -> None:
+    def _substep(self, gam: tuple[float, ...]) -> None:
         body = self._body
         vxw, vyw = body.velocity
         r = body.angular_velocity
@@ -853,7 +885,7 @@ class Simulator:
         w = c * vyw - sn * vxw
         if self.load_transfer:
             self._update_loads()
-        FX, FY, MZ, bad = self._wheels.advance(self._patch, u, w, r, gam)
+        FX, FY, MZ, bad = self._wheels.advance(self._consts, u, w, r, gam)
         # Divergence check on the state this sub-step would produce, before committing.
         h = self._h
         ax = FX / self._M
@@ -870,7 +902,12 @@ class Simulator:
         body.force = (c * FX - sn * FY, sn * FX + c * FY)  # world frame [N]
         body.torque = MZ  # [N m]
         self._space.step(h)
-        self._wheels.commit()
+        ws = self._wheels  # commit: swap the scratch buffers in (inline _WheelSet.commit)
+        ws.omega, ws.omega_n = ws.omega_n, ws.omega
+        ws.dl, ws.dl_n = ws.dl_n, ws.dl
+        ws.ft, ws.ft_n = ws.ft_n, ws.ft
+        ws.fx, ws.fx_n = ws.fx_n, ws.fx
+        ws.fy, ws.fy_n = ws.fy_n, ws.fy
         self._ax = ax
         self._ay = ay
         self._k += 1
@@ -920,8 +957,8 @@ class Simulator:
             d_l=_ro(ws.dl),
             wheel_forces=_ro([[ws.fx[i], ws.fy[i]] for i in range(4)]),
             traction=_ro(ws.ft),
-            sinkage=_ro([p.z for p in self._patch]),
-            normal_loads=_ro([p.Fn for p in self._patch]),
+            sinkage=_ro([c[8] for c in self._consts]),
+            normal_loads=_ro([c[9] for c in self._consts]),
         )
         self._snapshot = snap
         return snap
@@ -1056,7 +1093,6 @@ class OneWheelSimulator:
         self.limits = limits
         self._h = self.dt / self.substeps
         self.patch = ContactModel(soil, vehicle.wheel).patch(self.mass * GRAVITY)
-        self._patches = [self.patch]
         self._wheels = _WheelSet(
             [0.0],
             [0.0],
@@ -1070,6 +1106,7 @@ class OneWheelSimulator:
             cap=5.0,
             rim_limit=limits.rim_speed,
         )
+        self._consts = [self._wheels.constants(self.patch)]
         self.reset()
 
     def reset(
@@ -1118,7 +1155,7 @@ class OneWheelSimulator:
         wheels = self._wheels
         for _ in range(self.substeps):
             v = self._v
-            fx, _, _, bad = wheels.advance(self._patches, v, 0.0, 0.0, gam)
+            fx, _, _, bad = wheels.advance(self._consts, v, 0.0, 0.0, gam)
             v1 = v + h * fx / self.mass
             if not abs(v1) < vmax:
                 bad = bad or f"speed v = {v1:.6g} m/s"
