@@ -862,7 +862,8 @@ class Simulator:
         lim = self._tau_max
         g1, g2, g3, g4 = g
         gam: tuple[float, ...] = g
-        if not (-lim <= g1 <= lim and -lim <= g2 <= lim and -lim <= g3 <= lim and -lim <= g4 <= lim):  # saturate at the torque limit
+        if not (-lim <= g1 <= lim and -lim <= g2 <= lim and -lim <= g3 <= lim
+                and -lim <= g4 <= lim):  # saturate at the torque limit
             gam = tuple(lim if gi > lim else (-lim if gi < -lim else gi) for gi in g)
         if not self._uniform:
             body = self._body
