@@ -107,18 +107,32 @@ def _violation(
 ) -> float:
     """How far cell ``s``'s solution is from satisfying the cell's assumptions.
 
-    Measured relative to the tolerances: <= 1 means consistent. A free wheel's level
-    must lie in its box (to ``1e-12 (1 + |lambda|)`` N); a pinned wheel's multiplier
-    ``eps (bound - lambda)`` (half the gradient) must have the sign that keeps it
-    pinned, to ``1e-12`` of the size of the gradient's terms.
+    Measured relative to the tolerances: <= 1 means consistent.
+
+    - A free wheel's level must lie in its box, to ``1e-12 (1 + |lambda|)`` N.
+    - A pinned wheel on a side that has a free wheel shares that wheel's level, which
+      the cell's solve gives accurately: the level must lie beyond the bound, to the
+      same tolerance. (Its multiplier ``eps (bound - lambda)`` is of the order of
+      eps: a tolerance on it would accept a wrong split of the side.)
+    - On a side with every wheel pinned, the level ``-g / eps`` comes from a division
+      by eps; there the multiplier ``eps (bound - lambda)`` (half the gradient) must
+      have the sign that keeps the wheel pinned, to ``1e-12`` of the size of the
+      gradient's terms. Accepting a small wrong sign there moves no wheel by more
+      than about that tolerance over ``alpha``.
     """
     tol_g = _REL_TOL * (1.0 + abs(c_r) + abs(c_l) + (alpha + abs(beta)) * (abs(s_r) + abs(s_l)))
+    free_r = s[0] == 0 or s[1] == 0
+    free_l = s[2] == 0 or s[3] == 0
     worst = 0.0
     for i in range(4):
-        lam = lam_r if i < 2 else lam_l
+        right = i < 2
+        lam = lam_r if right else lam_l
+        tol_x = _REL_TOL * (1.0 + abs(lam))
         si = s[i]
         if si == 0:
-            v = max(lo[i] - lam, lam - hi[i], 0.0) / (_REL_TOL * (1.0 + abs(lam)))
+            v = max(lo[i] - lam, lam - hi[i], 0.0) / tol_x
+        elif free_r if right else free_l:
+            v = max(lam - lo[i], 0.0) / tol_x if si < 0 else max(hi[i] - lam, 0.0) / tol_x
         elif si < 0:
             v = max(eps * (lam - lo[i]), 0.0) / tol_g
         else:
