@@ -203,6 +203,34 @@ def test_stable_and_accurate_at_0p05_m_s(gamma: float) -> None:
     assert flips <= 1, f"omega oscillates: {flips} reversals"
 
 
+@pytest.mark.parametrize("gamma", [0.72, 1.5])
+def test_stable_when_the_step_is_ten_times_the_spin_time_constant(gamma: float) -> None:
+    """A stiff soil (K = d_ls = 1 mm): at the slip floor the spin time constant is
+    0.086 ms, so h / tau = 12 at dt = 1 ms, where an explicit update would diverge. The
+    linearly implicit update stays monotone and agrees with dt = 20 us: body speed
+    within 1 mm/s, rim speed within 3 mm/s over 0.2 s."""
+    stiff = SAND.replace(K=0.001, d_ls=0.001)
+    p = ContactModel(stiff, VEH.wheel).patch(VEH.normal_load)
+    tau = VEH.J * 0.05 / (R**2 * p.traction_slope(0.0))
+    assert 1e-3 / tau > 10.0
+    res = []
+    for dt in (1e-3, 2e-5):
+        sim = Simulator(VEH, stiff, dt=dt)
+        sim.reset(vx=0.05, wheel_speeds=(0.5,) * 4)
+        every = round(1e-3 / dt)
+        om = []
+        for k in range(round(0.2 / dt)):
+            sim.step((gamma,) * 4)
+            if (k + 1) % every == 0:
+                om.append(sim.state.wheel_speeds[0])
+        res.append((sim.state.vx, np.array(om)))
+    (v_c, om_c), (v_f, om_f) = res
+    d = np.diff(om_c)
+    assert np.count_nonzero(np.sign(d[1:]) * np.sign(d[:-1]) < 0) == 0
+    assert abs(v_c - v_f) < 1e-3
+    assert np.max(np.abs(R * (om_c - om_f))) < 3e-3
+
+
 def test_substeps_match_a_smaller_dt() -> None:
     """substeps = 2 at dt = 1 ms is the same integration as dt = 0.5 ms."""
     a = Simulator(VEH, SAND, dt=1e-3, substeps=2)
@@ -290,6 +318,39 @@ def test_one_sub_step_matches_the_documented_update(v: float, rw: float, gamma: 
     assert st_.drawbar_pull == pytest.approx(dp, rel=1e-10, abs=1e-9)
     assert st_.v == pytest.approx(v + h * dp / m, rel=1e-12, abs=1e-12)
     assert st_.x == pytest.approx(h * v, rel=1e-12, abs=1e-15)  # pymunk's order
+
+
+def test_the_resultant_equals_four_forces_at_the_contact_points() -> None:
+    """One sub-step against a separate pymunk body given the same start state and the
+    four reported wheel forces through apply_force_at_local_point at the wheel
+    positions: the same pose and velocity to rounding."""
+    import pymunk
+
+    sim = rolling(1.0)
+    run(sim, (2.0, 1.8, 0.4, 0.2), 0.4)  # turning and skidding: all forces non-zero
+    before = sim.state
+    sim.step((2.0, 1.8, 0.4, 0.2))
+    after = sim.state
+    space = pymunk.Space()
+    body = pymunk.Body(VEH.total_mass, VEH.yaw_inertia)
+    space.add(body)
+    c, s = math.cos(before.psi), math.sin(before.psi)
+    body.position = (before.x, before.y)
+    body.angle = before.psi
+    body.velocity = (c * before.vx - s * before.vy, s * before.vx + c * before.vy)
+    body.angular_velocity = before.yaw_rate
+    assert np.all(np.abs(after.wheel_forces) > 1e-3)
+    for (xi, yi), (fx, fy) in zip(VEH.wheel_positions, after.wheel_forces, strict=True):
+        body.apply_force_at_local_point((float(fx), float(fy)), (float(xi), float(yi)))
+    space.step(sim.dt)
+    vx, vy = body.velocity
+    cn, sn = math.cos(body.angle), math.sin(body.angle)
+    assert body.position.x == pytest.approx(after.x, abs=1e-12)
+    assert body.position.y == pytest.approx(after.y, abs=1e-12)
+    assert body.angle == pytest.approx(after.psi, abs=1e-12)
+    assert cn * vx + sn * vy == pytest.approx(after.vx, abs=1e-12)
+    assert cn * vy - sn * vx == pytest.approx(after.vy, abs=1e-12)
+    assert body.angular_velocity == pytest.approx(after.yaw_rate, abs=1e-12)
 
 
 def test_state_slips_are_slip_ratio_of_the_state() -> None:
