@@ -44,3 +44,65 @@ def soil(
 
 def main() -> None:  # pragma: no cover - console entry point
     app()
+
+
+_SET_HELP = "Override a scenario key: key.path=value (TOML value). Repeatable."
+
+
+@app.command()
+def run(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or path to a TOML file."),
+    controller: str | None = typer.Option(
+        None, "--controller", "-c",
+        help="Stack: baseline, model-based/pinv, model-based/closed-form, model-based/qp, "
+             "model-based/qp-exact (default: the scenario's)."),
+    set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run one controller stack on a scenario: log, metrics and figures."""
+    from .jobs import run_job
+
+    raise typer.Exit(run_job(scenario, controller, set_, out, csv=csv,
+                             figures=not no_figures, show_progress=not quiet))
+
+
+@app.command()
+def compare(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or path to a TOML file."),
+    controllers: str | None = typer.Option(
+        None, "--controllers", help="Comma-separated stacks (default: every stack)."),
+    set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run several stacks on one scenario: a metrics table, comparison.json, overlays."""
+    from .jobs import compare_job
+
+    stacks = [s.strip() for s in controllers.split(",") if s.strip()] if controllers else None
+    raise typer.Exit(compare_job(scenario, stacks, set_, out, csv=csv,
+                                 figures=not no_figures, show_progress=not quiet))
+
+
+@app.command()
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    from .jobs import scenarios_job
+
+    raise typer.Exit(scenarios_job())
+
+
+scenario_app = typer.Typer(help="Inspect built-in scenarios.", no_args_is_help=True)
+app.add_typer(scenario_app, name="scenario")
+
+
+@scenario_app.command("show")
+def scenario_show(name: str = typer.Argument(..., help="Built-in scenario name.")) -> None:
+    """Print a built-in scenario's TOML (copy it, edit it, run it)."""
+    from .jobs import show_job
+
+    raise typer.Exit(show_job(name))

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import os
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -58,12 +59,21 @@ _W = (1, 2, 3, 4)
 # ---------------------------------------------------------------------------------------
 
 
+_FIELD_MSG = re.compile(r"^[A-Za-z_][\w.]*\.(\w+) = (.*)$", re.S)
+
+
 def _at(path: str, fn: Callable[[], Any]) -> Any:
-    """Run a constructor; re-raise its ParameterError as a ScenarioError at ``path``."""
+    """Run a constructor; re-raise its ParameterError as a ScenarioError at ``path``.
+
+    A library message ``Owner.field = value ...`` becomes ``path.field = value ...``, so
+    the error names the scenario's key path (``controller.gains.k_f = -1.0 ...``).
+    """
     try:
         return fn()
     except ParameterError as exc:
-        raise ScenarioError(f"scenario key {path}: {exc}") from None
+        m = _FIELD_MSG.match(str(exc))
+        msg = f"{path}.{m.group(1)} = {m.group(2)}" if m else f"{path}: {exc}"
+        raise ScenarioError(msg) from None
 
 
 def build_soil(spec: SoilSpec, path: str) -> Soil:
@@ -136,6 +146,10 @@ def build_controller(
 ) -> Controller:
     """The controller stack ``stack`` with the scenario's options."""
     c = sc.controller
+    known = [f.name for f in fields(control.TrackingGains)]
+    for key in c.gains:
+        if key not in known:
+            raise ScenarioError(f"controller.gains.{key} is not a gain: expected one of {known}")
     gains = _at("controller.gains", lambda: control.TrackingGains(**c.gains))
     opts: dict[str, Any] = dict(gains=gains, rate_hz=c.rate_hz, **c.options)
     if stack != "baseline":
@@ -409,6 +423,13 @@ def build_closed_loop(sc: Scenario, stack: str | None = None) -> ClosedLoop:
     ScenarioError
         When a value is rejected by the library (the message names the key path).
     """
+    try:
+        return _build_closed_loop(sc, stack)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{sc.source}: {exc}") from None
+
+
+def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:
     stack = stack or sc.controller.stack
     if stack not in control.available():
         raise ScenarioError(f"controller.stack = {stack!r}: expected one of "

@@ -17,7 +17,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+)
 
 from qprover.errors import QproverError
 
@@ -204,6 +211,12 @@ class Scenario(_Strict):
     simulation: SimulationSpec = SimulationSpec()
     sensors: SensorsSpec = SensorsSpec()
     initial: InitialSpec = InitialSpec()
+    _source: str = PrivateAttr(default="<scenario>")
+
+    @property
+    def source(self) -> str:
+        """Where the scenario came from (file path or built-in name), for messages."""
+        return self._source
 
     @field_validator("duration_s")
     @classmethod
@@ -229,9 +242,11 @@ def _format_errors(source: str, exc: ValidationError) -> str:
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
     """Validate a scenario mapping; raise :class:`ScenarioError` naming ``source``."""
     try:
-        return Scenario.model_validate(data)
+        sc = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(source, exc)) from None
+    sc._source = source
+    return sc
 
 
 def builtin_names() -> list[str]:
