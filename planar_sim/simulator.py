@@ -49,6 +49,7 @@ from qprover.terramechanics import (
     ContactPatch,
     Soil,
     slip_ratio,
+    slip_scalar,
 )
 from qprover.vehicle import GRAVITY, VehicleParams
 
@@ -105,12 +106,6 @@ class SanityLimits:
         for name, unit in units.items():
             v = check_range("SanityLimits", name, getattr(self, name), gt=0.0, unit=unit)
             object.__setattr__(self, name, v)
-
-
-def _ro(values: Sequence[float] | Sequence[Sequence[float]]) -> NDArray[np.float64]:
-    a = np.array(values, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -182,6 +177,19 @@ class SimState:
         )
 
     __hash__ = None  # type: ignore[assignment]  # holds arrays: not hashable
+
+
+# Slot setters of SimState in field order: the hot-path constructor below fills a new
+# snapshot without the frozen dataclass's per-field object.__setattr__ calls.
+_STATE_SLOTS = tuple(getattr(SimState, name) for name in SimState.__dataclass_fields__)
+
+
+def _new_state(*values: Any) -> SimState:
+    """A :class:`SimState` from its field values in order (no validation; internal)."""
+    st = object.__new__(SimState)
+    for slot, value in zip(_STATE_SLOTS, values, strict=True):
+        slot.__set__(st, value)
+    return st
 
 
 # ---------------------------------------------------------------------------------------
@@ -503,19 +511,25 @@ def _check_torques(torques: Any) -> tuple[float, float, float, float]:
         raise ParameterError(
             f"torques = {torques!r}: expected a sequence or array of four motor torques [N m]"
         )
-    try:
-        g1, g2, g3, g4 = (float(g) for g in items)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"torques = {torques!r}: expected four real numbers [N m]"
-        ) from None
+    for g in items:
+        if isinstance(g, bool) or not (
+            isinstance(g, int | float | np.integer | np.floating)
+            or (isinstance(g, np.ndarray) and g.ndim == 0 and g.dtype.kind in "iuf")
+        ):
+            raise ParameterError(f"torques = {torques!r}: expected four real numbers [N m]")
+    g1, g2, g3, g4 = (float(g) for g in items)
     if not (math.isfinite(g1) and math.isfinite(g2) and math.isfinite(g3) and math.isfinite(g4)):
         raise ParameterError(f"torques = {torques!r} contains NaN or inf: expected finite [N m]")
     return g1, g2, g3, g4
 
 
 def _four(owner: str, name: str, value: Any, unit: str) -> list[float]:
-    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"{owner}.{name} = {value!r}: expected four real numbers [{unit}]"
+        ) from None
     if arr.shape != (4,):
         raise ParameterError(
             f"{owner}.{name} = {value!r} has shape {arr.shape}: expected four values [{unit}]"
@@ -941,25 +955,28 @@ class Simulator:
         w = c * vyw - s * vxw
         R = self._R
         ws = self._wheels
-        slips = [
-            slip_ratio(u - r * self._py[i], R * ws.omega[i], floor=self.slip_floor)
-            for i in range(4)
-        ]
-        snap = SimState(
-            t=self.t,
-            x=float(X),
-            y=float(Y),
-            psi=float(psi),
-            vx=u,
-            vy=w,
-            yaw_rate=float(r),
-            wheel_speeds=_ro(ws.omega),
-            slips=_ro(slips),
-            d_l=_ro(ws.dl),
-            wheel_forces=_ro([[ws.fx[i], ws.fy[i]] for i in range(4)]),
-            traction=_ro(ws.ft),
-            sinkage=_ro([c[8] for c in self._consts]),
-            normal_loads=_ro([c[9] for c in self._consts]),
+        floor = self.slip_floor
+        py = self._py
+        omega = ws.omega
+        cs = self._consts
+        # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
+        block = np.array(
+            [
+                *omega,
+                *[slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)],
+                *ws.dl,
+                *ws.fx,
+                *ws.fy,
+                *ws.ft,
+                *[c[8] for c in cs],
+                *[c[9] for c in cs],
+            ],
+            dtype=float,
+        ).reshape(8, 4)
+        block.setflags(write=False)
+        snap = _new_state(
+            self.t, X, Y, psi, u, w, r,
+            block[0], block[1], block[2], block[3:5].T, block[5], block[6], block[7],
         )
         self._snapshot = snap
         return snap

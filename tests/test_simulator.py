@@ -564,7 +564,11 @@ def test_reset_replays_the_same_run() -> None:
         (1.0, 1.0, float("inf"), 1.0),
         np.array([1.0, 1.0, 1.0, -np.inf]),
         ("a", 1.0, 1.0, 1.0),
+        ("1.0", 1.0, 1.0, 1.0),
+        [True, 1.0, 1.0, 1.0],
         (np.ones(2), 1.0, 1.0, 1.0),
+        (np.ones(1), 1.0, 1.0, 1.0),
+        (1.0, 1.0, 1.0, 1j),
         None,
         3.0,
     ],
@@ -579,9 +583,9 @@ def test_bad_torques_raise_value_error(torques) -> None:
 def test_good_torque_types_are_accepted() -> None:
     sim = Simulator(VEH, SAND)
     for tq in ((1, 1, 1, 1), [1.0, 1.0, 1.0, 1.0], np.ones(4), np.ones(4, dtype=np.float32),
-               (np.float64(1.0),) * 4):
+               (np.float64(1.0),) * 4, [np.array(1.0)] * 4, np.arange(4)):
         sim.step(tq)
-    assert sim.state.t == pytest.approx(5e-3)
+    assert sim.state.t == pytest.approx(7e-3)
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf")])
@@ -623,7 +627,8 @@ def test_bad_vehicle_and_terrain_raise() -> None:
 @pytest.mark.parametrize(
     "kw",
     [dict(vx=float("nan")), dict(wheel_speeds=(1.0, 2.0)), dict(d_l=(0, 0, 0, np.inf)),
-     dict(speed=1.0), dict(psi="north")],
+     dict(speed=1.0), dict(psi="north"), dict(wheel_speeds="abcd"),
+     dict(wheel_speeds=(1.0, 2.0, 3.0, None))],
 )
 def test_bad_reset_raises(kw) -> None:
     sim = Simulator(VEH, SAND)
