@@ -106,3 +106,28 @@ def scenario_show(name: str = typer.Argument(..., help="Built-in scenario name."
     from .jobs import show_job
 
     raise typer.Exit(show_job(name))
+
+
+analyze_app = typer.Typer(help="Stability analysis: the slip loop and closed-loop maps.",
+                          no_args_is_help=True)
+app.add_typer(analyze_app, name="analyze")
+
+
+@analyze_app.command("slip-loop")
+def analyze_slip_loop(
+    soil: str = typer.Option("paper-dry-sand", help="Soil preset of the linearised loop."),
+    rate_hz: float = typer.Option(1000.0, help="Control rate of the sample-and-hold [Hz]."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Only margins.json."),
+) -> None:
+    """Margins of the slip PI (Table I and Fig. 10 gains), loop-shaped gains, figures."""
+    from qprover.errors import ParameterError
+    from qprover.slip_loop import slip_loop_study
+
+    try:
+        study = slip_loop_study(out, soil=soil, rate_hz=rate_hz, figures=not no_figures)
+    except ParameterError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(study.summary())
+    typer.echo(f"wrote {len(study.files)} files to {out}/ (margins.json, loopshaped.json, ...)")
