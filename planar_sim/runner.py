@@ -280,8 +280,12 @@ class ClosedLoop:
         sc = self.scenario
         sim, ctrl, ref = self.simulator, self.controller, self.reference
         init = sc.initial
-        sim.reset(x=init.x, y=init.y, psi=init.psi, vx=init.vx, vy=init.vy,
-                  yaw_rate=init.yaw_rate, wheel_speeds=init.wheel_speeds)
+        start = ref.sample(0.0)
+        sim.reset(x=start.x if init.x is None else init.x,
+                  y=start.y if init.y is None else init.y,
+                  psi=start.psi if init.psi is None else init.psi,
+                  vx=init.vx, vy=init.vy, yaw_rate=init.yaw_rate,
+                  wheel_speeds=init.wheel_speeds)
         ctrl.reset()
         ref.reset()
         rate = sc.controller.rate_hz

@@ -183,11 +183,14 @@ class SensorsSpec(_Strict):
 
 
 class InitialSpec(_Strict):
-    """``[initial]``: the initial state (default: at rest at the path's start)."""
+    """``[initial]``: the initial state (default: at rest at the path's start pose).
 
-    x: float = 0.0
-    y: float = 0.0
-    psi: float = 0.0
+    ``x``, ``y`` [m] and ``psi`` [rad] default to the reference's pose at t = 0.
+    """
+
+    x: float | None = None
+    y: float | None = None
+    psi: float | None = None
     vx: float = 0.0
     vy: float = 0.0
     yaw_rate: float = 0.0
