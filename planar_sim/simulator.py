@@ -108,7 +108,7 @@ class SanityLimits:
             object.__setattr__(self, name, v)
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+@dataclass(frozen=True, eq=False)
 class SimState:
     """An immutable snapshot of the four-wheel plant.
 
@@ -179,16 +179,14 @@ class SimState:
     __hash__ = None  # type: ignore[assignment]  # holds arrays: not hashable
 
 
-# Slot setters of SimState in field order: the hot-path constructor below fills a new
-# snapshot without the frozen dataclass's per-field object.__setattr__ calls.
-_STATE_SLOTS = tuple(getattr(SimState, name) for name in SimState.__dataclass_fields__)
+_STATE_FIELDS = tuple(SimState.__dataclass_fields__)
 
 
 def _new_state(*values: Any) -> SimState:
-    """A :class:`SimState` from its field values in order (no validation; internal)."""
+    """A :class:`SimState` from its field values in order, without the frozen
+    dataclass's per-field ``object.__setattr__`` (internal: no validation)."""
     st = object.__new__(SimState)
-    for slot, value in zip(_STATE_SLOTS, values, strict=True):
-        slot.__set__(st, value)
+    st.__dict__.update(zip(_STATE_FIELDS, values, strict=True))
     return st
 
 

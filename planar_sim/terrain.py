@@ -24,6 +24,7 @@ True
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -105,7 +106,7 @@ class Polygon:
         float pairs.
     """
 
-    vertices: tuple[tuple[float, float], ...]
+    vertices: Sequence[tuple[float, float]]
     _bounds: tuple[float, float, float, float] = field(
         init=False, repr=False, compare=False, default=(0.0, 0.0, 0.0, 0.0)
     )
@@ -209,7 +210,7 @@ class Terrain:
     """
 
     default: Soil
-    patches: tuple[SoilPatch, ...] = ()
+    patches: Sequence[SoilPatch] = ()
     # The patches last-first: soil_at returns the first hit, i.e. the latest patch.
     _lookup: tuple[SoilPatch, ...] = field(init=False, repr=False, compare=False, default=())
 
