@@ -292,7 +292,6 @@ class ClosedLoop:
         n_ctrl = int(round(sc.duration_s * rate))
         Tc = 1.0 / rate
         nsub = self.steps_per_control
-        R = self.vehicle.radius
 
         columns: list[str] | None = None
         buf: NDArray[np.float64] | None = None
@@ -318,19 +317,22 @@ class ClosedLoop:
                     buf = np.full((n_ctrl, len(columns)), np.nan)
                 row: list[float] = [
                     t, st.x, st.y, st.psi, st.vx, st.vy, st.yaw_rate,
-                    *st.wheel_speeds, *(R * st.wheel_speeds), *st.slips, *st.d_l,
-                    *st.wheel_forces[:, 0], *st.wheel_forces[:, 1],
                     rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
                     pr.d, pr.psi, pr.s_arc, st.psi - pr.psi, path_speed,
-                    m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, *m.wheel_speeds,
-                    *tau,
+                    m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
                 ]
+                row += st.wheel_speeds.tolist()
+                row += st.slips.tolist()
+                row += st.d_l.tolist()
+                row += st.wheel_forces.ravel().tolist()
+                row += m.wheel_speeds.tolist()
+                row += tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
                 for key, is_vec in diag_keys:
                     v = diag[key]
                     if is_vec:
-                        row.extend(v)
+                        row += v.tolist()
                     else:
-                        row.append(float(v))
+                        row.append(v)
                 assert buf is not None
                 buf[k] = row
                 for _ in range(nsub):
@@ -349,18 +351,20 @@ class ClosedLoop:
             raise SimulationError(f"the run stopped after {k} control steps: {error}",
                                   last_state=sim.state)
         data = buf[:k]
-        res = _result(self, columns, data, wall, error)
-        return res
+        # Derived columns, vectorised after the loop: rim speeds R omega [m/s].
+        omega = data[:, [columns.index(f"omega_{i}") for i in _W]]
+        data = np.hstack([data, self.vehicle.radius * omega])
+        columns = [*columns, *(f"rim_speed_{i}" for i in _W)]
+        return _result(self, columns, data, wall, error)
 
 
 def _columns(diag: dict[str, Any]) -> tuple[list[str], list[tuple[str, bool]]]:
     cols = ["t", "x", "y", "psi", "vx", "vy", "yaw_rate"]
-    cols += [f"omega_{i}" for i in _W] + [f"rim_speed_{i}" for i in _W]
-    cols += [f"slip_{i}" for i in _W] + [f"d_l_{i}" for i in _W]
-    cols += [f"force_x_{i}" for i in _W] + [f"force_y_{i}" for i in _W]
     cols += ["ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
     cols += ["cross_track", "path_psi", "path_s", "heading_error", "path_speed"]
     cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
+    cols += [f"omega_{i}" for i in _W] + [f"slip_{i}" for i in _W] + [f"d_l_{i}" for i in _W]
+    cols += [f"force_{a}_{i}" for i in _W for a in ("x", "y")]  # (4, 2) row-major
     cols += [f"meas_omega_{i}" for i in _W]
     cols += [f"torque_{i}" for i in _W]
     keys: list[tuple[str, bool]] = []
