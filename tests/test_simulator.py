@@ -70,6 +70,36 @@ def test_forward_torque_moves_forward_and_reverse_moves_back() -> None:
     assert np.all(back.slips < 0.0)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    torques=st.tuples(*[st.floats(-6.0, 6.0)] * 4),
+    v0=st.floats(-2.0, 2.0),
+    spin=st.floats(-3.0, 3.0),
+)
+def test_random_commands_stay_finite_and_mirror_exactly(torques, v0: float, spin: float) -> None:
+    """Any constant torques from any straight rolling start: 0.2 s stays finite with
+    |s| <= 1, and swapping the left and right torques mirrors the run exactly
+    (y, psi, yaw rate and lateral quantities change sign, wheels swap sides)."""
+    g1, g2, g3, g4 = torques
+    om0 = (v0 + spin) / R
+    a = Simulator(VEH, SAND)
+    b = Simulator(VEH, SAND)
+    a.reset(vx=v0, wheel_speeds=(om0,) * 4)
+    b.reset(vx=v0, wheel_speeds=(om0,) * 4)
+    for _ in range(200):
+        a.step((g1, g2, g3, g4))
+        b.step((g4, g3, g2, g1))  # wheel 1 <-> 4, 2 <-> 3: the mirror image
+    sa, sb = a.state, b.state
+    arr = np.array([sa.x, sa.y, sa.psi, sa.vx, sa.vy, *sa.wheel_speeds, *sa.d_l])
+    assert np.all(np.isfinite(arr)) and np.all(np.abs(sa.slips) <= 1.0)
+    assert sb.x == pytest.approx(sa.x, rel=1e-9, abs=1e-12)
+    assert sb.y == pytest.approx(-sa.y, rel=1e-9, abs=1e-12)
+    assert sb.psi == pytest.approx(-sa.psi, rel=1e-9, abs=1e-12)
+    assert sb.yaw_rate == pytest.approx(-sa.yaw_rate, rel=1e-9, abs=1e-12)
+    assert sb.wheel_speeds[::-1] == pytest.approx(sa.wheel_speeds, rel=1e-9, abs=1e-12)
+    assert sb.d_l[::-1] == pytest.approx(-sa.d_l, rel=1e-9, abs=1e-12)
+
+
 # -- 3. steady cruise ---------------------------------------------------------------------
 
 
