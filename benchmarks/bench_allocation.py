@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import per_call_us  # noqa: E402
+from _timing import per_call_us
 
-from qprover import allocation  # noqa: E402
-from qprover.allocation.exact import SaturatedQPExact  # noqa: E402
-from qprover.allocation.qp import SaturatedQP  # noqa: E402
-from qprover.vehicle import VehicleParams  # noqa: E402
+from qprover import allocation
+from qprover.allocation.exact import SaturatedQPExact, solve_levels
+from qprover.allocation.qp import SaturatedQP
+from qprover.vehicle import VehicleParams
 
 Request = tuple[list[float], list[float], list[float], list[float]]
 
@@ -160,15 +160,17 @@ def main(n: int = 10_000, quick: bool = False) -> None:
             f" {dx:11.1e} {dw:11.1e} {bv:11.1e} {fb:6d}"
         )
     _, _, _, _, sat = _accuracy(oracle, oracle, stream)
-    print(f"(pinv/closed-form ignore the bounds: their |dx| is the cost of ignoring them)")
+    print("(pinv/closed-form ignore the bounds: their |dx| is the cost of ignoring them)")
     print(f"saturated fraction of the stream (qp-exact): {sat:.3f}")
 
-    # qp-exact: cells visited
+    # qp-exact: cells visited per call
     ex = SaturatedQPExact(VEHICLE)
+    p = ex.problem
     its = []
     for req in stream:
-        ex.allocate(*req)
-        its.append(ex.last_iterations)
+        t_psi = req[0][1] - A * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
+        c_r, c_l = p.side_targets(req[0][0], t_psi)
+        its.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l, req[2], req[3])[1])
     hist = {k: its.count(k) for k in sorted(set(its))}
     print(f"qp-exact cells visited per call (-1 = exhaustive): {hist}")
 
@@ -177,44 +179,74 @@ def main(n: int = 10_000, quick: bool = False) -> None:
     med_a, p99_a = per_call_us(ex.allocate, arr_stream)
     print(f"qp-exact with ndarray inputs: median {med_a:.2f} us, p99 {p99_a:.2f} us")
 
-    _osqp_study(stream[:mid], make_smooth_stream(mid), oracle)
+    _osqp_study(stream[:mid], make_smooth_stream(mid))
 
     q_med = results["qp [osqp]"][0]
     e_med = results["qp-exact"][0]
     print("\ntargets (issue 4):")
-    print(f"  qp on OSQP median <= 25 us      : {q_med:.2f} us  {'met' if q_med <= 25 else 'MISSED'}")
-    print(f"  qp-exact median <= 5 us         : {e_med:.2f} us  {'met' if e_med <= 5 else 'MISSED'}")
-    print(f"  qp >= 50x faster than cvxpy     : {ref_med / q_med:.0f}x  "
-          f"{'met' if ref_med / q_med >= 50 else 'MISSED'}")
-    print(f"  qp-exact >= 200x faster than cvxpy: {ref_med / e_med:.0f}x  "
-          f"{'met' if ref_med / e_med >= 200 else 'MISSED'}")
+    print(
+        f"  qp on OSQP median <= 25 us      : {q_med:.2f} us  {'met' if q_med <= 25 else 'MISSED'}"
+    )
+    print(
+        f"  qp-exact median <= 5 us         : {e_med:.2f} us  {'met' if e_med <= 5 else 'MISSED'}"
+    )
+    print(
+        f"  qp >= 50x faster than cvxpy     : {ref_med / q_med:.0f}x  "
+        f"{'met' if ref_med / q_med >= 50 else 'MISSED'}"
+    )
+    print(
+        f"  qp-exact >= 200x faster than cvxpy: {ref_med / e_med:.0f}x  "
+        f"{'met' if ref_med / e_med >= 200 else 'MISSED'}"
+    )
 
 
-def _osqp_study(random: list[Request], smooth: list[Request], oracle: SaturatedQPExact) -> None:
-    """Accuracy and time of OSQP under several settings and regularizations."""
-    print("\nOSQP settings study (first random requests, then a smooth 1 kHz stream):")
-    print(f"{'eps':>7s} {'settings':44s} {'stream':7s} {'median[us]':>10s} {'max|dx|[N]':>11s}"
-          f" {'wrench':>9s} {'bound':>9s} {'fallb':>6s}")
-    cases: list[tuple[float, dict[str, Any], str]] = [
-        (1e-3, {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False}, "OSQP defaults (1e-3 tol)"),
-        (1e-3, {"eps_abs": 1e-6, "eps_rel": 1e-6}, "tol 1e-6, polish"),
-        (1e-3, {}, "qprover defaults (tol 1e-8, polish, warm)"),
-        (1e-3, {"warm_starting": False}, "tol 1e-8, polish, cold"),
-        (1e-3, {"polishing": False}, "tol 1e-8, no polish, warm"),
-        (1e-4, {}, "qprover defaults"),
-        (1e-4, {"warm_starting": False}, "cold"),
-        (1e-6, {}, "qprover defaults"),
-        (1e-6, {"warm_starting": False}, "cold"),
+def _osqp_study(random: list[Request], smooth: list[Request]) -> None:
+    """Accuracy and time of OSQP under several settings, regularizations and weights."""
+    print("\nOSQP settings study (against qp-exact with the same eps and weights):")
+    print(
+        f"{'eps':>7s} {'weights':8s} {'settings':40s} {'stream':7s} {'median[us]':>10s}"
+        f" {'iters':>5s} {'max|dx|[N]':>11s} {'wrench':>9s} {'bound':>9s} {'fallb':>6s}"
+    )
+    plain = {"polish_unconstrained": False}
+    cases: list[tuple[float, str, dict[str, Any], str]] = [
+        (
+            1e-3,
+            "neutral",
+            {**plain, "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False},
+            "OSQP defaults (tol 1e-3, no polish)",
+        ),
+        (1e-3, "neutral", {**plain, "eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish"),
+        (1e-3, "moment", {**plain, "eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish"),
+        (1e-3, "moment", plain, "tol 1e-9, polish"),
+        (1e-3, "moment", {"eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish + empty-set polish"),
+        (1e-3, "neutral", {}, "qprover defaults (1e-9, both polishes, cold)"),
+        (1e-3, "unit", {}, "qprover defaults"),
+        (1e-3, "moment", {}, "qprover defaults"),
+        (1e-3, "neutral", {"warm_starting": True}, "defaults + warm start"),
+        (1e-3, "moment", {**plain, "warm_starting": True}, "tol 1e-9, polish, warm start"),
+        (1e-4, "neutral", {}, "qprover defaults"),
+        (1e-6, "neutral", {}, "qprover defaults"),
+        (1e-6, "neutral", plain, "tol 1e-9, polish"),
     ]
-    for eps, opts, label in cases:
+    weights = {"neutral": None, "unit": (1.0, 1.0), "moment": (1.0, 4.0 / B)}
+    for eps, wname, opts, label in cases:
         for sname, stream in (("random", random), ("smooth", smooth)):
-            alloc = SaturatedQP(VEHICLE, regularization=eps, backend_options=opts)
-            ref = SaturatedQPExact(VEHICLE, regularization=eps)
+            w = weights[wname]
+            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
+            ref = SaturatedQPExact(VEHICLE, weights=w, regularization=eps)
             med, _ = per_call_us(alloc.allocate, stream)
-            alloc = SaturatedQP(VEHICLE, regularization=eps, backend_options=opts)
+            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
+            info = alloc.backend._info  # type: ignore[attr-defined]
+            iters = []
+            for req in stream:
+                alloc.allocate(*req)
+                iters.append(info.iter)
+            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
             dx, dw, bv, fb, _ = _accuracy(alloc, ref, stream)
-            print(f"{eps:7.0e} {label:44s} {sname:7s} {med:10.2f} {dx:11.1e} {dw:9.1e}"
-                  f" {bv:9.1e} {fb:6d}")
+            print(
+                f"{eps:7.0e} {wname:8s} {label:40s} {sname:7s} {med:10.2f} {np.median(iters):5.0f}"
+                f" {dx:11.1e} {dw:9.1e} {bv:9.1e} {fb:6d}"
+            )
 
 
 if __name__ == "__main__":

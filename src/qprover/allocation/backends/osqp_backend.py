@@ -1,22 +1,39 @@
 """The default QP back end: one persistent OSQP workspace.
 
 Set up once per allocator with ``P = 2 (A_t' W^2 A_t + eps I)`` (upper triangle, CSC)
-and ``A = I``; each call updates ``q``, ``l``, ``u`` and solves, warm-started from the
-previous solution when ``warm_starting`` is on.
+and ``A = I``; each call updates ``q`` (and ``l``, ``u`` when the bounds changed since
+the last call) and solves.
 
-Settings (:data:`DEFAULT_SETTINGS`, each overridable through ``backend_options``) were
-chosen by measurement (docs/allocation.md): OSQP's default ``eps_abs = eps_rel = 1e-3``
-leaves the split between the two wheels of a side off by up to ~10 N, because that
-direction is pinned only by the ``eps ||x||^2`` term (curvature ``2 eps``); with
-1e-8 tolerances, polishing and the default ``eps = 1e-3`` the wheel forces agree with
-the exact optimum to ~1e-7 N.
+Accuracy. The split between the two wheels of a side is pinned only by the
+``eps ||x||^2`` term (curvature ``2 eps``), a direction in which OSQP's ADMM converges
+at a rate of about ``1 - 2 eps / rho`` per iteration. Three settings matter, measured
+in docs/allocation.md:
 
-The wrapper's public ``update``/``solve`` cost about 45 us per call in Python overhead
-(clipping the bounds, building a result namespace); when the wrapper exposes its
-compiled solver (``OSQP._solver``, osqp >= 1.0) the back end calls it directly
-(about 8 us), otherwise it uses the public API. OSQP prints through ``sys.stdout``
-(e.g. "Polishing not needed"); the back end swaps in a null stream around each solve,
-so nothing reaches the caller's stdout.
+- tolerances: OSQP's default ``eps_abs = eps_rel = 1e-3`` (no polishing) leaves that
+  split off by ~10 N; the back end uses 1e-9 (1e-7 misidentified a weakly active
+  bound under a strong moment priority, leaving 4e-3 N);
+- polishing: once ADMM has found the active bounds, OSQP's polish solves the reduced
+  KKT system exactly, which fixes the split;
+- but OSQP skips its polish when *no* bound is active ("Polishing not needed",
+  ``status_polish == 2``), and then returns the ADMM iterate, whose split can still be
+  off by ~0.1 N after bounds were touched during the iterations (seen with
+  per-wheel bounds and non-neutral weights). The back end completes that step
+  (``polish_unconstrained=True``, default): with an empty active set the reduced KKT
+  system is ``P x = -q``, whose solution ``x = K t`` (``K`` computed once) is used
+  when it lies in the box (it then is the optimum, exactly). Otherwise OSQP's ``x``
+  is kept.
+
+Warm starting (OSQP's ``warm_starting``) is off by default: from an unrelated previous
+request it took 40 iterations instead of 10 and carried the previous split over;
+on a slowly varying stream it saved a few iterations only.
+
+Speed. The public ``OSQP.update``/``OSQP.solve`` add tens of microseconds of Python
+per call (clipping the bounds, building a result namespace). When the wrapper exposes
+its compiled solver (``OSQP._solver``, osqp >= 1.0) the back end calls it directly and
+holds its solution and info views; otherwise it uses the public API.
+
+OSQP prints through ``sys.stdout`` ("Polishing not needed"); the back end swaps in a
+null stream around each solve, so nothing reaches the caller's stdout.
 """
 
 from __future__ import annotations
@@ -36,8 +53,8 @@ __all__ = ["DEFAULT_SETTINGS", "OSQPBackend"]
 
 #: OSQP settings of the back end (see the module docstring and docs/allocation.md).
 DEFAULT_SETTINGS: dict[str, Any] = {
-    "eps_abs": 1e-7,
-    "eps_rel": 1e-7,
+    "eps_abs": 1e-9,
+    "eps_rel": 1e-9,
     "polishing": True,
     "warm_starting": False,
     "rho": 0.3,
@@ -45,6 +62,10 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "check_termination": 5,
     "max_iter": 4000,
 }
+
+_POLISH_NO_ACTIVE_SET = (
+    2  # OSQP_POLISH_NO_ACTIVE_SET_FOUND (osqp/include/public/osqp_api_constants.h)
+)
 
 
 class OSQPBackend:
@@ -54,14 +75,19 @@ class OSQPBackend:
     ----------
     problem : AllocationQP
         The QP's data.
+    polish_unconstrained : bool, optional
+        Complete OSQP's polish when it finds no active bound (see the module
+        docstring); default True.
     **settings
-        OSQP settings overriding :data:`DEFAULT_SETTINGS` (``verbose`` is always
-        False). Unknown settings raise ParameterError.
+        OSQP settings overriding :data:`DEFAULT_SETTINGS`. ``verbose`` is not
+        accepted (the back end is silent); unknown settings raise ParameterError.
     """
 
     name = "osqp"
 
-    def __init__(self, problem: AllocationQP, **settings: Any) -> None:
+    def __init__(
+        self, problem: AllocationQP, polish_unconstrained: bool = True, **settings: Any
+    ) -> None:
         try:
             import osqp
             import scipy.sparse as sp
@@ -72,15 +98,21 @@ class OSQPBackend:
         if "verbose" in settings:
             raise ParameterError("OSQPBackend: 'verbose' is not an option: the back end is silent")
         self.settings: dict[str, Any] = {**DEFAULT_SETTINGS, **settings}
+        self.polish_unconstrained = bool(polish_unconstrained)
         self.problem = problem
-        P = sp.csc_matrix(np.triu(problem.hessian()))
-        A = sp.identity(4, format="csc")
+        hessian = problem.hessian()
         self._prob = osqp.OSQP()
         old = sys.stdout
         sys.stdout = NULL_STREAM  # type: ignore[assignment]
         try:
             self._prob.setup(
-                P, np.zeros(4), A, -np.ones(4), np.ones(4), verbose=False, **self.settings
+                sp.csc_matrix(np.triu(hessian)),
+                np.zeros(4),
+                sp.identity(4, format="csc"),
+                -np.ones(4),
+                np.ones(4),
+                verbose=False,
+                **self.settings,
             )
         except (ValueError, TypeError) as exc:
             raise ParameterError(
@@ -99,13 +131,15 @@ class OSQPBackend:
         self._info: Any = raw.info if fast else None
         self._last_lo: Sequence[float] | None = None
         self._last_hi: Sequence[float] | None = None
-        p = problem
-        self._consts = (p.wx2, p.wpsi2_b)
+        self._consts = (problem.wx2, problem.wpsi2_b)
+        # Polish with an empty active set: x = -P^-1 q = K t, K = 2 P^-1 A_t' W^2 (4 x 2).
+        K = np.linalg.solve(hessian, 2.0 * problem.A_t.T @ problem.W @ problem.W)
+        self._K: tuple[float, ...] = tuple(K.ravel().tolist())
 
     def solve(
         self, t_x: float, t_psi: float, lower: Sequence[float], upper: Sequence[float]
     ) -> tuple[BackendSolution, str]:
-        """Update ``q``, ``l``, ``u`` and solve; return ``(x, status)``."""
+        """Update ``q`` (and the bounds if they changed) and solve; return ``(x, status)``."""
         wx2, wpsi2_b = self._consts
         qr = -2.0 * (wx2 * t_x + wpsi2_b * t_psi)  # q = -2 A_t' W^2 t
         ql = -2.0 * (wx2 * t_x - wpsi2_b * t_psi)
@@ -126,7 +160,9 @@ class OSQPBackend:
                     self._last_hi = upper[:]
                 raw.solve()
                 x = self._sol.x
-                status = self._info.status_val
+                info = self._info
+                status = info.status_val
+                polish = info.status_polish
             else:  # pragma: no cover - older/newer wrappers without the compiled handle
                 self._prob.update(
                     q=q, l=np.array(lower, dtype=float), u=np.array(upper, dtype=float)
@@ -134,8 +170,19 @@ class OSQPBackend:
                 res = self._prob.solve(raise_error=False)
                 x = res.x
                 status = res.info.status_val
+                polish = res.info.status_polish
         finally:
             sys.stdout = old
-        if status == self._solved:
-            return x, SOLVED
-        return x, f"osqp: {self._status_names.get(int(status), status)}"
+        if status != self._solved:
+            return x, f"osqp: {self._status_names.get(int(status), status)}"
+        if polish == _POLISH_NO_ACTIVE_SET and self.polish_unconstrained:
+            k = self._K
+            x1 = k[0] * t_x + k[1] * t_psi
+            x2 = k[2] * t_x + k[3] * t_psi
+            x3 = k[4] * t_x + k[5] * t_psi
+            x4 = k[6] * t_x + k[7] * t_psi
+            lo1, lo2, lo3, lo4 = lower
+            hi1, hi2, hi3, hi4 = upper
+            if lo1 <= x1 <= hi1 and lo2 <= x2 <= hi2 and lo3 <= x3 <= hi3 and lo4 <= x4 <= hi4:
+                return [x1, x2, x3, x4], SOLVED
+        return x, SOLVED

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -29,9 +30,12 @@ __all__ = ["ACCURATE_OPTIONS", "QpsolversBackend"]
 
 #: Per-solver keyword arguments that make the iterative solvers accurate enough.
 ACCURATE_OPTIONS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
     "scs": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 100000},
     "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+    # HiGHS regularises the QP Hessian by 1e-7 by default. Even without it, it returns
+    # 0 for a side whose optimal total is ~1e-4 N (a wrench error ~1e-4, measured).
+    "highs": {"qp_regularization_value": 1e-12},
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
 }
@@ -102,7 +106,11 @@ class QpsolversBackend:
         old = sys.stdout
         sys.stdout = NULL_STREAM  # type: ignore[assignment]
         try:
-            sol = qps.solve_problem(prob, solver=self.solver, verbose=False, **self.options)
+            with warnings.catch_warnings():
+                # qpsolvers calls osqp.solve() without raise_error, which osqp >= 1.0
+                # flags on every call; the warning is addressed to qpsolvers, not to us.
+                warnings.filterwarnings("ignore", "The default value of raise_error")
+                sol = qps.solve_problem(prob, solver=self.solver, verbose=False, **self.options)
         finally:
             sys.stdout = old
         if not sol.found or sol.x is None:

@@ -1,0 +1,275 @@
+"""Allocation registry, the pseudo-inverse (Eq. 19) and closed form (Eq. 20), input
+checks, failure injection (fallback, never an exception) and silence on stdout."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_allocation_strategies import VEHICLE, Request, requests
+
+from qprover import allocation
+from qprover.allocation import AllocationResult, Allocator, available, get
+from qprover.allocation.backends import SOLVED, available_backends, make_backend
+from qprover.allocation.problem import AllocationQP, default_weights
+from qprover.allocation.pseudo_inverse import clipped_pseudo_inverse
+from qprover.errors import ParameterError, SolverNotFoundError
+from qprover.vehicle import VehicleParams
+
+ALLOCATORS = ["pinv", "closed-form", "qp", "qp-exact"]
+REQ: Request = ([60.0, 12.0], [3.0, -2.0, 1.0, 4.0], [-28.6] * 4, [14.6] * 4)
+
+
+# -- registry -------------------------------------------------------------------------------
+
+
+def test_registry_lists_the_four_allocators() -> None:
+    assert available() == ALLOCATORS == list(allocation.REGISTRY)
+
+
+@pytest.mark.parametrize("name", ALLOCATORS)
+def test_get_builds_an_allocator_for_the_paper_vehicle(name: str) -> None:
+    alloc = get(name)
+    assert isinstance(alloc, Allocator)
+    assert alloc.name == name
+    res = alloc.allocate(*REQ)
+    assert isinstance(res, AllocationResult)
+    assert res.forces.shape == (4,) and res.forces.dtype == float
+    assert res.status == "solved" and not res.fallback and res.solve_time_s > 0.0
+
+
+def test_unknown_allocator_and_option_raise_parameter_error() -> None:
+    with pytest.raises(ParameterError, match=r"allocator 'lp' is unknown.*'qp-exact'"):
+        get("lp")
+    with pytest.raises(ParameterError, match="bad option"):
+        get("pinv", weights=(1.0, 1.0))
+    with pytest.raises(ParameterError, match="bad option"):
+        get("qp-exact", tolerance=1e-3)
+
+
+def test_unknown_backend_and_missing_qpsolvers_solver() -> None:
+    with pytest.raises(ParameterError, match="backend = 'gurobi' is unknown"):
+        get("qp", backend="gurobi")
+    with pytest.raises(SolverNotFoundError, match=r"qpsolvers has no solver 'nosuch'.*pip install"):
+        get("qp", backend="qpsolvers:nosuch")
+    with pytest.raises(ParameterError, match="bad OSQP setting"):
+        get("qp", backend_options={"not_a_setting": 1})
+    assert "osqp" in available_backends() and "qpsolvers:daqp" in available_backends()
+
+
+def test_qp_exposes_weights_and_regularization() -> None:
+    b = VEHICLE.b
+    for name in ("qp", "qp-exact"):
+        alloc = get(name)
+        assert alloc.weights == (1.0, 1.0 / b) == default_weights(VEHICLE)
+        assert alloc.regularization == 1e-3
+        alloc = get(name, weights=(2.0, 3.0), regularization=1e-5)
+        assert alloc.weights == (2.0, 3.0) and alloc.regularization == 1e-5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"weights": (0.0, 1.0)}, r"weights\[0\] \(w_X\) = 0.0 is out of range"),
+        ({"weights": (1.0, -2.0)}, r"weights\[1\] \(w_psi\) = -2.0 is out of range"),
+        ({"weights": (1.0,)}, r"weights = \(1.0,\): expected \(w_X, w_psi\)"),
+        ({"weights": 3.0}, r"weights = 3.0: expected \(w_X, w_psi\)"),
+        ({"regularization": 0.0}, "regularization = 0.0 is out of range"),
+        ({"regularization": float("nan")}, "regularization = nan is not finite"),
+    ],
+)
+def test_bad_qp_parameters_name_the_field(kwargs: dict, match: str) -> None:
+    for name in ("qp", "qp-exact"):
+        with pytest.raises(ParameterError, match=match):
+            get(name, **kwargs)
+
+
+def test_allocators_follow_the_vehicle_geometry() -> None:
+    wide = VehicleParams.paper(b=0.4, a=0.5)
+    p = AllocationQP.for_vehicle(wide)
+    assert (p.a, p.b) == (0.5, 0.4)
+    # A pure moment on the wide vehicle: DP = +-M / (4 b) per wheel (Eq. 20).
+    res = get("closed-form", vehicle=wide).allocate([0.0, 4.0], [0.0] * 4, [-50] * 4, [50] * 4)
+    np.testing.assert_allclose(res.forces, [2.5, 2.5, -2.5, -2.5], rtol=0, atol=1e-12)
+    ex = get("qp-exact", vehicle=wide, regularization=1e-9)
+    ex_res = ex.allocate([0.0, 4.0], [0.0] * 4, [-50] * 4, [50] * 4)
+    np.testing.assert_allclose(ex_res.forces, res.forces, atol=1e-6)
+
+
+# -- Eqs. 19-20 -----------------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(0.05, 1.0),
+    st.floats(0.05, 1.0),
+    st.lists(st.floats(-200, 200), min_size=2, max_size=2),
+    st.lists(st.floats(-50, 50), min_size=4, max_size=4),
+)
+def test_closed_form_equals_pinv(a: float, b: float, wrench: list, lat: list) -> None:
+    vehicle = VehicleParams.paper(a=a, b=b)
+    bounds = ([-1e3] * 4, [1e3] * 4)
+    x_pinv = get("pinv", vehicle=vehicle).allocate(wrench, lat, *bounds).forces
+    x_cf = get("closed-form", vehicle=vehicle).allocate(wrench, lat, *bounds).forces
+    np.testing.assert_allclose(x_cf, x_pinv, rtol=0, atol=1e-12 * (1 + np.max(np.abs(x_pinv))))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(requests())
+def test_pinv_delivers_the_wrench_and_reports_saturation(req: Request) -> None:
+    """A_t x = F* - A_l F_l exactly (Eq. 19); ``saturated`` iff a wheel leaves/touches its box."""
+    res = get("pinv").allocate(*req)
+    p = AllocationQP.for_vehicle(VEHICLE)
+    t = p.target(req[0], req[1])
+    np.testing.assert_allclose(p.A_t @ res.forces, t, rtol=0, atol=1e-9)
+    lo, hi = np.array(req[2]), np.array(req[3])
+    outside = np.any(res.forces <= lo + 1e-9) or np.any(res.forces >= hi - 1e-9)
+    assert res.saturated == outside
+
+
+def test_pinv_hand_values() -> None:
+    # Eq. 20 with b = 0.23: DP_i = F_X/4 +- M/(4 b); lateral forces enter through
+    # A_l = [[0]*4, [-a, a, a, -a]] (Eq. 18): F_l = (1, 0, 0, 0) adds a moment of -a.
+    x = get("pinv").allocate([8.0, 0.92], [1.0, 0.0, 0.0, 0.0], [-50] * 4, [50] * 4).forces
+    m = 0.92 + 0.35
+    np.testing.assert_allclose(x, [2 + m / 0.92, 2 + m / 0.92, 2 - m / 0.92, 2 - m / 0.92])
+
+
+def test_clipped_pseudo_inverse_clips_each_wheel() -> None:
+    x = clipped_pseudo_inverse(0.23, 100.0, 30.0, [-28.6] * 4, [14.6, 14.6, 14.6, 5.0])
+    right = 25.0 + 30.0 / 0.92
+    left = 25.0 - 30.0 / 0.92
+    assert x == [14.6, 14.6, max(left, -28.6), min(left, 5.0)]
+    assert right > 14.6
+
+
+# -- input checks ---------------------------------------------------------------------------
+
+BAD_INPUTS = [
+    (([np.nan, 0.0], [0.0] * 4, [-1.0] * 4, [1.0] * 4), "expected finite values"),
+    (([0.0, 0.0], [0.0, np.inf, 0.0, 0.0], [-1.0] * 4, [1.0] * 4), "expected finite values"),
+    (([0.0, 0.0], [0.0] * 4, [-1.0, -1.0, 2.0, -1.0], [1.0] * 4), "lower <= upper"),
+    (([0.0, 0.0], [0.0] * 4, [-1.0] * 4, [1.0, 1.0, np.nan, 1.0]), "finite bounds"),
+    (([0.0, 0.0], [0.0] * 4, [-np.inf] * 4, [1.0] * 4), "finite bounds"),
+    (([0.0, 0.0, 0.0], [0.0] * 4, [-1.0] * 4, [1.0] * 4), "expected 2, 4, 4 and 4 real numbers"),
+    (([0.0, 0.0], [0.0] * 3, [-1.0] * 4, [1.0] * 4), "expected 2, 4, 4 and 4 real numbers"),
+    (([0.0, 0.0], [0.0] * 4, np.zeros((4, 1)), [1.0] * 4), "expected 2, 4, 4 and 4 real numbers"),
+    (([0.0, "x"], [0.0] * 4, [-1.0] * 4, [1.0] * 4), "expected 2, 4, 4 and 4 real numbers"),
+    ((None, [0.0] * 4, [-1.0] * 4, [1.0] * 4), "expected 2, 4, 4 and 4 real numbers"),
+]
+
+
+@pytest.mark.parametrize("name", ALLOCATORS)
+@pytest.mark.parametrize(("req", "match"), BAD_INPUTS)
+def test_bad_requests_raise_parameter_error(name: str, req: tuple, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        get(name).allocate(*req)
+
+
+@pytest.mark.parametrize("name", ALLOCATORS)
+def test_array_tuple_and_list_inputs_agree(name: str) -> None:
+    alloc = get(name)
+    x_list = alloc.allocate(*REQ).forces
+    x_arr = alloc.allocate(*(np.array(v) for v in REQ)).forces
+    x_tup = alloc.allocate(*(tuple(v) for v in REQ)).forces
+    np.testing.assert_allclose(x_arr, x_list, atol=1e-9)
+    np.testing.assert_allclose(x_tup, x_list, atol=1e-9)
+
+
+# -- failure injection ----------------------------------------------------------------------
+
+
+class _Raises:
+    name = "raises"
+
+    def __init__(self, problem: AllocationQP) -> None:
+        pass
+
+    def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+        raise RuntimeError("solver crashed")
+
+
+class _NotSolved:
+    name = "not-solved"
+
+    def __init__(self, problem: AllocationQP) -> None:
+        pass
+
+    def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+        return [0.0] * 4, "not-solved: primal infeasible"
+
+
+class _NaN:
+    name = "nan"
+
+    def __init__(self, problem: AllocationQP) -> None:
+        pass
+
+    def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+        return np.array([1.0, np.nan, 0.0, 0.0]), SOLVED
+
+
+@pytest.mark.parametrize(
+    ("backend", "options", "status"),
+    [
+        (_Raises, {}, "raises: RuntimeError: solver crashed"),
+        (_NotSolved, {}, "not-solved: primal infeasible"),
+        (_NaN, {}, "nan: non-finite or malformed solution"),
+        ("osqp", {"max_iter": 1}, "osqp: OSQP_MAX_ITER_REACHED"),
+        ("cvxpy", {"solver": "NO_SUCH_SOLVER"}, "cvxpy: SolverError"),
+    ],
+)
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests())
+def test_failing_backend_falls_back_to_clipped_pinv(
+    backend: object, options: dict, status: str, req: Request
+) -> None:
+    alloc = get("qp", backend=backend, backend_options=options)
+    for k in (1, 2):
+        res = alloc.allocate(*req)  # never raises
+        assert res.fallback and res.status.startswith(status)
+        assert alloc.fallbacks == k and alloc.calls == k
+        p = alloc.problem
+        t = p.target(req[0], req[1])
+        expected = clipped_pseudo_inverse(p.b, float(t[0]), float(t[1]), req[2], req[3])
+        np.testing.assert_allclose(res.forces, expected, rtol=0, atol=1e-12)
+        assert np.all(res.forces >= np.array(req[2])) and np.all(res.forces <= np.array(req[3]))
+    assert alloc.last_failure.startswith(status)
+    alloc.reset()
+    assert alloc.fallbacks == 0 and alloc.calls == 0
+
+
+def test_backend_factory_receives_the_problem_and_options() -> None:
+    seen: dict = {}
+
+    class Probe:
+        name = "probe"
+
+        def __init__(self, problem: AllocationQP, **opts: object) -> None:
+            seen.update(problem=problem, opts=opts)
+
+        def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+            return [0.5, 0.5, 0.5, 0.5], SOLVED
+
+    alloc = get("qp", backend=Probe, backend_options={"k": 1}, weights=(1.0, 2.0))
+    assert seen["opts"] == {"k": 1} and seen["problem"].weights == (1.0, 2.0)
+    res = alloc.allocate(*REQ)
+    assert not res.fallback and list(res.forces) == [0.5] * 4
+    assert isinstance(make_backend(Probe, alloc.problem), Probe)
+
+
+# -- silence --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "backend", ["osqp", "cvxpy", *[b for b in available_backends() if b.startswith("qpsolvers:")]]
+)
+def test_qp_prints_nothing(backend: str, capfd: pytest.CaptureFixture[str]) -> None:
+    """Nothing on stdout (fd 1 included), saturated or not: OSQP would otherwise print
+    "Polishing not needed" on every unsaturated solve and HiGHS a banner once."""
+    alloc = get("qp", backend=backend)
+    for req in (REQ, ([0.0, 0.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4), ([300.0, 90.0], *REQ[1:])):
+        alloc.allocate(*req)
+    out, _ = capfd.readouterr()
+    assert out == ""

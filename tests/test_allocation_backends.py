@@ -1,0 +1,98 @@
+"""Every QP back end against the exact optimum (``qp-exact``, itself checked against a
+rational oracle in test_allocation_exact.py), saturated or not.
+
+Accuracy targets (issue 4), for the iterative back ends: every wheel force within
+1e-3 N of the optimum, the delivered wrench ``A_t x`` within 1e-4 (N, N m) of the
+optimum's, bounds violated by at most 1e-6 N. Measured on the benchmark stream
+(benchmarks/bench_allocation.py) with the default settings: OSQP about 2e-6 N per wheel
+and 1e-6 on the wrench; cvxpy/Clarabel about 1e-6 N. The targets, not the measured
+values, are asserted, so the tests leave room for other platforms' rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from test_allocation_strategies import VEHICLE, Request, requests
+
+from qprover.allocation import get
+from qprover.allocation.backends import available_backends
+
+TOL_WHEEL = 1e-3  # [N]
+TOL_WRENCH = 1e-4  # [N, N m]
+TOL_BOUND = 1e-6  # [N]
+# HiGHS (through qpsolvers) sets a side total of ~6e-5 N to 0 whatever its tolerances
+# (measured: wrench error 1.2e-4 on a tie); it meets the per-wheel target only.
+TOL_WRENCH_BY_BACKEND = {"qpsolvers:highs": 1e-3}
+
+WEIGHTS = {
+    "neutral": None,  # (1, 1/b)
+    "unit": (1.0, 1.0),  # a weak moment priority (b^2 of neutral)
+    "moment": (1.0, 4.0 / VEHICLE.b),  # a strong moment priority (16x neutral)
+}
+QPSOLVERS = [b for b in available_backends() if b.startswith("qpsolvers:")]
+
+# One allocator per configuration, kept across examples: hypothesis then feeds each
+# persistent OSQP workspace an unrelated request per call, as the benchmark does.
+_CACHE: dict[tuple, object] = {}
+
+
+def _alloc(name: str, **options: object) -> object:
+    key = (name, *sorted((k, repr(v)) for k, v in options.items()))
+    if key not in _CACHE:
+        _CACHE[key] = get(name, **options)
+    return _CACHE[key]
+
+
+def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
+    qp = _alloc("qp", backend=backend, weights=weights)
+    ref = _alloc("qp-exact", weights=weights).allocate(*req)  # type: ignore[attr-defined]
+    res = qp.allocate(*req)  # type: ignore[attr-defined]
+    assert not res.fallback, res.status
+    x, x_ref = res.forces, ref.forces
+    At = VEHICLE.A_t
+    assert np.max(np.abs(x - x_ref)) <= TOL_WHEEL, (x, x_ref)
+    tol_w = TOL_WRENCH_BY_BACKEND.get(backend, TOL_WRENCH)
+    assert np.max(np.abs(At @ x - At @ x_ref)) <= tol_w, (At @ x, At @ x_ref)
+    lo, hi = np.array(req[2]), np.array(req[3])
+    assert np.all(x >= lo - TOL_BOUND) and np.all(x <= hi + TOL_BOUND)
+    assert res.saturated == ref.saturated or np.min(np.abs(np.r_[x - lo, hi - x])) < 1e-6
+
+
+@pytest.mark.parametrize("weights", list(WEIGHTS), ids=list(WEIGHTS))
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests())
+def test_osqp_matches_the_exact_optimum(weights: str, req: Request) -> None:
+    check_backend("osqp", WEIGHTS[weights], req)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests())
+def test_cvxpy_reference_matches_the_exact_optimum(req: Request) -> None:
+    check_backend("cvxpy", None, req)
+
+
+@pytest.mark.parametrize("backend", QPSOLVERS)
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests())
+def test_qpsolvers_backends_match_the_exact_optimum(backend: str, req: Request) -> None:
+    check_backend(backend, None, req)
+
+
+def test_osqp_default_tolerance_is_not_enough() -> None:
+    """Why the back end tightens OSQP: at OSQP's own defaults (1e-3 tolerances, no
+    polishing) the split between the two wheels of a side, pinned only by the eps
+    term, is off by far more than 1e-3 N on ordinary requests."""
+    loose = get("qp", backend_options={"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False})
+    ref = get("qp-exact")
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(200):
+        lo = list(-rng.uniform(5, 30, 4))
+        hi = list(rng.uniform(3, 20, 4))
+        req = ([rng.uniform(-60, 60), rng.uniform(-20, 20)], list(rng.uniform(-10, 10, 4)), lo, hi)
+        worst = max(
+            worst, float(np.max(np.abs(loose.allocate(*req).forces - ref.allocate(*req).forces)))
+        )
+    assert worst > 10 * TOL_WHEEL
