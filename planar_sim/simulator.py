@@ -721,6 +721,10 @@ class Simulator:
         self._space.gravity = (0.0, 0.0)
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
+        # The public property setters, called directly: assigning through the instance
+        # goes through pymunk's Python-level __setattr__ mixin, which costs as much again.
+        self._set_force = pymunk.Body.force.fset  # type: ignore[attr-defined]
+        self._set_torque = pymunk.Body.torque.fset  # type: ignore[attr-defined]
 
         self.reset()
 
@@ -912,8 +916,8 @@ class Simulator:
             bad = bad or f"yaw rate {rn:.6g} rad/s"
         if bad:
             self._diverged(bad)
-        body.force = (c * FX - sn * FY, sn * FX + c * FY)  # world frame [N]
-        body.torque = MZ  # [N m]
+        self._set_force(body, (c * FX - sn * FY, sn * FX + c * FY))  # world frame [N]
+        self._set_torque(body, MZ)  # [N m]
         self._space.step(h)
         ws = self._wheels  # commit: swap the scratch buffers in (inline _WheelSet.commit)
         ws.omega, ws.omega_n = ws.omega_n, ws.omega
