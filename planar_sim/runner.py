@@ -306,9 +306,9 @@ class ClosedLoop:
                 t = k * Tc
                 m = sim.measure()
                 tau = ctrl.step(t, m)
-                st = sim.state
+                sv = sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
                 rp = ref.sample(t)
-                pr = ref.project(st.x, st.y)
+                pr = ref.project(sv[0], sv[1])
                 path_speed = (pr.s_arc - s_prev) / Tc if k else 0.0
                 s_prev = pr.s_arc
                 diag = ctrl.diagnostics
@@ -316,15 +316,11 @@ class ClosedLoop:
                     columns, diag_keys = _columns(diag)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
                 row: list[float] = [
-                    t, st.x, st.y, st.psi, st.vx, st.vy, st.yaw_rate,
-                    rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
-                    pr.d, pr.psi, pr.s_arc, st.psi - pr.psi, path_speed,
+                    t, rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
+                    pr.d, pr.psi, pr.s_arc, sv[2] - pr.psi, path_speed,
                     m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
                 ]
-                row += st.wheel_speeds.tolist()
-                row += st.slips.tolist()
-                row += st.d_l.tolist()
-                row += st.wheel_forces.ravel().tolist()
+                row += sv
                 row += m.wheel_speeds.tolist()
                 row += tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
                 for key, is_vec in diag_keys:
@@ -359,12 +355,10 @@ class ClosedLoop:
 
 
 def _columns(diag: dict[str, Any]) -> tuple[list[str], list[tuple[str, bool]]]:
-    cols = ["t", "x", "y", "psi", "vx", "vy", "yaw_rate"]
-    cols += ["ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
+    cols = ["t", "ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
     cols += ["cross_track", "path_psi", "path_s", "heading_error", "path_speed"]
     cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
-    cols += [f"omega_{i}" for i in _W] + [f"slip_{i}" for i in _W] + [f"d_l_{i}" for i in _W]
-    cols += [f"force_{a}_{i}" for i in _W for a in ("x", "y")]  # (4, 2) row-major
+    cols += list(Simulator.LOG_FIELDS)
     cols += [f"meas_omega_{i}" for i in _W]
     cols += [f"torque_{i}" for i in _W]
     keys: list[tuple[str, bool]] = []

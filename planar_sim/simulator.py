@@ -983,6 +983,41 @@ class Simulator:
         self._snapshot = snap
         return snap
 
+    #: Names of :meth:`log_values`, in order (wheel blocks ``name_1 .. name_4``).
+    LOG_FIELDS: tuple[str, ...] = (
+        "x", "y", "psi", "vx", "vy", "yaw_rate",
+        *(f"{name}_{i}" for name in ("omega", "slip", "d_l", "force_x", "force_y")
+          for i in range(1, 5)),
+    )
+
+    def log_values(self) -> list[float]:
+        """The current state as plain floats, in the order of :attr:`LOG_FIELDS`.
+
+        The closed-loop host logs this at every control step; it holds the same values as
+        :attr:`state` (pose, body velocity, then per wheel the spin rate, slip, lateral
+        displacement, drawbar pull and lateral force) without building arrays.
+        """
+        body = self._body
+        X, Y = body.position
+        psi = body.angle
+        vxw, vyw = body.velocity
+        r = body.angular_velocity
+        c, sn = math.cos(psi), math.sin(psi)
+        u = c * vxw + sn * vyw
+        w = c * vyw - sn * vxw
+        R = self._R
+        ws = self._wheels
+        floor = self.slip_floor
+        py = self._py
+        omega = ws.omega
+        out = [X, Y, psi, u, w, r]
+        out += omega
+        out += [slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)]
+        out += ws.dl
+        out += ws.fx
+        out += ws.fy
+        return out
+
     def measure(self) -> Measurement:
         """What the rover's sensors report now (see :mod:`planar_sim.sensors`).
 
