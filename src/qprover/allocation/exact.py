@@ -23,18 +23,20 @@ levels solve the piecewise-linear system
 with ``S_side(lambda) = sum_i clip(lambda, lower_i, upper_i)``. On a *cell* (each
 wheel either free, at its lower or at its upper bound) ``S_side = k lambda + m``
 (k free wheels, m the sum of the pinned bounds) and the system is linear, 2 x 2, with
-determinant ``eps^2 + eps alpha (k_R + k_L) + (alpha^2 - beta^2) k_R k_L > 0``. The
-objective is strictly convex, so exactly one cell holds a solution consistent with
-its own assumptions (free levels inside their boxes, pinned wheels with multipliers
-of the right sign), and that solution is the optimum.
+determinant ``eps^2 + eps alpha (k_R + k_L) + (alpha^2 - beta^2) k_R k_L > 0``. A cell
+whose solution is consistent with the cell's own assumptions (free levels inside
+their boxes, pinned wheels with multipliers of the sign that keeps them pinned)
+satisfies the KKT conditions, so it gives the optimum, which is unique because the
+objective is strictly convex (at a tie, neighbouring cells give the same point).
 
 The solver starts from the all-free cell (the ridge solution), moves to the cell the
 new levels fall in, and stops at the first self-consistent cell: a finite active-set
 (piecewise-linear Newton) iteration. If it has not stopped after ``_MAX_ITER`` moves,
 it enumerates the 81 cells (never seen in the tests; counted in ``exhaustive_calls``).
-Only rounding separates the answer from the optimum; the acceptance tolerances are
-1e-12 relative (see :func:`solve_levels`). Plain floats throughout: no numpy in the
-loop.
+Only rounding separates the answer from the optimum: a cell is accepted at a tie
+when it is consistent to 1e-12 relative (see ``_violation``). Checked against an
+exact rational-arithmetic KKT enumeration to 1e-9 N (tests/test_allocation_exact.py).
+Plain floats throughout: no numpy in the loop (about 1.5 us of the 5 us per call).
 """
 
 from __future__ import annotations

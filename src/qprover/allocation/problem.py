@@ -45,11 +45,11 @@ __all__ = [
     "unpack_request",
 ]
 
-#: Default eps of the QP (dimensionless relative to ``W^2``: the weights are in 1/N
-#: and 1/(N m), so every term of the objective is in N^2). Small enough that the
-#: bias it adds to the unsaturated answer is ``eps / (4 w_X^2)`` relative (2.5e-5 %
-#: of the request at the neutral weights), large enough to fix the split between the
-#: two wheels of a side, whose curvature it alone sets. See docs/allocation.md.
+#: Default eps of the QP [1/N^2] (the weights are in 1/N and 1/(N m), so the objective
+#: is dimensionless). Small enough that it shrinks the unsaturated answer by only
+#: ``eps / (4 w_X^2)`` and ``eps / (4 w_psi^2 b^2)`` relative (0.025 % at the neutral
+#: weights), large enough that OSQP resolves the split between the two wheels of a
+#: side, whose curvature it alone sets (measured in docs/allocation.md).
 DEFAULT_REGULARIZATION = 1e-3
 
 
@@ -153,8 +153,8 @@ class AllocationQP:
         ``(w_X, w_psi)`` [1/N, 1/(N m)]: the priority of the force and of the moment
         residual; both > 0.
     regularization : float
-        ``eps`` > 0 [dimensionless with the weights' units]: the weight of ``||x||^2``,
-        which makes the optimum unique and splits each side's total between its wheels.
+        ``eps`` > 0 [1/N^2]: the weight of ``||x||^2``, which makes the optimum unique
+        and splits each side's total between its wheels.
     """
 
     a: float
@@ -225,7 +225,7 @@ class AllocationQP:
         return np.diag(self.weights)
 
     def hessian(self) -> NDArray[np.float64]:
-        """(4, 4) ``P = 2 (A_t' W^2 A_t + eps I)`` [dimensionless with W^2's units]."""
+        """(4, 4) ``P = 2 (A_t' W^2 A_t + eps I)`` [1/N^2]."""
         al, be, eps = self.alpha, self.beta, self.regularization
         return 2.0 * np.array(
             [
@@ -253,19 +253,25 @@ class AllocationQP:
     # -- evaluation (tests, diagnostics) ---------------------------------------------------
 
     def objective(self, x: ArrayLike, target: ArrayLike) -> float:
-        """``||W (A_t x - t)||^2 + eps ||x||^2`` [N^2 with the weights' units]."""
+        """``||W (A_t x - t)||^2 + eps ||x||^2`` [dimensionless]."""
         xv = np.asarray(x, dtype=float)
         r = self.W @ (self.A_t @ xv - np.asarray(target, dtype=float))
         return float(r @ r + self.regularization * (xv @ xv))
 
     def weighted_residual(self, x: ArrayLike, target: ArrayLike) -> float:
-        """``||W (A_t x - t)||``: how far the delivered wrench is from the request."""
+        """``||W (A_t x - t)||`` [dimensionless]: how far the delivered wrench is from
+        the request, in the weights' metric."""
         xv = np.asarray(x, dtype=float)
         r = self.W @ (self.A_t @ xv - np.asarray(target, dtype=float))
         return float(np.sqrt(r @ r))
 
     def ridge_solution(self, target: ArrayLike) -> NDArray[np.float64]:
-        """The unconstrained optimum ``(A_t' W^2 A_t + eps I)^-1 A_t' W^2 t`` (4,) [N]."""
+        """The unconstrained optimum ``(A_t' W^2 A_t + eps I)^-1 A_t' W^2 t`` (4,) [N].
+
+        A generic float solve of the 4 x 4 system: accurate to about
+        ``1e-16 cond(P) |x|`` (cond(P) ~ 4 max(w_X, w_psi b)^2 / eps), enough for
+        diagnostics; ``qp-exact`` is the accurate path.
+        """
         tv = np.asarray(target, dtype=float)
         return np.asarray(
             np.linalg.solve(self.hessian(), -self.linear_term(float(tv[0]), float(tv[1]))),
