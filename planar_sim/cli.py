@@ -131,3 +131,30 @@ def analyze_slip_loop(
         raise typer.Exit(2) from None
     typer.echo(study.summary())
     typer.echo(f"wrote {len(study.files)} files to {out}/ (margins.json, loopshaped.json, ...)")
+
+
+@app.command()
+def regress(
+    update: bool = typer.Option(False, "--update", help="Rewrite the golden metrics."),
+    golden: Path = typer.Option(Path("tests/regression/golden.json"), help="Golden file."),
+) -> None:
+    """Check tracking metrics against the golden file (or rewrite it with --update)."""
+    from . import regression
+
+    def progress(name: str, stack: str) -> None:
+        typer.echo(f"  running {name} / {stack}", err=True)
+
+    if update:
+        data = regression.update(golden, progress)
+        n = sum(len(v) for v in data.values())
+        typer.echo(f"wrote {n} golden cases to {golden} (git diff shows what moved)")
+        return
+    if not golden.is_file():
+        typer.echo(f"error: no golden file at {golden}: run `qprover regress --update`", err=True)
+        raise typer.Exit(2)
+    findings = regression.check(golden, progress)
+    for f in findings:
+        typer.echo(f"REGRESSION {f}")
+    if findings:
+        raise typer.Exit(1)
+    typer.echo("no regression: every tracking metric within tolerance, no verdict flipped")

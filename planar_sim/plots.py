@@ -13,15 +13,15 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
-from qprover.metrics import StabilityCriterion  # noqa: E402
+from qprover.metrics import StabilityCriterion
 
-from .runner import RunResult, build_vehicle  # noqa: E402
-from .soil_report import save_figure  # noqa: E402
+from .runner import RunResult, build_vehicle
+from .soil_report import save_figure
 
 __all__ = [
     "plot_allocation",

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import os
+import re
 import tempfile
 import time
 from collections.abc import Callable

@@ -1,0 +1,163 @@
+"""CI regression on tracking error: golden metrics per (scenario, stack).
+
+The golden file (``tests/regression/golden.json`` in the repository) maps
+``scenario -> stack -> metrics``. :func:`check` re-runs every case and reports a
+:class:`Finding` for each tracking metric that got worse beyond its tolerance and for
+each flip of ``stable``. ``qprover regress`` prints them; ``--update`` rewrites the file
+after an intended change, so that ``git diff`` shows what moved.
+
+Tolerances (a metric may worsen by at most ``abs + rel * golden``; improvements pass):
+
+============================  ========  =====
+metric                        abs       rel
+============================  ========  =====
+``rms_cross_track_m``         0.005 m   5 %
+``max_cross_track_m``         0.01 m    5 %
+``rms_heading_error_rad``     0.005     5 %
+``max_heading_error_rad``     0.01      5 %
+``final_position_error_m``    0.02 m    5 %
+============================  ========  =====
+
+They absorb floating-point differences between machines and library versions (the
+plant is deterministic on one machine, bit for bit) but not a real loss of tracking.
+
+A case whose golden run is unstable is judged on its verdict and on when it fails: it
+must still fail, and not more than :data:`DIVERGENCE_SLACK_S` earlier. Its tracking
+metrics after the divergence describe a chaotic path and are not compared.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .runner import run_scenario, write_atomic
+from .scenario import load_scenario
+
+__all__ = [
+    "CASES",
+    "DEFAULT_GOLDEN",
+    "TOLERANCES",
+    "Finding",
+    "check",
+    "compute",
+    "update",
+]
+
+#: (scenario, stacks) re-run by the regression. The paper's scenario with every stack;
+#: each built-in with the baseline and the two QP stacks.
+CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("paper-right-bend", ("baseline", "model-based/pinv", "model-based/closed-form",
+                          "model-based/qp", "model-based/qp-exact")),
+    ("paper-right-bend-lete-sand", ("baseline", "model-based/qp")),
+    ("straight", ("baseline", "model-based/qp")),
+    ("circle", ("baseline", "model-based/qp")),
+    ("lane-change", ("baseline", "model-based/qp")),
+    ("s-curve", ("baseline", "model-based/qp")),
+    ("figure-eight", ("baseline", "model-based/qp-exact")),
+    ("straight-soil-mismatch", ("model-based/qp",)),
+)
+
+#: metric -> (absolute, relative) tolerance on a worsening.
+TOLERANCES: dict[str, tuple[float, float]] = {
+    "rms_cross_track_m": (0.005, 0.05),
+    "max_cross_track_m": (0.01, 0.05),
+    "rms_heading_error_rad": (0.005, 0.05),
+    "max_heading_error_rad": (0.01, 0.05),
+    "final_position_error_m": (0.02, 0.05),
+}
+
+#: How much earlier [s] an unstable case may fail than its golden run.
+DIVERGENCE_SLACK_S = 0.25
+
+#: Metrics stored in the golden file (the tracking ones, the verdict, and context).
+STORED = (*TOLERANCES, "stable", "diverged_at_s", "recovered", "slip_saturated_fraction",
+          "energy_J")
+
+DEFAULT_GOLDEN = Path("tests") / "regression" / "golden.json"
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One regression: a metric that worsened beyond tolerance, or a flipped verdict."""
+
+    scenario: str
+    stack: str
+    metric: str
+    golden: Any
+    now: Any
+    allowed: float | None
+
+    def __str__(self) -> str:
+        if self.allowed is None:
+            return f"{self.scenario} / {self.stack}: {self.metric} was {self.golden}, now {self.now}"
+        return (f"{self.scenario} / {self.stack}: {self.metric} worsened from {self.golden:.5g} "
+                f"to {self.now:.5g} (allowed up to {self.allowed:.5g})")
+
+
+def compute(
+    cases: Sequence[tuple[str, Sequence[str]]] = CASES,
+    progress: Callable[[str, str], None] | None = None,
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Run every case; return ``scenario -> stack -> stored metrics``."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for name, stacks in cases:
+        sc = load_scenario(name)
+        for stack in stacks:
+            if progress is not None:
+                progress(name, stack)
+            m = run_scenario(sc, stack).metrics.to_dict()
+            out.setdefault(name, {})[stack] = {k: m[k] for k in STORED}
+    return out
+
+
+def compare(
+    golden: dict[str, dict[str, dict[str, Any]]],
+    now: dict[str, dict[str, dict[str, Any]]],
+) -> list[Finding]:
+    """The findings of ``now`` against ``golden`` (missing cases are findings too)."""
+    findings: list[Finding] = []
+    for name, stacks in golden.items():
+        for stack, g in stacks.items():
+            n = now.get(name, {}).get(stack)
+            if n is None:
+                findings.append(Finding(name, stack, "(case)", "present", "missing", None))
+                continue
+            if bool(g["stable"]) != bool(n["stable"]):
+                findings.append(Finding(name, stack, "stable", g["stable"], n["stable"], None))
+                continue
+            if not g["stable"]:
+                t_g, t_n = g["diverged_at_s"], n["diverged_at_s"]
+                if t_g is not None and t_n is not None and t_n < t_g - DIVERGENCE_SLACK_S:
+                    findings.append(Finding(name, stack, "diverged_at_s", t_g, t_n, None))
+                continue
+            for metric, (a, r) in TOLERANCES.items():
+                allowed = g[metric] + a + r * abs(g[metric])
+                if n[metric] > allowed:
+                    findings.append(Finding(name, stack, metric, g[metric], n[metric], allowed))
+    return findings
+
+
+def check(
+    golden_path: Path = DEFAULT_GOLDEN,
+    progress: Callable[[str, str], None] | None = None,
+) -> list[Finding]:
+    """Re-run the golden file's cases and return the regressions (empty: all pass)."""
+    golden = json.loads(Path(golden_path).read_text())
+    cases = [(name, tuple(stacks)) for name, stacks in golden.items()]
+    return compare(golden, compute(cases, progress))
+
+
+def update(
+    golden_path: Path = DEFAULT_GOLDEN,
+    progress: Callable[[str, str], None] | None = None,
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Recompute every case of :data:`CASES` and rewrite the golden file atomically."""
+    data = compute(CASES, progress)
+    text = json.dumps(data, indent=2, sort_keys=True) + "\n"
+    write_atomic(Path(golden_path), lambda p: p.write_text(text))
+    return data
+
