@@ -32,7 +32,8 @@ __all__ = ["ACCURATE_OPTIONS", "QpsolversBackend"]
 ACCURATE_OPTIONS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
     "scs": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 100000},
-    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+    # Clarabel reports AlmostSolved at 1e-12 on some requests; 1e-11 is its tightest.
+    "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11},
     # HiGHS regularises the QP Hessian by 1e-7 by default. Even without it, it returns
     # 0 for a side whose optimal total is ~1e-4 N (a wrench error ~1e-4, measured).
     "highs": {"qp_regularization_value": 1e-12},
