@@ -289,7 +289,7 @@ class ClosedLoop:
         ctrl.reset()
         ref.reset()
         rate = sc.controller.rate_hz
-        n_ctrl = int(round(sc.duration_s * rate))
+        n_ctrl = round(sc.duration_s * rate)
         Tc = 1.0 / rate
         nsub = self.steps_per_control
 
@@ -299,6 +299,7 @@ class ClosedLoop:
         error: str | None = None
         s_prev = 0.0
         k = 0
+        written = 0  # rows of the log filled so far
         report_every = max(1, n_ctrl // 200)
         wall0 = time.perf_counter()
         try:
@@ -331,6 +332,7 @@ class ClosedLoop:
                         row.append(v)
                 assert buf is not None
                 buf[k] = row
+                written = k + 1
                 for _ in range(nsub):
                     sim.step(tau)
                 if progress is not None and k % report_every == 0:
@@ -343,10 +345,10 @@ class ClosedLoop:
         wall = time.perf_counter() - wall0
         if progress is not None:
             progress(min(k * Tc, sc.duration_s), sc.duration_s)
-        if columns is None or buf is None or k < 2:
-            raise SimulationError(f"the run stopped after {k} control steps: {error}",
+        if columns is None or buf is None or written < 2:
+            raise SimulationError(f"the run stopped after {written} control steps: {error}",
                                   last_state=sim.state)
-        data = buf[:k]
+        data = buf[:written]
         # Derived columns, vectorised after the loop: rim speeds R omega [m/s].
         omega = data[:, [columns.index(f"omega_{i}") for i in _W]]
         data = np.hstack([data, self.vehicle.radius * omega])
@@ -441,7 +443,7 @@ def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:
     true_soil = terrain if isinstance(terrain, Soil) else terrain.default
     estimate = build_soil(sc.estimate, "estimate") if sc.estimate is not None else true_soil
     ratio = 1.0 / (sc.controller.rate_hz * sc.simulation.dt)
-    nsub = int(round(ratio))
+    nsub = round(ratio)
     if nsub < 1 or abs(ratio - nsub) > 1e-9 * ratio:
         raise ScenarioError(
             f"controller.rate_hz = {sc.controller.rate_hz:g} and simulation.dt = "

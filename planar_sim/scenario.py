@@ -139,7 +139,7 @@ class SlipGainsSpec(_Strict):
 class LoopShapedSpec(_Strict):
     """``[controller.loopshaped]``: targets of the slip-PI loop-shaping design."""
 
-    crossover_rad_s: float = Field(60.0, gt=0)
+    crossover_rad_s: float = Field(5.0, gt=0)
     min_phase_margin_deg: float = Field(45.0, gt=0, lt=90)
     max_sensitivity: float = Field(2.0, gt=1)
 

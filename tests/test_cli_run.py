@@ -1,0 +1,70 @@
+"""The command line: run, compare, scenarios, scenario show, analyze slip-loop, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+from typer.testing import CliRunner
+
+from planar_sim.cli import app
+
+runner = CliRunner()
+SHORT = ["--set", "duration_s=1.0"]
+
+
+def test_run_writes_everything(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["run", "straight", "-c", "model-based/qp-exact", *SHORT,
+                              "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 0, res.output
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"metrics.json", "log.parquet", "scenario.toml", "trace.png", "heading.png",
+            "speed.png", "slips.png", "torques.png", "allocation.png"} <= names
+    meta = json.loads((tmp_path / "metrics.json").read_text())
+    assert meta["stack"] == "model-based/qp-exact" and meta["stable"] is True
+    assert len(pd.read_parquet(tmp_path / "log.parquet")) == 1000
+    # The resolved scenario reproduces the run's duration override.
+    assert "duration_s = 1.0" in (tmp_path / "scenario.toml").read_text()
+
+
+def test_compare_two_stacks(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["compare", "straight", "--controllers", "baseline,model-based/pinv",
+                              *SHORT, "--out", str(tmp_path), "-q", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    comp = json.loads((tmp_path / "comparison.json").read_text())
+    assert set(comp) == {"baseline", "model-based/pinv"}
+    assert "rms_cross_track_m" in comp["baseline"]
+    assert (tmp_path / "model-based_pinv" / "log.parquet").exists()
+
+
+def test_invalid_input_exits_2_and_writes_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    for args in (["run", "straight", "--set", "controller.gains.k_f=-1"],
+                 ["run", "straight", "--set", "duration_s=-1"],
+                 ["run", "no-such-scenario"],
+                 ["run", "straight", "-c", "model-based/nope"],
+                 ["compare", "straight", "--controllers", "baseline,bogus"]):
+        res = runner.invoke(app, [*args, "--out", str(out), "-q"])
+        assert res.exit_code == 2, (args, res.output)
+        assert not out.exists(), args
+    res = runner.invoke(app, ["run", "straight", "--set", "controller.gains.k_f=-1",
+                              "--out", str(out)])
+    assert "controller.gains.k_f" in res.output and "-1" in res.output
+
+
+def test_scenarios_and_show() -> None:
+    res = runner.invoke(app, ["scenarios"])
+    assert res.exit_code == 0 and "paper-right-bend" in res.output and "figure-eight" in res.output
+    res = runner.invoke(app, ["scenario", "show", "paper-right-bend"])
+    assert res.exit_code == 0 and 'path = "right-bend"' in res.output
+    assert runner.invoke(app, ["scenario", "show", "nope"]).exit_code == 2
+
+
+def test_analyze_slip_loop_margins(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["analyze", "slip-loop", "--out", str(tmp_path), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads((tmp_path / "margins.json").read_text())
+    rows = rows["rows"] if isinstance(rows, dict) else rows
+    keys = {"v0", "s0", "kp", "ki", "pm_deg", "ms", "bandwidth"}
+    assert keys <= set(rows[0])

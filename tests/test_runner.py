@@ -1,0 +1,170 @@
+"""The closed-loop host: results, logs, reliability (divergence, Ctrl-C, bad scenarios)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from planar_sim import SimulationError, Simulator
+from planar_sim.runner import build_closed_loop, run_scenario
+from planar_sim.scenario import (
+    ScenarioError,
+    apply_overrides,
+    builtin_names,
+    builtin_text,
+    load_scenario,
+    parse_scenario,
+    scenario_to_toml,
+)
+from qprover.terramechanics import Soil
+from qprover.vehicle import VehicleParams
+
+SHORT = ["duration_s=1.5"]
+
+
+@pytest.fixture(scope="module")
+def straight_run():
+    return run_scenario(load_scenario("straight", ["duration_s=3.0"]), "model-based/qp-exact")
+
+
+def test_log_has_one_row_per_control_step(straight_run) -> None:
+    r = straight_run
+    assert r.data.shape == (3000, len(r.columns))
+    assert np.all(np.isfinite(r["x"])) and np.all(np.isfinite(r["ctrl_DP_1"]))
+    np.testing.assert_allclose(np.diff(r["t"]), 1e-3, rtol=1e-9)
+    for name in ("ctrl_s_ref_1", "ctrl_lower_4", "ctrl_F_X", "ctrl_M_psi", "torque_3",
+                 "meas_vx", "ref_v", "cross_track", "slip_2", "rim_speed_1"):
+        assert name in r.columns
+    df = r.to_pandas()
+    assert isinstance(df, pd.DataFrame) and list(df.columns) == r.columns
+    np.testing.assert_array_equal(r["rim_speed_2"], 0.1 * r["omega_2"])
+
+
+def test_log_values_match_the_snapshot() -> None:
+    sim = Simulator(VehicleParams.paper(), Soil.paper_dry_sand())
+    sim.reset(vx=1.0, yaw_rate=0.3, wheel_speeds=(12.0, 9.0, 8.0, 11.0))
+    for _ in range(30):
+        sim.step((1.0, 2.0, -1.0, 0.5))
+    st = sim.state
+    expected = [st.x, st.y, st.psi, st.vx, st.vy, st.yaw_rate, *st.wheel_speeds, *st.slips,
+                *st.d_l, *st.wheel_forces[:, 0], *st.wheel_forces[:, 1]]
+    assert sim.log_values() == pytest.approx(expected, abs=0, rel=0)
+    assert len(Simulator.LOG_FIELDS) == len(expected)
+
+
+def test_straight_line_tracks(straight_run) -> None:
+    m = straight_run.metrics
+    assert m.stable and m.recovered and not m.partial
+    assert m.max_cross_track_m < 0.01
+
+
+def test_deterministic() -> None:
+    sc = load_scenario("paper-right-bend", SHORT)
+    a = run_scenario(sc, "model-based/qp")
+    b = run_scenario(sc, "model-based/qp")
+    cols = [c for c in a.columns if c != "ctrl_alloc_time_s"]
+    idx = [a.columns.index(c) for c in cols]
+    np.testing.assert_array_equal(a.data[:, idx], b.data[:, idx])
+
+
+def test_unattainable_request_reports_unstable_without_exception() -> None:
+    sc = load_scenario("paper-right-bend", ["reference.cruise_speed=3.0",
+                                            "reference.radius=0.3", "duration_s=5.0"])
+    r = run_scenario(sc, "model-based/qp")
+    assert not r.metrics.stable
+    assert r.metrics.diverged_at_s is not None and r.metrics.failure
+    assert not r.partial and r.data.shape[0] == 5000
+
+
+def test_divergence_keeps_partial_log(tmp_path: Path) -> None:
+    loop = build_closed_loop(load_scenario("straight", SHORT), "baseline")
+    sim = loop.simulator
+    real_step = sim.step
+    calls = {"n": 0}
+
+    def failing_step(tau):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 700:
+            raise SimulationError("injected divergence", last_state=sim.state)
+        real_step(tau)
+
+    sim.step = failing_step  # type: ignore[method-assign]
+    r = loop.run()
+    assert r.partial and "diverged" in (r.error or "")
+    assert r.data.shape[0] == 700 and not r.metrics.stable
+    r.save(tmp_path)
+    meta = json.loads((tmp_path / "metrics.json").read_text())
+    assert meta["partial"] is True and "injected" in meta["error"]
+    assert len(pd.read_parquet(tmp_path / "log.parquet")) == 700
+
+
+def test_interrupt_keeps_a_readable_partial_log(tmp_path: Path) -> None:
+    loop = build_closed_loop(load_scenario("straight", SHORT), "model-based/pinv")
+    ctrl = loop.controller
+    real = ctrl.step
+    calls = {"n": 0}
+
+    def interrupted(t, m):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 400:
+            raise KeyboardInterrupt
+        return real(t, m)
+
+    ctrl.step = interrupted  # type: ignore[method-assign]
+    r = loop.run()
+    assert r.partial and "interrupted" in (r.error or "")
+    r.save(tmp_path, csv=True)
+    df = pd.read_csv(tmp_path / "log.csv")
+    assert len(df) == 399
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
+
+
+def test_scenario_round_trip_and_builtins() -> None:
+    names = builtin_names()
+    for required in ("paper-right-bend", "straight", "circle", "lane-change", "s-curve",
+                     "figure-eight"):
+        assert required in names
+    for name in names:
+        sc = load_scenario(name)
+        assert sc.name == name
+        back = parse_scenario(__import__("tomllib").loads(scenario_to_toml(sc)))
+        assert back.model_dump() == sc.model_dump()
+    soils = {load_scenario(n).terrain.soil.preset for n in names}
+    assert len(soils) >= 2  # at least one built-in on another preset
+    assert "paper-right-bend" in builtin_text("paper-right-bend")
+
+
+def test_bad_scenarios_name_file_key_and_value(tmp_path: Path) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text(builtin_text("straight").replace("cruise_speed = 1.0", "cruise_speed = -1.0"))
+    with pytest.raises(ScenarioError, match=r"bad\.toml.*reference\.cruise_speed = -1\.0"):
+        build_closed_loop(load_scenario(f))
+    with pytest.raises(ScenarioError, match=r"controller\.rate_hz = 0"):
+        load_scenario("straight", ["controller.rate_hz=0"])
+    with pytest.raises(ScenarioError, match=r"terrain\.soil\.preset"):
+        load_scenario("straight", ["terrain.soil.preset='moon'"])
+    with pytest.raises(ScenarioError, match=r"unexpected_key"):
+        load_scenario("straight", ["controller.unexpected_key=1"])
+    with pytest.raises(ScenarioError, match=r"controller\.gains\.k_dpsi = -3"):
+        build_closed_loop(load_scenario("straight", ["controller.gains.k_dpsi=-3"]))
+    with pytest.raises(ScenarioError, match="whole number of physics steps"):
+        build_closed_loop(load_scenario("straight", ["controller.rate_hz=300"]))
+    with pytest.raises(ScenarioError, match="key.path=value"):
+        apply_overrides({}, ["no-equals-sign"], "x")
+
+
+def test_overrides_parse_toml_values() -> None:
+    data = apply_overrides({"a": {"b": 1}}, ["a.b=2.5", "a.c='x'", "d.e=[1, 2]", "f=true"], "s")
+    assert data == {"a": {"b": 2.5, "c": "x"}, "d": {"e": [1, 2]}, "f": True}
+
+
+def test_soil_estimate_mismatch_is_used() -> None:
+    loop = build_closed_loop(load_scenario("straight-soil-mismatch"))
+    assert loop.controller.soil == Soil.paper_dry_sand()  # type: ignore[attr-defined]
+    assert loop.simulator.terrain.default != Soil.paper_dry_sand()
+    assert math.isfinite(loop.simulator.terrain.default.k_phi)
