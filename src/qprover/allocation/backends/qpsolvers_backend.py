@@ -13,7 +13,6 @@ them.
 
 from __future__ import annotations
 
-import contextlib
 import sys
 import warnings
 from collections.abc import Sequence
@@ -88,10 +87,17 @@ class QpsolversBackend:
             self._P: Any = sp.csc_matrix(P)
         else:
             self._P = P
-        # A warm-up solve with fd 1 silenced swallows one-time banners (HiGHS prints
-        # one from C on its first use); its outcome does not matter here.
-        with fd_stdout_silenced(), contextlib.suppress(Exception):
-            self.solve(0.0, 0.0, [-1.0] * 4, [1.0] * 4)
+        # A set-up solve with fd 1 silenced swallows one-time banners (HiGHS prints one
+        # from C on its first use). An exception here is a bad option, caught at set-up
+        # rather than as a fallback on every call.
+        try:
+            with fd_stdout_silenced():
+                self.solve(0.0, 0.0, [-1.0] * 4, [1.0] * 4)
+        except Exception as exc:
+            raise ParameterError(
+                f"backend {self.name!r} with options {sorted(options)}: set-up solve failed: "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
 
     def solve(
         self, t_x: float, t_psi: float, lower: Sequence[float], upper: Sequence[float]
