@@ -15,7 +15,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/qprover soil --out results/soil
+	$(BIN)/qprover compare paper-right-bend --out results/paper-right-bend
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -28,7 +28,7 @@ docs: $(STAMP)
 	$(BIN)/mkdocs build --strict
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_terramechanics.py
+	for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) site results .pytest_cache .hypothesis

@@ -30,5 +30,12 @@ plugins:
             members_order: source
 nav:
   - Home: index.md
+  - User guide: user-guide.md
   - Theory: theory.md
+  - Simulator: simulator.md
+  - Control: control.md
+  - Allocation: allocation.md
+  - Stability: stability.md
+  - Metrics: metrics.md
+  - Results: results.md
   - API: api.md
