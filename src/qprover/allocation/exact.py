@@ -50,13 +50,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..vehicle import VehicleParams
-from .base import SAT_TOL, AllocationResult, is_saturated, make_result
+from .base import SAT_TOL, AllocationResult, is_saturated
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
 
 _MAX_ITER = 12
 _perf_counter = time.perf_counter
+_tuple_new = tuple.__new__  # builds the named tuple without its Python-level __new__
 _REL_TOL = 1e-12
 _CELLS = tuple(itertools.product((-1, 0, 1), repeat=4))
 
@@ -143,6 +144,14 @@ def _violation(
     return worst
 
 
+def _free_cell(alpha: float, beta: float, eps: float) -> tuple[float, float]:
+    """``(a / det, b2 / det)`` of the all-free cell's 2 x 2 system."""
+    a11 = eps + 2.0 * alpha
+    b2 = 2.0 * beta
+    det = a11 * a11 - b2 * b2
+    return a11 / det, b2 / det
+
+
 def solve_levels(
     alpha: float,
     beta: float,
@@ -151,6 +160,7 @@ def solve_levels(
     c_l: float,
     lo: Sequence[float],
     hi: Sequence[float],
+    free_cell: tuple[float, float] | None = None,
 ) -> tuple[list[float], int, bool]:
     """Exact minimiser of the allocation QP from its side constants.
 
@@ -162,6 +172,10 @@ def solve_levels(
         ``w_X^2 t_X +- w_psi^2 b t_psi`` for the right and left side.
     lo, hi : sequence of 4 float
         Finite bounds [N], ``lo <= hi``.
+    free_cell : (float, float), optional
+        ``(a / det, b2 / det)`` of the all-free cell (``a = eps + 2 alpha``,
+        ``b2 = 2 beta``, ``det = a^2 - b2^2``), precomputed by the allocator;
+        computed here when omitted.
 
     Returns
     -------
@@ -176,11 +190,9 @@ def solve_levels(
     lo1, lo2, lo3, lo4 = lo
     hi1, hi2, hi3, hi4 = hi
     # Cell 0: every wheel free, S_side = 2 lambda_side.
-    a11 = eps + 2.0 * alpha
-    b2 = 2.0 * beta
-    det = a11 * a11 - b2 * b2
-    lam_r = (c_r * a11 - b2 * c_l) / det
-    lam_l = (a11 * c_l - b2 * c_r) / det
+    f1, f2 = free_cell if free_cell is not None else _free_cell(alpha, beta, eps)
+    lam_r = f1 * c_r - f2 * c_l
+    lam_l = f1 * c_l - f2 * c_r
     s1 = -1 if lam_r <= lo1 else (1 if lam_r >= hi1 else 0)
     s2 = -1 if lam_r <= lo2 else (1 if lam_r >= hi2 else 0)
     s3 = -1 if lam_l <= lo3 else (1 if lam_l >= hi3 else 0)
@@ -301,6 +313,7 @@ class SaturatedQPExact:
         self.regularization: float = self.problem.regularization
         p = self.problem
         self._consts = (p.a, p.alpha, p.beta, p.regularization, p.wx2, p.wpsi2_b)
+        self._free_cell = _free_cell(p.alpha, p.beta, p.regularization)
         self.exhaustive_calls = 0
 
     def reset(self) -> None:
@@ -315,8 +328,17 @@ class SaturatedQPExact:
         a, alpha, beta, eps, wx2, wpsi2_b = self._consts
         t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
         x, it, sat = solve_levels(
-            alpha, beta, eps, wx2 * t_x + wpsi2_b * t_psi, wx2 * t_x - wpsi2_b * t_psi, lo, hi
+            alpha,
+            beta,
+            eps,
+            wx2 * t_x + wpsi2_b * t_psi,
+            wx2 * t_x - wpsi2_b * t_psi,
+            lo,
+            hi,
+            self._free_cell,
         )
         if it < 0:
             self.exhaustive_calls += 1
-        return make_result(np.array(x), sat, "solved", False, _perf_counter() - t0)
+        return _tuple_new(  # type: ignore[no-any-return]
+            AllocationResult, (np.array(x), sat, "solved", False, _perf_counter() - t0)
+        )

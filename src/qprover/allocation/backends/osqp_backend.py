@@ -132,6 +132,7 @@ class OSQPBackend:
         self._last_lo: Sequence[float] | None = None
         self._last_hi: Sequence[float] | None = None
         self._consts = (problem.wx2, problem.wpsi2_b)
+        self._q = np.zeros(4)
         # Polish with an empty active set: x = -P^-1 q = K t, K = 2 P^-1 A_t' W^2 (4 x 2).
         K = np.linalg.solve(hessian, 2.0 * problem.A_t.T @ problem.W @ problem.W)
         self._K: tuple[float, ...] = tuple(K.ravel().tolist())
@@ -143,7 +144,9 @@ class OSQPBackend:
         wx2, wpsi2_b = self._consts
         qr = -2.0 * (wx2 * t_x + wpsi2_b * t_psi)  # q = -2 A_t' W^2 t
         ql = -2.0 * (wx2 * t_x - wpsi2_b * t_psi)
-        q = np.array((qr, qr, ql, ql))
+        q = self._q  # OSQP copies it: one array, refilled per call
+        q[0] = q[1] = qr
+        q[2] = q[3] = ql
         raw = self._raw
         old = sys.stdout
         sys.stdout = NULL_STREAM  # type: ignore[assignment]
