@@ -176,7 +176,17 @@ class FailedStatusAllocator(RaisingAllocator):
         )
 
 
-@pytest.mark.parametrize("factory", [RaisingAllocator, FailedStatusAllocator])
+class NaNAllocator(RaisingAllocator):
+    name = "nan-forces"
+
+    def allocate(self, wrench, lateral, lower, upper):
+        return AllocationResult(
+            forces=np.array([np.nan, 0.0, 0.0, 0.0]), saturated=False, status="solved",
+            fallback=False, solve_time_s=0.0,
+        )
+
+
+@pytest.mark.parametrize("factory", [RaisingAllocator, FailedStatusAllocator, NaNAllocator])
 def test_an_allocator_failure_falls_back_to_the_clipped_pseudo_inverse(monkeypatch, factory):
     monkeypatch.setitem(allocation.REGISTRY, factory.name, factory)
     c = control.get(f"model-based/{factory.name}", V, SOIL, straight(),

@@ -12,12 +12,14 @@ One control period::
 The allocator is looked up by name in :mod:`qprover.allocation`, so every allocator
 registered there gives a stack ``model-based/<name>``. If the allocator fails (a
 result with ``fallback`` set, or an exception), the stack uses the pseudo-inverse
-clipped to the bounds, counts it in :attr:`StackBase.fallback_count` and flags
+clipped to the bounds (also when a result reports success with non-finite forces),
+counts it in :attr:`StackBase.fallback_count` and flags
 ``diagnostics["fallback"]``: the control loop never stops on a solver failure.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -127,11 +129,6 @@ class ModelBasedStack(StackBase):
         )
         self._a = v.a
         self._inv4b = 1.0 / (4.0 * v.b)
-        # Persistent allocator inputs (filled in place every step).
-        self._wrench = np.zeros(2)
-        self._lat = np.zeros(4)
-        self._lo = np.zeros(4)
-        self._hi = np.zeros(4)
         self._reset_layer()
 
     def _reset_layer(self) -> None:
@@ -164,23 +161,23 @@ class ModelBasedStack(StackBase):
         tc = self.traction
         tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
 
-        wrench, lat, lo, hi = self._wrench, self._lat, self._lo, self._hi
-        wrench[0] = F_X
-        wrench[1] = M
-        lat[:] = tc.F_l
-        lo[:] = tc.lower
-        hi[:] = tc.upper
         fallback = False
         try:
-            res = self.allocator.allocate(wrench, lat, lo, hi)
+            # Plain floats and lists: the allocators take any array-like, and lists skip
+            # the array round trips (the traction lists are refreshed every step).
+            res = self.allocator.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
             fallback = res.fallback
             self._status = res.status
             self._alloc_time = res.solve_time_s
             self._saturated = res.saturated
             if not fallback:
-                f = res.forces
-                dp = self._dp
-                dp[0], dp[1], dp[2], dp[3] = f.tolist()
+                f1, f2, f3, f4 = res.forces.tolist()
+                if math.isfinite(f1 + f2 + f3 + f4):
+                    dp = self._dp
+                    dp[0], dp[1], dp[2], dp[3] = f1, f2, f3, f4
+                else:  # a back end that reports success with NaN forces
+                    fallback = True
+                    self._status = f"non-finite forces ({res.status})"
         except Exception as exc:  # the loop must never stop on a solver failure
             fallback = True
             self._status = f"exception: {type(exc).__name__}: {exc}"
