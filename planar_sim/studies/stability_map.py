@@ -470,23 +470,32 @@ class MapRun:
         return len(self.table) == self.n_tasks
 
 
+def _check_cluster_options(scheduler: str | None, workers: int | None) -> None:
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or "://" not in scheduler:
+            raise ParameterError(f"scheduler = {scheduler!r}: expected an address like "
+                                 "tcp://HOST:PORT")
+        if workers is not None:
+            raise ParameterError(f"workers = {workers!r}: it sizes the local cluster; with "
+                                 f"scheduler = {scheduler!r} the cluster is yours")
+    elif workers is not None and (not isinstance(workers, int) or isinstance(workers, bool)
+                                  or workers < 1):
+        raise ParameterError(f"workers = {workers!r}: expected an int >= 1")
+
+
 @contextmanager
 def _client(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, int]]:
     import logging
 
     from distributed import Client, LocalCluster
 
+    _check_cluster_options(scheduler, workers)
     if scheduler is not None:
-        if workers is not None:
-            raise ParameterError(f"workers = {workers!r}: it sizes the local cluster; with "
-                                 f"scheduler = {scheduler!r} the cluster is yours")
         with Client(scheduler, timeout=30) as client:
             n = len(client.scheduler_info().get("workers", {}))
             yield client, n
         return
     n = (os.cpu_count() or 1) if workers is None else workers
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ParameterError(f"workers = {workers!r}: expected an int >= 1")
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                       dashboard_address=None, host="127.0.0.1",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
@@ -548,8 +557,11 @@ def run_stability_map(
     ------
     ScenarioError
         For an invalid SPEC (nothing is run).
+    ParameterError
+        For invalid ``scheduler`` / ``workers`` (nothing is run).
     """
     t_start = time.perf_counter()
+    _check_cluster_options(scheduler, workers)
     spec, base, source = load_spec(spec_path)
     tasks = build_tasks(spec, base, source)
     outp = Path(out)
