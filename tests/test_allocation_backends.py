@@ -104,3 +104,20 @@ def test_osqp_default_tolerance_is_not_enough() -> None:
             worst, float(np.max(np.abs(loose.allocate(*req).forces - ref.allocate(*req).forces)))
         )
     assert worst > 10 * TOL_WHEEL
+
+
+@pytest.mark.parametrize("weights", ["neutral", "moment"])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests(kind="free"))
+def test_osqp_empty_active_set_polish_is_exact(weights: str, req: Request) -> None:
+    """Attainable requests: OSQP finds no active bound and skips its polish; the back
+    end's completion of it (x = K t) makes the answer exact (1e-8 N), not merely
+    within 1e-3 N. Without it (measured over 300 such requests) the moment-priority
+    answer is off by 1.7e-4 N at the 90th percentile, 3.7e-4 N at worst."""
+    w = WEIGHTS[weights]
+    x = _alloc("qp", weights=w).allocate(*req).forces  # type: ignore[attr-defined]
+    x_ref = _alloc("qp-exact", weights=w).allocate(*req).forces  # type: ignore[attr-defined]
+    assert np.max(np.abs(x - x_ref)) <= 1e-8
+    raw = _alloc("qp", weights=w, backend_options={"polish_unconstrained": False})
+    x_raw = raw.allocate(*req).forces  # type: ignore[attr-defined]
+    assert np.max(np.abs(x_raw - x_ref)) <= TOL_WHEEL

@@ -82,13 +82,13 @@ def unpack_request(
     """Check one allocation request and return ``(t_X, t_psi, lower, upper)``.
 
     ``t = F* - A_l F_l`` (Eq. 19 with ``A_l`` of Eq. 18 as corrected in
-    ``MODEL_NOTES.md``: ``A_l = [[0,0,0,0],[-a,a,a,-a]]``), as Python floats; the
-    bounds come back as 4-sequences of numbers.
+    ``MODEL_NOTES.md``: ``A_l = [[0,0,0,0],[-a,a,a,-a]]``) as numbers (the caller's
+    floats, or ints); the bounds come back as lists of 4 numbers.
 
-    This is the check every allocator runs on its hot path (about 1.5 us): lengths,
+    This is the check every allocator runs on its hot path (about 1 us): lengths,
     finiteness of the target (a NaN or inf anywhere in ``wrench`` or ``lateral``
     reaches it), finiteness of the bounds and ``lower_i <= upper_i``. Arrays are
-    converted with ``tolist``; lists and tuples are used as they are.
+    converted with ``tolist``; the bounds to lists (lists are used as they are).
 
     Raises
     ------
@@ -104,16 +104,10 @@ def unpack_request(
             w = w.tolist()
         if type(lat) is _NDARRAY:
             lat = lat.tolist()
-        tlo = type(lo)
-        if tlo is _NDARRAY:
-            lo = lo.tolist()
-        elif tlo is not list and tlo is not tuple:
-            lo = list(lo)
-        thi = type(hi)
-        if thi is _NDARRAY:
-            hi = hi.tolist()
-        elif thi is not list and thi is not tuple:
-            hi = list(hi)
+        if type(lo) is not list:
+            lo = lo.tolist() if type(lo) is _NDARRAY else list(lo)
+        if type(hi) is not list:
+            hi = hi.tolist() if type(hi) is _NDARRAY else list(hi)
         fx, mz = w
         f1, f2, f3, f4 = lat
         l1, l2, l3, l4 = lo
@@ -136,7 +130,7 @@ def unpack_request(
             f"lower = {lower!r}, upper = {upper!r}: expected finite bounds with "
             f"lower <= upper, wheel by wheel [N]"
         )
-    return float(fx), float(t_psi), lo, hi
+    return fx, t_psi, lo, hi
 
 
 @dataclass(frozen=True)

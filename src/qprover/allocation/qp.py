@@ -114,8 +114,9 @@ class SaturatedQP:
         try:
             sol, status = self.backend.solve(t_x, t_psi, lo, hi)
             if status == SOLVED:
-                ts = type(sol)
-                x: Any = sol if ts is list else sol.tolist() if ts is np.ndarray else list(sol)  # type: ignore[union-attr]
+                x: Any = sol
+                if type(sol) is not list:
+                    x = sol.tolist() if type(sol) is np.ndarray else list(sol)  # type: ignore[union-attr]
                 # One isfinite on the sum: NaN and inf propagate through it.
                 if len(x) != 4 or not _isfinite(x[0] + x[1] + x[2] + x[3]):
                     status = f"{self.backend.name}: non-finite or malformed solution {x!r}"
