@@ -10,7 +10,7 @@ at a rate of about ``1 - 2 eps / rho`` per iteration. Three settings matter, mea
 in docs/allocation.md:
 
 - tolerances: OSQP's default ``eps_abs = eps_rel = 1e-3`` (no polishing) leaves that
-  split off by ~10 N; the back end uses 1e-9 (1e-7 misidentified a weakly active
+  split off by up to 7 N; the back end uses 1e-9 (1e-7 misidentified a weakly active
   bound under a strong moment priority, leaving 4e-3 N);
 - polishing: once ADMM has found the active bounds, OSQP's polish solves the reduced
   KKT system exactly, which fixes the split;
@@ -24,8 +24,8 @@ in docs/allocation.md:
   is kept.
 
 Warm starting (OSQP's ``warm_starting``) is off by default: from an unrelated previous
-request it took 40 iterations instead of 10 and carried the previous split over;
-on a slowly varying stream it saved a few iterations only.
+request it took 45 iterations instead of 15 and carried the previous split over;
+on a slowly varying stream it saved nothing (40-45 iterations either way).
 
 Speed. The public ``OSQP.update``/``OSQP.solve`` add tens of microseconds of Python
 per call (clipping the bounds, building a result namespace). When the wrapper exposes
