@@ -441,7 +441,9 @@ class MapRun:
     elapsed_s : float
         Wall time of the whole call [s].
     cluster_s : float
-        Of which starting and stopping the cluster [s].
+        Of which starting and stopping the cluster (or connecting to it) [s].
+    loop_s : float
+        Of which submitting the runs and collecting their results [s].
     workers : int
         Workers of the cluster.
     table : pandas.DataFrame
@@ -459,6 +461,7 @@ class MapRun:
     n_failed: int
     elapsed_s: float
     cluster_s: float
+    loop_s: float
     workers: int
     table: Any
     files: list[Path] = field(default_factory=list)
@@ -573,7 +576,7 @@ def run_stability_map(
     todo = [t for t in tasks if t.key not in done]
     n_run = n_failed = 0
     interrupted = False
-    cluster_s = 0.0
+    cluster_s = loop_s = 0.0
     n_workers = 0
     if todo:
         t_cluster = time.perf_counter()
@@ -582,6 +585,7 @@ def run_stability_map(
             cluster_s = time.perf_counter() - t_cluster
             from distributed import as_completed
 
+            t_loop = time.perf_counter()
             futures = client.map(run_task, todo, key=[f"map-{t.key}" for t in todo],
                                  pure=False)
             try:
@@ -604,10 +608,12 @@ def run_stability_map(
                 interrupted = True
                 client.cancel(futures)
             t_close = time.perf_counter()
+            loop_s = t_close - t_loop
         cluster_s += time.perf_counter() - t_close
     table = collect_rows(outp, tasks)
     run = MapRun(out=outp, n_tasks=len(tasks), n_skipped=len(done), n_run=n_run,
-                 n_failed=n_failed, elapsed_s=0.0, cluster_s=cluster_s, workers=n_workers,
+                 n_failed=n_failed, elapsed_s=0.0, cluster_s=cluster_s, loop_s=loop_s,
+                 workers=n_workers,
                  table=table, interrupted=interrupted)
     run.files = _write_outputs(run, spec, figures, t_start)
     return run
@@ -649,6 +655,7 @@ def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) ->
         "run": run.n_run, "failed_on_cluster": run.n_failed, "complete": run.complete,
         "interrupted": run.interrupted, "workers": run.workers,
         "elapsed_s": round(run.elapsed_s, 3), "cluster_s": round(run.cluster_s, 3),
+        "loop_s": round(run.loop_s, 3),
         "cells": cells,
     }
 
