@@ -93,7 +93,8 @@ class Finding:
 
     def __str__(self) -> str:
         if self.allowed is None:
-            return f"{self.scenario} / {self.stack}: {self.metric} was {self.golden}, now {self.now}"
+            head = f"{self.scenario} / {self.stack}: {self.metric}"
+            return f"{head} was {self.golden}, now {self.now}"
         return (f"{self.scenario} / {self.stack}: {self.metric} worsened from {self.golden:.5g} "
                 f"to {self.now:.5g} (allowed up to {self.allowed:.5g})")
 

@@ -22,6 +22,7 @@ import re
 import tempfile
 import time
 from collections.abc import Callable
+from functools import partial
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover import control, trajectory
+import qprover.control as control
+import qprover.trajectory as trajectory
 from qprover.control.base import Controller
 from qprover.errors import ParameterError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
@@ -96,13 +98,11 @@ def build_terrain(sc: Scenario) -> Soil | Terrain:
     patches = []
     for i, p in enumerate(sc.terrain.patches):
         soil = build_soil(p.soil, f"terrain.patches.{i}.soil")
+        shape: Any
         if p.rectangle is not None:
-            x0, y0, x1, y1 = p.rectangle
-            shape: Any = _at(f"terrain.patches.{i}.rectangle",
-                             lambda x0=x0, y0=y0, x1=x1, y1=y1: Rectangle(x0, y0, x1, y1))
+            shape = _at(f"terrain.patches.{i}.rectangle", partial(Rectangle, *p.rectangle))
         else:
-            verts = tuple(p.polygon or ())
-            shape = _at(f"terrain.patches.{i}.polygon", lambda v=verts: Polygon(v))
+            shape = _at(f"terrain.patches.{i}.polygon", partial(Polygon, tuple(p.polygon or ())))
         patches.append(SoilPatch(shape=shape, soil=soil))
     return _at("terrain", lambda: Terrain(default=default, patches=tuple(patches)))
 
@@ -127,7 +127,7 @@ def slip_gains_for(sc: Scenario, vehicle: VehicleParams, soil: Soil) -> dict[str
     """The slip-PI options of the stack: fixed gains, or the loop-shaped design."""
     g = sc.controller.slip_gains
     if g == "loopshaped":
-        from qprover import slip_loop
+        import qprover.slip_loop as slip_loop
 
         design = getattr(slip_loop, "design_for_scenario", None)
         if design is None:
@@ -163,7 +163,7 @@ def build_controller(
 # ---------------------------------------------------------------------------------------
 
 
-def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
+def write_atomic(path: Path, write: Callable[[Path], object]) -> Path:
     """Write a file through a temporary sibling and an atomic rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")

@@ -154,7 +154,7 @@ def test_bad_scenarios_name_file_key_and_value(tmp_path: Path) -> None:
         build_closed_loop(load_scenario("straight", ["controller.gains.k_dpsi=-3"]))
     with pytest.raises(ScenarioError, match="whole number of physics steps"):
         build_closed_loop(load_scenario("straight", ["controller.rate_hz=300"]))
-    with pytest.raises(ScenarioError, match="key.path=value"):
+    with pytest.raises(ScenarioError, match=r"key\.path=value"):
         apply_overrides({}, ["no-equals-sign"], "x")
 
 
@@ -168,3 +168,16 @@ def test_soil_estimate_mismatch_is_used() -> None:
     assert loop.controller.soil == Soil.paper_dry_sand()  # type: ignore[attr-defined]
     assert loop.simulator.terrain.default != Soil.paper_dry_sand()
     assert math.isfinite(loop.simulator.terrain.default.k_phi)
+
+
+def test_terrain_patches_from_the_scenario() -> None:
+    sc = load_scenario("straight", [
+        "duration_s=1.0",
+        "terrain.patches=[{soil={preset='lete-sand'}, rectangle=[2.0, -1.0, 4.0, 1.0]},"
+        " {soil={preset='rubicon-sandy-loam'}, polygon=[[5.0, -1.0], [7.0, -1.0], [6.0, 1.0]]}]",
+    ])
+    terrain = build_closed_loop(sc).simulator.terrain
+    assert terrain.soil_at(3.0, 0.0) != terrain.soil_at(0.0, 0.0)
+    assert terrain.soil_at(6.0, 0.0) != terrain.soil_at(3.0, 0.0)
+    with pytest.raises(ScenarioError, match="exactly one of"):
+        load_scenario("straight", ["terrain.patches=[{soil={preset='lete-sand'}}]"])
