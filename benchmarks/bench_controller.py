@@ -6,9 +6,9 @@ the run-out), so that every stack sees realistic, partly saturating inputs. With
 planar_sim a synthetic stream is used. Each stack is reset, then stepped through the
 whole stream; every call is timed with ``perf_counter_ns``.
 
-Prints median and p99 per step [us], the ratio to the baseline, the share of the
-allocator inside the model-based steps, and a per-layer breakdown of
-model-based/pinv. Target (issue 4): a model-based/pinv step of at most 20 us, so that
+Prints median and p99 per step [us], the ratio to the baseline, the median time inside
+the allocator's ``allocate`` call and the rest of the step, and a per-layer breakdown
+of model-based/pinv. Target (issue 4): a model-based/pinv step of at most 20 us, so that
 controller plus plant can run 20x faster than real time at 1 kHz.
 
     .venv/bin/python benchmarks/bench_controller.py [--seconds 9] [--repeat 3]
@@ -57,23 +57,36 @@ def recorded_stream(seconds: float) -> tuple[list[Measurement], str]:
 
 
 def time_stack(name: str, stream: list[Measurement], repeat: int) -> tuple[np.ndarray, float]:
-    """Per-step times [us] (best of ``repeat`` passes per step) and allocator share."""
+    """Per-step times [us] (best of ``repeat`` passes per step) and the median time [us]
+    spent inside the allocator's ``allocate`` call (0 for the baseline, which has none)."""
     c = control.get(name, V, SOIL, trajectory.RightBend.paper())
-    best = np.full(len(stream), np.inf)
-    alloc = 0.0
     clock = time.perf_counter_ns
+    inside = [0]
+    alloc = getattr(c, "allocator", None)
+    if alloc is not None:
+        original = alloc.allocate
+
+        def timed(*args: object) -> object:
+            t0 = clock()
+            out = original(*args)
+            inside[0] = clock() - t0
+            return out
+
+        alloc.allocate = timed  # type: ignore[method-assign]
+    best = np.full(len(stream), np.inf)
+    best_alloc = np.full(len(stream), np.inf)
     for _ in range(repeat):
         c.reset()
         times = np.empty(len(stream))
-        a = 0.0
+        a = np.empty(len(stream))
         for k, m in enumerate(stream):
             t0 = clock()
             c.step(m.t, m)
             times[k] = clock() - t0
-            a += c.diagnostics["alloc_time_s"]
+            a[k] = inside[0]
         best = np.minimum(best, times)
-        alloc = a
-    return best / 1e3, alloc / len(stream) * 1e6
+        best_alloc = np.minimum(best_alloc, a)
+    return best / 1e3, float(np.median(best_alloc)) / 1e3
 
 
 def layer_breakdown(stream: list[Measurement]) -> dict[str, float]:
@@ -113,15 +126,15 @@ def main() -> None:
     stream, kind = recorded_stream(args.seconds)
     print(f"stream: {len(stream)} measurements ({kind}); best of {args.repeat} passes")
     print(f"{'stack':28s} {'median us':>10s} {'p99 us':>9s} {'x baseline':>11s} "
-          f"{'alloc us':>9s} {'excl. alloc':>12s}")
+          f"{'allocate us':>12s} {'rest us':>8s}")
     base = None
     for name in control.available():
         us, alloc = time_stack(name, stream, args.repeat)
         med = float(np.median(us))
         p99 = float(np.percentile(us, 99))
         base = med if base is None else base
-        excl = f"{med - alloc:12.1f}" if name != "baseline" else f"{'':>12s}"
-        print(f"{name:28s} {med:10.1f} {p99:9.1f} {med / base:11.2f} {alloc:9.1f} {excl}")
+        print(f"{name:28s} {med:10.1f} {p99:9.1f} {med / base:11.2f} {alloc:12.1f} "
+              f"{med - alloc:8.1f}")
     print("\nmodel-based/pinv, per layer (median us):")
     for k, v in layer_breakdown(stream).items():
         print(f"  {k:24s} {v:7.1f}")

@@ -75,13 +75,14 @@ class BaselineStack(StackBase):
         m = measurement
         hold = self.integrator_hold and self._saturated  # the previous period's
         F_X, M = self.tracking.step(t, m, self.reference, hold)
-        t1 = time.perf_counter()
         self._wheel_kinematics(m.vx, m.yaw_rate, m.wheel_speeds.tolist())
-        right = 0.25 * F_X + M * self._inv4b  # Eq. 20, wheels 1-2
+        t1 = time.perf_counter()
+        right = 0.25 * F_X + M * self._inv4b  # Eq. 22 with Eq. 20, wheels 1-2
         left = 0.25 * F_X - M * self._inv4b  # wheels 3-4
         dp = self._dp
         dp[0] = dp[1] = right
         dp[2] = dp[3] = left
+        self._alloc_time = time.perf_counter() - t1
         R = self._R
         lim = self._tmax
         tq = self._torques
@@ -97,5 +98,4 @@ class BaselineStack(StackBase):
             tq[i] = g
         self._saturated = sat
         self._t = t
-        self._alloc_time = time.perf_counter() - t1
         return np.array(tq)

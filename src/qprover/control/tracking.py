@@ -165,6 +165,7 @@ class TrajectoryController:
         self.rate_hz = check_range("TrajectoryController", "rate_hz", rate_hz, gt=0.0,
                                    le=1e6, unit="Hz")
         self.heading = heading
+        self._path_heading = heading == "path"
         self._dt = 1.0 / self.rate_hz
         g = gains
         # Integrator state limits [m] and [rad s] from the contribution limits.
@@ -215,7 +216,7 @@ class TrajectoryController:
         sp = math.sin(pr.psi)
         d = pr.d
         d_dot = -vwx * sp + vwy * cp  # v_w . N
-        if self.heading == "path":
+        if self._path_heading:
             psi_ref = pr.psi
             den = 1.0 - pr.curvature * d
             if den < 0.1:
