@@ -501,7 +501,7 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, i
     n = (os.cpu_count() or 1) if workers is None else workers
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                       dashboard_address=None, host="127.0.0.1",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         yield client, n
 
 
