@@ -40,6 +40,9 @@ class Path:
         "_cos_end",
         "_cos_start",
         "_end_pose",
+        "_hi",
+        "_lo",
+        "_seg",
         "_sin_end",
         "_sin_start",
         "_starts",
@@ -74,6 +77,12 @@ class Path:
         self._end_pose = last.pose(last.length)
         self._cos_end = math.cos(self._end_pose[2])
         self._sin_end = math.sin(self._end_pose[2])
+        # The last segment used and its arc-length range: consecutive calls (a
+        # projector's Newton steps, a reference moving at the control rate) mostly stay
+        # in one segment, which then needs no bisection.
+        self._seg = segs[0]
+        self._lo = 0.0
+        self._hi = segs[0].length
 
     def __repr__(self) -> str:
         return f"Path(length={self.length:.6g} m, segments={len(self.segments)})"
@@ -99,6 +108,8 @@ class Path:
 
         Outside ``[0, length]`` the path continues on its end tangents (curvature 0).
         """
+        if self._lo <= s < self._hi:
+            return self._seg.pose(s - self._lo)
         if s < 0.0:
             seg = self.segments[0]
             return (seg.x0 + s * self._cos_start, seg.y0 + s * self._sin_start, seg.psi0, 0.0)
@@ -109,7 +120,12 @@ class Path:
         i = bisect_right(self._starts, s) - 1
         if i >= len(self.segments):
             i = len(self.segments) - 1
-        return self.segments[i].pose(s - self._starts[i])
+        seg = self.segments[i]
+        lo = self._starts[i]
+        self._seg = seg
+        self._lo = lo
+        self._hi = self._starts[i + 1]
+        return seg.pose(s - lo)
 
     def sample(self, n: int = 500) -> NDArray[np.float64]:
         """(n, 4) array of (x, y, psi, curvature) at n arc lengths evenly over the path."""
