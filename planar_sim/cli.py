@@ -158,3 +158,33 @@ def regress(
     if findings:
         raise typer.Exit(1)
     typer.echo("no regression: every tracking metric within tolerance, no verdict flipped")
+
+
+@analyze_app.command("stability-map")
+def analyze_stability_map(
+    spec: Path = typer.Argument(..., help="SPEC.toml: grid, soils, stacks, base scenario."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
+    scheduler: str | None = typer.Option(
+        None, help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
+                   "(default: a LocalCluster sized to the machine's cores)."),
+    workers: int | None = typer.Option(None, help="Workers of the LocalCluster."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the heat maps."),
+) -> None:
+    """Closed-loop stability over (cruise speed, minimum radius) per soil and stack, on dask."""
+    from .studies import stability_map
+
+    raise typer.Exit(stability_map.main(spec, out, scheduler=scheduler, workers=workers,
+                                        progress=not no_progress, figures=not no_figures))
+
+
+@analyze_app.command("fig10")
+def analyze_fig10(
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    soil: str = typer.Option("paper-dry-sand", help="Soil preset."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figure."),
+) -> None:
+    """Fig. 10: one-wheel slip step response from rest (s* = 0.8, Kp = Ki = 100)."""
+    from .studies import fig10
+
+    raise typer.Exit(fig10.main(out, soil=soil, figures=not no_figures))
