@@ -5,8 +5,9 @@ paper's bend) be reported over a stated neighbourhood of trajectory gains, and t
 sensitivities to the desired-slip cap, the lateral relaxation law and the QP weights be
 measured. This script runs the paper's scenario over such grids:
 
-* ``claim``: baseline, model-based/pinv and model-based/qp over 36 gain sets
-  (k_dpsi in {4, 8, 16, 25} x k_ppsi in {20, 40, 80} x k_f in {1, 2, 4});
+* ``claim``: baseline, model-based/pinv and model-based/qp over 48 gain sets around the
+  defaults (k_dpsi in {4, 8, 16, 25} x k_ppsi in {7.5, 15, 30, 60} x k_f in {1, 2, 4});
+  the other gains at their defaults (``qprover.control.TrackingGains``);
 * ``slip-cap``: model-based/qp-exact with s_max in {0.8, 0.9, 0.95, 0.99} (k_f = 2);
 * ``relaxation``: the plant's lateral relaxation law "max" (default), "rim", "ground"
   for baseline and model-based/qp-exact (k_f = 2);
@@ -38,7 +39,7 @@ from planar_sim.runner import run_scenario, write_atomic
 from planar_sim.scenario import load_scenario
 
 K_DPSI = (4.0, 8.0, 16.0, 25.0)
-K_PPSI = (20.0, 40.0, 80.0)
+K_PPSI = (7.5, 15.0, 30.0, 60.0)
 K_F = (1.0, 2.0, 4.0)
 B = 0.23  # half track of the paper's rover [m]
 
