@@ -22,7 +22,7 @@ import re
 import tempfile
 import time
 from collections.abc import Callable
-from functools import partial
+from functools import lru_cache, partial
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -123,21 +123,42 @@ def build_sensors(sc: Scenario) -> SensorModel:
     }))
 
 
+@lru_cache(maxsize=32)
+def _loopshaped_schedule(
+    vehicle: VehicleParams, soil: Soil, crossover: float, pm_deg: float, ms: float,
+    rate_hz: float, discretisation: str,
+) -> Any:
+    import qprover.slip_loop as slip_loop
+    from qprover.slip_loop.study import DEFAULT_S0, DEFAULT_V0
+
+    res = slip_loop.loopshape(
+        vehicle, soil,
+        slip_loop.LoopTargets(crossover=crossover, min_phase_margin_deg=pm_deg,
+                              max_sensitivity=ms),
+        DEFAULT_V0, DEFAULT_S0,
+        sampling=slip_loop.SampleHold(1.0 / rate_hz, discretisation=discretisation),  # type: ignore[arg-type]
+        schedule=True,
+    )
+    return res.schedule
+
+
 def slip_gains_for(sc: Scenario, vehicle: VehicleParams, soil: Soil) -> dict[str, Any]:
-    """The slip-PI options of the stack: fixed gains, or the loop-shaped design."""
+    """The slip-PI options of the stack: fixed gains, or the loop-shaped design.
+
+    ``slip_gains = "loopshaped"`` runs :func:`qprover.slip_loop.loopshape` on the
+    controller's soil estimate over the study envelope (v0 0.1-3 m/s, s0 -0.9..0.9), at
+    the control rate with the stack's PI discretisation, and schedules the gains on the
+    measured forward speed. The design is cached per (vehicle, soil, targets, rate).
+    """
     g = sc.controller.slip_gains
     if g == "loopshaped":
-        import qprover.slip_loop as slip_loop
-
-        design = getattr(slip_loop, "design_for_scenario", None)
-        if design is None:
-            raise ScenarioError("controller.slip_gains = 'loopshaped': the loop-shaping "
-                                "design is not available in this version")
         ls = sc.controller.loopshaped
-        return dict(design(vehicle, soil, crossover_rad_s=ls.crossover_rad_s,
-                           min_phase_margin_deg=ls.min_phase_margin_deg,
-                           max_sensitivity=ls.max_sensitivity,
-                           rate_hz=sc.controller.rate_hz))
+        disc = str(sc.controller.options.get("slip_discretisation", "implicit"))
+        sched = _at("controller.loopshaped", lambda: _loopshaped_schedule(
+            vehicle, soil, ls.crossover_rad_s, ls.min_phase_margin_deg, ls.max_sensitivity,
+            sc.controller.rate_hz, disc))
+        kp, ki = sched.gains_at(0.0)
+        return {"slip_kp": kp, "slip_ki": ki, "slip_schedule": sched}
     return {"slip_kp": g.kp, "slip_ki": g.ki}
 
 

@@ -181,3 +181,18 @@ def test_terrain_patches_from_the_scenario() -> None:
     assert terrain.soil_at(6.0, 0.0) != terrain.soil_at(3.0, 0.0)
     with pytest.raises(ScenarioError, match="exactly one of"):
         load_scenario("straight", ["terrain.patches=[{soil={preset='lete-sand'}}]"])
+
+
+def test_loopshaped_slip_gains_are_scheduled_on_speed() -> None:
+    sc = load_scenario("paper-right-bend", ["duration_s=2.5",
+                                            "controller.slip_gains='loopshaped'"])
+    loop = build_closed_loop(sc, "model-based/qp-exact")
+    sched = loop.controller.slip_schedule  # type: ignore[attr-defined]
+    assert sched is not None
+    kp1, _ = sched.gains_at(1.0)
+    kp2, _ = sched.gains_at(2.0)
+    assert kp2 > kp1 > 0.0  # the design raises the gain with speed (plant gain ~ 1/v)
+    r = loop.run()
+    servo = loop.controller.slip_servo  # type: ignore[attr-defined]
+    assert (servo.kp, servo.ki) == pytest.approx(sched.gains_at(r["meas_vx"][-1]))
+    assert r.metrics.stable

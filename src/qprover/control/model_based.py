@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import allocation
+from ..errors import ParameterError
 from ..measurement import Measurement
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
@@ -66,6 +67,11 @@ class ModelBasedStack(StackBase):
         Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
     slip_kp, slip_ki : float
         Slip PI gains (Table I: 300 and 1000).
+    slip_schedule : object, optional
+        Gains scheduled on speed: any object with ``gains_at(v) -> (kp, ki)`` (e.g. the
+        :class:`~qprover.slip_loop.GainSchedule` of a loop-shaping design). When given,
+        the slip PI's gains follow the measured forward speed |vx| at every step and
+        ``slip_kp`` / ``slip_ki`` are only the initial values.
     slip_discretisation : str
         ``"implicit"`` (default) or ``"forward"`` (see :class:`SlipPI`).
     sign_speed : float
@@ -94,6 +100,7 @@ class ModelBasedStack(StackBase):
         slip_discretisation: str = "implicit",
         sign_speed: float = SLIP_SPEED_FLOOR,
         lateral_cap: float = 5.0,
+        slip_schedule: Any = None,
         static_band: float = 1.0,
     ) -> None:
         super().__init__(
@@ -127,6 +134,11 @@ class ModelBasedStack(StackBase):
             inertia=v.J,
             patch=self.traction.patch,
         )
+        if slip_schedule is not None and not callable(getattr(slip_schedule, "gains_at", None)):
+            raise ParameterError(
+                f"slip_schedule = {slip_schedule!r}: expected an object with gains_at(v)"
+            )
+        self.slip_schedule = slip_schedule
         self._a = v.a
         self._inv4b = 1.0 / (4.0 * v.b)
         self._reset_layer()
@@ -191,6 +203,10 @@ class ModelBasedStack(StackBase):
         s_ref = tc.slip_targets(self._dp)
         if tc.capped:
             self._saturated = True  # the soil model cannot give this DP* below s_max
+        sched = self.slip_schedule
+        if sched is not None:
+            servo = self.slip_servo
+            servo.kp, servo.ki = sched.gains_at(m.vx)
         tq = self.slip_servo.step(s_ref, tc.v_x, w)  # measures the slips too
         self._t = t
         return np.array(tq)
