@@ -14,10 +14,11 @@ import argparse
 import json
 from pathlib import Path
 
+from rich.console import Console
+
 from planar_sim.jobs import metrics_table
 from planar_sim.runner import run_scenario, write_atomic
 from planar_sim.scenario import load_scenario
-from rich.console import Console
 
 STACKS = ("model-based/pinv", "model-based/qp")
 

@@ -21,9 +21,9 @@ import os
 import re
 import tempfile
 import time
-from collections.abc import Callable
-from functools import lru_cache, partial
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -321,6 +321,8 @@ class ClosedLoop:
         s_prev = 0.0
         k = 0
         written = 0  # rows of the log filled so far
+        # A stack with log_values()/LOG_FIELDS is logged without its diagnostics dict.
+        fast_log = callable(getattr(ctrl, "log_values", None)) and hasattr(ctrl, "LOG_FIELDS")
         report_every = max(1, n_ctrl // 200)
         wall0 = time.perf_counter()
         try:
@@ -333,9 +335,13 @@ class ClosedLoop:
                 pr = ref.project(sv[0], sv[1])
                 path_speed = (pr.s_arc - s_prev) / Tc if k else 0.0
                 s_prev = pr.s_arc
-                diag = ctrl.diagnostics
+                if fast_log:
+                    diag = None
+                else:
+                    diag = ctrl.diagnostics
                 if columns is None:
-                    columns, diag_keys = _columns(diag)
+                    columns, diag_keys = _columns(
+                        ctrl.diagnostics, getattr(ctrl, "LOG_FIELDS", None) if fast_log else None)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
                 row: list[float] = [
                     t, rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
@@ -345,12 +351,15 @@ class ClosedLoop:
                 row += sv
                 row += m.wheel_speeds.tolist()
                 row += tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
-                for key, is_vec in diag_keys:
-                    v = diag[key]
-                    if is_vec:
-                        row += v.tolist()
-                    else:
-                        row.append(v)
+                if diag is None:
+                    row += ctrl.log_values()  # type: ignore[attr-defined]
+                else:
+                    for key, is_vec in diag_keys:
+                        v = diag[key]
+                        if is_vec:
+                            row += v.tolist()
+                        else:
+                            row.append(v)
                 assert buf is not None
                 buf[k] = row
                 written = k + 1
@@ -377,7 +386,9 @@ class ClosedLoop:
         return _result(self, columns, data, wall, error)
 
 
-def _columns(diag: dict[str, Any]) -> tuple[list[str], list[tuple[str, bool]]]:
+def _columns(
+    diag: dict[str, Any], fields: Sequence[str] | None = None
+) -> tuple[list[str], list[tuple[str, bool]]]:
     cols = ["t", "ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
     cols += ["cross_track", "path_psi", "path_s", "heading_error", "path_speed"]
     cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
@@ -385,6 +396,8 @@ def _columns(diag: dict[str, Any]) -> tuple[list[str], list[tuple[str, bool]]]:
     cols += [f"meas_omega_{i}" for i in _W]
     cols += [f"torque_{i}" for i in _W]
     keys: list[tuple[str, bool]] = []
+    if fields is not None:
+        return cols + [f"ctrl_{f}" for f in fields], keys
     for key, v in diag.items():
         if key in _DIAG_SKIP or key == "torques":
             continue

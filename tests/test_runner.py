@@ -196,3 +196,19 @@ def test_loopshaped_slip_gains_are_scheduled_on_speed() -> None:
     servo = loop.controller.slip_servo  # type: ignore[attr-defined]
     assert (servo.kp, servo.ki) == pytest.approx(sched.gains_at(r["meas_vx"][-1]))
     assert r.metrics.stable
+
+
+@pytest.mark.parametrize("stack", ["baseline", "model-based/qp"])
+def test_stack_log_values_match_diagnostics(stack: str) -> None:
+    loop = build_closed_loop(load_scenario("paper-right-bend", ["duration_s=0.5"]), stack)
+    r = loop.run()
+    ctrl = loop.controller
+    diag = ctrl.diagnostics
+    vals = dict(zip(ctrl.LOG_FIELDS, ctrl.log_values(), strict=True))  # type: ignore[attr-defined]
+    for key, v in diag.items():
+        if isinstance(v, np.ndarray):
+            for i in range(4):
+                np.testing.assert_equal(vals[f"{key}_{i + 1}"], v[i]) if key != "torques" else None
+        elif isinstance(v, bool | int | float) and key != "t":
+            assert vals[key] == pytest.approx(float(v), nan_ok=True)
+    assert r["ctrl_F_X"][-1] == pytest.approx(diag["F_X"])

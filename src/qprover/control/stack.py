@@ -162,6 +162,31 @@ class StackBase:
         """Return the four motor torques [N m] for this control period."""
         raise NotImplementedError
 
+    #: Names of :meth:`log_values`, in order (per-wheel blocks ``name_1 .. name_4``).
+    LOG_FIELDS: tuple[str, ...] = (
+        "F_X", "M_psi", "e_v", "e_psi", "e_psi_dot", "d", "psi_tilde", "v_ref", "s_arc",
+        *(f"{name}_{i}" for name in ("DP", "F_l", "lower", "upper", "s_ref", "s")
+          for i in range(1, 5)),
+        "saturated", "fallback", "fallback_count", "alloc_time_s",
+    )
+
+    def log_values(self) -> list[float]:
+        """The numeric diagnostics of the last step as plain floats, in the order of
+        :attr:`LOG_FIELDS` (the same values as :attr:`diagnostics`, without building a
+        dict of arrays: the closed-loop host logs this at every control step)."""
+        tr = self.tracking
+        out = [tr.F_X, tr.M_psi, tr.e_v, tr.e_psi, tr.e_psi_dot, tr.d, tr.psi_tilde,
+               tr.v_ref, tr.s_arc]
+        out += self._dp
+        out += self._F_l
+        out += self._lower
+        out += self._upper
+        out += self._s_ref
+        out += self._s
+        out += (float(self._saturated), float(self._fallback), float(self.fallback_count),
+                self._alloc_time)
+        return out
+
     @property
     def diagnostics(self) -> dict[str, Any]:
         """What the last step computed (a fresh dict; see the module docstring)."""
