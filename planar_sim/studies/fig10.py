@@ -351,7 +351,8 @@ def linear_prediction(
         how = "continuous" if sampling is None else sampling.label
         label = f"linear, v0 = {op.v0:g} m/s ({how})"
     return LinearPrediction(
-        label=label, v0=op.v0, s0=op.s0, t=np.asarray(tt, dtype=np.float64), slip=s_ref * y_r + d * y_d,
+        label=label, v0=op.v0, s0=op.s0, t=np.asarray(tt, dtype=np.float64),
+        slip=s_ref * y_r + d * y_d,
         offset_torque=float(d), poles=tuple(complex(p) for p in poles),
     )
 
