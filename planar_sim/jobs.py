@@ -1,7 +1,9 @@
 """The jobs behind the command line: run, compare, list and show scenarios.
 
 Each job returns an exit code: 0 on success, 2 for invalid input (nothing written),
-1 when a run stopped early (its partial log is still written, flagged ``partial``).
+1 when a run diverged (its partial log is still written, flagged ``partial``), 130 when
+it was interrupted with Ctrl-C (what ran is written, flagged ``partial``; ``compare``
+skips the remaining stacks).
 """
 
 from __future__ import annotations
@@ -121,7 +123,13 @@ def run_job(
     console.print(metrics_table(f"{sc.name}", {res.stack: res.metrics.to_dict()}))
     console.print(f"wrote {out}/ (metrics.json, log.{'csv' if csv else 'parquet'}, "
                   f"scenario.toml{', figures' if figures else ''})")
+    if _interrupted(res):
+        return 130
     return 1 if res.partial else 0
+
+
+def _interrupted(res: RunResult) -> bool:
+    return res.error is not None and res.error.startswith("interrupted")
 
 
 def compare_job(
@@ -147,11 +155,15 @@ def compare_job(
                       f"{control.available()}")
         return 2
     results: list[RunResult] = []
+    interrupted = False
     for stack in names:
         res = _run_one(console, sc, stack, show_progress)
         if res is None:
             return 2
         results.append(res)
+        if _interrupted(res):
+            interrupted = True  # Ctrl-C: keep what ran, skip the remaining stacks
+            break
     rows = {r.stack: r.metrics.to_dict() for r in results}
     for r in results:
         sub = out / r.stack.replace("/", "_")
@@ -164,7 +176,7 @@ def compare_job(
         save_comparison_figures(results, out)
     console.print(metrics_table(f"{sc.name}: comparison", rows))
     console.print(f"figures and logs in {out}/ (compare_*.png; one folder per stack)")
-    return 0
+    return 130 if interrupted else 0
 
 
 def scenarios_job() -> int:

@@ -68,3 +68,36 @@ def test_analyze_slip_loop_margins(tmp_path: Path) -> None:
     rows = rows["rows"] if isinstance(rows, dict) else rows
     keys = {"v0", "s0", "kp", "ki", "pm_deg", "ms", "bandwidth"}
     assert keys <= set(rows[0])
+
+
+def test_ctrl_c_during_compare_keeps_what_ran(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from planar_sim import runner as runner_mod
+
+    real_run = runner_mod.ClosedLoop.run
+    calls = {"n": 0}
+
+    def run_then_interrupt(self, progress=None):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 2:  # Ctrl-C in the second stack, after 300 control steps
+            ctrl = self.controller
+            real_step = ctrl.step
+            count = {"k": 0}
+
+            def step(t, m):  # type: ignore[no-untyped-def]
+                count["k"] += 1
+                if count["k"] > 300:
+                    raise KeyboardInterrupt
+                return real_step(t, m)
+
+            ctrl.step = step
+        return real_run(self, progress)
+
+    monkeypatch.setattr(runner_mod.ClosedLoop, "run", run_then_interrupt)
+    res = runner.invoke(app, ["compare", "straight", "--controllers",
+                              "baseline,model-based/pinv,model-based/qp", *SHORT,
+                              "--out", str(tmp_path), "-q", "--no-figures"])
+    assert res.exit_code == 130, res.output
+    comp = json.loads((tmp_path / "comparison.json").read_text())
+    assert list(comp) == ["baseline", "model-based/pinv"]  # the third never started
+    assert comp["model-based/pinv"]["partial"] is True
+    assert len(pd.read_parquet(tmp_path / "model-based_pinv" / "log.parquet")) == 300
