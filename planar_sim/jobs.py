@@ -21,6 +21,7 @@ from rich.table import Table
 from qprover import control
 from qprover.errors import QproverError
 
+from .errors import SimulationError
 from .runner import RunResult, build_closed_loop, write_atomic
 from .scenario import ScenarioError, builtin_names, builtin_text, load_scenario
 
@@ -92,7 +93,11 @@ def _run_one(console: Console, sc: Any, stack: str, show_progress: bool) -> RunR
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         return None
     with _progress(console, stack, show_progress) as cb:
-        res = loop.run(progress=cb)
+        try:
+            res = loop.run(progress=cb)
+        except SimulationError as exc:  # diverged before two control steps: no log
+            console.print(f"[red]error:[/red] {stack}: {exc}", highlight=False)
+            return None
     if res.error:
         console.print(f"[yellow]warning:[/yellow] {stack}: {res.error} (log kept, partial)")
     return res
