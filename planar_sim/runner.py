@@ -350,7 +350,8 @@ class ClosedLoop:
                 ]
                 row += sv
                 row += m.wheel_speeds.tolist()
-                row += tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
+                tau_l = tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
+                row += tau_l
                 if diag is None:
                     row += ctrl.log_values()  # type: ignore[attr-defined]
                 else:
@@ -363,8 +364,9 @@ class ClosedLoop:
                 assert buf is not None
                 buf[k] = row
                 written = k + 1
+                tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
                 for _ in range(nsub):
-                    sim.step(tau)
+                    sim.step(tau_t)
                 if progress is not None and k % report_every == 0:
                     progress(t, sc.duration_s)
             k = n_ctrl
