@@ -941,31 +941,38 @@ class Simulator:
 
     # -- outputs ------------------------------------------------------------------------
 
+    def _body_state(self) -> tuple[float, float, float, float, float, float]:
+        """Pose (X, Y, psi) and body-frame velocity (u, w, r) of the pymunk body."""
+        body = self._body
+        X, Y = body.position
+        psi = body.angle
+        vxw, vyw = body.velocity
+        c, sn = math.cos(psi), math.sin(psi)
+        return (X, Y, psi, c * vxw + sn * vyw, c * vyw - sn * vxw, body.angular_velocity)
+
+    def _slips(self, u: float, r: float) -> list[float]:
+        """The four wheels' slips (Eq. 1 corrected) at body speed u and yaw rate r."""
+        R = self._R
+        omega = self._wheels.omega
+        py = self._py
+        floor = self.slip_floor
+        return [slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)]
+
     @property
     def state(self) -> SimState:
         """Immutable snapshot of the current state (built on first access after a step)."""
         snap = self._snapshot
         if snap is not None:
             return snap
-        body = self._body
-        X, Y = body.position
-        psi = body.angle
-        vxw, vyw = body.velocity
-        r = body.angular_velocity
-        c, s = math.cos(psi), math.sin(psi)
-        u = c * vxw + s * vyw
-        w = c * vyw - s * vxw
-        R = self._R
+        X, Y, psi, u, w, r = self._body_state()
         ws = self._wheels
-        floor = self.slip_floor
-        py = self._py
         omega = ws.omega
         cs = self._consts
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
         block = np.array(
             [
                 *omega,
-                *[slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)],
+                *self._slips(u, r),
                 *ws.dl,
                 *ws.fx,
                 *ws.fy,
@@ -997,22 +1004,11 @@ class Simulator:
         :attr:`state` (pose, body velocity, then per wheel the spin rate, slip, lateral
         displacement, drawbar pull and lateral force) without building arrays.
         """
-        body = self._body
-        X, Y = body.position
-        psi = body.angle
-        vxw, vyw = body.velocity
-        r = body.angular_velocity
-        c, sn = math.cos(psi), math.sin(psi)
-        u = c * vxw + sn * vyw
-        w = c * vyw - sn * vxw
-        R = self._R
+        X, Y, psi, u, w, r = self._body_state()
         ws = self._wheels
-        floor = self.slip_floor
-        py = self._py
-        omega = ws.omega
         out = [X, Y, psi, u, w, r]
-        out += omega
-        out += [slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)]
+        out += ws.omega
+        out += self._slips(u, r)
         out += ws.dl
         out += ws.fx
         out += ws.fy
@@ -1027,20 +1023,16 @@ class Simulator:
             Encoder speeds, Doppler ground velocity (body frame), yaw rate and pose,
             through the :class:`SensorModel` given at construction.
         """
-        body = self._body
-        X, Y = body.position
-        psi = body.angle
-        vxw, vyw = body.velocity
-        c, s = math.cos(psi), math.sin(psi)
+        X, Y, psi, u, w, r = self._body_state()
         return self.sensors.read(
             self._rng,
             self.t,
             X,
             Y,
             psi,
-            c * vxw + s * vyw,
-            c * vyw - s * vxw,
-            body.angular_velocity,
+            u,
+            w,
+            r,
             self._wheels.omega,
         )
 
