@@ -58,6 +58,8 @@ class Rectangle:
     x_min, y_min, x_max, y_max : float
         Corners [m], with ``x_min < x_max`` and ``y_min < y_max``.
 
+    Notes
+    -----
     Use a :class:`Polygon` for a rotated rectangle.
     """
 

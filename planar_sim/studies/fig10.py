@@ -471,7 +471,7 @@ def start_analysis(resp: StepResponse, *, window_s: float = 0.05) -> StartAnalys
 
 def tail_rate(t: NDArray[np.float64], s: NDArray[np.float64], s_ref: float,
               t0: float, t1: float) -> float:
-    """Decay rate of the slip error over [t0, t1] [1/s]: minus the slope of log|s* - s|.
+    """Decay rate of the slip error over (t0, t1), in 1/s: minus the slope of log|s* - s|.
 
     A least-squares fit; NaN if the error changes sign or vanishes in the window.
     """
