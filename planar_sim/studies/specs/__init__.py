@@ -1,0 +1,1 @@
+"""Study SPEC files shipped as package data (TOML)."""
