@@ -12,7 +12,10 @@ measured. This script runs the paper's scenario over such grids:
 * ``relaxation``: the plant's lateral relaxation law "max" (default), "rim", "ground"
   for baseline and model-based/qp-exact (k_f = 2);
 * ``weights``: model-based/qp-exact with the moment weight w_psi at 0.1, 1 and 10 times
-  the default 1/b (k_f = 2).
+  the default 1/b (k_f = 2);
+* ``low-speed-priority``: model-based/qp-exact over the 48 gain sets, without and with
+  a force priority while stalled (``low_speed_allocator_options``, weights (3, 1/b)
+  below 0.15 m/s).
 
 ``qp-exact`` solves the same QP as ``qp`` exactly and five times faster, so the
 sensitivity studies use it. Usage::
@@ -71,6 +74,10 @@ def tasks() -> list[dict[str, Any]]:
         for factor in (0.1, 1.0, 10.0):
             add("weights", f"w_psi={factor:g}/b", "model-based/qp-exact", g,
                 [f"controller.allocator.weights=[1.0, {factor / B!r}]"])
+    for g in _gain_sets():
+        add("low-speed-priority", "off", "model-based/qp-exact", g, [])
+        add("low-speed-priority", "force priority below 0.15 m/s", "model-based/qp-exact", g,
+            [f"controller.options.low_speed_allocator_options={{weights=[3.0, {1.0 / B!r}]}}"])
     return out
 
 
@@ -99,6 +106,8 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
             left_corridor=int(failures.str.contains("cross-track").sum()),
             median_rms_cross_track_m=float(g["rms_cross_track_m"].median()),
         ))
+    if "claim" not in set(df.study):
+        return out
     claim = df[df.study == "claim"].pivot_table(
         index=["k_dpsi", "k_ppsi", "k_f"], columns="stack", values="stable", aggfunc="first")
     paper = claim[(~claim["baseline"].astype(bool))
@@ -116,8 +125,11 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
-def main(out: Path, jobs: int = 2) -> None:
-    todo = tasks()
+STUDIES = ("claim", "slip-cap", "relaxation", "weights", "low-speed-priority")
+
+
+def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES) -> None:
+    todo = [t for t in tasks() if t["study"] in studies]
     print(f"{len(todo)} runs of paper-right-bend on {jobs} processes")
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
@@ -131,11 +143,12 @@ def main(out: Path, jobs: int = 2) -> None:
     write_atomic(out / "runs.parquet", lambda p: df.to_parquet(p, index=False))
     write_atomic(out / "summary.json",
                  lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
-    for study in ("claim", "slip-cap", "relaxation", "weights"):
+    for study in studies:
         print(f"\n== {study}")
         print(pd.DataFrame(summary[study]).to_string(index=False))
-    print("\nclaim (baseline unstable, pinv and qp stable):", summary["claim_holds_on"])
-    print("claim by heading damping k_dpsi:", json.dumps(summary["claim_by_k_dpsi"]))
+    if "claim_holds_on" in summary:
+        print("\nclaim (baseline unstable, pinv and qp stable):", summary["claim_holds_on"])
+        print("claim by heading damping k_dpsi:", json.dumps(summary["claim_by_k_dpsi"]))
     print(f"\nwrote {out}/runs.parquet and summary.json in {time.perf_counter() - t0:.0f} s")
 
 
@@ -143,5 +156,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("results/sensitivity"))
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--studies", default=",".join(STUDIES),
+                    help=f"comma-separated subset of {', '.join(STUDIES)}")
     a = ap.parse_args()
-    main(a.out, a.jobs)
+    main(a.out, a.jobs, tuple(x.strip() for x in a.studies.split(",") if x.strip()))

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import allocation
+from .._validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
@@ -67,6 +68,14 @@ class ModelBasedStack(StackBase):
         Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
     slip_kp, slip_ki : float
         Slip PI gains (Table I: 300 and 1000).
+    low_speed_allocator_options : dict, optional
+        Options of a second allocator of the same kind, used instead of the first while
+        the rover is nearly stopped (``|vx| < low_speed`` [m/s]) although its reference
+        moves faster than that: e.g. ``{"weights": (10.0, 1.0 / b)}`` gives the forward
+        force priority when the rover has stalled in a bend (``docs/control.md``).
+        Default None: one allocator throughout.
+    low_speed : float
+        Speed [m/s] below which ``low_speed_allocator_options`` applies (default 0.15).
     slip_schedule : object, optional
         Gains scheduled on speed: any object with ``gains_at(v) -> (kp, ki)`` (e.g. the
         :class:`~qprover.slip_loop.GainSchedule` of a loop-shaping design). When given,
@@ -101,6 +110,8 @@ class ModelBasedStack(StackBase):
         sign_speed: float = SLIP_SPEED_FLOOR,
         lateral_cap: float = 5.0,
         slip_schedule: Any = None,
+        low_speed_allocator_options: dict[str, Any] | None = None,
+        low_speed: float = 0.15,
         static_band: float = 1.0,
     ) -> None:
         super().__init__(
@@ -114,6 +125,13 @@ class ModelBasedStack(StackBase):
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
         self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
+        self.low_speed_allocator = (
+            None
+            if low_speed_allocator_options is None
+            else allocation.get(allocator, v, **low_speed_allocator_options)
+        )
+        self.low_speed = check_range("ModelBasedStack", "low_speed", low_speed, gt=0.0,
+                                     unit="m/s")
         self.name = f"model-based/{allocator}"
         self.traction = TractionControl(
             v,
@@ -177,7 +195,11 @@ class ModelBasedStack(StackBase):
         try:
             # Plain floats and lists: the allocators take any array-like, and lists skip
             # the array round trips (the traction lists are refreshed every step).
-            res = self.allocator.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
+            alloc = self.allocator
+            slow = self.low_speed_allocator
+            if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
+                alloc = slow  # stalled while the reference moves: the other priority
+            res = alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
             fallback = res.fallback
             self._status = res.status
             self._alloc_time = res.solve_time_s
