@@ -14,8 +14,8 @@ measured. This script runs the paper's scenario over such grids:
 * ``weights``: model-based/qp-exact with the moment weight w_psi at 0.1, 1 and 10 times
   the default 1/b (k_f = 2);
 * ``low-speed-priority``: model-based/qp-exact over the 48 gain sets, without and with
-  a force priority while stalled (``low_speed_allocator_options``, weights (3, 1/b)
-  below 0.15 m/s).
+  a force priority while nearly stopped (``low_speed_allocator_options``, weights
+  (3, 1/b), below 0.15 m/s and below 0.3 m/s).
 
 ``qp-exact`` solves the same QP as ``qp`` exactly and five times faster, so the
 sensitivity studies use it. Usage::
@@ -74,10 +74,12 @@ def tasks() -> list[dict[str, Any]]:
         for factor in (0.1, 1.0, 10.0):
             add("weights", f"w_psi={factor:g}/b", "model-based/qp-exact", g,
                 [f"controller.allocator.weights=[1.0, {factor / B!r}]"])
+    priority = f"controller.options.low_speed_allocator_options={{weights=[3.0, {1.0 / B!r}]}}"
     for g in _gain_sets():
         add("low-speed-priority", "off", "model-based/qp-exact", g, [])
-        add("low-speed-priority", "force priority below 0.15 m/s", "model-based/qp-exact", g,
-            [f"controller.options.low_speed_allocator_options={{weights=[3.0, {1.0 / B!r}]}}"])
+        for v in (0.15, 0.3):
+            add("low-speed-priority", f"force priority below {v} m/s", "model-based/qp-exact", g,
+                [priority, f"controller.options.low_speed={v}"])
     return out
 
 

@@ -59,6 +59,8 @@ CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("s-curve", ("baseline", "model-based/qp")),
     ("figure-eight", ("baseline", "model-based/qp-exact")),
     ("straight-soil-mismatch", ("model-based/qp",)),
+    ("paper-right-bend-stiff-heading", ("model-based/qp-exact",)),
+    ("paper-right-bend-stall-recovery", ("model-based/qp", "model-based/qp-exact")),
 )
 
 #: metric -> (absolute, relative) tolerance on a worsening.
