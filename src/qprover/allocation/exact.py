@@ -200,6 +200,9 @@ def solve_levels(
     it = 1
     if s1 or s2 or s3 or s4:
         found = False
+        # The body below is _cell() written inline on purpose: a function call per
+        # iteration costs about 0.3 us against this solver's 5 us budget. Keep the two in
+        # step; the exhaustive path (and the rational-oracle tests) use _cell().
         while it < _MAX_ITER:
             it += 1
             k_r = (s1 == 0) + (s2 == 0)
