@@ -227,7 +227,7 @@ class _NaN:
 def test_failing_backend_falls_back_to_clipped_pinv(
     backend: object, options: dict, status: str, req: Request
 ) -> None:
-    alloc = get("qp", backend=backend, backend_options=options)
+    alloc = get("qp", backend=backend, backend_options=options, interior_shortcut=False)
     for k in (1, 2):
         res = alloc.allocate(*req)  # never raises
         assert res.fallback and res.status.startswith(status)
@@ -254,7 +254,8 @@ def test_backend_factory_receives_the_problem_and_options() -> None:
         def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
             return [0.5, 0.5, 0.5, 0.5], SOLVED
 
-    alloc = get("qp", backend=Probe, backend_options={"k": 1}, weights=(1.0, 2.0))
+    alloc = get("qp", backend=Probe, backend_options={"k": 1}, weights=(1.0, 2.0),
+                interior_shortcut=False)
     assert seen["opts"] == {"k": 1} and seen["problem"].weights == (1.0, 2.0)
     res = alloc.allocate(*REQ)
     assert not res.fallback and list(res.forces) == [0.5] * 4
@@ -270,8 +271,71 @@ def test_backend_factory_receives_the_problem_and_options() -> None:
 def test_qp_prints_nothing(backend: str, capfd: pytest.CaptureFixture[str]) -> None:
     """Nothing on stdout (fd 1 included), saturated or not: OSQP would otherwise print
     "Polishing not needed" on every unsaturated solve and HiGHS a banner once."""
-    alloc = get("qp", backend=backend)
+    alloc = get("qp", backend=backend, interior_shortcut=False)
     for req in (REQ, ([0.0, 0.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4), ([300.0, 90.0], *REQ[1:])):
         alloc.allocate(*req)
     out, _ = capfd.readouterr()
     assert out == ""
+
+
+# -- the interior shortcut of SaturatedQP ---------------------------------------------------
+
+
+@pytest.mark.parametrize("weights", [None, (1.0, 4.0 / VEHICLE.b), (3.0, 1.0 / VEHICLE.b)])
+def test_interior_optimum_is_the_ridge_solution(weights: tuple | None) -> None:
+    p = AllocationQP.for_vehicle(VEHICLE, weights)
+    for t in ([60.0, 12.0], [-30.0, 0.0], [0.0, -7.5], [1e3, 1e2]):
+        x_r, x_l = p.interior_optimum(*t)
+        np.testing.assert_allclose([x_r, x_r, x_l, x_l], p.ridge_solution(t), rtol=1e-9,
+                                   atol=1e-9)
+
+
+class _Counting:
+    """A back end that records its calls and answers with the exact allocator."""
+
+    name = "counting"
+
+    def __init__(self, problem: AllocationQP) -> None:
+        self.calls = 0
+        self.exact = get("qp-exact", weights=problem.weights,
+                         regularization=problem.regularization)
+
+    def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+        self.calls += 1
+        res = self.exact.allocate([t_x, t_psi], [0.0] * 4, lower, upper)
+        return res.forces.tolist(), SOLVED
+
+
+@settings(max_examples=200, deadline=None)
+@given(req=requests())
+def test_interior_shortcut_skips_the_back_end_only_inside_the_box(req: Request) -> None:
+    """The shortcut answers exactly when the unconstrained optimum is feasible, and
+    then equals the exact QP; otherwise the back end is called."""
+    alloc = get("qp", backend=_Counting)
+    res = alloc.allocate(*req)
+    p = alloc.problem
+    t = p.target(req[0], req[1])
+    x_r, x_l = p.interior_optimum(float(t[0]), float(t[1]))
+    free = np.array([x_r, x_r, x_l, x_l])
+    inside = bool(np.all(free >= np.array(req[2])) and np.all(free <= np.array(req[3])))
+    assert alloc.interior == int(inside)
+    assert alloc.backend.calls == int(not inside)  # type: ignore[attr-defined]
+    ref = get("qp-exact").allocate(*req)
+    np.testing.assert_allclose(res.forces, ref.forces, rtol=0, atol=1e-9)
+    assert res.status == SOLVED and not res.fallback
+    if inside:
+        np.testing.assert_allclose(res.forces, free, rtol=1e-12, atol=1e-12)
+
+
+def test_interior_shortcut_can_be_turned_off_and_is_validated() -> None:
+    req: Request = ([10.0, 1.0], [0.0] * 4, [-20.0] * 4, [20.0] * 4)  # well inside
+    on = get("qp", backend=_Counting)
+    off = get("qp", backend=_Counting, interior_shortcut=False)
+    on.allocate(*req)
+    off.allocate(*req)
+    assert (on.interior, on.backend.calls) == (1, 0)  # type: ignore[attr-defined]
+    assert (off.interior, off.backend.calls) == (0, 1)  # type: ignore[attr-defined]
+    on.reset()
+    assert on.interior == 0
+    with pytest.raises(ParameterError, match="interior_shortcut = 'yes': expected a bool"):
+        get("qp", interior_shortcut="yes")

@@ -54,7 +54,7 @@ def _alloc(name: str, **options: object) -> object:
 
 
 def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
-    qp = _alloc("qp", backend=backend, weights=weights)
+    qp = _alloc("qp", backend=backend, weights=weights, interior_shortcut=False)
     ref = _alloc("qp-exact", weights=weights).allocate(*req)  # type: ignore[attr-defined]
     res = qp.allocate(*req)  # type: ignore[attr-defined]
     assert not res.fallback, res.status

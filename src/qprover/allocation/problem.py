@@ -159,6 +159,8 @@ class AllocationQP:
     beta: float = field(init=False, repr=False)
     wx2: float = field(init=False, repr=False)
     wpsi2_b: float = field(init=False, repr=False)
+    free_a: float = field(init=False, repr=False)
+    free_b: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         a = check_range("AllocationQP", "a", self.a, gt=0.0, unit="m")
@@ -181,6 +183,13 @@ class AllocationQP:
         set_(self, "wpsi2_b", wpsi * wpsi * b)
         set_(self, "alpha", wx * wx + wpsi * wpsi * b * b)
         set_(self, "beta", wx * wx - wpsi * wpsi * b * b)
+        # The unconstrained optimum has x_1 = x_2 = x_R and x_3 = x_4 = x_L, with
+        # (eps + 2 alpha) x_R + 2 beta x_L = c_R and 2 beta x_R + (eps + 2 alpha) x_L = c_L.
+        a11 = eps + 2.0 * self.alpha
+        b2 = 2.0 * self.beta
+        det = a11 * a11 - b2 * b2  # > 0: eps > 0 and alpha > |beta|
+        set_(self, "free_a", a11 / det)
+        set_(self, "free_b", b2 / det)
 
     @classmethod
     def for_vehicle(
@@ -238,6 +247,17 @@ class AllocationQP:
         """(4,) ``q = -2 A_t' W^2 t``."""
         c_r, c_l = self.side_targets(t_x, t_psi)
         return np.array([-2.0 * c_r, -2.0 * c_r, -2.0 * c_l, -2.0 * c_l])
+
+    def interior_optimum(self, t_x: float, t_psi: float) -> tuple[float, float]:
+        """``(x_R, x_L)`` [N]: the unconstrained optimum, in closed form.
+
+        Wheels 1, 2 get x_R and wheels 3, 4 get x_L. When these lie inside the bounds
+        they are the QP's optimum (a convex objective's unconstrained minimiser that
+        is feasible is the constrained one), so :class:`~qprover.allocation.qp.SaturatedQP`
+        returns them without calling its back end.
+        """
+        c_r, c_l = self.side_targets(t_x, t_psi)
+        return (self.free_a * c_r - self.free_b * c_l, self.free_a * c_l - self.free_b * c_r)
 
     def target(self, wrench: ArrayLike, lateral: ArrayLike) -> NDArray[np.float64]:
         """(2,) ``t = F* - A_l F_l`` [N, N m] (Eq. 19)."""

@@ -6,6 +6,14 @@
 the answer is (to eps) the pseudo-inverse of Eq. 19; when it is not, the QP gives up
 the part of F* that costs least under ``W = diag(w_X, w_psi)``.
 
+Interior shortcut (``interior_shortcut=True``, the default). The objective is strictly
+convex, so when its unconstrained minimiser (closed form,
+:meth:`~qprover.allocation.problem.AllocationQP.interior_optimum`) lies inside the box
+it *is* the constrained optimum. The allocator checks that first (about 1 us) and calls
+the back end only for requests that meet a bound. On the paper's bend half of the
+control steps take the shortcut (``docs/allocation.md``); :attr:`SaturatedQP.interior`
+counts them. Turn it off to send every request to the back end (back-end studies).
+
 A back-end failure (a status other than solved, a non-finite answer, or any exception)
 never reaches the control loop: the allocator returns the clipped pseudo-inverse
 (:func:`~qprover.allocation.pseudo_inverse.clipped_pseudo_inverse`) with
@@ -54,6 +62,9 @@ class SaturatedQP:
         QPBackend`` (e.g. a test double).
     backend_options : dict, optional
         Keyword arguments of the back end (OSQP settings, solver options).
+    interior_shortcut : bool, optional
+        Return the unconstrained optimum without calling the back end when it lies
+        inside the bounds (default True; see the module docstring).
 
     Attributes
     ----------
@@ -63,8 +74,9 @@ class SaturatedQP:
         The QP's data.
     backend : QPBackend
         The back end.
-    calls, fallbacks : int
-        Calls made and calls that fell back to the clipped pseudo-inverse.
+    calls, fallbacks, interior : int
+        Calls made, calls that fell back to the clipped pseudo-inverse, and calls
+        answered by the interior shortcut (the back end was not called).
     last_failure : str
         The status of the last fallback ("" if none yet).
 
@@ -84,6 +96,7 @@ class SaturatedQP:
         regularization: float = DEFAULT_REGULARIZATION,
         backend: str | Callable[..., QPBackend] = "osqp",
         backend_options: dict[str, Any] | None = None,
+        interior_shortcut: bool = True,
     ) -> None:
         self.vehicle = vehicle if vehicle is not None else VehicleParams.paper()
         self.problem = AllocationQP.for_vehicle(self.vehicle, weights, regularization)
@@ -92,16 +105,25 @@ class SaturatedQP:
         if backend_options is not None and not isinstance(backend_options, dict):
             raise ParameterError(f"backend_options = {backend_options!r}: expected a dict")
         self.backend: QPBackend = make_backend(backend, self.problem, **(backend_options or {}))
+        if not isinstance(interior_shortcut, bool):
+            raise ParameterError(
+                f"SaturatedQP.interior_shortcut = {interior_shortcut!r}: expected a bool"
+            )
+        self.interior_shortcut = interior_shortcut
         self.calls = 0
         self.fallbacks = 0
+        self.interior = 0
         self.last_failure = ""
         self._a = self.problem.a
         self._b = self.problem.b
+        p = self.problem
+        self._free = (p.wx2, p.wpsi2_b, p.free_a, p.free_b)
 
     def reset(self) -> None:
-        """Zero the call and fallback counters."""
+        """Zero the call, fallback and shortcut counters."""
         self.calls = 0
         self.fallbacks = 0
+        self.interior = 0
         self.last_failure = ""
 
     def allocate(
@@ -111,6 +133,20 @@ class SaturatedQP:
         t0 = _perf_counter()
         t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
         self.calls += 1
+        if self.interior_shortcut:
+            # AllocationQP.interior_optimum, inline (hot path).
+            wx2, wpsi2_b, fa, fb = self._free
+            c_r = wx2 * t_x + wpsi2_b * t_psi
+            c_l = wx2 * t_x - wpsi2_b * t_psi
+            x_r = fa * c_r - fb * c_l
+            x_l = fa * c_l - fb * c_r
+            if (lo[0] <= x_r <= hi[0] and lo[1] <= x_r <= hi[1]
+                    and lo[2] <= x_l <= hi[2] and lo[3] <= x_l <= hi[3]):
+                self.interior += 1
+                xs = [x_r, x_r, x_l, x_l]
+                return make_result(
+                    np.array(xs), is_saturated(xs, lo, hi), SOLVED, False, _perf_counter() - t0
+                )
         try:
             sol, status = self.backend.solve(t_x, t_psi, lo, hi)
             if status == SOLVED:
