@@ -56,6 +56,7 @@ from qprover.vehicle import GRAVITY, VehicleParams
 from .errors import SimulationError
 from .sensors import SensorModel
 from .terrain import Terrain
+from .wheel_kernel import advance_wheels
 
 __all__ = [
     "LOAD_QUANTUM",
@@ -199,9 +200,10 @@ class _WheelSet:
     """The wheels' own states (spin, patch displacement) and the wheel-soil law.
 
     :meth:`advance` evaluates one sub-step of every wheel from the body's velocity and
-    writes the results to scratch buffers; :meth:`commit` swaps them in once the
-    caller has checked them. Used with four wheels by :class:`Simulator` and with one
-    by :class:`OneWheelSimulator`, so that both integrate the same law.
+    writes the results to a scratch array; :meth:`commit` swaps it in once the caller
+    has checked them. Used with four wheels by :class:`Simulator` and with one by
+    :class:`OneWheelSimulator`, so that both integrate the same law. The arithmetic is
+    the compiled :func:`planar_sim.wheel_kernel.advance_wheels`.
 
     Per wheel i, with the contact-point velocity (v_x, v_y) in the body frame, the rim
     speed ``R omega`` and the sub-step h:
@@ -217,31 +219,17 @@ class _WheelSet:
       (rolling resistance as an implicit Coulomb stick law);
     * lateral: ``d_l <- (d_l + h v_y) / (1 + h V_roll / L)``, clipped to
       ``+-cap d_ls``, then Eq. 6 (corrected) ``F_l(d_l)``.
+
+    Attributes
+    ----------
+    st : ndarray, shape (5, n)
+        The current wheel states, rows omega [rad/s], d_l [m], and the traction F_t,
+        drawbar pull DP and lateral force F_l [N] applied over the last sub-step.
+    consts : ndarray, shape (n, 10)
+        Each wheel's :meth:`constants` (set with :meth:`set_constants`).
     """
 
-    __slots__ = (
-        "J",
-        "L_fixed",
-        "R",
-        "c_stick",
-        "cap",
-        "dl",
-        "dl_n",
-        "floor",
-        "ft",
-        "ft_n",
-        "fx",
-        "fx_n",
-        "fy",
-        "fy_n",
-        "h",
-        "omega",
-        "omega_n",
-        "px",
-        "py",
-        "relax_law",
-        "rim_limit",
-    )
+    __slots__ = ("L_fixed", "cap", "consts", "geo", "prm", "st", "st_n")
 
     def __init__(
         self,
@@ -258,32 +246,51 @@ class _WheelSet:
         cap: float,
         rim_limit: float,
     ) -> None:
-        self.px = px  # wheel positions in the body frame [m]
-        self.py = py
-        self.R = R  # wheel radius [m]
-        self.J = J  # spin inertia [kg m^2]
-        self.h = h  # sub-step [s]
-        self.floor = floor  # slip-denominator floor [m/s]
-        self.c_stick = m_stick / h  # stick-law gain m_s / h [kg/s]
-        # V_roll law: 0 max(|R omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)
-        self.relax_law = relax_law
+        n = len(px)
+        self.geo = np.array([px, py], dtype=float)  # wheel positions, body frame [m]
+        # h [s], R [m], J [kg m^2], floor [m/s], m_s / h [kg/s], V_roll law (0 max(|R
+        # omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)), rim-speed bound [m/s].
+        self.prm = np.array([h, R, J, floor, m_stick / h, float(relax_law), rim_limit])
         self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
         self.cap = cap  # |d_l| <= cap * d_ls
-        self.rim_limit = rim_limit  # divergence bound on |R omega| [m/s]
-        self.reset([0.0] * len(px), [0.0] * len(px))
+        self.consts = np.zeros((n, 10))
+        self.st = np.zeros((5, n))
+        self.st_n = np.zeros((5, n))  # scratch
 
-    def reset(self, omega: list[float], dl: list[float]) -> None:
-        n = len(self.px)
-        self.omega = list(omega)  # spin rates [rad/s]
-        self.dl = list(dl)  # patch lateral displacements [m]
-        self.ft = [0.0] * n  # raw traction applied over the last sub-step [N]
-        self.fx = [0.0] * n  # drawbar pull applied over the last sub-step [N]
-        self.fy = [0.0] * n  # lateral force applied over the last sub-step [N]
-        self.omega_n = [0.0] * n  # scratch buffers
-        self.dl_n = [0.0] * n
-        self.ft_n = [0.0] * n
-        self.fx_n = [0.0] * n
-        self.fy_n = [0.0] * n
+    @property
+    def omega(self) -> NDArray[np.float64]:
+        """Spin rates [rad/s] (a view of ``st``)."""
+        return self.st[0]
+
+    @property
+    def dl(self) -> NDArray[np.float64]:
+        """Lateral patch displacements [m]."""
+        return self.st[1]
+
+    @property
+    def ft(self) -> NDArray[np.float64]:
+        """Traction applied over the last sub-step [N]."""
+        return self.st[2]
+
+    @property
+    def fx(self) -> NDArray[np.float64]:
+        """Drawbar pull applied over the last sub-step [N]."""
+        return self.st[3]
+
+    @property
+    def fy(self) -> NDArray[np.float64]:
+        """Lateral force applied over the last sub-step [N]."""
+        return self.st[4]
+
+    def reset(self, omega: Sequence[float], dl: Sequence[float]) -> None:
+        self.st[:] = 0.0
+        self.st_n[:] = 0.0
+        self.st[0] = omega
+        self.st[1] = dl
+
+    def set_constants(self, i: int, c: tuple[float, ...]) -> None:
+        """Give wheel i the constants ``c`` (a :meth:`constants` tuple)."""
+        self.consts[i] = c
 
     def constants(self, p: ContactPatch) -> tuple[float, ...]:
         """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
@@ -306,128 +313,108 @@ class _WheelSet:
         )
 
     def advance(
-        self,
-        consts: list[tuple[float, ...]],
-        u: float,
-        w: float,
-        r: float,
-        gam: Sequence[float],
+        self, u: float, w: float, r: float, gam: tuple[float, ...]
     ) -> tuple[float, float, float, str]:
         """One sub-step of every wheel; return (F_X, F_Y, M_z, problem).
 
-        ``consts`` holds each wheel's :meth:`constants`, ``(u, w)`` is G's velocity in
-        the body frame [m/s], ``r`` the yaw rate [rad/s], ``gam`` the motor torques
-        [N m]. F_X, F_Y [N] and M_z [N m] are the resultant
-        of the wheel forces on the body, in the body frame and about G. ``problem`` is
-        empty, or says which wheel's rim speed left the bound (or became NaN).
+        ``(u, w)`` is G's velocity in the body frame [m/s], ``r`` the yaw rate [rad/s],
+        ``gam`` the motor torques [N m] (a tuple of floats). F_X, F_Y [N] and M_z [N m]
+        are the resultant of the wheel forces on the body, in the body frame and about
+        G. ``problem`` is empty, or says which wheel's rim speed left the bound (or
+        became NaN).
         """
-        h = self.h
-        R = self.R
-        J = self.J
-        floor = self.floor
-        c_stick = self.c_stick
-        relax_law = self.relax_law
-        rim_limit = self.rim_limit
-        omega = self.omega
-        dl = self.dl
-        om_n = self.omega_n
-        dl_n = self.dl_n
-        ft_n = self.ft_n
-        fx_n = self.fx_n
-        fy_n = self.fy_n
-        FX = 0.0
-        FY = 0.0
-        MZ = 0.0
-        problem = ""
-        i = 0
-        for c, xi, yi, g in zip(consts, self.px, self.py, gam, strict=True):
-            lk, fm, fmax, rr, L, dmax, c_lat, d_ls, _, _ = c
-            vx = u - r * yi  # contact-point velocity, body frame [m/s]
-            vy = w + r * xi
-            om = omega[i]
-            Rw = R * om
-            arw = Rw if Rw >= 0.0 else -Rw
-            avx = vx if vx >= 0.0 else -vx
-            # Eq. 1 (corrected) and ds/d(R omega).
-            if arw >= avx and arw > floor:
-                den = arw
-                dsd = vx / (Rw * arw)
-            else:
-                den = avx if avx > floor else floor
-                dsd = 1.0 / den
-            s = (Rw - vx) / den
-            if s > 1.0:
-                s = 1.0
-                dsd = 0.0
-            elif s < -1.0:
-                s = -1.0
-                dsd = 0.0
-            # Eq. 5 (odd extension) and its slope, x = |s| l / K: F_t = F_m g(x),
-            # dF_t/ds = F_m (l/K) g'(x), g(x) = 1 - (1 - e^-x)/x (series near 0).
-            x = (s if s >= 0.0 else -s) * lk
-            if x < 1e-3:
-                gx = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
-                gd = 0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0))
-            else:
-                em = math.expm1(-x)
-                gx = 1.0 + em / x
-                gd = (-em - x * (em + 1.0)) / (x * x)
-            ft = fm * gx if s >= 0.0 else -fm * gx
-            k = fm * lk * gd * dsd * R  # dF_t/domega [N s], >= 0
-            # Spin, linearly implicit: J domega/dt = Gamma - R F_t.
-            d_om = h * (g - R * ft) / (J + h * R * k)
-            om1 = om + d_om
-            ft += k * d_om
-            if ft > fmax:
-                ft = fmax
-            elif ft < -fmax:
-                ft = -fmax
-            # Eqs. 3-4: DP = F_t - R_r, R_r by the stick law.
-            q = ft + c_stick * vx
-            fx = ft - rr if q > rr else (ft + rr if q < -rr else -c_stick * vx)
-            # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected).
-            rw1 = R * om1
-            a_rw = rw1 if rw1 >= 0.0 else -rw1
-            if relax_law == 0:
-                v_roll = a_rw if a_rw > avx else avx
-            elif relax_law == 1:
-                v_roll = a_rw
-            else:
-                vg = math.sqrt(vx * vx + vy * vy)
-                v_roll = a_rw if a_rw > vg else vg
-            if L > 0.0:
-                d = (dl[i] + h * vy) / (1.0 + h * v_roll / L)
-                d = dmax if d > dmax else (-dmax if d < -dmax else d)
-            else:
-                d = 0.0  # no contact (zero load): nothing to shear
-            # Eq. 6 (corrected), the float operations of ContactPatch.lateral_force:
-            # F_l = -sign(d_l) mu_ls F_n (1 - exp(-|d_l| / d_ls)).
-            if d > 0.0:
-                fy = -(c_lat * math.expm1(-d / d_ls))
-            elif d < 0.0:
-                fy = c_lat * math.expm1(d / d_ls)
-            else:
-                fy = 0.0
-            if not a_rw < rim_limit:
-                problem = problem or f"wheel {i + 1} rim speed |R omega| = {a_rw:.6g} m/s"
-            om_n[i] = om1
-            dl_n[i] = d
-            ft_n[i] = ft
-            fx_n[i] = fx
-            fy_n[i] = fy
-            FX += fx
-            FY += fy
-            MZ += xi * fy - yi * fx  # moment about G
-            i += 1
-        return FX, FY, MZ, problem
+        FX, FY, MZ, bad = advance_wheels(
+            self.consts, self.geo, self.prm, u, w, r, gam, self.st, self.st_n
+        )
+        if bad < 0:
+            return FX, FY, MZ, ""
+        rim = abs(self.prm[1] * self.st_n[0, bad])
+        return FX, FY, MZ, f"wheel {bad + 1} rim speed |R omega| = {rim:.6g} m/s"
 
     def commit(self) -> None:
         """Swap the last :meth:`advance` results in as the current state."""
-        self.omega, self.omega_n = self.omega_n, self.omega
-        self.dl, self.dl_n = self.dl_n, self.dl
-        self.ft, self.ft_n = self.ft_n, self.ft
-        self.fx, self.fx_n = self.fx_n, self.fx
-        self.fy, self.fy_n = self.fy_n, self.fy
+        self.st, self.st_n = self.st_n, self.st
+
+
+# ---------------------------------------------------------------------------------------
+# The pymunk body, read and driven through Chipmunk's C functions
+# ---------------------------------------------------------------------------------------
+
+
+class _ChipmunkBody:
+    """One pymunk body and its space, driven through Chipmunk's C API (pymunk's cffi ``lib``).
+
+    pymunk's properties wrap each read in a ``Vec2d`` and ``Space.step`` adds Python
+    bookkeeping (bodies to check, deferred adds and removals, post-step callbacks) that
+    this plant never uses: together about 6 us per sub-step. This handle calls the same
+    C functions that those properties and ``Space.step`` call (``cpBodyGetPosition``,
+    ``cpSpaceStep`` ...), so the integration is Chipmunk's either way; the tests check
+    that it gives bit-identical trajectories to the public API (:class:`_PublicBody`).
+    """
+
+    __slots__ = ("_get_a", "_get_p", "_get_v", "_get_w", "_ptr", "_set_f", "_set_t",
+                 "_space_ptr", "_step")
+
+    def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any) -> None:
+        space.step(0.0)  # lets pymunk run its one-time checks of the added body
+        self._ptr = body._body  # cpBody*
+        self._space_ptr = space._space  # cpSpace*
+        self._get_p = lib.cpBodyGetPosition
+        self._get_a = lib.cpBodyGetAngle
+        self._get_v = lib.cpBodyGetVelocity
+        self._get_w = lib.cpBodyGetAngularVelocity
+        self._set_f = lib.cpBodySetForce
+        self._set_t = lib.cpBodySetTorque
+        self._step = lib.cpSpaceStep
+
+    def read(self) -> tuple[float, float, float, float, float, float]:
+        """(X, Y, psi, v_x world, v_y world, r) [m, m, rad, m/s, m/s, rad/s]."""
+        ptr = self._ptr
+        p = self._get_p(ptr)
+        v = self._get_v(ptr)
+        return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
+
+    def push_and_step(self, fx: float, fy: float, mz: float, h: float) -> None:
+        """Apply the world-frame force [N] and moment [N m], then step the space by h [s]."""
+        self._set_f(self._ptr, (fx, fy))
+        self._set_t(self._ptr, mz)
+        self._step(self._space_ptr, h)
+
+
+class _PublicBody:
+    """The same operations as :class:`_ChipmunkBody` through pymunk's public API."""
+
+    __slots__ = ("body", "space")
+
+    def __init__(self, space: pymunk.Space, body: pymunk.Body) -> None:
+        self.space = space
+        self.body = body
+
+    def read(self) -> tuple[float, float, float, float, float, float]:
+        b = self.body
+        X, Y = b.position
+        vx, vy = b.velocity
+        return X, Y, b.angle, vx, vy, b.angular_velocity
+
+    def push_and_step(self, fx: float, fy: float, mz: float, h: float) -> None:
+        self.body.force = (fx, fy)
+        self.body.torque = mz
+        self.space.step(h)
+
+
+def _chipmunk_lib() -> Any:
+    """pymunk's cffi ``lib`` if it has the functions :class:`_ChipmunkBody` needs, else None."""
+    try:
+        from pymunk._chipmunk_cffi import lib
+    except ImportError:  # pragma: no cover - a pymunk without the cffi module
+        return None
+    names = ("cpBodyGetPosition", "cpBodyGetAngle", "cpBodyGetVelocity",
+             "cpBodyGetAngularVelocity", "cpBodySetForce", "cpBodySetTorque", "cpSpaceStep")
+    return lib if all(hasattr(lib, n) for n in names) else None
+
+
+#: pymunk's C functions, or None to use the public API (tests set it to None).
+CHIPMUNK_LIB: Any = _chipmunk_lib()
 
 
 # ---------------------------------------------------------------------------------------
@@ -721,10 +708,12 @@ class Simulator:
         self._space.gravity = (0.0, 0.0)
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
-        # The public property setters, called directly: assigning through the instance
-        # goes through pymunk's Python-level __setattr__ mixin, which costs as much again.
-        self._set_force = pymunk.Body.force.fset  # type: ignore[attr-defined]
-        self._set_torque = pymunk.Body.torque.fset  # type: ignore[attr-defined]
+        lib = CHIPMUNK_LIB
+        self._cp: _ChipmunkBody | _PublicBody = (
+            _PublicBody(self._space, self._body)
+            if lib is None
+            else _ChipmunkBody(self._space, self._body, lib)
+        )
 
         self.reset()
 
@@ -799,6 +788,9 @@ class Simulator:
         self._soil = [self._soils[0]] * 4  # the soil under each wheel
         self._soil_idx = [0] * 4  # its index in self._soils
         self._consts = [self._static_consts[0]] * 4  # each wheel's constants
+        for i in range(4):
+            self._wheels.set_constants(i, self._consts[i])
+        self._read_body()
         if not self._uniform:
             self._update_soils(x, y, psi)
         if self.load_transfer:
@@ -821,6 +813,7 @@ class Simulator:
                 self._soil[i] = soil
                 self._soil_idx[i] = j
                 self._consts[i] = self._static_consts[j]
+                self._wheels.set_constants(i, self._consts[i])
 
     def _update_loads(self) -> None:
         """Quasi-static load transfer from the last sub-step's body acceleration.
@@ -848,7 +841,9 @@ class Simulator:
             if c is None:
                 c = self._wheels.constants(self._models[j].patch(q * key))
                 self._load_consts[j][key] = c
-            consts[i] = c
+            if c is not consts[i]:
+                consts[i] = c
+                self._wheels.set_constants(i, c)
 
     # -- stepping -----------------------------------------------------------------------
 
@@ -882,27 +877,29 @@ class Simulator:
                 and -lim <= g4 <= lim):  # saturate at the torque limit
             gam = tuple(lim if gi > lim else (-lim if gi < -lim else gi) for gi in g)
         if not self._uniform:
-            body = self._body
-            X, Y = body.position
-            self._update_soils(X, Y, body.angle)
+            bs = self._bs
+            self._update_soils(bs[0], bs[1], bs[2])
         if self.substeps == 1:
             self._substep(gam)
         else:
             for _ in range(self.substeps):
                 self._substep(gam)
 
-    def _substep(self, gam: tuple[float, ...]) -> None:
-        body = self._body
-        vxw, vyw = body.velocity
-        r = body.angular_velocity
-        psi = body.angle
+    def _read_body(self) -> None:
+        """Read the body once per sub-step: ``_bs`` = (X, Y, psi, u, w, r), ``_cs`` =
+        (cos psi, sin psi), with (u, w) G's velocity in the body frame [m/s]."""
+        X, Y, psi, vxw, vyw, r = self._cp.read()
         c = math.cos(psi)
         sn = math.sin(psi)
-        u = c * vxw + sn * vyw  # body-frame velocity of G [m/s]
-        w = c * vyw - sn * vxw
+        self._bs = (X, Y, psi, c * vxw + sn * vyw, c * vyw - sn * vxw, r)
+        self._cs = (c, sn)
+
+    def _substep(self, gam: tuple[float, ...]) -> None:
+        _, _, _, u, w, r = self._bs
+        c, sn = self._cs
         if self.load_transfer:
             self._update_loads()
-        FX, FY, MZ, bad = self._wheels.advance(self._consts, u, w, r, gam)
+        FX, FY, MZ, bad = self._wheels.advance(u, w, r, gam)
         # Divergence check on the state this sub-step would produce, before committing.
         h = self._h
         ax = FX / self._M
@@ -916,15 +913,11 @@ class Simulator:
             bad = bad or f"yaw rate {rn:.6g} rad/s"
         if bad:
             self._diverged(bad)
-        self._set_force(body, (c * FX - sn * FY, sn * FX + c * FY))  # world frame [N]
-        self._set_torque(body, MZ)  # [N m]
-        self._space.step(h)
-        ws = self._wheels  # commit: swap the scratch buffers in (inline _WheelSet.commit)
-        ws.omega, ws.omega_n = ws.omega_n, ws.omega
-        ws.dl, ws.dl_n = ws.dl_n, ws.dl
-        ws.ft, ws.ft_n = ws.ft_n, ws.ft
-        ws.fx, ws.fx_n = ws.fx_n, ws.fx
-        ws.fy, ws.fy_n = ws.fy_n, ws.fy
+        # World-frame force [N] and the moment [N m], then pymunk steps the body by h.
+        self._cp.push_and_step(c * FX - sn * FY, sn * FX + c * FY, MZ, h)
+        self._read_body()
+        ws = self._wheels  # commit: swap the scratch array in (inline _WheelSet.commit)
+        ws.st, ws.st_n = ws.st_n, ws.st
         self._ax = ax
         self._ay = ay
         self._k += 1
@@ -942,18 +935,14 @@ class Simulator:
     # -- outputs ------------------------------------------------------------------------
 
     def _body_state(self) -> tuple[float, float, float, float, float, float]:
-        """Pose (X, Y, psi) and body-frame velocity (u, w, r) of the pymunk body."""
-        body = self._body
-        X, Y = body.position
-        psi = body.angle
-        vxw, vyw = body.velocity
-        c, sn = math.cos(psi), math.sin(psi)
-        return (X, Y, psi, c * vxw + sn * vyw, c * vyw - sn * vxw, body.angular_velocity)
+        """Pose (X, Y, psi) and body-frame velocity (u, w, r) of the pymunk body (as read
+        after the last sub-step)."""
+        return self._bs
 
-    def _slips(self, u: float, r: float) -> list[float]:
-        """The four wheels' slips (Eq. 1 corrected) at body speed u and yaw rate r."""
+    def _slips(self, u: float, r: float, omega: Sequence[float]) -> list[float]:
+        """The four wheels' slips (Eq. 1 corrected) at body speed u, yaw rate r and spin
+        rates omega."""
         R = self._R
-        omega = self._wheels.omega
         py = self._py
         floor = self.slip_floor
         return [slip_scalar(u - r * py[i], R * omega[i], floor) for i in range(4)]
@@ -965,18 +954,17 @@ class Simulator:
         if snap is not None:
             return snap
         X, Y, psi, u, w, r = self._body_state()
-        ws = self._wheels
-        omega = ws.omega
+        omega, dl, ft, fx, fy = self._wheels.st.tolist()
         cs = self._consts
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
         block = np.array(
             [
                 *omega,
-                *self._slips(u, r),
-                *ws.dl,
-                *ws.fx,
-                *ws.fy,
-                *ws.ft,
+                *self._slips(u, r, omega),
+                *dl,
+                *fx,
+                *fy,
+                *ft,
                 *[c[8] for c in cs],
                 *[c[9] for c in cs],
             ],
@@ -1005,13 +993,13 @@ class Simulator:
         displacement, drawbar pull and lateral force) without building arrays.
         """
         X, Y, psi, u, w, r = self._body_state()
-        ws = self._wheels
+        omega, dl, _, fx, fy = self._wheels.st.tolist()
         out = [X, Y, psi, u, w, r]
-        out += ws.omega
-        out += self._slips(u, r)
-        out += ws.dl
-        out += ws.fx
-        out += ws.fy
+        out += omega
+        out += self._slips(u, r, omega)
+        out += dl
+        out += fx
+        out += fy
         return out
 
     def measure(self) -> Measurement:
@@ -1033,7 +1021,7 @@ class Simulator:
             u,
             w,
             r,
-            self._wheels.omega,
+            self._wheels.st[0].tolist(),
         )
 
 
@@ -1154,6 +1142,7 @@ class OneWheelSimulator:
             rim_limit=limits.rim_speed,
         )
         self._consts = [self._wheels.constants(self.patch)]
+        self._wheels.set_constants(0, self._consts[0])
         self.reset()
 
     def reset(
@@ -1196,13 +1185,13 @@ class OneWheelSimulator:
         if not math.isfinite(g):
             raise ParameterError(f"torque = {torque!r} is not finite: expected [N m]")
         lim = self.vehicle.torque_limit
-        gam = [lim if g > lim else (-lim if g < -lim else g)]
+        gam = (lim if g > lim else (-lim if g < -lim else g),)
         h = self._h
         vmax = self.limits.body_speed
         wheels = self._wheels
         for _ in range(self.substeps):
             v = self._v
-            fx, _, _, bad = wheels.advance(self._consts, v, 0.0, 0.0, gam)
+            fx, _, _, bad = wheels.advance(v, 0.0, 0.0, gam)
             v1 = v + h * fx / self.mass
             if not abs(v1) < vmax:
                 bad = bad or f"speed v = {v1:.6g} m/s"
@@ -1220,14 +1209,14 @@ class OneWheelSimulator:
     def state(self) -> OneWheelState:
         """Snapshot of the current state."""
         R = self.vehicle.radius
-        ws = self._wheels
+        (omega,), _, (ft,), (fx,), _ = self._wheels.st.tolist()
         return OneWheelState(
             t=self.t,
             x=self._x,
             v=self._v,
-            omega=ws.omega[0],
-            slip=slip_ratio(self._v, R * ws.omega[0], floor=self.slip_floor),
-            traction=ws.ft[0],
-            drawbar_pull=ws.fx[0],
+            omega=omega,
+            slip=slip_ratio(self._v, R * omega, floor=self.slip_floor),
+            traction=ft,
+            drawbar_pull=fx,
             sinkage=self.patch.z,
         )
