@@ -14,6 +14,7 @@ import planar_sim.simulator as simulator_module
 from planar_sim import Simulator
 from planar_sim.terrain import Rectangle, SoilPatch, Terrain
 from planar_sim.wheel_kernel import advance_wheels
+from qprover.errors import ParameterError
 from qprover.terramechanics import ContactModel, Soil, get_preset
 from qprover.vehicle import VehicleParams
 
@@ -87,3 +88,67 @@ def test_chipmunk_handle_equals_the_public_pymunk_api(
     assert isinstance(Simulator(VEH, SAND)._cp, simulator_module._PublicBody)
     np.testing.assert_array_equal(fast, public)
     assert np.ptp(fast[:, 0]) > 0.3  # it moved (through the patch)
+
+
+# -- the controller's per-wheel layer ----------------------------------------------------
+
+from qprover.control import kernels  # noqa: E402
+from qprover.control.slip_servo import SlipPI  # noqa: E402
+from qprover.control.traction import TractionControl  # noqa: E402
+
+four_floats = st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4)
+
+
+@settings(max_examples=200, deadline=None)
+@given(vx=finite, vy=finite, r=finite, w=four_floats, dl=four_floats, dpp=four_floats)
+def test_traction_update_kernel_equals_its_interpreted_form(vx, vy, r, w, dl, dpp) -> None:
+    tc = TractionControl(VEH, SAND)
+    outs = []
+    for fn in (kernels.traction_update, kernels.traction_update.py_func):
+        arrs = [np.array(dl) * 1e-3, np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
+                np.zeros(4), np.array(dpp)]
+        fn(vx, vy, r, np.array(w), tc._geo, tc._prm, *arrs)
+        outs.append(np.array(arrs))
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-14, atol=1e-15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=st.lists(st.floats(-40.0, 40.0), min_size=4, max_size=4),
+       sig=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+       s_max=st.sampled_from([0.5, 0.9, 1.0]))
+def test_slip_targets_kernel_equals_its_interpreted_form(dp, sig, s_max) -> None:
+    tab = TractionControl(VEH, SAND).slip_table
+    res = []
+    for fn in (kernels.slip_targets, kernels.slip_targets.py_func):
+        prev, out = np.zeros(4), np.zeros(4)
+        capped = fn(np.array(dp), np.array(sig), 6.95, s_max, tab._f_max, tab._inv_h,
+                    tab.knots_s, tab.knots_ds, prev, out)
+        res.append((capped, out, prev))
+    assert res[0][0] == res[1][0]
+    np.testing.assert_allclose(res[0][1], res[1][1], rtol=1e-14, atol=1e-15)
+    np.testing.assert_array_equal(res[0][2], np.array(dp))
+
+
+@settings(max_examples=200, deadline=None)
+@given(s_ref=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4), v=four_floats,
+       w=st.lists(st.floats(-100.0, 100.0), min_size=4, max_size=4),
+       integ=st.lists(st.floats(-5.0, 5.0), min_size=4, max_size=4),
+       implicit=st.booleans())
+def test_slip_pi_kernel_equals_its_interpreted_form(s_ref, v, w, integ, implicit) -> None:
+    pi = SlipPI(discretisation="implicit" if implicit else "forward",
+                patch=ContactModel(SAND, VEH.wheel).patch(VEH.normal_load))
+    res = []
+    for fn in (kernels.slip_pi, kernels.slip_pi.py_func):
+        arrs = [np.array(integ), np.zeros(4), np.zeros(4), np.zeros(4)]
+        fn(np.array(s_ref), np.array(v), np.array(w), pi._prm, *arrs)
+        res.append(np.array(arrs))
+    np.testing.assert_allclose(res[0], res[1], rtol=1e-14, atol=1e-15)
+
+
+def test_four_accepts_four_numbers_and_rejects_the_rest() -> None:
+    a = np.arange(4.0)
+    assert kernels.four(a, "x") is a
+    assert kernels.four([1, 2, 3, 4], "x").dtype == np.float64
+    for bad in ([1.0, 2.0], "abcd", np.zeros((2, 2)), [1.0, None, 2.0, 3.0]):
+        with pytest.raises(ParameterError, match=r"(?s)x = .*expected 4 finite real numbers"):
+            kernels.four(bad, "x")

@@ -180,7 +180,11 @@ def test_reset_and_validation():
     c = servo()
     c.step([0.5] * 4, [1.0] * 4, [5.0] * 4)
     c.reset()
-    assert c.integral == [0.0] * 4
+    assert c.integral.tolist() == [0.0] * 4
+    with pytest.raises(ParameterError, match=r"SlipPI\.integral"):
+        c.integral = [1.0, 2.0]
+    with pytest.raises(ParameterError, match="s_ref"):
+        c.step([0.5] * 3, [1.0] * 4, [5.0] * 4)
     with pytest.raises(ParameterError, match="discretisation"):
         servo(discretisation="tustin")
     with pytest.raises(ParameterError, match="torque_limit"):

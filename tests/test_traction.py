@@ -74,7 +74,7 @@ def test_torque_limit_tightens_the_bounds():
 def test_static_resistance_at_rest_takes_the_side_of_the_push():
     t = tc()
     t.update(0.0, 0.0, 0.0, [0.0] * 4)
-    assert t.sigma == [0.0] * 4
+    assert t.sigma.tolist() == [0.0] * 4
     t.slip_targets([5.0, 5.0, -5.0, -5.0])
     t.update(0.0, 0.0, 0.0, [0.0] * 4)
     assert t.sigma == pytest.approx([1.0, 1.0, -1.0, -1.0])
@@ -108,7 +108,7 @@ def test_force_to_slip_round_trip(dp, vx):
 def test_slip_cap_is_configurable_up_to_the_literal_inversion():
     t = tc(s_max=1.0)
     t.update(1.0, 0.0, 0.0, [10.0] * 4)
-    assert t.slip_targets([100.0, -100.0, 0.0, 1.0])[:2] == [1.0, -1.0]
+    assert t.slip_targets([100.0, -100.0, 0.0, 1.0])[:2].tolist() == [1.0, -1.0]
     with pytest.raises(ParameterError, match="s_max"):
         tc(s_max=1.2)
     with pytest.raises(ParameterError, match="s_max"):
@@ -205,7 +205,7 @@ def test_reset_clears_the_estimates():
     t = tc()
     t.update(1.0, 0.1, 0.2, [10.0] * 4)
     t.reset()
-    assert t.d_l == [0.0] * 4 and t.F_l == [0.0] * 4
+    assert t.d_l.tolist() == [0.0] * 4 and t.F_l.tolist() == [0.0] * 4
 
 
 def test_bad_arguments_raise():

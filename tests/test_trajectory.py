@@ -304,3 +304,59 @@ def test_unknown_reference_and_parameter_raise():
 def test_bad_parameters_name_the_field(name, params, field):
     with pytest.raises(ParameterError, match=field):
         trajectory.get(name, **params)
+
+
+# ---------------------------------------------------------------------------------------
+# The compiled path and projection against the interpreted reference
+# ---------------------------------------------------------------------------------------
+
+from qprover.trajectory.path_kernel import compile_path, path_pose  # noqa: E402
+from qprover.trajectory.projection import LocalProjector  # noqa: E402
+
+
+@pytest.mark.parametrize("name", trajectory.available())
+def test_compiled_pose_equals_path_pose(name):
+    ref = trajectory.get(name)
+    tab = compile_path(ref.path)
+    assert tab is not None and ref.projector.compiled
+    for s in np.linspace(-1.0, ref.path.length + 1.0, 2001):
+        got = path_pose(tab.segs, tab.knots, tab.ends, tab.gl, float(s))
+        assert got == pytest.approx(ref.path.pose(float(s)), rel=1e-13, abs=1e-13), s
+
+
+@pytest.mark.parametrize("name", trajectory.available())
+def test_compiled_projection_equals_the_interpreted_one(name):
+    """A wandering point (up to 0.6 m off the path, with jumps that force the grid
+    scan): both projectors give the same foot points and count the same scans."""
+    ref = trajectory.get(name)
+    fast = LocalProjector(ref.path)
+    slow = LocalProjector(ref.path, compiled=False)
+    assert fast.compiled and not slow.compiled
+    rng = np.random.default_rng(7)
+    n = 3000
+    for i, s in enumerate(np.linspace(0.0, ref.path.length, n)):
+        x, y, psi, _ = ref.path.pose(float(s))
+        off = 0.6 * math.sin(0.013 * i) + 0.05 * rng.standard_normal()
+        qx, qy = x - off * math.sin(psi), y + off * math.cos(psi)
+        if i % 97 == 0:  # a jump beyond the search window: the grid scan
+            fast.reset(float(s) - 0.4)
+            slow.reset(float(s) - 0.4)
+            qx, qy, _, _ = ref.path.pose(float(s) + 1.2)
+        a = fast.project(qx, qy)
+        b = slow.project(qx, qy)
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9), (i, a, b)
+    assert fast.fallbacks == slow.fallbacks
+    assert fast.fallbacks > 0  # the scan was exercised (reset() zeroes the count)
+
+
+def test_a_path_with_an_unknown_segment_type_is_projected_interpreted():
+    class Shifted(Straight):
+        """A user segment type: a straight, but not the built-in class."""
+
+    from qprover.trajectory.path import Path
+
+    path = Path([Shifted(5.0)])
+    assert compile_path(path) is None
+    proj = LocalProjector(path)
+    assert not proj.compiled
+    assert proj.project(2.0, 0.5).d == pytest.approx(0.5)

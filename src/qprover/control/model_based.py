@@ -159,6 +159,7 @@ class ModelBasedStack(StackBase):
         self.slip_schedule = slip_schedule
         self._a = v.a
         self._inv4b = 1.0 / (4.0 * v.b)
+        self._dp = np.zeros(4)  # DP* [N], refreshed in place
         self._reset_layer()
 
     def _reset_layer(self) -> None:
@@ -185,7 +186,7 @@ class ModelBasedStack(StackBase):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
-        w = m.wheel_speeds.tolist()
+        w = m.wheel_speeds
         hold = self.integrator_hold and self._saturated  # the previous period's
         F_X, M = self.tracking.step(t, m, self.reference, hold)
         tc = self.traction
@@ -205,10 +206,10 @@ class ModelBasedStack(StackBase):
             self._alloc_time = res.solve_time_s
             self._saturated = res.saturated
             if not fallback:
-                f1, f2, f3, f4 = res.forces.tolist()
+                forces = res.forces
+                f1, f2, f3, f4 = forces.tolist()
                 if math.isfinite(f1 + f2 + f3 + f4):
-                    dp = self._dp
-                    dp[0], dp[1], dp[2], dp[3] = f1, f2, f3, f4
+                    self._dp[:] = forces
                 else:  # a back end that reports success with NaN forces
                     fallback = True
                     self._status = f"non-finite forces ({res.status})"
@@ -231,4 +232,4 @@ class ModelBasedStack(StackBase):
             servo.kp, servo.ki = sched.gains_at(m.vx)
         tq = self.slip_servo.step(s_ref, tc.v_x, w)  # measures the slips too
         self._t = t
-        return np.array(tq)
+        return tq.copy()

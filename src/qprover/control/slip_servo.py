@@ -42,11 +42,13 @@ the limit as soon as the error changes sign, with no wound-up overshoot.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
+from . import kernels
 
 __all__ = ["SlipPI"]
 
@@ -79,14 +81,19 @@ class SlipPI:
 
     Attributes
     ----------
-    integral : list of float
-        Integrator states [N m] (the integral term K_i int e).
-    s : list of float
+    integral : ndarray, shape (4,)
+        Integrator states [N m] (the integral term K_i int e); assigning a sequence of
+        four numbers sets them.
+    s : ndarray, shape (4,)
         The last measured slips [-].
-    torque : list of float
+    torque : ndarray, shape (4,)
         The last torques [N m].
     saturated : list of bool
         Whether each wheel's torque was clipped on the last step.
+
+    The arrays are refreshed in place by :meth:`step` (compiled,
+    :mod:`qprover.control.kernels`): copy them to keep a value. ``kp`` and ``ki`` may
+    be changed between steps (gain scheduling).
     """
 
     def __init__(
@@ -122,79 +129,53 @@ class SlipPI:
         self._implicit = discretisation == "implicit"
         # g = dt * (ds/domega) / J = _g0 * (ds/d(R omega)) with ds/domega = R ds/d(R omega).
         self._g0 = self._dt * self.radius / self.inertia
+        # The constants of kernels.slip_pi, in its order (K_p and K_i dt are refreshed
+        # from kp and ki at every step).
+        self._prm = np.array([
+            self.radius, self.kp, self.ki * self._dt, self.torque_limit, self.floor,
+            1.0 if self._implicit else 0.0, self._g0,
+            patch.F_m if patch is not None else 0.0,
+            patch.l_over_K if patch is not None else 0.0,
+        ])
+        self._integral = np.zeros(4)
+        self.s = np.zeros(4)
+        self.torque = np.zeros(4)
+        self._sat = np.zeros(4)
         self.reset()
+
+    @property
+    def integral(self) -> NDArray[np.float64]:
+        """Integrator states [N m] (a (4,) array, refreshed in place by :meth:`step`)."""
+        return self._integral
+
+    @integral.setter
+    def integral(self, value: ArrayLike) -> None:
+        self._integral[:] = kernels.four(value, "SlipPI.integral")
+
+    @property
+    def saturated(self) -> list[bool]:
+        """Whether each wheel's torque was clipped on the last step."""
+        return [bool(x) for x in self._sat]
 
     def reset(self) -> None:
         """Zero the integrators and the last-step values."""
-        self.integral = [0.0, 0.0, 0.0, 0.0]
-        self.s = [0.0, 0.0, 0.0, 0.0]
-        self.torque = [0.0, 0.0, 0.0, 0.0]
-        self.saturated = [False, False, False, False]
+        self._integral[:] = 0.0
+        self.s[:] = 0.0
+        self.torque[:] = 0.0
+        self._sat[:] = 0.0
 
     def step(
-        self, s_ref: Sequence[float], v_x: Sequence[float], wheel_speeds: Sequence[float]
-    ) -> list[float]:
+        self, s_ref: ArrayLike, v_x: ArrayLike, wheel_speeds: ArrayLike
+    ) -> NDArray[np.float64]:
         """One sample: desired slips (4,), wheel-centre forward speeds (4,) [m/s] and
-        encoder speeds (4,) [rad/s] to torques (4,) [N m] (the :attr:`torque` list)."""
-        R = self.radius
-        kp = self.kp
-        kidt = self.ki * self._dt
-        lim = self.torque_limit
-        floor = self.floor
-        implicit = self._implicit
-        g0 = self._g0
-        patch = self.patch
-        I_ = self.integral
-        s_out = self.s
-        tq = self.torque
-        sat = self.saturated
-        for i in range(4):
-            v = v_x[i]
-            rw = R * wheel_speeds[i]
-            arw = abs(rw)
-            av = abs(v)
-            den = arw if arw > av else av
-            if den < floor:
-                den = floor
-            raw = (rw - v) / den  # Eq. 1 (corrected), as slip_scalar
-            if raw > 1.0:
-                s = 1.0
-            elif raw < -1.0:
-                s = -1.0
-            else:
-                s = raw
-            s_out[i] = s
-            e = s_ref[i] - s
-            integ = I_[i]
-            if implicit:
-                # ds/d(R omega) of the slip formula at this point (0 where clipped).
-                if s != raw:
-                    dsd = 0.0
-                elif arw < floor and av < floor:
-                    dsd = 1.0 / floor
-                elif arw >= av:
-                    dsd = av / (arw * arw)
-                else:
-                    dsd = 1.0 / av
-                kg = kp * g0 * dsd  # K_p g with g = dt (ds/domega) / J
-                ft = patch.traction(s) if patch is not None else 0.0
-                u = (kp * e + kg * R * ft + integ) / (1.0 + kg)
-            else:
-                u = kp * e + integ
-            if u > lim:
-                out = lim
-                sat[i] = True
-                if e < 0.0:
-                    integ += kidt * e
-            elif u < -lim:
-                out = -lim
-                sat[i] = True
-                if e > 0.0:
-                    integ += kidt * e
-            else:
-                out = u
-                sat[i] = False
-                integ += kidt * e
-            I_[i] = lim if integ > lim else (-lim if integ < -lim else integ)
-            tq[i] = out
-        return tq
+        encoder speeds (4,) [rad/s] to torques (4,) [N m] (the :attr:`torque` array,
+        refreshed in place)."""
+        prm = self._prm
+        prm[1] = self.kp
+        prm[2] = self.ki * self._dt
+        kernels.slip_pi(
+            kernels.four(s_ref, "s_ref"), kernels.four(v_x, "v_x"),
+            kernels.four(wheel_speeds, "wheel_speeds"), prm, self._integral, self.s,
+            self.torque, self._sat,
+        )
+        return self.torque

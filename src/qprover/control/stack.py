@@ -53,6 +53,7 @@ from .tracking import TrackingGains, TrajectoryController
 
 __all__ = ["StackBase"]
 
+_Wheels = list[float] | NDArray[np.float64]
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 
@@ -112,14 +113,15 @@ class StackBase:
         self._y = [float(vehicle.wheel_positions[i, 1]) for i in range(4)]
         self.fallback_count = 0
         self._t = 0.0
-        self._v_x = [0.0, 0.0, 0.0, 0.0]  # wheel-centre forward speeds [m/s]
-        self._s = [0.0, 0.0, 0.0, 0.0]  # measured slips
-        self._dp = [0.0, 0.0, 0.0, 0.0]
-        self._F_l = [0.0, 0.0, 0.0, 0.0]
-        self._lower = [0.0, 0.0, 0.0, 0.0]
-        self._upper = [0.0, 0.0, 0.0, 0.0]
-        self._s_ref: list[float] | tuple[float, ...] = _NAN4
-        self._torques = [0.0, 0.0, 0.0, 0.0]
+        # Per-wheel blocks: lists, or (4,) arrays owned by a compiled layer.
+        self._v_x: _Wheels = [0.0, 0.0, 0.0, 0.0]  # wheel-centre forward speeds [m/s]
+        self._s: _Wheels = [0.0, 0.0, 0.0, 0.0]  # measured slips
+        self._dp: _Wheels = [0.0, 0.0, 0.0, 0.0]
+        self._F_l: _Wheels = [0.0, 0.0, 0.0, 0.0]
+        self._lower: _Wheels = [0.0, 0.0, 0.0, 0.0]
+        self._upper: _Wheels = [0.0, 0.0, 0.0, 0.0]
+        self._s_ref: _Wheels | tuple[float, ...] = _NAN4
+        self._torques: _Wheels = [0.0, 0.0, 0.0, 0.0]
         self._saturated = False
         self._fallback = False
         self._status = ""
@@ -177,12 +179,9 @@ class StackBase:
         tr = self.tracking
         out = [tr.F_X, tr.M_psi, tr.e_v, tr.e_psi, tr.e_psi_dot, tr.d, tr.psi_tilde,
                tr.v_ref, tr.s_arc]
-        out += self._dp
-        out += self._F_l
-        out += self._lower
-        out += self._upper
-        out += self._s_ref
-        out += self._s
+        # The per-wheel blocks are lists or (4,) arrays, depending on the stack.
+        for block in (self._dp, self._F_l, self._lower, self._upper, self._s_ref, self._s):
+            out.extend(block.tolist() if type(block) is np.ndarray else block)
         out += (float(self._saturated), float(self._fallback), float(self.fallback_count),
                 self._alloc_time)
         return out

@@ -49,12 +49,15 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
 from ..vehicle import VehicleParams
+from . import kernels
 
 __all__ = ["DEFAULT_SLIP_CAP", "SlipTable", "TractionControl"]
 
@@ -76,7 +79,7 @@ class SlipTable:
         Number of Hermite pieces (default 1024).
     """
 
-    __slots__ = ("_ds", "_f_max", "_h", "_inv_h", "_n", "_s")
+    __slots__ = ("_ds", "_f_max", "_h", "_inv_h", "_n", "_s", "knots_ds", "knots_s")
 
     def __init__(self, patch: ContactPatch, pieces: int = 1024) -> None:
         if pieces < 1:
@@ -88,6 +91,8 @@ class SlipTable:
         s = [patch.slip_for_traction(i * self._h) for i in range(pieces)] + [1.0]
         self._s = s
         self._ds = [self._h / patch.traction_slope(x) for x in s]  # ds/dF_t * h
+        self.knots_s = np.array(s)  # the same knots as arrays, for the compiled kernel
+        self.knots_ds = np.array(self._ds)
 
     def __call__(self, Ft: float) -> float:
         """Slip s in [-1, 1] with F_t(s) = Ft [N]; +-1 beyond +-F_tmax."""
@@ -139,16 +144,22 @@ class TractionControl:
         The estimated contact at the Eq. 21 load (R_r, F_tmax, l, ...).
     force_cap : float
         ``min(F_tmax, torque_limit / R)`` [N], the largest raw traction a wheel gets.
-    d_l, F_l : list of float
+    d_l, F_l : ndarray, shape (4,)
         Lateral displacement estimates [m] and lateral force estimates [N], wheels 1-4.
-    v_x, sigma : list of float
+    v_x, sigma : ndarray, shape (4,)
         Wheel-centre forward speeds [m/s] and regularised travel signs of the last update.
-    lower, upper : list of float
+    lower, upper : ndarray, shape (4,)
         The last bounds on DP [N].
-    s_ref : list of float
+    s_ref : ndarray, shape (4,)
         The last desired slips [-].
+    dp_prev : ndarray, shape (4,)
+        The last commanded drawbar pulls DP* [N].
     capped : bool
         Whether the last :meth:`slip_targets` capped a slip at s_max.
+
+    The arrays are the controller's own state, refreshed in place by :meth:`update` and
+    :meth:`slip_targets` (compiled, :mod:`qprover.control.kernels`): copy them to keep
+    a value.
     """
 
     def __init__(
@@ -192,19 +203,34 @@ class TractionControl:
         pos = vehicle.wheel_positions
         self._x = [float(pos[i, 0]) for i in range(4)]
         self._y = [float(pos[i, 1]) for i in range(4)]
+        self._geo = np.array([self._x, self._y])  # (2, 4) [m]
+        # The constants of kernels.traction_update, in its order.
+        self._prm = np.array([
+            self._dt, self._R, self._inv_l, self.force_cap, self.patch.R_r,
+            self.sign_speed, self._lat_max, self._dl_max, self._inv_dls,
+            1.0 / self.static_band,
+        ])
+        self.d_l = np.zeros(4)
+        self.F_l = np.zeros(4)
+        self.sigma = np.zeros(4)
+        self.v_x = np.zeros(4)
+        self.dp_prev = np.zeros(4)  # last commanded DP* [N]
+        self.lower = np.zeros(4)
+        self.upper = np.zeros(4)
+        self.s_ref = np.zeros(4)
         self.reset()
 
     def reset(self) -> None:
         """Zero the lateral displacement estimates."""
-        self.d_l = [0.0, 0.0, 0.0, 0.0]
-        self.F_l = [0.0, 0.0, 0.0, 0.0]
-        self.sigma = [0.0, 0.0, 0.0, 0.0]
-        self.v_x = [0.0, 0.0, 0.0, 0.0]
-        self.dp_prev = [0.0, 0.0, 0.0, 0.0]  # last commanded DP* [N]
+        self.d_l[:] = 0.0
+        self.F_l[:] = 0.0
+        self.sigma[:] = 0.0
+        self.v_x[:] = 0.0
+        self.dp_prev[:] = 0.0
         Rr = self.patch.R_r
-        self.lower = [-self.force_cap - Rr] * 4
-        self.upper = [self.force_cap - Rr] * 4
-        self.s_ref = [0.0, 0.0, 0.0, 0.0]
+        self.lower[:] = -self.force_cap - Rr
+        self.upper[:] = self.force_cap - Rr
+        self.s_ref[:] = 0.0
         self.capped = False
 
     def travel_sign(self, v_x: float, dp_prev: float = 0.0) -> float:
@@ -217,7 +243,7 @@ class TractionControl:
         return r + (1.0 - abs(r)) * q
 
     def update(
-        self, vx: float, vy: float, yaw_rate: float, wheel_speeds: Sequence[float]
+        self, vx: float, vy: float, yaw_rate: float, wheel_speeds: ArrayLike
     ) -> None:
         """Advance the lateral estimates one control period and refresh the bounds.
 
@@ -230,99 +256,25 @@ class TractionControl:
         wheel_speeds : sequence of 4 floats
             Encoder spin rates [rad/s].
         """
-        dt = self._dt
-        R = self._R
-        inv_l = self._inv_l
-        patch = self.patch
-        cap = self.force_cap
-        Rr = patch.R_r
-        ss = self.sign_speed
-        fmax = self._lat_max
-        dl_max = self._dl_max
-        inv_dls = self._inv_dls
-        expm1 = math.expm1
-        d_l, F_l, sig, lo, hi = self.d_l, self.F_l, self.sigma, self.lower, self.upper
-        vxs = self.v_x
-        dpp = self.dp_prev
-        inv_band = 1.0 / self.static_band
-        for i in range(4):
-            v_x = vx - yaw_rate * self._y[i]  # wheel-centre forward speed [m/s]
-            vxs[i] = v_x
-            v_lat = vy + yaw_rate * self._x[i]  # wheel-centre lateral speed [m/s]
-            rw = abs(R * wheel_speeds[i])
-            a = abs(v_x)
-            rate = (rw if rw > a else a) * inv_l  # relaxation rate [1/s]
-            d = (d_l[i] + dt * v_lat) / (1.0 + dt * rate)  # implicit Euler
-            if d > dl_max:
-                d = dl_max
-            elif d < -dl_max:
-                d = -dl_max
-            d_l[i] = d
-            # Eq. 6 (corrected), ContactPatch.lateral_force inlined.
-            if d > 0.0:
-                F_l[i] = fmax * expm1(-d * inv_dls)
-            elif d < 0.0:
-                F_l[i] = -fmax * expm1(d * inv_dls)
-            else:
-                F_l[i] = 0.0
-            r = v_x / ss
-            if r >= 1.0:
-                s = 1.0
-            elif r <= -1.0:
-                s = -1.0
-            else:  # near rest: blend in the static resistance's side
-                q = dpp[i] * inv_band
-                q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
-                s = r + (1.0 - abs(r)) * q
-            sig[i] = s
-            lo[i] = -cap - s * Rr
-            hi[i] = cap - s * Rr
+        kernels.traction_update(
+            float(vx), float(vy), float(yaw_rate), kernels.four(wheel_speeds, "wheel_speeds"),
+            self._geo, self._prm, self.d_l, self.F_l, self.sigma, self.lower, self.upper, self.v_x,
+            self.dp_prev,
+        )
 
-    def slip_targets(self, dp: Sequence[float]) -> list[float]:
+    def slip_targets(self, dp: ArrayLike) -> NDArray[np.float64]:
         """Desired slips s* (4,) for desired drawbar pulls DP* (4,) [N].
 
         ``F_t* = DP* + sigma R_r``, ``s* = slip_for_traction(F_t*)`` capped at
         ``+-s_max``. Uses the sides sigma of the last :meth:`update`, and remembers DP*
-        for the next one.
+        for the next one. Returns :attr:`s_ref` (refreshed in place).
         """
         tab = self.slip_table
-        f_max = tab._f_max
-        inv_h = tab._inv_h
-        n = tab._n
-        ks = tab._s
-        kds = tab._ds
-        Rr = self.patch.R_r
-        cap = self.s_max
-        out = self.s_ref
-        sig = self.sigma
-        dpp = self.dp_prev
-        capped = False
-        for i in range(4):
-            dpp[i] = dp[i]
-            ft = dp[i] + sig[i] * Rr  # Eq. 3: F_t* = DP* + R_r (opposing travel)
-            a = -ft if ft < 0.0 else ft
-            # Eq. 5 inverted: SlipTable.__call__, inlined (hot path).
-            if a >= f_max:
-                v = 1.0
-            else:
-                x = a * inv_h
-                j = int(x)
-                if j >= n:
-                    j = n - 1
-                t = x - j
-                u = 1.0 - t
-                v = (
-                    (1.0 + 2.0 * t) * u * u * ks[j]
-                    + t * u * u * kds[j]
-                    + t * t * (3.0 - 2.0 * t) * ks[j + 1]
-                    - t * t * u * kds[j + 1]
-                )
-            if v >= cap:
-                v = cap
-                capped = True
-            out[i] = v if ft >= 0.0 else -v
-        self.capped = capped
-        return out
+        self.capped = kernels.slip_targets(
+            kernels.four(dp, "dp"), self.sigma, self.patch.R_r, self.s_max, tab._f_max,
+            tab._inv_h, tab.knots_s, tab.knots_ds, self.dp_prev, self.s_ref,
+        )
+        return self.s_ref
 
     def slip_for_drawbar_pull(self, dp: float, v_x: float = 1.0) -> float:
         """Desired slip for one wheel's DP* [N] at forward speed v_x [m/s] (capped).

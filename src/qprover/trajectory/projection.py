@@ -19,6 +19,11 @@ Algorithm (per call):
    curvature, not a minimum) or does not converge in 12 iterations, the window is
    scanned on a 1 cm grid for the nearest point, and a safeguarded Newton / bisection
    on ``g`` inside the grid bracket refines it.
+
+A path made of the built-in segment types is projected by the compiled form of this
+algorithm (:func:`qprover.trajectory.path_kernel.project_local`, about 1 us a call);
+the methods below are its interpreted reference (``compiled=False``) and serve paths
+with other segment types.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import math
 from .._validation import check_range
 from .base import Projection
 from .path import Path
+from .path_kernel import compile_path, project_local
 
 __all__ = ["LocalProjector"]
 
@@ -35,6 +41,7 @@ _MAX_NEWTON = 12
 _MAX_STEP = 0.25  # [m] largest Newton step
 _TOL = 1e-10  # [m] convergence of the arc position
 _SCAN_STEP = 0.01  # [m] grid of the fallback scan
+_tuple_new = tuple.__new__  # builds the named tuple without its Python-level __new__
 
 
 class LocalProjector:
@@ -46,12 +53,16 @@ class LocalProjector:
         The path.
     window_back, window_ahead : float
         Search window behind and ahead of the previous arc position [m].
+    compiled : bool
+        Use the compiled projection when the path's segments allow it (default True).
     """
 
-    __slots__ = ("_s", "fallbacks", "path", "window_ahead", "window_back")
+    __slots__ = ("_s", "_table", "fallbacks", "path", "window_ahead", "window_back")
 
-    def __init__(self, path: Path, window_back: float = 0.5, window_ahead: float = 1.5):
+    def __init__(self, path: Path, window_back: float = 0.5, window_ahead: float = 1.5,
+                 compiled: bool = True):
         self.path = path
+        self._table = compile_path(path) if compiled else None
         self.window_back = check_range("LocalProjector", "window_back", window_back, gt=0.0,
                                        unit="m")
         self.window_ahead = check_range("LocalProjector", "window_ahead", window_ahead,
@@ -149,11 +160,25 @@ class LocalProjector:
             s = s_new
         return s
 
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`project` runs the compiled projection."""
+        return self._table is not None
+
     def project(self, x: float, y: float) -> Projection:
         """Project (x, y) [m] on the path near the last arc position; see the module doc."""
         s0 = self._s
         lo = s0 - self.window_back
         hi = s0 + self.window_ahead
+        tab = self._table
+        if tab is not None:
+            s, d, px, py, psi, k, scanned = project_local(
+                tab.segs, tab.knots, tab.ends, tab.gl, float(x), float(y), s0, lo, hi
+            )
+            if scanned:
+                self.fallbacks += 1
+            self._s = s
+            return _tuple_new(Projection, (s, d, px, py, psi, k))  # type: ignore[no-any-return]
         found = self._newton(x, y, s0, lo, hi)
         if found is None:
             self.fallbacks += 1

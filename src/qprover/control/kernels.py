@@ -1,0 +1,257 @@
+"""The per-wheel layer of the model-based stack, compiled (:mod:`qprover._jit`).
+
+Three kernels, one per concept, each the float arithmetic of the class that calls it
+(the equations are in those classes' docstrings and in ``docs/control.md``):
+
+* :func:`traction_update`: :meth:`TractionControl.update
+  <qprover.control.traction.TractionControl.update>`, the lateral-force estimate
+  (implicit relaxation, Eq. 6 corrected) and the drawbar-pull bounds;
+* :func:`slip_targets`: :meth:`TractionControl.slip_targets
+  <qprover.control.traction.TractionControl.slip_targets>`, Eq. 3 and Eq. 5 inverted
+  through the Hermite table, capped at s_max;
+* :func:`slip_pi`: :meth:`SlipPI.step <qprover.control.slip_servo.SlipPI.step>`,
+  the measured slip (Eq. 1 corrected), the PI (forward or implicit) with clamping
+  anti-windup and the torque limit.
+
+They work in place on (4,) float64 arrays that the classes own; the classes check the
+inputs' shapes before calling (a kernel does not bounds-check).
+``tests/test_compiled_core.py`` checks each against its interpreted form
+(``kernel.py_func``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._jit import jit
+from ..errors import ParameterError
+
+__all__ = ["four", "slip_pi", "slip_targets", "traction_update"]
+
+Array = NDArray[np.float64]
+
+
+@jit
+def traction_update(
+    vx: float,
+    vy: float,
+    yaw_rate: float,
+    wheel_speeds: Array,
+    geo: Array,
+    prm: Array,
+    d_l: Array,
+    F_l: Array,
+    sigma: Array,
+    lower: Array,
+    upper: Array,
+    v_x: Array,
+    dp_prev: Array,
+) -> None:
+    """One control period of the traction layer's estimates, in place.
+
+    ``geo`` (2, 4): wheel x_i, y_i [m]. ``prm``: ``(dt [s], R [m], 1/l [1/m], force
+    cap [N], R_r [N], sign speed [m/s], mu_ls F_n [N], d_l max [m], 1/d_ls [1/m],
+    1/static band [1/N])``. Writes d_l [m], F_l [N], sigma, lower, upper [N], v_x [m/s].
+    """
+    dt = prm[0]
+    R = prm[1]
+    inv_l = prm[2]
+    cap = prm[3]
+    Rr = prm[4]
+    ss = prm[5]
+    fmax = prm[6]
+    dl_max = prm[7]
+    inv_dls = prm[8]
+    inv_band = prm[9]
+    for i in range(4):
+        vxi = vx - yaw_rate * geo[1, i]  # wheel-centre forward speed [m/s]
+        v_x[i] = vxi
+        v_lat = vy + yaw_rate * geo[0, i]  # wheel-centre lateral speed [m/s]
+        rw = abs(R * wheel_speeds[i])
+        a = abs(vxi)
+        rate = (rw if rw > a else a) * inv_l  # relaxation rate [1/s]
+        d = (d_l[i] + dt * v_lat) / (1.0 + dt * rate)  # implicit Euler
+        if d > dl_max:
+            d = dl_max
+        elif d < -dl_max:
+            d = -dl_max
+        d_l[i] = d
+        # Eq. 6 (corrected).
+        if d > 0.0:
+            F_l[i] = fmax * math.expm1(-d * inv_dls)
+        elif d < 0.0:
+            F_l[i] = -fmax * math.expm1(d * inv_dls)
+        else:
+            F_l[i] = 0.0
+        r = vxi / ss
+        if r >= 1.0:
+            s = 1.0
+        elif r <= -1.0:
+            s = -1.0
+        else:  # near rest: blend in the static resistance's side
+            q = dp_prev[i] * inv_band
+            q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+            s = r + (1.0 - abs(r)) * q
+        sigma[i] = s
+        lower[i] = -cap - s * Rr
+        upper[i] = cap - s * Rr
+
+
+@jit
+def slip_targets(
+    dp: Array,
+    sigma: Array,
+    Rr: float,
+    s_max: float,
+    f_max: float,
+    inv_h: float,
+    knots_s: Array,
+    knots_ds: Array,
+    dp_prev: Array,
+    s_ref: Array,
+) -> bool:
+    """Desired slips into ``s_ref`` for drawbar pulls ``dp`` [N]; return "capped".
+
+    ``F_t* = DP* + sigma R_r`` (Eq. 3), ``s* = `` the Hermite table of Eq. 5 inverted
+    (knots ``knots_s`` and scaled slopes ``knots_ds`` on [0, f_max], ``inv_h`` = 1 /
+    knot spacing [1/N]), capped at +-s_max. Copies ``dp`` into ``dp_prev``.
+    """
+    n = knots_s.shape[0] - 1
+    capped = False
+    for i in range(4):
+        dp_prev[i] = dp[i]
+        ft = dp[i] + sigma[i] * Rr  # Eq. 3: F_t* = DP* + R_r (opposing travel)
+        a = -ft if ft < 0.0 else ft
+        if a >= f_max:
+            v = 1.0
+        else:
+            x = a * inv_h
+            j = int(x)
+            if j >= n:
+                j = n - 1
+            t = x - j
+            u = 1.0 - t
+            v = (
+                (1.0 + 2.0 * t) * u * u * knots_s[j]
+                + t * u * u * knots_ds[j]
+                + t * t * (3.0 - 2.0 * t) * knots_s[j + 1]
+                - t * t * u * knots_ds[j + 1]
+            )
+        if v >= s_max:
+            v = s_max
+            capped = True
+        s_ref[i] = v if ft >= 0.0 else -v
+    return capped
+
+
+@jit
+def slip_pi(
+    s_ref: Array,
+    v_x: Array,
+    wheel_speeds: Array,
+    prm: Array,
+    integral: Array,
+    s_meas: Array,
+    torque: Array,
+    saturated: Array,
+) -> None:
+    """One sample of the four slip PIs, in place.
+
+    ``prm``: ``(R [m], K_p [N m], K_i dt [N m], torque limit [N m], slip floor [m/s],
+    implicit (1.0) or forward (0.0), g0 = dt R / J [s/(kg m)], F_m [N] and l/K of the
+    estimated patch (F_m = 0: no traction term))``. Writes the integrators [N m], the
+    measured slips, the torques [N m] and the saturation flags (1.0 / 0.0).
+    """
+    R = prm[0]
+    kp = prm[1]
+    kidt = prm[2]
+    lim = prm[3]
+    floor = prm[4]
+    implicit = prm[5] != 0.0
+    g0 = prm[6]
+    fm = prm[7]
+    lk = prm[8]
+    for i in range(4):
+        v = v_x[i]
+        rw = R * wheel_speeds[i]
+        arw = abs(rw)
+        av = abs(v)
+        den = arw if arw > av else av
+        if den < floor:
+            den = floor
+        raw = (rw - v) / den  # Eq. 1 (corrected), as slip_scalar
+        if raw > 1.0:
+            s = 1.0
+        elif raw < -1.0:
+            s = -1.0
+        else:
+            s = raw
+        s_meas[i] = s
+        e = s_ref[i] - s
+        integ = integral[i]
+        if implicit:
+            # ds/d(R omega) of the slip formula at this point (0 where clipped).
+            if s != raw:
+                dsd = 0.0
+            elif arw < floor and av < floor:
+                dsd = 1.0 / floor
+            elif arw >= av:
+                dsd = av / (arw * arw)
+            else:
+                dsd = 1.0 / av
+            kg = kp * g0 * dsd  # K_p g with g = dt (ds/domega) / J
+            # Eq. 5 (odd), ContactPatch.traction: F_m (1 - (1 - e^-x) / x), x = |s| l/K.
+            x = (s if s >= 0.0 else -s) * lk
+            if x < 1e-3:
+                gx = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
+            else:
+                gx = 1.0 + math.expm1(-x) / x
+            ft = fm * gx if s >= 0.0 else -(fm * gx)
+            u = (kp * e + kg * R * ft + integ) / (1.0 + kg)
+        else:
+            u = kp * e + integ
+        if u > lim:
+            out = lim
+            saturated[i] = 1.0
+            if e < 0.0:
+                integ += kidt * e
+        elif u < -lim:
+            out = -lim
+            saturated[i] = 1.0
+            if e > 0.0:
+                integ += kidt * e
+        else:
+            out = u
+            saturated[i] = 0.0
+            integ += kidt * e
+        integral[i] = lim if integ > lim else (-lim if integ < -lim else integ)
+        torque[i] = out
+
+
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+
+
+def four(x: object, what: str) -> Array:
+    """``x`` as a (4,) float64 array (no copy when it already is one), for a kernel.
+
+    A (4,) float64 array passes as it is (the hot path); anything else is converted and
+    must then be four finite numbers (so ``None`` does not become a silent NaN).
+
+    Raises
+    ------
+    ParameterError
+        When ``x`` is not four real numbers; the message names ``what``.
+    """
+    if type(x) is _NDARRAY and x.dtype is _F64 and x.shape == (4,):  # type: ignore[attr-defined]
+        return x  # type: ignore[return-value]
+    try:
+        a = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (4,) or not np.isfinite(a).all():
+        raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
+    return a
