@@ -23,15 +23,19 @@ state and draws nothing.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qprover._validation import check_finite, check_range
 from qprover.errors import ParameterError
 from qprover.measurement import Measurement
 
 __all__ = ["Noise", "SensorModel"]
+
+_tuple_new = tuple.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,7 +144,7 @@ class SensorModel:
         vx: float,
         vy: float,
         yaw_rate: float,
-        wheel_speeds: tuple[float, float, float, float] | list[float],
+        wheel_speeds: Sequence[float] | NDArray[np.float64],
     ) -> Measurement:
         """One measurement of the true state.
 
@@ -166,10 +170,10 @@ class SensorModel:
             The readings.
         """
         if self._n_draws == 0:
-            if self._ideal:
-                return Measurement(
-                    t=t, x=x, y=y, psi=psi, vx=vx, vy=vy, yaw_rate=yaw_rate,
-                    wheel_speeds=np.array(wheel_speeds, dtype=float),
+            if self._ideal:  # the hot path: the named tuple without its Python __new__
+                return _tuple_new(  # type: ignore[no-any-return]
+                    Measurement,
+                    (t, x, y, psi, vx, vy, yaw_rate, np.array(wheel_speeds, dtype=float)),
                 )
             draws: list[float] = []
         else:

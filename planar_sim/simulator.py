@@ -56,7 +56,7 @@ from qprover.vehicle import GRAVITY, VehicleParams
 from .errors import SimulationError
 from .sensors import SensorModel
 from .terrain import Terrain
-from .wheel_kernel import advance_wheels
+from .wheel_kernel import advance_wheels, wheel_log
 
 __all__ = [
     "LOAD_QUANTUM",
@@ -708,6 +708,7 @@ class Simulator:
         self._space.gravity = (0.0, 0.0)
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
+        self._log_buf = np.zeros(20)  # log_values' wheel blocks
         lib = CHIPMUNK_LIB
         self._cp: _ChipmunkBody | _PublicBody = (
             _PublicBody(self._space, self._body)
@@ -992,14 +993,12 @@ class Simulator:
         :attr:`state` (pose, body velocity, then per wheel the spin rate, slip, lateral
         displacement, drawbar pull and lateral force) without building arrays.
         """
-        X, Y, psi, u, w, r = self._body_state()
-        omega, dl, _, fx, fy = self._wheels.st.tolist()
+        X, Y, psi, u, w, r = self._bs
+        ws = self._wheels
+        buf = self._log_buf
+        wheel_log(ws.st, ws.geo, ws.prm, u, r, buf)  # the wheel blocks, compiled
         out = [X, Y, psi, u, w, r]
-        out += omega
-        out += self._slips(u, r, omega)
-        out += dl
-        out += fx
-        out += fy
+        out += buf.tolist()
         return out
 
     def measure(self) -> Measurement:
@@ -1021,7 +1020,7 @@ class Simulator:
             u,
             w,
             r,
-            self._wheels.st[0].tolist(),
+            self._wheels.st[0],
         )
 
 

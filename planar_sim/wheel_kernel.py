@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from qprover._jit import jit
 
-__all__ = ["advance_wheels"]
+__all__ = ["advance_wheels", "wheel_log"]
 
 
 @jit
@@ -158,3 +158,29 @@ def advance_wheels(
         FY += fy
         MZ += xi * fy - yi * fx  # moment about G
     return FX, FY, MZ, bad
+
+
+@jit
+def wheel_log(
+    st: NDArray[np.float64], geo: NDArray[np.float64], prm: NDArray[np.float64], u: float,
+    r: float, out: NDArray[np.float64],
+) -> None:
+    """The wheels' log block into ``out`` (5 n,): omega, slip, d_l, DP, F_l per wheel.
+
+    The slip is Eq. 1 (corrected, ``qprover.terramechanics.slip_scalar``) at the body
+    speed u [m/s] and yaw rate r [rad/s]: ``(R omega - v_x) / max(|R omega|, |v_x|,
+    floor)`` clipped to [-1, 1], with ``v_x = u - r y_i``.
+    """
+    n = st.shape[1]
+    R = prm[1]
+    floor = prm[3]
+    for i in range(n):
+        vx = u - r * geo[1, i]
+        rw = R * st[0, i]
+        den = max(abs(rw), abs(vx), floor)
+        s = (rw - vx) / den
+        out[i] = st[0, i]
+        out[n + i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+        out[2 * n + i] = st[1, i]
+        out[3 * n + i] = st[3, i]
+        out[4 * n + i] = st[4, i]

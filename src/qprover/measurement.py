@@ -6,7 +6,7 @@ in the library so that the controller never imports the simulator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,9 +14,11 @@ from numpy.typing import NDArray
 __all__ = ["Measurement"]
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """One sample of the rover's sensors.
+class Measurement(NamedTuple):
+    """One sample of the rover's sensors (immutable).
+
+    A named tuple: it is built once per control step, and a frozen dataclass costs
+    about 4 us more to construct. Build it with keywords, as a dataclass.
 
     Attributes
     ----------
