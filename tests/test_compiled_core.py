@@ -152,3 +152,44 @@ def test_four_accepts_four_numbers_and_rejects_the_rest() -> None:
     for bad in ([1.0, 2.0], "abcd", np.zeros((2, 2)), [1.0, None, 2.0, 3.0]):
         with pytest.raises(ParameterError, match=r"(?s)x = .*expected 4 finite real numbers"):
             kernels.four(bad, "x")
+
+
+# -- the trajectory controller -------------------------------------------------------------
+
+from qprover import trajectory  # noqa: E402
+from qprover.control.tracking import TrackingGains, TrajectoryController  # noqa: E402
+from qprover.measurement import Measurement  # noqa: E402
+
+
+@pytest.mark.parametrize("heading", ["path", "time"])
+@pytest.mark.parametrize("name", ["right-bend", "figure-eight", "lane-change"])
+def test_compiled_tracking_step_equals_the_interpreted_one(name: str, heading: str) -> None:
+    """A measured state wandering around the reference (with a jump that forces the
+    projection's scan, and integrator hold on some steps): the same wrench and the same
+    internal values from both forms."""
+    refs = [trajectory.get(name), trajectory.get(name)]
+    ctrls = [TrajectoryController(TrackingGains(), 1000.0, heading, compiled=flag)
+             for flag in (True, False)]
+    for r in refs:
+        r.reset()
+    rng = np.random.default_rng(3)
+    for k in range(4000):
+        t = k * 1e-3
+        p = refs[0].sample(t)
+        off = 0.3 * math.sin(2.0 * t) + 0.01 * rng.standard_normal()
+        jump = 0.8 if k == 2500 else 0.0
+        m = Measurement(t=t, x=p.x - off * math.sin(p.psi) + jump, y=p.y + off * math.cos(p.psi),
+                        psi=p.psi + 0.2 * math.sin(3.0 * t), vx=p.v + 0.1 * math.cos(t),
+                        vy=0.05 * math.sin(t), yaw_rate=0.3 * math.cos(2.0 * t),
+                        wheel_speeds=np.zeros(4))
+        hold = k % 7 == 0
+        a = ctrls[0].step(t, m, refs[0], hold)
+        b = ctrls[1].step(t, m, refs[1], hold)
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-10), k
+    names = ["int_e_v", "int_e_psi", "e_v", "e_psi", "e_psi_dot", "d", "psi_tilde", "v_ref",
+             "s_arc"]
+    for n in names:
+        assert getattr(ctrls[0], n) == pytest.approx(getattr(ctrls[1], n), rel=1e-12,
+                                                     abs=1e-12), n
+    assert refs[0].projector.fallbacks == refs[1].projector.fallbacks
+    assert refs[0].compiled is not None

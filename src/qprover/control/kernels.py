@@ -28,8 +28,9 @@ from numpy.typing import NDArray
 
 from .._jit import jit
 from ..errors import ParameterError
+from ..trajectory.path_kernel import path_pose, project_local
 
-__all__ = ["four", "slip_pi", "slip_targets", "traction_update"]
+__all__ = ["four", "slip_pi", "slip_targets", "tracking_step", "traction_update"]
 
 Array = NDArray[np.float64]
 
@@ -255,3 +256,94 @@ def four(x: object, what: str) -> Array:
     if a is None or a.shape != (4,) or not np.isfinite(a).all():
         raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
     return a
+
+
+@jit
+def tracking_step(
+    t: float,
+    mx: float,
+    my: float,
+    mpsi: float,
+    mvx: float,
+    mvy: float,
+    myaw: float,
+    hold: bool,
+    s_proj: float,
+    gains: Array,
+    profile: Array,
+    segs: Array,
+    knots: Array,
+    ends: Array,
+    gl: Array,
+    out: Array,
+) -> tuple[float, bool]:
+    """:meth:`TrajectoryController.step <qprover.control.tracking.TrajectoryController.step>`
+    on a compiled :class:`~qprover.trajectory.reference.PathReference`.
+
+    The reference point (speed profile and path pose), the local projection of the
+    measured position from arc position ``s_proj`` and Eqs. 8-12. ``gains``:
+    ``(k_pX, k_iX, k_ppsi, k_ipsi, k_dpsi, k_f, int_e_v max [m], int_e_psi max
+    [rad s], dt [s], path heading (1.0) or time heading (0.0))``; ``profile``:
+    :class:`~qprover.trajectory.reference.CompiledReference`. ``out`` holds the
+    integrators ``(int_e_v, int_e_psi)`` on entry and returns ``(int_e_v, int_e_psi,
+    F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc)``. Returns the new
+    arc position and whether the projection needed its grid scan.
+    """
+    # PathReference.sample
+    if t <= 0.0:
+        v_ref = 0.0
+        s_ref = 0.0
+    elif t < profile[2]:
+        v_ref = profile[0] * t
+        s_ref = 0.5 * v_ref * t
+    else:
+        v_ref = profile[1]
+        s_ref = profile[3] + v_ref * (t - profile[2])
+    _, _, r_psi, r_k = path_pose(segs, knots, ends, gl, s_ref)
+    # PathReference.project
+    s_arc, d, _, _, p_psi, p_k, scanned = project_local(
+        segs, knots, ends, gl, mx, my, s_proj, s_proj - profile[4], s_proj + profile[5]
+    )
+    # Eqs. 8-12, as TrajectoryController.step
+    c = math.cos(mpsi)
+    s_ = math.sin(mpsi)
+    vwx = mvx * c - mvy * s_  # world velocity of G [m/s]
+    vwy = mvx * s_ + mvy * c
+    cp = math.cos(p_psi)
+    sp = math.sin(p_psi)
+    d_dot = -vwx * sp + vwy * cp  # v_w . N
+    if gains[9] != 0.0:
+        psi_ref = p_psi
+        den = 1.0 - p_k * d
+        if den < 0.1:
+            den = 0.1  # beyond the centre of curvature: keep the rate finite
+        psi_ref_dot = p_k * (vwx * cp + vwy * sp) / den
+    else:
+        psi_ref = r_psi
+        psi_ref_dot = r_k * v_ref
+    k_f = gains[5]
+    kd = k_f * d
+    psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
+    psi_tilde_dot = psi_ref_dot - k_f * d_dot / (1.0 + kd * kd)
+    e_psi = math.pi - (math.pi - (psi_tilde - mpsi)) % (2.0 * math.pi)  # Eq. 9, wrapped
+    e_psi_dot = psi_tilde_dot - myaw
+    e_v = v_ref - mvx  # Eq. 8
+    dt = 0.0 if hold else gains[8]
+    iv = out[0] + e_v * dt
+    lim = gains[6]
+    iv = lim if iv > lim else (-lim if iv < -lim else iv)
+    ip = out[1] + e_psi * dt
+    lim = gains[7]
+    ip = lim if ip > lim else (-lim if ip < -lim else ip)
+    out[0] = iv
+    out[1] = ip
+    out[2] = gains[0] * e_v + gains[1] * iv  # Eq. 11
+    out[3] = gains[2] * e_psi + gains[3] * ip + gains[4] * e_psi_dot  # Eq. 12
+    out[4] = e_v
+    out[5] = e_psi
+    out[6] = e_psi_dot
+    out[7] = d
+    out[8] = psi_tilde
+    out[9] = v_ref
+    out[10] = s_arc
+    return s_arc, scanned

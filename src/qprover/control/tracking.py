@@ -45,10 +45,13 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
+import numpy as np
+
 from .._validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..trajectory.base import Reference
+from . import kernels
 
 __all__ = ["TrackingGains", "TrajectoryController", "wrap_angle"]
 
@@ -143,6 +146,11 @@ class TrajectoryController:
     heading : str
         ``"path"`` (default): psi_ref is the path heading at the foot point;
         ``"time"``: psi_ref is psi*(t) of the time-law reference point.
+    compiled : bool
+        On a reference with a compiled form (a
+        :class:`~qprover.trajectory.reference.PathReference` of built-in segments), run
+        the step as one compiled kernel (:func:`qprover.control.kernels.tracking_step`,
+        the same arithmetic); default True. Other references use the interpreted step.
 
     Attributes
     ----------
@@ -153,7 +161,11 @@ class TrajectoryController:
     """
 
     def __init__(
-        self, gains: TrackingGains | None = None, rate_hz: float = 1000.0, heading: str = "path"
+        self,
+        gains: TrackingGains | None = None,
+        rate_hz: float = 1000.0,
+        heading: str = "path",
+        compiled: bool = True,
     ) -> None:
         if gains is None:
             gains = TrackingGains()
@@ -171,6 +183,12 @@ class TrajectoryController:
         # Integrator state limits [m] and [rad s] from the contribution limits.
         self._iX_max = g.i_limit_X / g.k_iX if g.k_iX > 0.0 else 0.0
         self._ipsi_max = g.i_limit_psi / g.k_ipsi if g.k_ipsi > 0.0 else 0.0
+        self.compiled = bool(compiled)
+        # The kernel's gains and its in/out block (see kernels.tracking_step).
+        self._kgains = np.array([g.k_pX, g.k_iX, g.k_ppsi, g.k_ipsi, g.k_dpsi, g.k_f,
+                                 self._iX_max, self._ipsi_max, self._dt,
+                                 1.0 if self._path_heading else 0.0])
+        self._kout = np.zeros(11)
         self.reset()
 
     def reset(self) -> None:
@@ -204,6 +222,9 @@ class TrajectoryController:
             Keep both integrators at their value this period (conditional
             integration, see the module docstring).
         """
+        c = getattr(ref, "compiled", None) if self.compiled else None
+        if c is not None:
+            return self._step_compiled(t, m, ref, c, hold)
         g = self.gains
         rp = ref.sample(t)
         pr = ref.project(m.x, m.y)
@@ -252,6 +273,28 @@ class TrajectoryController:
         self.psi_tilde = psi_tilde
         self.v_ref = rp.v
         self.s_arc = pr.s_arc
+        self.F_X = F_X
+        self.M_psi = M_psi
+        return F_X, M_psi
+
+    def _step_compiled(
+        self, t: float, m: Measurement, ref: Any, c: Any, hold: bool
+    ) -> tuple[float, float]:
+        """:meth:`step` through :func:`~qprover.control.kernels.tracking_step`."""
+        proj = ref.projector
+        out = self._kout
+        out[0] = self.int_e_v
+        out[1] = self.int_e_psi
+        s_arc, scanned = kernels.tracking_step(
+            float(t), float(m.x), float(m.y), float(m.psi), float(m.vx), float(m.vy),
+            float(m.yaw_rate), bool(hold), proj._s, self._kgains, c.profile, c.segs,
+            c.knots, c.ends, c.gl, out,
+        )
+        proj._s = s_arc
+        if scanned:
+            proj.fallbacks += 1
+        (self.int_e_v, self.int_e_psi, F_X, M_psi, self.e_v, self.e_psi, self.e_psi_dot,
+         self.d, self.psi_tilde, self.v_ref, self.s_arc) = out.tolist()
         self.F_X = F_X
         self.M_psi = M_psi
         return F_X, M_psi

@@ -11,12 +11,35 @@ builds its path from a frozen parameter dataclass.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
 from .base import Projection, ReferencePoint
 from .path import Path
+from .path_kernel import path_pose
 from .projection import LocalProjector
 from .speed_profile import SpeedProfile
 
-__all__ = ["PathReference"]
+__all__ = ["CompiledReference", "PathReference"]
+
+_tuple_new = tuple.__new__
+
+
+class CompiledReference(NamedTuple):
+    """A :class:`PathReference` as the arrays of the compiled kernels.
+
+    ``profile`` is ``(accel [m/s^2], cruise speed [m/s], ramp time [s], ramp distance
+    [m], window back [m], window ahead [m])``; the other fields are the path's
+    :class:`~qprover.trajectory.path_kernel.PathTable`.
+    """
+
+    profile: NDArray[np.float64]
+    segs: NDArray[np.float64]
+    knots: NDArray[np.float64]
+    ends: NDArray[np.float64]
+    gl: NDArray[np.float64]
 
 
 class PathReference:
@@ -51,6 +74,17 @@ class PathReference:
         self._v_cruise = profile.cruise_speed
         self._t_ramp = profile.ramp_time
         self._s_ramp = profile.ramp_distance
+        tab = self.projector._table
+        #: The compiled form (None when the path has a segment type the kernels lack).
+        self.compiled: CompiledReference | None = (
+            None
+            if tab is None
+            else CompiledReference(
+                np.array([self._accel, self._v_cruise, self._t_ramp, self._s_ramp,
+                          self.projector.window_back, self.projector.window_ahead]),
+                tab.segs, tab.knots, tab.ends, tab.gl,
+            )
+        )
 
     def __repr__(self) -> str:
         return (
@@ -85,8 +119,12 @@ class PathReference:
             a = 0.0
             v = self._v_cruise
             s = self._s_ramp + v * (t - self._t_ramp)
-        x, y, psi, k = self.path.pose(s)
-        return ReferencePoint(x, y, psi, v, k, s, a)
+        c = self.compiled
+        if c is not None:
+            x, y, psi, k = path_pose(c.segs, c.knots, c.ends, c.gl, s)
+        else:
+            x, y, psi, k = self.path.pose(s)
+        return _tuple_new(ReferencePoint, (x, y, psi, v, k, s, a))  # type: ignore[no-any-return]
 
     def project(self, x: float, y: float) -> Projection:
         """Project (x, y) [m] on the path, tracking the arc position locally."""
