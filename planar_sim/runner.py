@@ -318,23 +318,20 @@ class ClosedLoop:
         buf: NDArray[np.float64] | None = None
         diag_keys: list[tuple[str, bool]] = []
         error: str | None = None
-        s_prev = 0.0
         k = 0
         written = 0  # rows of the log filled so far
         # A stack with log_values()/LOG_FIELDS is logged without its diagnostics dict.
         fast_log = callable(getattr(ctrl, "log_values", None)) and hasattr(ctrl, "LOG_FIELDS")
         report_every = max(1, n_ctrl // 200)
+        # The time and the reference columns (ref_*, the foot point of the true position)
+        # are filled after the loop (_reference_columns); the loop fills the rest.
+        first = 1 + _N_REF_COLUMNS
         wall0 = time.perf_counter()
         try:
             for k in range(n_ctrl):
                 t = k * Tc
                 m = sim.measure()
                 tau = ctrl.step(t, m)
-                sv = sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
-                rp = ref.sample(t)
-                pr = ref.project(sv[0], sv[1])
-                path_speed = (pr.s_arc - s_prev) / Tc if k else 0.0
-                s_prev = pr.s_arc
                 if fast_log:
                     diag = None
                 else:
@@ -343,12 +340,8 @@ class ClosedLoop:
                     columns, diag_keys = _columns(
                         ctrl.diagnostics, getattr(ctrl, "LOG_FIELDS", None) if fast_log else None)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
-                row: list[float] = [
-                    t, rp.x, rp.y, rp.psi, rp.v, rp.curvature, rp.s_arc,
-                    pr.d, pr.psi, pr.s_arc, sv[2] - pr.psi, path_speed,
-                    m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
-                ]
-                row += sv
+                row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
+                row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
                 row += m.wheel_speeds.tolist()
                 tau_l = tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
                 row += tau_l
@@ -362,7 +355,7 @@ class ClosedLoop:
                         else:
                             row.append(v)
                 assert buf is not None
-                buf[k] = row
+                buf[k, first:] = row
                 written = k + 1
                 tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
                 for _ in range(nsub):
@@ -374,6 +367,9 @@ class ClosedLoop:
             error = f"simulation diverged at t = {sim.t:.4f} s: {exc}"
         except KeyboardInterrupt:
             error = f"interrupted at t = {k * Tc:.4f} s"
+        if buf is not None and written:
+            buf[:written, 0] = np.arange(written) * Tc  # t = k Tc, as in the loop
+            _reference_columns(ref, buf[:written], columns or [], Tc)
         wall = time.perf_counter() - wall0
         if progress is not None:
             progress(min(k * Tc, sc.duration_s), sc.duration_s)
@@ -388,11 +384,51 @@ class ClosedLoop:
         return _result(self, columns, data, wall, error)
 
 
+#: The reference columns, first in every log and filled after the loop.
+_REF_COLUMNS = ("ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s",
+                "cross_track", "path_psi", "path_s", "heading_error", "path_speed")
+_N_REF_COLUMNS = len(_REF_COLUMNS)
+
+
+def _reference_columns(
+    ref: Reference, data: NDArray[np.float64], columns: list[str], Tc: float
+) -> None:
+    """Fill the reference columns of the log rows ``data`` in place.
+
+    The reference point at each row's time and the foot point of the true position
+    (``x``, ``y``), projected in order from the start of the path as the loop would,
+    in one compiled pass when the reference has one (``PathReference.sample_many`` and
+    ``project_many``), else call by call. ``heading_error = psi - path_psi`` and
+    ``path_speed`` is the foot point's arc rate (0 on the first row).
+    """
+    t = data[:, columns.index("t")]
+    x = data[:, columns.index("x")]
+    y = data[:, columns.index("y")]
+    psi = data[:, columns.index("psi")]
+    many = getattr(ref, "sample_many", None), getattr(ref, "project_many", None)
+    if callable(many[0]) and callable(many[1]):
+        rp = many[0](t)
+        pr = many[1](x, y)
+    else:
+        rp = np.array([ref.sample(float(ti)) for ti in t])
+        pr = np.array([ref.project(float(xi), float(yi)) for xi, yi in zip(x, y, strict=True)])
+    n = data.shape[0]
+    block = np.empty((n, _N_REF_COLUMNS))
+    block[:, 0:6] = rp[:, 0:6]  # x, y, psi, v, curvature, s_arc
+    block[:, 6] = pr[:, 1]  # d
+    block[:, 7] = pr[:, 4]  # psi at the foot
+    block[:, 8] = pr[:, 0]  # s_arc of the foot
+    block[:, 9] = psi - pr[:, 4]
+    block[:, 10] = 0.0
+    if n > 1:
+        block[1:, 10] = np.diff(pr[:, 0]) / Tc
+    data[:, 1:1 + _N_REF_COLUMNS] = block
+
+
 def _columns(
     diag: dict[str, Any], fields: Sequence[str] | None = None
 ) -> tuple[list[str], list[tuple[str, bool]]]:
-    cols = ["t", "ref_x", "ref_y", "ref_psi", "ref_v", "ref_curvature", "ref_s"]
-    cols += ["cross_track", "path_psi", "path_s", "heading_error", "path_speed"]
+    cols = ["t", *_REF_COLUMNS]
     cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
     cols += list(Simulator.LOG_FIELDS)
     cols += [f"meas_omega_{i}" for i in _W]

@@ -360,3 +360,24 @@ def test_a_path_with_an_unknown_segment_type_is_projected_interpreted():
     proj = LocalProjector(path)
     assert not proj.compiled
     assert proj.project(2.0, 0.5).d == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("name", ["right-bend", "figure-eight"])
+def test_sample_many_and_project_many_equal_successive_calls(name):
+    a, b = trajectory.get(name), trajectory.get(name)
+    a.reset()
+    b.reset()
+    ts = np.arange(0.0, a.duration, 0.01)
+    rows = a.sample_many(ts)
+    assert rows.shape == (ts.size, 7)
+    for t, row in zip(ts, rows, strict=True):
+        assert tuple(row) == pytest.approx(tuple(b.sample(float(t))), rel=1e-13, abs=1e-13)
+    xs = rows[:, 0] + 0.2 * np.sin(ts)
+    ys = rows[:, 1] - 0.1 * np.cos(3 * ts)
+    feet = a.project_many(xs, ys)
+    for x, y, row in zip(xs, ys, feet, strict=True):
+        assert tuple(row) == pytest.approx(tuple(b.project(float(x), float(y))), rel=1e-12,
+                                           abs=1e-12)
+    assert a.projector.arc_position == pytest.approx(b.projector.arc_position)
+    with pytest.raises(ParameterError, match="expected as many"):
+        a.project_many(xs, ys[:-1])

@@ -29,7 +29,7 @@ from .._jit import jit
 from .geometry import _GL_NODES, _GL_WEIGHTS, Arc, Clothoid, Straight
 from .path import Path
 
-__all__ = ["PathTable", "compile_path", "path_pose", "project_local"]
+__all__ = ["PathTable", "compile_path", "path_pose", "project_local", "project_track", "sample_track"]
 
 Array = NDArray[np.float64]
 
@@ -249,3 +249,61 @@ def project_local(
         px, py, psi, k = path_pose(segs, knots, ends, gl, s)
     d = (y - py) * math.cos(psi) - (x - px) * math.sin(psi)
     return s, d, px, py, psi, k, not found
+
+
+@jit
+def project_track(
+    segs: Array, knots: Array, ends: Array, gl: Array, xs: Array, ys: Array, s0: float,
+    window_back: float, window_ahead: float, out: Array,
+) -> int:
+    """:func:`project_local` along a sequence of points, each from the previous foot.
+
+    Fills ``out`` (n, 6) with ``(s_arc, d, x_foot, y_foot, psi, curvature)`` per point,
+    as n successive calls of :meth:`LocalProjector.project` from arc position s0 would;
+    returns how many needed the grid scan.
+    """
+    s = s0
+    scans = 0
+    for i in range(xs.shape[0]):
+        s, d, px, py, psi, k, scanned = project_local(
+            segs, knots, ends, gl, xs[i], ys[i], s, s - window_back, s + window_ahead
+        )
+        out[i, 0] = s
+        out[i, 1] = d
+        out[i, 2] = px
+        out[i, 3] = py
+        out[i, 4] = psi
+        out[i, 5] = k
+        if scanned:
+            scans += 1
+    return scans
+
+
+@jit
+def sample_track(
+    segs: Array, knots: Array, ends: Array, gl: Array, profile: Array, ts: Array, out: Array
+) -> None:
+    """:meth:`PathReference.sample` at each time of ``ts``: ``out`` (n, 7) rows
+    ``(x, y, psi, v, curvature, s_arc, accel)``."""
+    for i in range(ts.shape[0]):
+        t = ts[i]
+        if t <= 0.0:
+            v = 0.0
+            s = 0.0
+            a = 0.0
+        elif t < profile[2]:
+            a = profile[0]
+            v = a * t
+            s = 0.5 * v * t
+        else:
+            a = 0.0
+            v = profile[1]
+            s = profile[3] + v * (t - profile[2])
+        x, y, psi, k = path_pose(segs, knots, ends, gl, s)
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = psi
+        out[i, 3] = v
+        out[i, 4] = k
+        out[i, 5] = s
+        out[i, 6] = a

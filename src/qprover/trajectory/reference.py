@@ -16,9 +16,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ParameterError
 from .base import Projection, ReferencePoint
 from .path import Path
-from .path_kernel import path_pose
+from .path_kernel import path_pose, project_track, sample_track
 from .projection import LocalProjector
 from .speed_profile import SpeedProfile
 
@@ -133,3 +134,41 @@ class PathReference:
     def reset(self) -> None:
         """Restart the projection tracking at s = 0."""
         self.projector.reset(0.0)
+
+    def sample_many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`sample` at each time of ``ts`` [s]: an (n, 7) array of rows ``(x, y,
+        psi, v, curvature, s_arc, accel)``."""
+        ts = np.ascontiguousarray(ts, dtype=float).reshape(-1)
+        out = np.empty((ts.size, 7))
+        c = self.compiled
+        if c is not None:
+            sample_track(c.segs, c.knots, c.ends, c.gl, c.profile, ts, out)
+        else:
+            for i, t in enumerate(ts.tolist()):
+                out[i] = self.sample(t)
+        return out
+
+    def project_many(self, xs: NDArray[np.float64], ys: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Project the points (xs[i], ys[i]) [m] in order, each from the previous foot
+        point, as successive :meth:`project` calls do (the projector's state advances):
+        an (n, 6) array of rows ``(s_arc, d, x, y, psi, curvature)``."""
+        xs = np.ascontiguousarray(xs, dtype=float).reshape(-1)
+        ys = np.ascontiguousarray(ys, dtype=float).reshape(-1)
+        if xs.size != ys.size:
+            raise ParameterError(
+                f"PathReference.project_many: xs has {xs.size} points, ys {ys.size}: "
+                "expected as many"
+            )
+        out = np.empty((xs.size, 6))
+        c = self.compiled
+        proj = self.projector
+        if c is not None and xs.size:
+            proj.fallbacks += project_track(
+                c.segs, c.knots, c.ends, c.gl, xs, ys, proj._s, proj.window_back,
+                proj.window_ahead, out,
+            )
+            proj._s = float(out[-1, 0])
+        else:
+            for i, (x, y) in enumerate(zip(xs.tolist(), ys.tolist(), strict=True)):
+                out[i] = self.project(x, y)
+        return out
