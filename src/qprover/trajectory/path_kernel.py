@@ -29,7 +29,14 @@ from .._jit import jit
 from .geometry import _GL_NODES, _GL_WEIGHTS, Arc, Clothoid, Straight
 from .path import Path
 
-__all__ = ["PathTable", "compile_path", "path_pose", "project_local", "project_track", "sample_track"]
+__all__ = [
+    "PathTable",
+    "compile_path",
+    "path_pose",
+    "project_local",
+    "project_track",
+    "sample_track",
+]
 
 Array = NDArray[np.float64]
 
