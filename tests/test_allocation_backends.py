@@ -92,7 +92,8 @@ def test_osqp_default_tolerance_is_not_enough() -> None:
     """Why the back end tightens OSQP: at OSQP's own defaults (1e-3 tolerances, no
     polishing) the split between the two wheels of a side, pinned only by the eps
     term, is off by far more than 1e-3 N on ordinary requests."""
-    loose = get("qp", backend_options={"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False})
+    loose = get("qp", interior_shortcut=False, backend_options={
+        "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False, "certified": False})
     ref = get("qp-exact")
     rng = np.random.default_rng(3)
     worst = 0.0
@@ -121,3 +122,55 @@ def test_osqp_empty_active_set_polish_is_exact(weights: str, req: Request) -> No
     raw = _alloc("qp", weights=w, backend_options={"polish_unconstrained": False})
     x_raw = raw.allocate(*req).forces  # type: ignore[attr-defined]
     assert np.max(np.abs(x_raw - x_ref)) <= TOL_WHEEL
+
+
+# -- the OSQP back end's KKT certificate --------------------------------------------------
+
+from qprover.allocation.backends.osqp_backend import OSQPBackend, certify  # noqa: E402
+from qprover.allocation.problem import AllocationQP  # noqa: E402
+
+
+def _kkt_data(weights: tuple | None, req: Request) -> tuple:
+    p = AllocationQP.for_vehicle(VEHICLE, weights)
+    t = p.target(req[0], req[1])
+    c_r, c_l = p.side_targets(float(t[0]), float(t[1]))
+    pc = (2.0 * (p.alpha + p.regularization), 2.0 * p.alpha, 2.0 * p.beta)
+    return -2.0 * c_r, -2.0 * c_l, pc
+
+
+@pytest.mark.parametrize("weights", ["neutral", "moment"])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests())
+def test_certificate_accepts_the_optimum_and_rejects_a_perturbed_answer(
+    weights: str, req: Request
+) -> None:
+    w = WEIGHTS[weights]
+    q_r, q_l, pc = _kkt_data(w, req)
+    x = get("qp-exact", weights=w).allocate(*req).forces.tolist()
+    lo, hi = req[2], req[3]
+    assert certify(x, q_r, q_l, lo, hi, pc)
+    # Moving any wheel by 1e-3 N (into the box) breaks a KKT condition.
+    for i in range(4):
+        for step in (1e-3, -1e-3):
+            y = list(x)
+            y[i] += step
+            if lo[i] <= y[i] <= hi[i]:
+                assert not certify(y, q_r, q_l, lo, hi, pc), (i, step)
+    y = list(x)
+    y[0] = hi[0] + 1e-6  # infeasible
+    assert not certify(y, q_r, q_l, lo, hi, pc)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(req=requests(kind="sat"))
+def test_uncertified_answers_are_solved_again_exactly(req: Request) -> None:
+    """A deliberately poor fast workspace (1e-3, no polish): the certificate rejects
+    its answers and the strict workspace gives the optimum."""
+    qp = get("qp", interior_shortcut=False, backend_options={
+        "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False})
+    res = qp.allocate(*req)
+    ref = get("qp-exact").allocate(*req)
+    be = qp.backend
+    assert isinstance(be, OSQPBackend) and be.calls == 1
+    assert np.max(np.abs(res.forces - ref.forces)) <= TOL_WHEEL
+    assert be.refines in (0, 1)

@@ -193,3 +193,19 @@ def test_compiled_tracking_step_equals_the_interpreted_one(name: str, heading: s
                                                      abs=1e-12), n
     assert refs[0].projector.fallbacks == refs[1].projector.fallbacks
     assert refs[0].compiled is not None
+
+
+@settings(max_examples=100, deadline=None)
+@given(u=finite, w=finite, r=finite, psi=st.floats(-4.0, 4.0), torque=st.floats(-5.0, 5.0))
+def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) -> None:
+    from planar_sim.wheel_kernel import plant_substep
+
+    consts, geo, prm, st_ = _wheel_inputs(u, 3.0 * u, 0.001, 0.0)
+    body = np.array([1e-3, 18.0, 1.52, 2.0**2, 3.0])  # tight bounds: the checks fire too
+    gam = (torque, 0.3 * torque, -torque, 1.0)
+    c, s = math.cos(psi), math.sin(psi)
+    a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((5, 4)))
+    b = plant_substep.py_func(consts, geo, prm, body, u, w, r, c, s, gam, st_,
+                              np.zeros((5, 4)))
+    assert a[5] == b[5]
+    np.testing.assert_allclose(a[:5], b[:5], rtol=1e-13, atol=1e-12)

@@ -30,7 +30,14 @@ from .._jit import jit
 from ..errors import ParameterError
 from ..trajectory.path_kernel import path_pose, project_local
 
-__all__ = ["four", "slip_pi", "slip_targets", "tracking_step", "traction_update"]
+__all__ = [
+    "four",
+    "slip_pi",
+    "slip_targets",
+    "tracking_step",
+    "traction_update",
+    "wheel_torques",
+]
 
 Array = NDArray[np.float64]
 
@@ -347,3 +354,31 @@ def tracking_step(
     out[9] = v_ref
     out[10] = s_arc
     return s_arc, scanned
+
+
+@jit
+def wheel_torques(
+    dp: Array,
+    sigma: Array,
+    Rr: float,
+    s_max: float,
+    f_max: float,
+    inv_h: float,
+    knots_s: Array,
+    knots_ds: Array,
+    dp_prev: Array,
+    s_ref: Array,
+    v_x: Array,
+    wheel_speeds: Array,
+    pi_prm: Array,
+    integral: Array,
+    s_meas: Array,
+    torque: Array,
+    saturated: Array,
+) -> bool:
+    """:func:`slip_targets` then :func:`slip_pi` in one call (the model-based stack's
+    layer below the allocation); returns "capped"."""
+    capped = slip_targets(dp, sigma, Rr, s_max, f_max, inv_h, knots_s, knots_ds, dp_prev,
+                          s_ref)
+    slip_pi(s_ref, v_x, wheel_speeds, pi_prm, integral, s_meas, torque, saturated)
+    return capped

@@ -32,6 +32,7 @@ from ..measurement import Measurement
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
+from . import kernels
 from .slip_servo import SlipPI
 from .stack import StackBase
 from .tracking import TrackingGains
@@ -159,7 +160,8 @@ class ModelBasedStack(StackBase):
         self.slip_schedule = slip_schedule
         self._a = v.a
         self._inv4b = 1.0 / (4.0 * v.b)
-        self._dp = np.zeros(4)  # DP* [N], refreshed in place
+        self._dp_a = np.zeros(4)  # DP* [N], refreshed in place
+        self._dp = self._dp_a
         self._reset_layer()
 
     def _reset_layer(self) -> None:
@@ -209,7 +211,7 @@ class ModelBasedStack(StackBase):
                 forces = res.forces
                 f1, f2, f3, f4 = forces.tolist()
                 if math.isfinite(f1 + f2 + f3 + f4):
-                    self._dp[:] = forces
+                    self._dp_a[:] = forces
                 else:  # a back end that reports success with NaN forces
                     fallback = True
                     self._status = f"non-finite forces ({res.status})"
@@ -223,13 +225,20 @@ class ModelBasedStack(StackBase):
             self.fallback_count += 1
         self._fallback = fallback
 
-        s_ref = tc.slip_targets(self._dp)
-        if tc.capped:
-            self._saturated = True  # the soil model cannot give this DP* below s_max
+        servo = self.slip_servo
         sched = self.slip_schedule
         if sched is not None:
-            servo = self.slip_servo
             servo.kp, servo.ki = sched.gains_at(m.vx)
-        tq = self.slip_servo.step(s_ref, tc.v_x, w)  # measures the slips too
+        # TractionControl.slip_targets then SlipPI.step (which measures the slips too),
+        # in one compiled call on their state.
+        tab = tc.slip_table
+        capped = kernels.wheel_torques(
+            self._dp_a, tc.sigma, tc.patch.R_r, tc.s_max, tab._f_max, tab._inv_h, tab.knots_s,
+            tab.knots_ds, tc.dp_prev, tc.s_ref, tc.v_x, kernels.four(w, "wheel_speeds"),
+            servo.kernel_constants(), servo._integral, servo.s, servo.torque, servo._sat,
+        )
+        tc.capped = capped
+        if capped:
+            self._saturated = True  # the soil model cannot give this DP* below s_max
         self._t = t
-        return tq.copy()
+        return servo.torque.copy()

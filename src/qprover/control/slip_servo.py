@@ -143,6 +143,14 @@ class SlipPI:
         self._sat = np.zeros(4)
         self.reset()
 
+    def kernel_constants(self) -> NDArray[np.float64]:
+        """The constants of :func:`~qprover.control.kernels.slip_pi`, with the current
+        ``kp`` and ``ki`` (gain scheduling may change them between steps)."""
+        prm = self._prm
+        prm[1] = self.kp
+        prm[2] = self.ki * self._dt
+        return prm
+
     @property
     def integral(self) -> NDArray[np.float64]:
         """Integrator states [N m] (a (4,) array, refreshed in place by :meth:`step`)."""
@@ -170,9 +178,7 @@ class SlipPI:
         """One sample: desired slips (4,), wheel-centre forward speeds (4,) [m/s] and
         encoder speeds (4,) [rad/s] to torques (4,) [N m] (the :attr:`torque` array,
         refreshed in place)."""
-        prm = self._prm
-        prm[1] = self.kp
-        prm[2] = self.ki * self._dt
+        prm = self.kernel_constants()
         kernels.slip_pi(
             kernels.four(s_ref, "s_ref"), kernels.four(v_x, "v_x"),
             kernels.four(wheel_speeds, "wheel_speeds"), prm, self._integral, self.s,

@@ -23,9 +23,19 @@ in docs/allocation.md:
   when it lies in the box (it then is the optimum, exactly). Otherwise OSQP's ``x``
   is kept.
 
-Warm starting (OSQP's ``warm_starting``) is off by default: from an unrelated previous
-request it took 45 iterations instead of 15 and carried the previous split over;
-on a slowly varying stream it saved nothing (40-45 iterations either way).
+Fast settings and the certificate (the defaults since issue 5). ADMM only has to find
+the active bounds; the polish then gives the exact optimum. So the workspace runs at a
+loose tolerance (``eps_abs = eps_rel = 1e-4``) with warm starting and ``rho = 3``:
+on the paper's bend, 7.8 iterations and 7 us of OSQP time per saturated call against
+42 and 16.7 us at 1e-9 cold (``docs/allocation.md``). A loose ADMM can misidentify a
+weakly active bound (seen at 1e-7 under a strong moment priority) and warm starting
+can carry a previous split over, so every answer is **certified**: the KKT conditions
+of the box QP are checked on it (feasibility to 1e-9 N; gradient ``P x + q`` zero on
+free wheels, of the right sign on wheels at a bound, to 1e-9 (1 + |q|)). An answer
+that fails is solved again on a second, strict workspace (the former settings:
+``STRICT_SETTINGS``, 1e-9, cold start), and :attr:`OSQPBackend.refines` counts it.
+A passing answer is within ``1e-9 (1 + |q|) / (2 eps)`` of the optimum (the QP's
+smallest curvature is 2 eps), 5e-5 N at the default eps.
 
 Speed. The public ``OSQP.update``/``OSQP.solve`` add tens of microseconds of Python
 per call (clipping the bounds, building a result namespace). When the wrapper exposes
@@ -49,19 +59,31 @@ from ..problem import AllocationQP
 from ._quiet import NULL_STREAM
 from .base import SOLVED, BackendSolution
 
-__all__ = ["DEFAULT_SETTINGS", "OSQPBackend"]
+__all__ = ["DEFAULT_SETTINGS", "STRICT_SETTINGS", "OSQPBackend", "certify"]
 
-#: OSQP settings of the back end (see the module docstring and docs/allocation.md).
+#: OSQP settings of the back end's workspace (see the module docstring).
 DEFAULT_SETTINGS: dict[str, Any] = {
-    "eps_abs": 1e-9,
-    "eps_rel": 1e-9,
+    "eps_abs": 1e-4,
+    "eps_rel": 1e-4,
     "polishing": True,
-    "warm_starting": False,
-    "rho": 0.3,
+    "warm_starting": True,
+    "rho": 3.0,
     "adaptive_rho": True,
     "check_termination": 5,
     "max_iter": 4000,
 }
+
+#: The strict workspace's changes to the settings: an answer that fails the KKT
+#: certificate is solved again with these (the back end's defaults before issue 5).
+STRICT_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-9,
+    "eps_rel": 1e-9,
+    "warm_starting": False,
+    "rho": 0.3,
+}
+
+_GRAD_TOL = 1e-9  # relative KKT gradient tolerance of the certificate
+_BOUND_TOL = 1e-9  # [N] feasibility and activity tolerance of the certificate
 
 _POLISH_NO_ACTIVE_SET = (
     2  # OSQP_POLISH_NO_ACTIVE_SET_FOUND (osqp/include/public/osqp_api_constants.h)
@@ -78,15 +100,28 @@ class OSQPBackend:
     polish_unconstrained : bool, optional
         Complete OSQP's polish when it finds no active bound (see the module
         docstring); default True.
+    certified : bool, optional
+        Check every answer's KKT conditions and solve the failures again on a strict
+        workspace (default True; see the module docstring).
     **settings
-        OSQP settings overriding :data:`DEFAULT_SETTINGS`. ``verbose`` is not
-        accepted (the back end is silent); unknown settings raise ParameterError.
+        OSQP settings overriding :data:`DEFAULT_SETTINGS` (the strict workspace takes
+        them too, then :data:`STRICT_SETTINGS`). ``verbose`` is not accepted (the back
+        end is silent); unknown settings raise ParameterError.
+
+    Attributes
+    ----------
+    calls, refines : int
+        Solves, and answers that failed the certificate and were solved again.
     """
 
     name = "osqp"
 
     def __init__(
-        self, problem: AllocationQP, polish_unconstrained: bool = True, **settings: Any
+        self,
+        problem: AllocationQP,
+        polish_unconstrained: bool = True,
+        certified: bool = True,
+        **settings: Any,
     ) -> None:
         try:
             import osqp
@@ -99,7 +134,18 @@ class OSQPBackend:
             raise ParameterError("OSQPBackend: 'verbose' is not an option: the back end is silent")
         self.settings: dict[str, Any] = {**DEFAULT_SETTINGS, **settings}
         self.polish_unconstrained = bool(polish_unconstrained)
+        self.certified = bool(certified)
         self.problem = problem
+        self.calls = 0
+        self.refines = 0
+        # P x = 2 ((alpha + eps) x_i + alpha x_j + beta (x_k + x_l)) for the certificate.
+        self._pc = (2.0 * (problem.alpha + problem.regularization), 2.0 * problem.alpha,
+                    2.0 * problem.beta)
+        self._strict: OSQPBackend | None = None
+        if self.certified:
+            self._strict = OSQPBackend(
+                problem, polish_unconstrained, False, **{**settings, **STRICT_SETTINGS}
+            )
         hessian = problem.hessian()
         self._prob = osqp.OSQP()
         old = sys.stdout
@@ -176,6 +222,7 @@ class OSQPBackend:
                 polish = res.info.status_polish
         finally:
             sys.stdout = old
+        self.calls += 1
         if status != self._solved:
             return x, f"osqp: {self._status_names.get(int(status), status)}"
         if polish == _POLISH_NO_ACTIVE_SET and self.polish_unconstrained:
@@ -188,4 +235,50 @@ class OSQPBackend:
             hi1, hi2, hi3, hi4 = upper
             if lo1 <= x1 <= hi1 and lo2 <= x2 <= hi2 and lo3 <= x3 <= hi3 and lo4 <= x4 <= hi4:
                 return [x1, x2, x3, x4], SOLVED
+        strict = self._strict
+        if strict is not None:
+            xs = x.tolist()
+            if certify(xs, qr, ql, lower, upper, self._pc):
+                return xs, SOLVED
+            self.refines += 1
+            return strict.solve(t_x, t_psi, lower, upper)
         return x, SOLVED
+
+
+def certify(
+    x: Sequence[float],
+    q_right: float,
+    q_left: float,
+    lower: Sequence[float],
+    upper: Sequence[float],
+    pc: tuple[float, float, float],
+) -> bool:
+    """True when x [N] satisfies the box QP's KKT conditions (module docstring).
+
+    ``q = (q_right, q_right, q_left, q_left)`` and ``pc = (2 (alpha + eps), 2 alpha,
+    2 beta)`` give the gradient ``P x + q``. Feasibility and activity are judged to
+    ``1e-9`` N, the gradient to ``1e-9 (1 + max |q|)``.
+    """
+    x1, x2, x3, x4 = x
+    d, a, b = pc
+    right = b * (x3 + x4)
+    left = b * (x1 + x2)
+    g = (d * x1 + a * x2 + right + q_right, a * x1 + d * x2 + right + q_right,
+         left + d * x3 + a * x4 + q_left, left + a * x3 + d * x4 + q_left)
+    gtol = _GRAD_TOL * (1.0 + max(abs(q_right), abs(q_left)))
+    for xi, gi, lo, hi in zip(x, g, lower, upper, strict=True):
+        if not (lo - _BOUND_TOL <= xi <= hi + _BOUND_TOL):
+            return False  # infeasible (or NaN)
+        at_lo = xi <= lo + _BOUND_TOL
+        at_hi = xi >= hi - _BOUND_TOL
+        if at_lo and at_hi:
+            continue  # a fixed wheel (lower = upper)
+        if at_lo:
+            if gi < -gtol:
+                return False  # the objective would fall by leaving the lower bound
+        elif at_hi:
+            if gi > gtol:
+                return False
+        elif not -gtol <= gi <= gtol:
+            return False
+    return True
