@@ -56,7 +56,7 @@ from qprover.vehicle import GRAVITY, VehicleParams
 from .errors import SimulationError
 from .sensors import SensorModel
 from .terrain import Terrain
-from .wheel_kernel import advance_wheels, wheel_log
+from .wheel_kernel import advance_wheels, plant_substep, wheel_log
 
 __all__ = [
     "LOAD_QUANTUM",
@@ -709,6 +709,8 @@ class Simulator:
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
         self._log_buf = np.zeros(20)  # log_values' wheel blocks
+        # plant_substep's body constants: h [s], M [kg], I_z [kg m^2], bounds.
+        self._body_prm = np.array([self._h, self._M, self._Iz, self._v2_max, self._r_max])
         lib = CHIPMUNK_LIB
         self._cp: _ChipmunkBody | _PublicBody = (
             _PublicBody(self._space, self._body)
@@ -900,29 +902,34 @@ class Simulator:
         c, sn = self._cs
         if self.load_transfer:
             self._update_loads()
-        FX, FY, MZ, bad = self._wheels.advance(u, w, r, gam)
-        # Divergence check on the state this sub-step would produce, before committing.
-        h = self._h
-        ax = FX / self._M
-        ay = FY / self._M
-        un = u + h * ax
-        wn = w + h * ay
-        rn = r + h * MZ / self._Iz
-        if not un * un + wn * wn < self._v2_max:
-            bad = bad or f"body speed {math.hypot(un, wn):.6g} m/s"
-        if not abs(rn) < self._r_max:
-            bad = bad or f"yaw rate {rn:.6g} rad/s"
-        if bad:
-            self._diverged(bad)
-        # World-frame force [N] and the moment [N m], then pymunk steps the body by h.
-        self._cp.push_and_step(c * FX - sn * FY, sn * FX + c * FY, MZ, h)
+        ws = self._wheels
+        # The wheels, the divergence check of the state this sub-step would produce and
+        # the world-frame resultant, compiled (wheel_kernel.plant_substep).
+        fxw, fyw, MZ, ax, ay, bad = plant_substep(
+            ws.consts, ws.geo, ws.prm, self._body_prm, u, w, r, c, sn, gam, ws.st, ws.st_n
+        )
+        if bad >= 0:
+            self._diverged(self._problem(bad, u, w, r, ax, ay, MZ))
+        # The force [N] and the moment [N m], then pymunk steps the body by h.
+        self._cp.push_and_step(fxw, fyw, MZ, self._h)
         self._read_body()
-        ws = self._wheels  # commit: swap the scratch array in (inline _WheelSet.commit)
-        ws.st, ws.st_n = ws.st_n, ws.st
+        ws.st, ws.st_n = ws.st_n, ws.st  # commit (inline _WheelSet.commit)
         self._ax = ax
         self._ay = ay
         self._k += 1
         self._snapshot = None
+
+    def _problem(
+        self, bad: int, u: float, w: float, r: float, ax: float, ay: float, MZ: float
+    ) -> str:
+        """What ``plant_substep``'s code ``bad`` means, in words."""
+        if bad < 4:
+            rim = abs(self._R * self._wheels.st_n[0, bad])
+            return f"wheel {bad + 1} rim speed |R omega| = {rim:.6g} m/s"
+        h = self._h
+        if bad == 4:
+            return f"body speed {math.hypot(u + h * ax, w + h * ay):.6g} m/s"
+        return f"yaw rate {r + h * MZ / self._Iz:.6g} rad/s"
 
     def _diverged(self, what: str) -> None:
         lim = self.limits

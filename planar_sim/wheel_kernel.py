@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from qprover._jit import jit
 
-__all__ = ["advance_wheels", "wheel_log"]
+__all__ = ["advance_wheels", "plant_substep", "wheel_log"]
 
 
 @jit
@@ -184,3 +184,43 @@ def wheel_log(
         out[2 * n + i] = st[1, i]
         out[3 * n + i] = st[3, i]
         out[4 * n + i] = st[4, i]
+
+
+@jit
+def plant_substep(
+    consts: NDArray[np.float64],
+    geo: NDArray[np.float64],
+    prm: NDArray[np.float64],
+    body: NDArray[np.float64],
+    u: float,
+    w: float,
+    r: float,
+    c: float,
+    sn: float,
+    gam: tuple[float, ...],
+    st: NDArray[np.float64],
+    st_new: NDArray[np.float64],
+) -> tuple[float, float, float, float, float, int]:
+    """One sub-step of the four-wheel plant before pymunk's: the wheels and the checks.
+
+    :func:`advance_wheels`, then the body-frame accelerations, the divergence check of
+    the body state the sub-step would produce (``body`` = ``(h [s], M [kg], I_z [kg
+    m^2], (body speed bound)^2 [m^2/s^2], yaw-rate bound [rad/s])``) and the resultant
+    force rotated to the world frame by (c, sn) = (cos psi, sin psi).
+
+    Returns ``(F_x world [N], F_y world [N], M_z [N m], a_x, a_y [m/s^2], bad)`` with
+    ``bad`` -1 (good), a wheel index (its rim speed), n (body speed) or n + 1 (yaw rate).
+    """
+    FX, FY, MZ, bad = advance_wheels(consts, geo, prm, u, w, r, gam, st, st_new)
+    h = body[0]
+    ax = FX / body[1]
+    ay = FY / body[1]
+    if bad < 0:
+        un = u + h * ax
+        wn = w + h * ay
+        rn = r + h * MZ / body[2]
+        if not un * un + wn * wn < body[3]:
+            bad = consts.shape[0]
+        elif not abs(rn) < body[4]:
+            bad = consts.shape[0] + 1
+    return c * FX - sn * FY, sn * FX + c * FY, MZ, ax, ay, bad

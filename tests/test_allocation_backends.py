@@ -174,3 +174,16 @@ def test_uncertified_answers_are_solved_again_exactly(req: Request) -> None:
     assert isinstance(be, OSQPBackend) and be.calls == 1
     assert np.max(np.abs(res.forces - ref.forces)) <= TOL_WHEEL
     assert be.refines in (0, 1)
+
+
+def test_integer_and_mixed_bounds_reach_the_certified_osqp_path() -> None:
+    """Bounds given as ints (or a mix) must not change the certificate's compiled
+    types into a failure: the answer is the exact one, no fallback."""
+    qp = get("qp", interior_shortcut=False)
+    for lo, hi in (([-20, -20, -20, -20], [10, 10, 10, 10]),
+                   ([-20, -20.0, -20, -20.0], [10.0, 10, 10.0, 10])):
+        req: Request = ([300.0, 40.0], [0.0] * 4, lo, hi)
+        res = qp.allocate(*req)
+        assert not res.fallback, res.status
+        ref = get("qp-exact").allocate(*req)
+        assert np.max(np.abs(res.forces - ref.forces)) <= 1e-9

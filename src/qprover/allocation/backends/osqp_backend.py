@@ -54,6 +54,9 @@ from typing import Any
 
 import numpy as np
 
+from numpy.typing import NDArray
+
+from ..._jit import jit
 from ...errors import ParameterError, SolverNotFoundError
 from ..problem import AllocationQP
 from ._quiet import NULL_STREAM
@@ -237,9 +240,11 @@ class OSQPBackend:
                 return [x1, x2, x3, x4], SOLVED
         strict = self._strict
         if strict is not None:
-            xs = x.tolist()
-            if certify(xs, qr, ql, lower, upper, self._pc):
-                return xs, SOLVED
+            d, a, b = self._pc
+            lo = (float(lower[0]), float(lower[1]), float(lower[2]), float(lower[3]))
+            hi = (float(upper[0]), float(upper[1]), float(upper[2]), float(upper[3]))
+            if _certify(x, qr, ql, lo, hi, d, a, b):
+                return x, SOLVED
             self.refines += 1
             return strict.solve(t_x, t_psi, lower, upper)
         return x, SOLVED
@@ -257,16 +262,42 @@ def certify(
 
     ``q = (q_right, q_right, q_left, q_left)`` and ``pc = (2 (alpha + eps), 2 alpha,
     2 beta)`` give the gradient ``P x + q``. Feasibility and activity are judged to
-    ``1e-9`` N, the gradient to ``1e-9 (1 + max |q|)``.
+    ``1e-9`` N, the gradient to ``1e-9 (1 + max |q|)``. (The back end calls the
+    compiled kernel behind this function directly.)
     """
-    x1, x2, x3, x4 = x
-    d, a, b = pc
+    lo = tuple(float(v) for v in lower)
+    hi = tuple(float(v) for v in upper)
+    if len(lo) != 4 or len(hi) != 4:
+        raise ParameterError(f"certify: lower = {lower!r}, upper = {upper!r}: expected 4 each")
+    return bool(_certify(np.asarray(x, dtype=float), float(q_right), float(q_left), lo, hi,
+                         *pc))
+
+
+@jit
+def _certify(
+    x: NDArray[np.float64],
+    q_right: float,
+    q_left: float,
+    lower: tuple[float, float, float, float],
+    upper: tuple[float, float, float, float],
+    d: float,
+    a: float,
+    b: float,
+) -> bool:
+    x1 = x[0]
+    x2 = x[1]
+    x3 = x[2]
+    x4 = x[3]
     right = b * (x3 + x4)
     left = b * (x1 + x2)
     g = (d * x1 + a * x2 + right + q_right, a * x1 + d * x2 + right + q_right,
          left + d * x3 + a * x4 + q_left, left + a * x3 + d * x4 + q_left)
     gtol = _GRAD_TOL * (1.0 + max(abs(q_right), abs(q_left)))
-    for xi, gi, lo, hi in zip(x, g, lower, upper, strict=True):
+    for i in range(4):
+        xi = x[i]
+        gi = g[i]
+        lo = lower[i]
+        hi = upper[i]
         if not (lo - _BOUND_TOL <= xi <= hi + _BOUND_TOL):
             return False  # infeasible (or NaN)
         at_lo = xi <= lo + _BOUND_TOL
