@@ -1,19 +1,42 @@
 """Real-time factor of the closed loop (controller + plant + log) on paper-right-bend.
 
 Run: ``.venv/bin/python benchmarks/bench_closed_loop.py [--repeat N]``. Control and physics
-at 1 kHz, 7.2 s simulated. Prints, per stack, the best-of-N wall time, the real-time
-factor and the microseconds per control step, and splits one model-based/qp step into
-its parts (plant step, controller step, measurement, log row).
+at 1 kHz, 7.2 s simulated. Prints, per stack, the best-of-N wall time of
+``ClosedLoop.run()`` (the whole run: the loop, the log and the reference columns
+computed after it), the real-time factor against the issue-5 target of 20x for
+``model-based/qp``, and the microseconds per control step. Then it splits one
+``model-based/qp`` run into its parts by timing each call inside the real loop (the
+timers add about 0.1 us per part), and counts how often the allocation reached OSQP.
+
+The first run of a fresh checkout also compiles the numba kernels (a few seconds);
+the cache makes later runs start in well under a second. Best-of-N excludes it.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
 
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover import control
+
+TARGET = 20.0  # issue 5: model-based/qp at least 20x faster than real time
+
+
+def _timed(acc: dict[str, float], label: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    clock = time.perf_counter
+
+    def wrapper(*args: Any, **kw: Any) -> Any:
+        t0 = clock()
+        out = fn(*args, **kw)
+        acc[label] += clock() - t0
+        return out
+
+    return wrapper
 
 
 def main(repeat: int = 3) -> None:
@@ -23,45 +46,48 @@ def main(repeat: int = 3) -> None:
     print(f"{'stack':26s} {'wall [s]':>9s} {'x real time':>12s} {'us/step':>9s}")
     for stack in control.available():
         best = float("inf")
-        for _ in range(repeat):
+        for _ in range(repeat + 1):  # the first pass loads (or compiles) the kernels
             loop = build_closed_loop(sc, stack)
             t0 = time.perf_counter()
             loop.run()
             best = min(best, time.perf_counter() - t0)
-        print(f"{stack:26s} {best:9.3f} {sc.duration_s / best:12.1f} {best / n * 1e6:9.1f}")
+        note = ""
+        if stack == "model-based/qp":
+            rtf = sc.duration_s / best
+            note = f"   target {TARGET:g}x: {'met' if rtf >= TARGET else 'MISSED'}"
+        print(f"{stack:26s} {best:9.3f} {sc.duration_s / best:12.1f} {best / n * 1e6:9.1f}{note}")
 
-    # Where the time of one model-based/qp step goes.
+    # Where the time of one model-based/qp run goes, timed inside the real loop.
     loop = build_closed_loop(sc, "model-based/qp")
-    sim, ctrl, ref = loop.simulator, loop.controller, loop.reference
-    sim.reset()
-    ctrl.reset()
-    ref.reset()
-    parts = {"measure": 0.0, "controller.step": 0.0, "diagnostics": 0.0, "plant.step": 0.0,
-             "log_values + reference": 0.0}
-    clock = time.perf_counter
-    for k in range(n):
-        t = k * 1e-3
-        t0 = clock()
-        m = sim.measure()
-        t1 = clock()
-        tau = ctrl.step(t, m)
-        t2 = clock()
-        ctrl.diagnostics  # noqa: B018
-        t3 = clock()
-        sv = sim.log_values()
-        ref.sample(t)
-        ref.project(sv[0], sv[1])
-        t4 = clock()
-        sim.step(tau)
-        t5 = clock()
-        parts["measure"] += t1 - t0
-        parts["controller.step"] += t2 - t1
-        parts["diagnostics"] += t3 - t2
-        parts["log_values + reference"] += t4 - t3
-        parts["plant.step"] += t5 - t4
-    print("\nmodel-based/qp, mean us per control step by part:")
-    for name, total in parts.items():
-        print(f"  {name:26s} {total / n * 1e6:7.1f}")
+    sim, ctrl = loop.simulator, loop.controller
+    acc: dict[str, float] = defaultdict(float)
+    parts = [
+        (sim, "measure", "plant: measure()"),
+        (sim, "step", "plant: step()"),
+        (sim, "log_values", "log: plant log_values()"),
+        (ctrl, "step", "controller: step() in all"),
+        (ctrl, "log_values", "log: controller log_values()"),
+        (ctrl.tracking, "step", "  trajectory controller"),
+        (ctrl.traction, "update", "  traction estimates"),
+        (ctrl.allocator, "allocate", "  allocation (qp)"),
+        (ctrl.allocator.backend, "solve", "    of which OSQP back end"),
+    ]
+    for obj, name, label in parts:
+        setattr(obj, name, _timed(acc, label, getattr(obj, name)))
+    t0 = time.perf_counter()
+    loop.run()
+    wall = time.perf_counter() - t0
+    alloc = ctrl.allocator
+    print(f"\nmodel-based/qp, one run timed by part ({wall / n * 1e6:.1f} us per step with the "
+          "timers), mean us per control step:")
+    for _, _, label in parts:
+        print(f"  {label:32s} {acc[label] / n * 1e6:7.1f}")
+    rest = wall - sum(acc[label] for _, _, label in parts[:5])
+    print(f"  {'runner (row, loop, post-pass)':32s} {rest / n * 1e6:7.1f}")
+    be = alloc.backend
+    print(f"\nallocation calls {alloc.calls}: interior shortcut {alloc.interior}, OSQP "
+          f"{getattr(be, 'calls', '?')} (certificate re-solves {getattr(be, 'refines', '?')}), "
+          f"fallbacks {alloc.fallbacks}")
 
 
 if __name__ == "__main__":

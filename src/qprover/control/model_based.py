@@ -158,6 +158,10 @@ class ModelBasedStack(StackBase):
                 f"slip_schedule = {slip_schedule!r}: expected an object with gains_at(v)"
             )
         self.slip_schedule = slip_schedule
+        tc, tab = self.traction, self.traction.slip_table
+        # The constants of kernels.wheel_torques (fixed at construction).
+        self._wheel_consts = (tc.patch.R_r, tc.s_max, tab._f_max, tab._inv_h, tab.knots_s,
+                              tab.knots_ds)
         self._a = v.a
         self._inv4b = 1.0 / (4.0 * v.b)
         self._dp_a = np.zeros(4)  # DP* [N], refreshed in place
@@ -188,7 +192,7 @@ class ModelBasedStack(StackBase):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
-        w = m.wheel_speeds
+        w = kernels.four(m.wheel_speeds, "wheel_speeds")
         hold = self.integrator_hold and self._saturated  # the previous period's
         F_X, M = self.tracking.step(t, m, self.reference, hold)
         tc = self.traction
@@ -231,11 +235,11 @@ class ModelBasedStack(StackBase):
             servo.kp, servo.ki = sched.gains_at(m.vx)
         # TractionControl.slip_targets then SlipPI.step (which measures the slips too),
         # in one compiled call on their state.
-        tab = tc.slip_table
+        Rr, s_max, f_max, inv_h, k_s, k_ds = self._wheel_consts
         capped = kernels.wheel_torques(
-            self._dp_a, tc.sigma, tc.patch.R_r, tc.s_max, tab._f_max, tab._inv_h, tab.knots_s,
-            tab.knots_ds, tc.dp_prev, tc.s_ref, tc.v_x, kernels.four(w, "wheel_speeds"),
-            servo.kernel_constants(), servo._integral, servo.s, servo.torque, servo._sat,
+            self._dp_a, tc.sigma, Rr, s_max, f_max, inv_h, k_s, k_ds, tc.dp_prev, tc.s_ref,
+            tc.v_x, w, servo.kernel_constants(), servo._integral, servo.s, servo.torque,
+            servo._sat,
         )
         tc.capped = capped
         if capped:

@@ -285,10 +285,10 @@ class TrajectoryController:
         out = self._kout
         out[0] = self.int_e_v
         out[1] = self.int_e_psi
+        # (ints in a Measurement are fine: numba compiles a variant for them)
         s_arc, scanned = kernels.tracking_step(
-            float(t), float(m.x), float(m.y), float(m.psi), float(m.vx), float(m.vy),
-            float(m.yaw_rate), bool(hold), proj._s, self._kgains, c.profile, c.segs,
-            c.knots, c.ends, c.gl, out,
+            t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, self._kgains,
+            c.profile, c.segs, c.knots, c.ends, c.gl, out,
         )
         proj._s = s_arc
         if scanned:

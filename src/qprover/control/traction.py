@@ -257,7 +257,7 @@ class TractionControl:
             Encoder spin rates [rad/s].
         """
         kernels.traction_update(
-            float(vx), float(vy), float(yaw_rate), kernels.four(wheel_speeds, "wheel_speeds"),
+            vx, vy, yaw_rate, kernels.four(wheel_speeds, "wheel_speeds"),
             self._geo, self._prm, self.d_l, self.F_l, self.sigma, self.lower, self.upper, self.v_x,
             self.dp_prev,
         )

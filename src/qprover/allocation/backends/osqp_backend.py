@@ -53,7 +53,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
 from numpy.typing import NDArray
 
 from ..._jit import jit
