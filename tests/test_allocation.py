@@ -12,7 +12,7 @@ from test_allocation_strategies import VEHICLE, Request, requests
 from qprover import allocation
 from qprover.allocation import AllocationResult, Allocator, available, get
 from qprover.allocation.backends import SOLVED, available_backends, make_backend
-from qprover.allocation.problem import AllocationQP, default_weights
+from qprover.allocation.problem import AllocationQP, default_weights, unpack_request
 from qprover.allocation.pseudo_inverse import clipped_pseudo_inverse
 from qprover.errors import ParameterError, SolverNotFoundError
 from qprover.vehicle import VehicleParams
@@ -314,8 +314,8 @@ def test_interior_shortcut_skips_the_back_end_only_inside_the_box(req: Request) 
     alloc = get("qp", backend=_Counting)
     res = alloc.allocate(*req)
     p = alloc.problem
-    t = p.target(req[0], req[1])
-    x_r, x_l = p.interior_optimum(float(t[0]), float(t[1]))
+    t_x, t_psi, _, _ = unpack_request(*req, p.a)  # the allocator's own t, to the last bit
+    x_r, x_l = p.interior_optimum(t_x, t_psi)
     free = np.array([x_r, x_r, x_l, x_l])
     inside = bool(np.all(free >= np.array(req[2])) and np.all(free <= np.array(req[3])))
     assert alloc.interior == int(inside)
