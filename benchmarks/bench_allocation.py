@@ -10,8 +10,12 @@ up to 100 N and 30 N m. Prints, for each allocator / back end: median and p99 pe
 [us], the ratio of the cvxpy reference's median to it, and the accuracy against
 ``qp-exact`` (largest wheel-force error [N], largest delivered-wrench error [N, N m],
 largest bound violation [N]) and the fallback count. Then a study of OSQP's settings
-(tolerances, polishing, eps, warm start) on a random and on a smooth stream, and the
-targets of issue 4 with the measured numbers.
+(tolerances, polishing, eps, warm start, the KKT certificate) on a random and on a
+smooth stream, and the targets of issue 4 with the measured numbers.
+
+The back-end rows run with ``interior_shortcut=False``, so that every request reaches
+the back end (what the targets of issue 4 are about); one more row shows ``qp`` as
+the control loop uses it, with the shortcut.
 """
 
 from __future__ import annotations
@@ -131,14 +135,18 @@ def main(n: int = 10_000, quick: bool = False) -> None:
         ("pinv", allocation.get("pinv"), n),
         ("closed-form", allocation.get("closed-form"), n),
         ("qp-exact", allocation.get("qp-exact"), n),
-        ("qp [osqp]", allocation.get("qp"), n),
-        ("qp [cvxpy, Clarabel]", allocation.get("qp", backend="cvxpy"), small),
+        ("qp [osqp]", allocation.get("qp", interior_shortcut=False), n),
+        ("qp [osqp] + interior shortcut", allocation.get("qp"), n),
+        ("qp [cvxpy, Clarabel]", allocation.get("qp", backend="cvxpy", interior_shortcut=False),
+         small),
     ]
     import qpsolvers
 
     for s in sorted(qpsolvers.available_solvers):
         count = mid if s in ("daqp", "quadprog") else small
-        rows.append((f"qp [qpsolvers:{s}]", allocation.get("qp", backend=f"qpsolvers:{s}"), count))
+        rows.append((f"qp [qpsolvers:{s}]",
+                     allocation.get("qp", backend=f"qpsolvers:{s}", interior_shortcut=False),
+                     count))
 
     print(f"stream: {n} requests, saturated fraction (qp-exact) measured below")
     results: dict[str, tuple[float, float]] = {}
@@ -206,46 +214,60 @@ def _osqp_study(random: list[Request], smooth: list[Request]) -> None:
     print(
         f"{'eps':>7s} {'weights':8s} {'settings':40s} {'stream':7s} {'median[us]':>10s}"
         f" {'iters':>5s} {'max|dx|[N]':>11s} {'wrench':>9s} {'bound':>9s} {'fallb':>6s}"
+        f" {'re-solved':>9s}"
     )
-    plain = {"polish_unconstrained": False}
+    # Raw OSQP settings: no certificate, no empty-set polish (unless named).
+    plain = {"polish_unconstrained": False, "certified": False}
+    strict = {"eps_abs": 1e-9, "eps_rel": 1e-9, "warm_starting": False, "rho": 0.3,
+              "certified": False}
     cases: list[tuple[float, str, dict[str, Any], str]] = [
         (
             1e-3,
             "neutral",
-            {**plain, "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False},
+            {**plain, "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False,
+             "warm_starting": False, "rho": 0.1},
             "OSQP defaults (tol 1e-3, no polish)",
         ),
-        (1e-3, "neutral", {**plain, "eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish"),
-        (1e-3, "moment", {**plain, "eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish"),
-        (1e-3, "moment", plain, "tol 1e-9, polish"),
-        (1e-3, "moment", {"eps_abs": 1e-7, "eps_rel": 1e-7}, "tol 1e-7, polish + empty-set polish"),
-        (1e-3, "neutral", {}, "qprover defaults (1e-9, both polishes, cold)"),
+        (1e-3, "neutral", {**strict, **plain, "eps_abs": 1e-7, "eps_rel": 1e-7},
+         "tol 1e-7, polish"),
+        (1e-3, "moment", {**strict, **plain, "eps_abs": 1e-7, "eps_rel": 1e-7},
+         "tol 1e-7, polish"),
+        (1e-3, "moment", {**strict, **plain}, "tol 1e-9, polish"),
+        (1e-3, "neutral", strict, "strict (1e-9, both polishes, cold)"),
+        (1e-3, "moment", strict, "strict"),
+        (1e-3, "neutral", {**plain, "polish_unconstrained": True},
+         "1e-4 rho 3 cold, polish, no certificate"),
+        (1e-3, "moment", {**plain, "polish_unconstrained": True},
+         "1e-4 rho 3 cold, polish, no certificate"),
+        (1e-3, "neutral", {}, "qprover defaults (as above + certificate)"),
         (1e-3, "unit", {}, "qprover defaults"),
         (1e-3, "moment", {}, "qprover defaults"),
-        (1e-3, "neutral", {"warm_starting": True}, "defaults + warm start"),
-        (1e-3, "moment", {**plain, "warm_starting": True}, "tol 1e-9, polish, warm start"),
         (1e-4, "neutral", {}, "qprover defaults"),
         (1e-6, "neutral", {}, "qprover defaults"),
-        (1e-6, "neutral", plain, "tol 1e-9, polish"),
+        (1e-6, "neutral", strict, "strict"),
     ]
     weights = {"neutral": None, "unit": (1.0, 1.0), "moment": (1.0, 4.0 / B)}
     for eps, wname, opts, label in cases:
         for sname, stream in (("random", random), ("smooth", smooth)):
             w = weights[wname]
-            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
+            def make(w: Any = w, eps: float = eps, opts: dict[str, Any] = opts) -> SaturatedQP:
+                return SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts,
+                                   interior_shortcut=False)
+
             ref = SaturatedQPExact(VEHICLE, weights=w, regularization=eps)
-            med, _ = per_call_us(alloc.allocate, stream)
-            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
+            med, _ = per_call_us(make().allocate, stream)
+            alloc = make()
             info = alloc.backend._info  # type: ignore[attr-defined]
             iters = []
             for req in stream:
                 alloc.allocate(*req)
                 iters.append(info.iter)
-            alloc = SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts)
+            refines = getattr(alloc.backend, "refines", 0)
+            alloc = make()
             dx, dw, bv, fb, _ = _accuracy(alloc, ref, stream)
             print(
                 f"{eps:7.0e} {wname:8s} {label:40s} {sname:7s} {med:10.2f} {np.median(iters):5.0f}"
-                f" {dx:11.1e} {dw:9.1e} {bv:9.1e} {fb:6d}"
+                f" {dx:11.1e} {dw:9.1e} {bv:9.1e} {fb:6d} {refines:7d}"
             )
 
 

@@ -25,17 +25,22 @@ in docs/allocation.md:
 
 Fast settings and the certificate (the defaults since issue 5). ADMM only has to find
 the active bounds; the polish then gives the exact optimum. So the workspace runs at a
-loose tolerance (``eps_abs = eps_rel = 1e-4``) with warm starting and ``rho = 3``:
-on the paper's bend, 7.8 iterations and 7 us of OSQP time per saturated call against
-42 and 16.7 us at 1e-9 cold (``docs/allocation.md``). A loose ADMM can misidentify a
-weakly active bound (seen at 1e-7 under a strong moment priority) and warm starting
-can carry a previous split over, so every answer is **certified**: the KKT conditions
-of the box QP are checked on it (feasibility to 1e-9 N; gradient ``P x + q`` zero on
-free wheels, of the right sign on wheels at a bound, to 1e-9 (1 + |q|)). An answer
-that fails is solved again on a second, strict workspace (the former settings:
-``STRICT_SETTINGS``, 1e-9, cold start), and :attr:`OSQPBackend.refines` counts it.
-A passing answer is within ``1e-9 (1 + |q|) / (2 eps)`` of the optimum (the QP's
-smallest curvature is 2 eps), 5e-5 N at the default eps.
+loose tolerance (``eps_abs = eps_rel = 1e-4``) and ``rho = 3``, cold started. In the
+paper's bend closed loop that is a median of 20 iterations and 15.2 us of OSQP time per
+call, against 45 and 21.5 us at the former strict settings (``STRICT_SETTINGS``); on
+the 10,000-request benchmark stream 23.1 us per call (``docs/allocation.md``). Warm
+starting was measured too: faster on the closed loop's smooth stream by about 1 us per
+step, slower on unrelated requests (27.5 against 23.5 us), so it stays off.
+
+A loose ADMM can misidentify a weakly active bound: without a check, the moment
+priority (1, 4/b) on the benchmark's random requests was 4.4 N off. So every answer is
+**certified**: the KKT conditions of the box QP are checked on it (feasibility to
+1e-9 N; the gradient ``P x + q`` zero on free wheels and of the right sign on wheels at
+a bound, to 1e-9 (1 + |q|)). An answer that fails is solved again on a second, strict
+workspace (the former defaults: ``STRICT_SETTINGS``, 1e-9, cold start) and
+:attr:`OSQPBackend.refines` counts it (18 of those 2,000 requests; none in the paper's
+bend). A passing answer is within ``1e-9 (1 + |q|) / (2 eps)`` of the optimum (the
+QP's smallest curvature is 2 eps), 5e-5 N at the default eps; measured, 1.1e-10 N.
 
 Speed. The public ``OSQP.update``/``OSQP.solve`` add tens of microseconds of Python
 per call (clipping the bounds, building a result namespace). When the wrapper exposes
@@ -68,7 +73,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "eps_abs": 1e-4,
     "eps_rel": 1e-4,
     "polishing": True,
-    "warm_starting": True,
+    "warm_starting": False,
     "rho": 3.0,
     "adaptive_rho": True,
     "check_termination": 5,
