@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from qprover import control, trajectory
+from qprover.control import kernels
 from qprover.measurement import Measurement
 from qprover.terramechanics import Soil
 from qprover.vehicle import VehicleParams
@@ -90,30 +91,33 @@ def time_stack(name: str, stream: list[Measurement], repeat: int) -> tuple[np.nd
 
 
 def layer_breakdown(stream: list[Measurement]) -> dict[str, float]:
-    """Median cost [us] of each layer of model-based/pinv, timed on the same stream."""
+    """Median cost [us] of each layer of model-based/pinv, timed on the same stream, as
+    ``ModelBasedStack.step`` calls them (the wheel layer, force to slip plus slip PI, is
+    one compiled call)."""
     c = control.get("model-based/pinv", V, SOIL, trajectory.RightBend.paper())
     c.reset()
     clock = time.perf_counter_ns
     names = ["trajectory controller", "traction update", "allocation (pinv)",
-             "force to slip", "slip PI", "whole step"]
+             "force to slip + slip PI", "whole step"]
     acc: dict[str, list[float]] = {k: [] for k in names}
     tc, ref, alloc, servo = c.traction, c.reference, c.allocator, c.slip_servo
+    Rr, s_max, f_max, inv_h, k_s, k_ds = c._wheel_consts
+    dp = np.zeros(4)
     for m in stream:
-        w = m.wheel_speeds.tolist()
+        w = m.wheel_speeds
         t0 = clock()
         F_X, M = c.tracking.step(m.t, m, ref)
         t1 = clock()
         tc.update(m.vx, m.vy, m.yaw_rate, w)
         t2 = clock()
         res = alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
-        dp = res.forces.tolist()
+        dp[:] = res.forces
         t3 = clock()
-        s_ref = tc.slip_targets(dp)
+        kernels.wheel_torques(dp, tc.sigma, Rr, s_max, f_max, inv_h, k_s, k_ds, tc.dp_prev,
+                              tc.s_ref, tc.v_x, w, servo.kernel_constants(), servo._integral,
+                              servo.s, servo.torque, servo._sat)
         t4 = clock()
-        servo.step(s_ref, tc.v_x, w)
-        t5 = clock()
-        for k, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0),
-                         strict=True):
+        for k, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
             acc[k].append(dt / 1e3)
     return {k: float(np.median(v)) for k, v in acc.items()}
 

@@ -76,6 +76,10 @@ def main() -> None:
     )
     tq = _torques(n)
     rows: list[tuple[str, float, float, float]] = []
+    # Load (or, in a fresh checkout, compile) the plant's numba kernels before timing.
+    warm = Simulator(veh, sand, DT)
+    warm.step(tq[0])
+    warm.log_values()
 
     def four_wheel(label: str, measure: bool = False, **kw: object) -> None:
         sim = Simulator(veh, kw.pop("terrain", sand), DT, **kw)  # type: ignore[arg-type]
