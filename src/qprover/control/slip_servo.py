@@ -91,6 +91,8 @@ class SlipPI:
     saturated : list of bool
         Whether each wheel's torque was clipped on the last step.
 
+    Notes
+    -----
     The arrays are refreshed in place by :meth:`step` (compiled,
     :mod:`qprover.control.kernels`): copy them to keep a value. ``kp`` and ``ki`` may
     be changed between steps (gain scheduling).

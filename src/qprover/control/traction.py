@@ -157,6 +157,8 @@ class TractionControl:
     capped : bool
         Whether the last :meth:`slip_targets` capped a slip at s_max.
 
+    Notes
+    -----
     The arrays are the controller's own state, refreshed in place by :meth:`update` and
     :meth:`slip_targets` (compiled, :mod:`qprover.control.kernels`): copy them to keep
     a value.

@@ -211,7 +211,7 @@ def project_local(
     segs: Array, knots: Array, ends: Array, gl: Array, x: float, y: float, s0: float,
     lo: float, hi: float,
 ) -> tuple[float, float, float, float, float, float, bool]:
-    """:meth:`LocalProjector.project` from arc position s0 in the window [lo, hi] [m].
+    """:meth:`LocalProjector.project` from arc position s0 [m] in the window ``[lo, hi]``.
 
     Returns ``(s_arc, d, x_foot, y_foot, psi, curvature, used_scan)``.
     """
