@@ -5,6 +5,13 @@ A run returns data (arrays, metrics, ``to_pandas()``); drawing lives in
 reference, the measurement, the command and everything the controller reports (its
 diagnostics: desired wrench, allocation, bounds, desired and measured slips, ...).
 
+The loop logs what only exists during the run (state, measurement, command, the
+controller's values). The reference columns (the reference point at each time and
+the foot point of the true position on the path) depend only on the logged time and
+position, so they are filled after the loop, in one compiled pass for a
+``PathReference`` (``sample_many``, ``project_many``): the same values, in the same
+order of projection, as calling ``sample`` and ``project`` at each step.
+
 Reliability:
 
 * a diverging plant (:class:`~planar_sim.errors.SimulationError`) or a Ctrl-C stops
