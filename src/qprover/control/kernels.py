@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from .._jit import jit
 from ..errors import ParameterError
-from ..trajectory.path_kernel import path_pose, project_local
+from ..trajectory.path_kernel import path_pose, project_local, speed_law
 
 __all__ = [
     "four",
@@ -297,15 +297,7 @@ def tracking_step(
     arc position and whether the projection needed its grid scan.
     """
     # PathReference.sample
-    if t <= 0.0:
-        v_ref = 0.0
-        s_ref = 0.0
-    elif t < profile[2]:
-        v_ref = profile[0] * t
-        s_ref = 0.5 * v_ref * t
-    else:
-        v_ref = profile[1]
-        s_ref = profile[3] + v_ref * (t - profile[2])
+    v_ref, s_ref, _ = speed_law(profile, t)
     _, _, r_psi, r_k = path_pose(segs, knots, ends, gl, s_ref)
     # PathReference.project
     s_arc, d, _, _, p_psi, p_k, scanned = project_local(

@@ -36,6 +36,7 @@ __all__ = [
     "project_local",
     "project_track",
     "sample_track",
+    "speed_law",
 ]
 
 Array = NDArray[np.float64]
@@ -287,25 +288,27 @@ def project_track(
 
 
 @jit
+def speed_law(profile: Array, t: float) -> tuple[float, float, float]:
+    """:class:`~qprover.trajectory.speed_profile.SpeedProfile` at time t [s]: ``(v*
+    [m/s], s* [m], dv*/dt [m/s^2])``, with ``profile = (accel, cruise speed, ramp time,
+    ramp distance, ...)`` (``CompiledReference.profile``)."""
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t < profile[2]:
+        v = profile[0] * t
+        return v, 0.5 * v * t, profile[0]
+    v = profile[1]
+    return v, profile[3] + v * (t - profile[2]), 0.0
+
+
+@jit
 def sample_track(
     segs: Array, knots: Array, ends: Array, gl: Array, profile: Array, ts: Array, out: Array
 ) -> None:
     """:meth:`PathReference.sample` at each time of ``ts``: ``out`` (n, 7) rows
     ``(x, y, psi, v, curvature, s_arc, accel)``."""
     for i in range(ts.shape[0]):
-        t = ts[i]
-        if t <= 0.0:
-            v = 0.0
-            s = 0.0
-            a = 0.0
-        elif t < profile[2]:
-            a = profile[0]
-            v = a * t
-            s = 0.5 * v * t
-        else:
-            a = 0.0
-            v = profile[1]
-            s = profile[3] + v * (t - profile[2])
+        v, s, a = speed_law(profile, ts[i])
         x, y, psi, k = path_pose(segs, knots, ends, gl, s)
         out[i, 0] = x
         out[i, 1] = y
