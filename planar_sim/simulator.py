@@ -75,6 +75,8 @@ LOAD_QUANTUM = 0.01
 #: wheel-centre velocity shrinks by at least this factor per sub-step, never reverses.
 _STICK_FACTOR = 0.5
 
+_tuple_new = tuple.__new__  # builds a named tuple without its Python-level __new__
+
 RelaxationLaw = Literal["max", "rim", "ground"]
 _RELAXATION_CODES = {"max": 0, "rim": 1, "ground": 2}
 
@@ -374,11 +376,18 @@ class _ChipmunkBody:
         v = self._get_v(ptr)
         return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
 
-    def push_and_step(self, fx: float, fy: float, mz: float, h: float) -> None:
-        """Apply the world-frame force [N] and moment [N m], then step the space by h [s]."""
-        self._set_f(self._ptr, (fx, fy))
-        self._set_t(self._ptr, mz)
+    def step_and_read(
+        self, fx: float, fy: float, mz: float, h: float
+    ) -> tuple[float, float, float, float, float, float]:
+        """Apply the world-frame force [N] and moment [N m], step the space by h [s],
+        and return the new :meth:`read`."""
+        ptr = self._ptr
+        self._set_f(ptr, (fx, fy))
+        self._set_t(ptr, mz)
         self._step(self._space_ptr, h)
+        p = self._get_p(ptr)
+        v = self._get_v(ptr)
+        return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
 
 
 class _PublicBody:
@@ -396,10 +405,13 @@ class _PublicBody:
         vx, vy = b.velocity
         return X, Y, b.angle, vx, vy, b.angular_velocity
 
-    def push_and_step(self, fx: float, fy: float, mz: float, h: float) -> None:
+    def step_and_read(
+        self, fx: float, fy: float, mz: float, h: float
+    ) -> tuple[float, float, float, float, float, float]:
         self.body.force = (fx, fy)
         self.body.torque = mz
         self.space.step(h)
+        return self.read()
 
 
 def _chipmunk_lib() -> Any:
@@ -640,6 +652,7 @@ class Simulator:
         if not isinstance(sensors, SensorModel):
             raise ParameterError(f"{o}.sensors = {sensors!r}: expected a SensorModel")
         self.sensors = sensors
+        self._ideal_sensors = sensors.is_ideal  # measure() then skips SensorModel.read
         self._rng, self._seed_seq = _make_rng(seed)
         self.lateral_relaxation = _check_relaxation(o, lateral_relaxation)
         self.relaxation_length = (
@@ -889,9 +902,13 @@ class Simulator:
                 self._substep(gam)
 
     def _read_body(self) -> None:
-        """Read the body once per sub-step: ``_bs`` = (X, Y, psi, u, w, r), ``_cs`` =
-        (cos psi, sin psi), with (u, w) G's velocity in the body frame [m/s]."""
-        X, Y, psi, vxw, vyw, r = self._cp.read()
+        """Read the body (at reset; each sub-step reads it after pymunk's step)."""
+        self._store_body(*self._cp.read())
+
+    def _store_body(self, X: float, Y: float, psi: float, vxw: float, vyw: float,
+                    r: float) -> None:
+        """``_bs`` = (X, Y, psi, u, w, r), ``_cs`` = (cos psi, sin psi), with (u, w) G's
+        velocity in the body frame [m/s], from a world-frame reading of the body."""
         c = math.cos(psi)
         sn = math.sin(psi)
         self._bs = (X, Y, psi, c * vxw + sn * vyw, c * vyw - sn * vxw, r)
@@ -910,9 +927,9 @@ class Simulator:
         )
         if bad >= 0:
             self._diverged(self._problem(bad, u, w, r, ax, ay, MZ))
-        # The force [N] and the moment [N m], then pymunk steps the body by h.
-        self._cp.push_and_step(fxw, fyw, MZ, self._h)
-        self._read_body()
+        # The force [N] and the moment [N m], then pymunk steps the body by h; the body
+        # is read once, here, for the next sub-step, measure() and log_values().
+        self._store_body(*self._cp.step_and_read(fxw, fyw, MZ, self._h))
         ws.st, ws.st_n = ws.st_n, ws.st  # commit (inline _WheelSet.commit)
         self._ax = ax
         self._ay = ay
@@ -1017,7 +1034,11 @@ class Simulator:
             Encoder speeds, Doppler ground velocity (body frame), yaw rate and pose,
             through the :class:`SensorModel` given at construction.
         """
-        X, Y, psi, u, w, r = self._body_state()
+        X, Y, psi, u, w, r = self._bs
+        if self._ideal_sensors:  # SensorModel.read's ideal branch, without the call
+            return _tuple_new(  # type: ignore[no-any-return]
+                Measurement, (self.t, X, Y, psi, u, w, r, self._wheels.st[0].copy())
+            )
         return self.sensors.read(
             self._rng,
             self.t,
