@@ -64,9 +64,9 @@ def main(repeat: int = 3) -> None:
     parts = [
         (sim, "measure", "plant: measure()"),
         (sim, "step", "plant: step()"),
-        (sim, "log_values", "log: plant log_values()"),
+        (sim, "log_into", "log: plant log_into()"),
         (ctrl, "step", "controller: step() in all"),
-        (ctrl, "log_values", "log: controller log_values()"),
+        (ctrl, "log_into", "log: controller log_into()"),
         (ctrl.tracking, "step", "  trajectory controller"),
         (ctrl.traction, "update", "  traction estimates"),
         (ctrl.allocator, "allocate", "  allocation (qp)"),

@@ -327,8 +327,12 @@ class ClosedLoop:
         error: str | None = None
         k = 0
         written = 0  # rows of the log filled so far
-        # A stack with log_values()/LOG_FIELDS is logged without its diagnostics dict.
+        # A stack with log_values()/LOG_FIELDS is logged without its diagnostics dict;
+        # with log_into() too, the plant and the stack write their fields straight into
+        # the log's row (compiled), and no row list is built.
         fast_log = callable(getattr(ctrl, "log_values", None)) and hasattr(ctrl, "LOG_FIELDS")
+        direct = fast_log and callable(getattr(ctrl, "log_into", None))
+        nsim = len(Simulator.LOG_FIELDS)
         report_every = max(1, n_ctrl // 200)
         # The time and the reference columns (ref_*, the foot point of the true position)
         # are filled after the loop (_reference_columns); the loop fills the rest.
@@ -347,6 +351,23 @@ class ClosedLoop:
                     columns, diag_keys = _columns(
                         ctrl.diagnostics, getattr(ctrl, "LOG_FIELDS", None) if fast_log else None)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
+                assert buf is not None
+                if direct:
+                    r = buf[k]
+                    r[first:first + 6] = m[1:7]  # the measurement: x, y, psi, vx, vy, r
+                    sim.log_into(r, first + 6)
+                    c = first + 6 + nsim
+                    r[c:c + 4] = m.wheel_speeds
+                    tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
+                    r[c + 4:c + 8] = tau_l
+                    ctrl.log_into(r, c + 8)  # type: ignore[attr-defined]
+                    written = k + 1
+                    tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
+                    for _ in range(nsub):
+                        sim.step(tau_t)
+                    if progress is not None and k % report_every == 0:
+                        progress(t, sc.duration_s)
+                    continue
                 row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
                 row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
                 row += m.wheel_speeds.tolist()
@@ -361,7 +382,6 @@ class ClosedLoop:
                             row += v.tolist()
                         else:
                             row.append(v)
-                assert buf is not None
                 buf[k, first:] = row
                 written = k + 1
                 tau_t = tuple(tau_l)  # four floats: the plant's validation fast path

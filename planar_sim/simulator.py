@@ -56,7 +56,7 @@ from qprover.vehicle import GRAVITY, VehicleParams
 from .errors import SimulationError
 from .sensors import SensorModel
 from .terrain import Terrain
-from .wheel_kernel import advance_wheels, plant_substep, wheel_log
+from .wheel_kernel import advance_wheels, plant_log, plant_substep
 
 __all__ = [
     "LOAD_QUANTUM",
@@ -721,7 +721,7 @@ class Simulator:
         self._space.gravity = (0.0, 0.0)
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
-        self._log_buf = np.zeros(20)  # log_values' wheel blocks
+        self._log_buf = np.zeros(len(self.LOG_FIELDS))  # log_values' block
         # plant_substep's body constants: h [s], M [kg], I_z [kg m^2], bounds.
         self._body_prm = np.array([self._h, self._M, self._Iz, self._v2_max, self._r_max])
         lib = CHIPMUNK_LIB
@@ -1017,13 +1017,16 @@ class Simulator:
         :attr:`state` (pose, body velocity, then per wheel the spin rate, slip, lateral
         displacement, drawbar pull and lateral force) without building arrays.
         """
+        buf = self._log_buf
+        self.log_into(buf, 0)
+        return buf.tolist()
+
+    def log_into(self, row: NDArray[np.float64], start: int) -> None:
+        """Write :meth:`log_values` into ``row[start : start + len(LOG_FIELDS)]`` (a
+        float64 array), in one compiled call (the closed-loop host's log)."""
         X, Y, psi, u, w, r = self._bs
         ws = self._wheels
-        buf = self._log_buf
-        wheel_log(ws.st, ws.geo, ws.prm, u, r, buf)  # the wheel blocks, compiled
-        out = [X, Y, psi, u, w, r]
-        out += buf.tolist()
-        return out
+        plant_log(ws.st, ws.geo, ws.prm, X, Y, psi, u, w, r, row, start)
 
     def measure(self) -> Measurement:
         """What the rover's sensors report now (see :mod:`planar_sim.sensors`).

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from qprover._jit import jit
 
-__all__ = ["advance_wheels", "plant_substep", "wheel_log"]
+__all__ = ["advance_wheels", "plant_log", "plant_substep"]
 
 
 @jit
@@ -161,32 +161,6 @@ def advance_wheels(
 
 
 @jit
-def wheel_log(
-    st: NDArray[np.float64], geo: NDArray[np.float64], prm: NDArray[np.float64], u: float,
-    r: float, out: NDArray[np.float64],
-) -> None:
-    """The wheels' log block into ``out`` (5 n,): omega, slip, d_l, DP, F_l per wheel.
-
-    The slip is Eq. 1 (corrected, ``qprover.terramechanics.slip_scalar``) at the body
-    speed u [m/s] and yaw rate r [rad/s]: ``(R omega - v_x) / max(|R omega|, |v_x|,
-    floor)`` clipped to [-1, 1], with ``v_x = u - r y_i``.
-    """
-    n = st.shape[1]
-    R = prm[1]
-    floor = prm[3]
-    for i in range(n):
-        vx = u - r * geo[1, i]
-        rw = R * st[0, i]
-        den = max(abs(rw), abs(vx), floor)
-        s = (rw - vx) / den
-        out[i] = st[0, i]
-        out[n + i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-        out[2 * n + i] = st[1, i]
-        out[3 * n + i] = st[3, i]
-        out[4 * n + i] = st[4, i]
-
-
-@jit
 def plant_substep(
     consts: NDArray[np.float64],
     geo: NDArray[np.float64],
@@ -224,3 +198,35 @@ def plant_substep(
         elif not abs(rn) < body[4]:
             bad = consts.shape[0] + 1
     return c * FX - sn * FY, sn * FX + c * FY, MZ, ax, ay, bad
+
+
+@jit
+def plant_log(
+    st: NDArray[np.float64], geo: NDArray[np.float64], prm: NDArray[np.float64], X: float,
+    Y: float, psi: float, u: float, w: float, r: float, row: NDArray[np.float64], start: int,
+) -> None:
+    """``Simulator.LOG_FIELDS`` into ``row[start:]``: the pose (X, Y [m], psi [rad]), the
+    body-frame velocity (u, w [m/s], r [rad/s]), then per wheel block omega, slip, d_l,
+    DP, F_l. The slip is Eq. 1 (corrected, ``qprover.terramechanics.slip_scalar``) at
+    the body speed u and yaw rate r: ``(R omega - v_x) / max(|R omega|, |v_x|, floor)``
+    clipped to [-1, 1], with ``v_x = u - r y_i``."""
+    row[start] = X
+    row[start + 1] = Y
+    row[start + 2] = psi
+    row[start + 3] = u
+    row[start + 4] = w
+    row[start + 5] = r
+    n = st.shape[1]
+    R = prm[1]
+    floor = prm[3]
+    b = start + 6
+    for i in range(n):
+        vx = u - r * geo[1, i]
+        rw = R * st[0, i]
+        den = max(abs(rw), abs(vx), floor)
+        s = (rw - vx) / den
+        row[b + i] = st[0, i]
+        row[b + n + i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+        row[b + 2 * n + i] = st[1, i]
+        row[b + 3 * n + i] = st[3, i]
+        row[b + 4 * n + i] = st[4, i]

@@ -212,3 +212,48 @@ def test_stack_log_values_match_diagnostics(stack: str) -> None:
         elif isinstance(v, bool | int | float) and key != "t":
             assert vals[key] == pytest.approx(float(v), nan_ok=True)
     assert r["ctrl_F_X"][-1] == pytest.approx(diag["F_X"])
+
+
+class _ListLogged:
+    """A stack seen through an adapter without ``log_into``: the runner then logs it
+    through the row list."""
+
+    def __init__(self, inner) -> None:  # type: ignore[no-untyped-def]
+        self._inner = inner
+        self.LOG_FIELDS = inner.LOG_FIELDS
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        if name == "log_into":
+            raise AttributeError(name)
+        return getattr(self._inner, name)
+
+
+@pytest.mark.parametrize("stack", ["baseline", "model-based/qp", "model-based/pinv"])
+def test_direct_log_equals_the_row_list_log(stack: str) -> None:
+    """The fast path (plant and stack write their fields into the row, compiled) and
+    the row-list path give the same log, bit for bit."""
+    sc = load_scenario("paper-right-bend", ["duration_s=1.0"])
+    fast = build_closed_loop(sc, stack).run()
+    loop = build_closed_loop(sc, stack)
+    loop.controller = _ListLogged(loop.controller)  # type: ignore[assignment]
+    slow = loop.run()
+    assert fast.columns == slow.columns
+    timed = fast.columns.index("ctrl_alloc_time_s")  # a wall-clock time: not repeatable
+    keep = [i for i in range(len(fast.columns)) if i != timed]
+    np.testing.assert_array_equal(fast.data[:, keep], slow.data[:, keep])
+
+
+@pytest.mark.parametrize("stack", ["baseline", "model-based/qp", "model-based/qp-exact"])
+def test_log_into_writes_log_values(stack: str) -> None:
+    loop = build_closed_loop(load_scenario("paper-right-bend", ["duration_s=0.2"]), stack)
+    sim, ctrl = loop.simulator, loop.controller
+    for k in range(150):
+        ctrl.step(k * 1e-3, sim.measure())
+        sim.step((1.0, 1.2, 0.8, 1.0))
+    for obj in (sim, ctrl):
+        n = len(obj.LOG_FIELDS)  # type: ignore[attr-defined]
+        row = np.full(n + 5, np.nan)
+        obj.log_into(row, 3)  # type: ignore[attr-defined]
+        # (the baseline logs NaN for its desired slips: compare NaN as equal)
+        np.testing.assert_array_equal(row[3:3 + n], obj.log_values())  # type: ignore[attr-defined]
+        assert np.isnan(row[:3]).all() and np.isnan(row[3 + n:]).all()

@@ -34,6 +34,7 @@ __all__ = [
     "four",
     "slip_pi",
     "slip_targets",
+    "stack_log",
     "tracking_step",
     "traction_update",
     "wheel_torques",
@@ -374,3 +375,33 @@ def wheel_torques(
                           s_ref)
     slip_pi(s_ref, v_x, wheel_speeds, pi_prm, integral, s_meas, torque, saturated)
     return capped
+
+
+@jit
+def stack_log(
+    tracking: Array,
+    dp: Array,
+    F_l: Array,
+    lower: Array,
+    upper: Array,
+    s_ref: Array,
+    s_meas: Array,
+    flags: tuple[float, float, float, float],
+    row: Array,
+    start: int,
+) -> None:
+    """``StackBase.LOG_FIELDS`` into ``row[start:]``: the trajectory controller's values
+    (``TrajectoryController.values[2:]``), the six per-wheel blocks, then ``flags`` =
+    (saturated, fallback, fallback count, allocation time [s])."""
+    for j in range(9):
+        row[start + j] = tracking[2 + j]
+    b = start + 9
+    for i in range(4):
+        row[b + i] = dp[i]
+        row[b + 4 + i] = F_l[i]
+        row[b + 8 + i] = lower[i]
+        row[b + 12 + i] = upper[i]
+        row[b + 16 + i] = s_ref[i]
+        row[b + 20 + i] = s_meas[i]
+    for j in range(4):
+        row[b + 24 + j] = flags[j]

@@ -178,6 +178,16 @@ class ModelBasedStack(StackBase):
         self._torques = self.slip_servo.torque
         self._s = self.slip_servo.s
 
+    def log_into(self, row: NDArray[np.float64], start: int) -> None:
+        """:meth:`StackBase.log_into`, in one compiled call (the blocks are arrays)."""
+        kernels.stack_log(
+            self.tracking.values, self._dp_a, self.traction.F_l, self.traction.lower,
+            self.traction.upper, self.traction.s_ref, self.slip_servo.s,
+            (float(self._saturated), float(self._fallback), float(self.fallback_count),
+             float(self._alloc_time)),
+            row, start,
+        )
+
     def _clipped_pinv(self, F_X: float, M: float) -> None:
         """The fallback: Eq. 19 clipped to the bounds, into ``self._dp``."""
         fl = self._F_l

@@ -186,6 +186,13 @@ class StackBase:
                 self._alloc_time)
         return out
 
+    def log_into(self, row: NDArray[np.float64], start: int) -> None:
+        """Write :meth:`log_values` into ``row[start : start + len(LOG_FIELDS)]`` (a
+        float64 array): the closed-loop host's log. Stacks whose blocks are arrays
+        write it in one compiled call."""
+        vals = self.log_values()
+        row[start:start + len(vals)] = vals
+
     @property
     def diagnostics(self) -> dict[str, Any]:
         """What the last step computed (a fresh dict; see the module docstring)."""

@@ -46,6 +46,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._validation import check_range
 from ..errors import ParameterError
@@ -204,6 +205,7 @@ class TrajectoryController:
         self.s_arc = 0.0
         self.F_X = 0.0
         self.M_psi = 0.0
+        self._kout[:] = 0.0
 
     def step(
         self, t: float, m: Measurement, ref: Reference, hold: bool = False
@@ -275,7 +277,15 @@ class TrajectoryController:
         self.s_arc = pr.s_arc
         self.F_X = F_X
         self.M_psi = M_psi
+        self._kout[:] = (iv, ip, F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, rp.v,
+                         pr.s_arc)
         return F_X, M_psi
+
+    @property
+    def values(self) -> NDArray[np.float64]:
+        """The last step's values as one (11,) array, refreshed in place: ``(int_e_v,
+        int_e_psi, F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc)``."""
+        return self._kout
 
     def _step_compiled(
         self, t: float, m: Measurement, ref: Any, c: Any, hold: bool
