@@ -5,6 +5,13 @@ motor torques [N m]. It runs at its own rate (default 1 kHz); the host calls
 :meth:`Controller.step` once per control period and holds the torques in between.
 After each step, :attr:`Controller.diagnostics` holds what the stack computed (the
 desired wrench, the allocation, desired slips, ...) for logging.
+
+Two optional members make logging cheaper; the host uses them when present. A stack
+with ``LOG_FIELDS`` (names) and ``log_values()`` (the same values as floats, in that
+order) is logged without building its diagnostics dict at every step; with
+``log_into(row, start)`` too, which writes those values into ``row[start:]`` of a
+float64 array, the host builds no row list at all (the built-in stacks have all
+three; :class:`~qprover.control.stack.StackBase`).
 """
 
 from __future__ import annotations
