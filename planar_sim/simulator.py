@@ -194,7 +194,7 @@ def _new_state(*values: Any) -> SimState:
 
 
 # ---------------------------------------------------------------------------------------
-# The wheel law, shared by both simulators (plain floats: the hot path)
+# The wheel law, shared by both simulators (compiled: planar_sim.wheel_kernel)
 # ---------------------------------------------------------------------------------------
 
 
