@@ -19,6 +19,13 @@ from qprover.terramechanics import ContactModel, Soil, get_preset
 from qprover.vehicle import VehicleParams
 
 VEH = VehicleParams.paper()
+
+
+def interpreted(kernel):  # type: ignore[no-untyped-def]
+    """The interpreted form of a compiled kernel (itself under NUMBA_DISABLE_JIT=1)."""
+    return getattr(kernel, "py_func", kernel)
+
+
 SAND = Soil.paper_dry_sand()
 
 finite = st.floats(-5.0, 5.0, allow_nan=False)
@@ -48,7 +55,7 @@ def test_wheel_kernel_equals_its_interpreted_form(
     gam = (torque, -torque, 0.5 * torque, 0.0)
     out_c, out_p = np.zeros((5, 4)), np.zeros((5, 4))
     res_c = advance_wheels(consts, geo, prm, vx, vy, r, gam, st_, out_c)
-    res_p = advance_wheels.py_func(consts, geo, prm, vx, vy, r, gam, st_, out_p)
+    res_p = interpreted(advance_wheels)(consts, geo, prm, vx, vy, r, gam, st_, out_p)
     assert res_c[3] == res_p[3]
     np.testing.assert_allclose(res_c[:3], res_p[:3], rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(out_c, out_p, rtol=1e-13, atol=1e-15)
@@ -104,7 +111,7 @@ four_floats = st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4)
 def test_traction_update_kernel_equals_its_interpreted_form(vx, vy, r, w, dl, dpp) -> None:
     tc = TractionControl(VEH, SAND)
     outs = []
-    for fn in (kernels.traction_update, kernels.traction_update.py_func):
+    for fn in (kernels.traction_update, interpreted(kernels.traction_update)):
         arrs = [np.array(dl) * 1e-3, np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
                 np.zeros(4), np.array(dpp)]
         fn(vx, vy, r, np.array(w), tc._geo, tc._prm, *arrs)
@@ -119,7 +126,7 @@ def test_traction_update_kernel_equals_its_interpreted_form(vx, vy, r, w, dl, dp
 def test_slip_targets_kernel_equals_its_interpreted_form(dp, sig, s_max) -> None:
     tab = TractionControl(VEH, SAND).slip_table
     res = []
-    for fn in (kernels.slip_targets, kernels.slip_targets.py_func):
+    for fn in (kernels.slip_targets, interpreted(kernels.slip_targets)):
         prev, out = np.zeros(4), np.zeros(4)
         capped = fn(np.array(dp), np.array(sig), 6.95, s_max, tab._f_max, tab._inv_h,
                     tab.knots_s, tab.knots_ds, prev, out)
@@ -138,7 +145,7 @@ def test_slip_pi_kernel_equals_its_interpreted_form(s_ref, v, w, integ, implicit
     pi = SlipPI(discretisation="implicit" if implicit else "forward",
                 patch=ContactModel(SAND, VEH.wheel).patch(VEH.normal_load))
     res = []
-    for fn in (kernels.slip_pi, kernels.slip_pi.py_func):
+    for fn in (kernels.slip_pi, interpreted(kernels.slip_pi)):
         arrs = [np.array(integ), np.zeros(4), np.zeros(4), np.zeros(4)]
         fn(np.array(s_ref), np.array(v), np.array(w), pi._prm, *arrs)
         res.append(np.array(arrs))
@@ -205,7 +212,7 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
     gam = (torque, 0.3 * torque, -torque, 1.0)
     c, s = math.cos(psi), math.sin(psi)
     a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((5, 4)))
-    b = plant_substep.py_func(consts, geo, prm, body, u, w, r, c, s, gam, st_,
+    b = interpreted(plant_substep)(consts, geo, prm, body, u, w, r, c, s, gam, st_,
                               np.zeros((5, 4)))
     assert a[5] == b[5]
     np.testing.assert_allclose(a[:5], b[:5], rtol=1e-13, atol=1e-12)

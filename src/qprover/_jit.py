@@ -9,7 +9,8 @@ fresh process pays only the cache load (about 0.1 s per kernel) after the first 
   the interpreted functions do, and ``tests/test_compiled_core.py`` checks that each
   compiled kernel returns the same values as its interpreted form (``kernel.py_func``).
 * ``NUMBA_DISABLE_JIT=1`` in the environment runs every kernel interpreted (slow,
-  for debugging and line coverage); the results are the same.
+  for debugging and line coverage). Checked: the simulator, stack, trajectory,
+  allocation, compiled-core and golden regression tests pass that way too.
 """
 
 from __future__ import annotations
