@@ -343,46 +343,36 @@ class ClosedLoop:
                 t = k * Tc
                 m = sim.measure()
                 tau = ctrl.step(t, m)
-                if fast_log:
-                    diag = None
-                else:
-                    diag = ctrl.diagnostics
                 if columns is None:
                     columns, diag_keys = _columns(
                         ctrl.diagnostics, getattr(ctrl, "LOG_FIELDS", None) if fast_log else None)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
                 assert buf is not None
-                if direct:
+                tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
+                if direct:  # the plant and the stack write their fields into the row
                     r = buf[k]
                     r[first:first + 6] = m[1:7]  # the measurement: x, y, psi, vx, vy, r
                     sim.log_into(r, first + 6)
                     c = first + 6 + nsim
                     r[c:c + 4] = m.wheel_speeds
-                    tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
                     r[c + 4:c + 8] = tau_l
                     ctrl.log_into(r, c + 8)  # type: ignore[attr-defined]
-                    written = k + 1
-                    tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
-                    for _ in range(nsub):
-                        sim.step(tau_t)
-                    if progress is not None and k % report_every == 0:
-                        progress(t, sc.duration_s)
-                    continue
-                row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
-                row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
-                row += m.wheel_speeds.tolist()
-                tau_l = tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
-                row += tau_l
-                if diag is None:
-                    row += ctrl.log_values()  # type: ignore[attr-defined]
                 else:
-                    for key, is_vec in diag_keys:
-                        v = diag[key]
-                        if is_vec:
-                            row += v.tolist()
-                        else:
-                            row.append(v)
-                buf[k, first:] = row
+                    row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
+                    row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
+                    row += m.wheel_speeds.tolist()
+                    row += tau_l
+                    if fast_log:
+                        row += ctrl.log_values()  # type: ignore[attr-defined]
+                    else:
+                        diag = ctrl.diagnostics
+                        for key, is_vec in diag_keys:
+                            v = diag[key]
+                            if is_vec:
+                                row += v.tolist()
+                            else:
+                                row.append(v)
+                    buf[k, first:] = row
                 written = k + 1
                 tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
                 for _ in range(nsub):

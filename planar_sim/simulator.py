@@ -385,9 +385,7 @@ class _ChipmunkBody:
         self._set_f(ptr, (fx, fy))
         self._set_t(ptr, mz)
         self._step(self._space_ptr, h)
-        p = self._get_p(ptr)
-        v = self._get_v(ptr)
-        return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
+        return self.read()
 
 
 class _PublicBody:
@@ -959,11 +957,6 @@ class Simulator:
 
     # -- outputs ------------------------------------------------------------------------
 
-    def _body_state(self) -> tuple[float, float, float, float, float, float]:
-        """Pose (X, Y, psi) and body-frame velocity (u, w, r) of the pymunk body (as read
-        after the last sub-step)."""
-        return self._bs
-
     def _slips(self, u: float, r: float, omega: Sequence[float]) -> list[float]:
         """The four wheels' slips (Eq. 1 corrected) at body speed u, yaw rate r and spin
         rates omega."""
@@ -978,7 +971,7 @@ class Simulator:
         snap = self._snapshot
         if snap is not None:
             return snap
-        X, Y, psi, u, w, r = self._body_state()
+        X, Y, psi, u, w, r = self._bs
         omega, dl, ft, fx, fy = self._wheels.st.tolist()
         cs = self._consts
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.

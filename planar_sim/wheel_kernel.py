@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qprover._jit import jit
+from qprover.terramechanics import shear_fraction_pair
 
 __all__ = ["advance_wheels", "plant_log", "plant_substep"]
 
@@ -96,14 +97,7 @@ def advance_wheels(
             dsd = 0.0
         # Eq. 5 (odd extension) and its slope, x = |s| l / K: F_t = F_m g(x),
         # dF_t/ds = F_m (l/K) g'(x), g(x) = 1 - (1 - e^-x)/x (series near 0).
-        x = (s if s >= 0.0 else -s) * lk
-        if x < 1e-3:
-            gx = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
-            gd = 0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0))
-        else:
-            em = math.expm1(-x)
-            gx = 1.0 + em / x
-            gd = (-em - x * (em + 1.0)) / (x * x)
+        gx, gd = shear_fraction_pair((s if s >= 0.0 else -s) * lk)
         ft = fm * gx if s >= 0.0 else -fm * gx
         k = fm * lk * gd * dsd * R  # dF_t/domega [N s], >= 0
         # Spin, linearly implicit: J domega/dt = Gamma - R F_t.

@@ -216,3 +216,19 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
                               np.zeros((5, 4)))
     assert a[5] == b[5]
     np.testing.assert_allclose(a[:5], b[:5], rtol=1e-13, atol=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.one_of(st.floats(0.0, 2e-3), st.floats(0.0, 50.0)))
+def test_shear_fraction_pair_matches_the_scalar_eq5(x: float) -> None:
+    """The compiled g and g' of Eq. 5 (shared by the plant's wheel law and the slip PI)
+    against the interpreted scalar kernels of qprover.terramechanics."""
+    from qprover.terramechanics import (
+        _shear_fraction,
+        _shear_fraction_slope,
+        shear_fraction_pair,
+    )
+
+    g, gd = shear_fraction_pair(x)
+    assert g == pytest.approx(_shear_fraction(x), rel=1e-14, abs=1e-300)
+    assert gd == pytest.approx(_shear_fraction_slope(x), rel=1e-12, abs=1e-15)

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from ._jit import jit
 from ._validation import as_finite_array, check_range
 from .errors import ParameterError
 
@@ -326,6 +327,19 @@ def _shear_fraction(x: float) -> float:
     if x < _SERIES_X:
         return x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
     return 1.0 + math.expm1(-x) / x
+
+
+@jit
+def shear_fraction_pair(x: float) -> tuple[float, float]:
+    """Compiled ``(g(x), g'(x))`` of Eq. 5, ``g(x) = 1 - (1 - e^-x) / x`` for x >= 0,
+    with the Taylor series below ``_SERIES_X`` and one ``expm1`` above it: the form
+    the compiled kernels use (the plant's wheel law, the slip PI's traction estimate).
+    Traction is ``F_t = F_m g(|s| l/K)``, its slope ``dF_t/ds = F_m (l/K) g'``."""
+    if x < _SERIES_X:
+        return (x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0))),
+                0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0)))
+    em = math.expm1(-x)
+    return 1.0 + em / x, (-em - x * (em + 1.0)) / (x * x)
 
 
 def _shear_fraction_slope(x: float) -> float:

@@ -116,8 +116,6 @@ class SaturatedQP:
         self.last_failure = ""
         self._a = self.problem.a
         self._b = self.problem.b
-        p = self.problem
-        self._free = (p.wx2, p.wpsi2_b, p.free_a, p.free_b)
 
     def reset(self) -> None:
         """Zero the call, fallback and shortcut counters."""
@@ -134,12 +132,7 @@ class SaturatedQP:
         t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
         self.calls += 1
         if self.interior_shortcut:
-            # AllocationQP.interior_optimum, inline (hot path).
-            wx2, wpsi2_b, fa, fb = self._free
-            c_r = wx2 * t_x + wpsi2_b * t_psi
-            c_l = wx2 * t_x - wpsi2_b * t_psi
-            x_r = fa * c_r - fb * c_l
-            x_l = fa * c_l - fb * c_r
+            x_r, x_l = self.problem.interior_optimum(t_x, t_psi)
             if (lo[0] <= x_r <= hi[0] and lo[1] <= x_r <= hi[1]
                     and lo[2] <= x_l <= hi[2] and lo[3] <= x_l <= hi[3]):
                 self.interior += 1

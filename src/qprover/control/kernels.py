@@ -28,10 +28,12 @@ from numpy.typing import NDArray
 
 from .._jit import jit
 from ..errors import ParameterError
+from ..terramechanics import shear_fraction_pair
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
 
 __all__ = [
     "four",
+    "hermite_slip",
     "slip_pi",
     "slip_targets",
     "stack_log",
@@ -110,6 +112,26 @@ def traction_update(
 
 
 @jit
+def hermite_slip(a: float, inv_h: float, knots_s: Array, knots_ds: Array) -> float:
+    """Eq. 5 inverted by the Hermite table of :class:`~qprover.control.traction.SlipTable`:
+    the slip [-] at traction ``0 <= a < F_tmax`` [N] (knots ``knots_s``, slopes times the
+    knot spacing ``knots_ds``, ``inv_h`` = 1 / knot spacing [1/N])."""
+    n = knots_s.shape[0] - 1
+    x = a * inv_h
+    j = int(x)
+    if j >= n:
+        j = n - 1
+    t = x - j
+    u = 1.0 - t
+    return (
+        (1.0 + 2.0 * t) * u * u * knots_s[j]
+        + t * u * u * knots_ds[j]
+        + t * t * (3.0 - 2.0 * t) * knots_s[j + 1]
+        - t * t * u * knots_ds[j + 1]
+    )
+
+
+@jit
 def slip_targets(
     dp: Array,
     sigma: Array,
@@ -128,27 +150,12 @@ def slip_targets(
     (knots ``knots_s`` and scaled slopes ``knots_ds`` on [0, f_max], ``inv_h`` = 1 /
     knot spacing [1/N]), capped at +-s_max. Copies ``dp`` into ``dp_prev``.
     """
-    n = knots_s.shape[0] - 1
     capped = False
     for i in range(4):
         dp_prev[i] = dp[i]
         ft = dp[i] + sigma[i] * Rr  # Eq. 3: F_t* = DP* + R_r (opposing travel)
         a = -ft if ft < 0.0 else ft
-        if a >= f_max:
-            v = 1.0
-        else:
-            x = a * inv_h
-            j = int(x)
-            if j >= n:
-                j = n - 1
-            t = x - j
-            u = 1.0 - t
-            v = (
-                (1.0 + 2.0 * t) * u * u * knots_s[j]
-                + t * u * u * knots_ds[j]
-                + t * t * (3.0 - 2.0 * t) * knots_s[j + 1]
-                - t * t * u * knots_ds[j + 1]
-            )
+        v = 1.0 if a >= f_max else hermite_slip(a, inv_h, knots_s, knots_ds)
         if v >= s_max:
             v = s_max
             capped = True
@@ -213,11 +220,7 @@ def slip_pi(
                 dsd = 1.0 / av
             kg = kp * g0 * dsd  # K_p g with g = dt (ds/domega) / J
             # Eq. 5 (odd), ContactPatch.traction: F_m (1 - (1 - e^-x) / x), x = |s| l/K.
-            x = (s if s >= 0.0 else -s) * lk
-            if x < 1e-3:
-                gx = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
-            else:
-                gx = 1.0 + math.expm1(-x) / x
+            gx, _ = shear_fraction_pair((s if s >= 0.0 else -s) * lk)
             ft = fm * gx if s >= 0.0 else -(fm * gx)
             u = (kp * e + kg * R * ft + integ) / (1.0 + kg)
         else:

@@ -177,8 +177,8 @@ class StackBase:
         :attr:`LOG_FIELDS` (the same values as :attr:`diagnostics`, without building a
         dict of arrays: the closed-loop host logs this at every control step)."""
         tr = self.tracking
-        out = [tr.F_X, tr.M_psi, tr.e_v, tr.e_psi, tr.e_psi_dot, tr.d, tr.psi_tilde,
-               tr.v_ref, tr.s_arc]
+        # F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc
+        out: list[float] = tr.values[2:].tolist()
         # The per-wheel blocks are lists or (4,) arrays, depending on the stack.
         for block in (self._dp, self._F_l, self._lower, self._upper, self._s_ref, self._s):
             out.extend(block.tolist() if type(block) is np.ndarray else block)

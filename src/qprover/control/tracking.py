@@ -135,6 +135,11 @@ class TrackingGains:
         return TrackingGains(**values)
 
 
+def _value(index: int, doc: str) -> property:
+    """A read-only float attribute over ``TrajectoryController.values[index]``."""
+    return property(lambda self: float(self._kout[index]), doc=doc)
+
+
 class TrajectoryController:
     """Eqs. 8-12: measured state and reference to the desired wrench (F_X*, M_psi*).
 
@@ -194,18 +199,21 @@ class TrajectoryController:
 
     def reset(self) -> None:
         """Zero both integrators and the last-step values."""
-        self.int_e_v = 0.0  # int e_v dt [m]
-        self.int_e_psi = 0.0  # int e_psi dt [rad s]
-        self.e_v = 0.0
-        self.e_psi = 0.0
-        self.e_psi_dot = 0.0
-        self.d = 0.0
-        self.psi_tilde = 0.0
-        self.v_ref = 0.0
-        self.s_arc = 0.0
-        self.F_X = 0.0
-        self.M_psi = 0.0
         self._kout[:] = 0.0
+
+    # The state and the last step's values live in one array (``values``), which the
+    # compiled step updates in place; the attributes read it.
+    int_e_v = _value(0, "int e_v dt [m] (speed integrator state)")
+    int_e_psi = _value(1, "int e_psi dt [rad s] (heading integrator state)")
+    F_X = _value(2, "desired forward force F_X* [N] (Eq. 11)")
+    M_psi = _value(3, "desired yaw moment M_psi* [N m] (Eq. 12)")
+    e_v = _value(4, "speed error [m/s] (Eq. 8)")
+    e_psi = _value(5, "heading error [rad] (Eq. 9)")
+    e_psi_dot = _value(6, "heading error rate [rad/s]")
+    d = _value(7, "signed distance to the path [m]")
+    psi_tilde = _value(8, "modified heading psi~ [rad] (Eq. 10)")
+    v_ref = _value(9, "reference speed [m/s]")
+    s_arc = _value(10, "arc position of the foot point [m]")
 
     def step(
         self, t: float, m: Measurement, ref: Reference, hold: bool = False
@@ -262,21 +270,10 @@ class TrajectoryController:
         ip = self.int_e_psi + e_psi * dt
         lim = self._ipsi_max
         ip = lim if ip > lim else (-lim if ip < -lim else ip)
-        self.int_e_v = iv
-        self.int_e_psi = ip
 
         F_X = g.k_pX * e_v + g.k_iX * iv  # Eq. 11
         M_psi = g.k_ppsi * e_psi + g.k_ipsi * ip + g.k_dpsi * e_psi_dot  # Eq. 12
 
-        self.e_v = e_v
-        self.e_psi = e_psi
-        self.e_psi_dot = e_psi_dot
-        self.d = d
-        self.psi_tilde = psi_tilde
-        self.v_ref = rp.v
-        self.s_arc = pr.s_arc
-        self.F_X = F_X
-        self.M_psi = M_psi
         self._kout[:] = (iv, ip, F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, rp.v,
                          pr.s_arc)
         return F_X, M_psi
@@ -292,9 +289,7 @@ class TrajectoryController:
     ) -> tuple[float, float]:
         """:meth:`step` through :func:`~qprover.control.kernels.tracking_step`."""
         proj = ref.projector
-        out = self._kout
-        out[0] = self.int_e_v
-        out[1] = self.int_e_psi
+        out = self._kout  # holds the integrators on entry
         # (ints in a Measurement are fine: numba compiles a variant for them)
         s_arc, scanned = kernels.tracking_step(
             t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, self._kgains,
@@ -303,8 +298,4 @@ class TrajectoryController:
         proj._s = s_arc
         if scanned:
             proj.fallbacks += 1
-        (self.int_e_v, self.int_e_psi, F_X, M_psi, self.e_v, self.e_psi, self.e_psi_dot,
-         self.d, self.psi_tilde, self.v_ref, self.s_arc) = out.tolist()
-        self.F_X = F_X
-        self.M_psi = M_psi
-        return F_X, M_psi
+        return float(out[2]), float(out[3])

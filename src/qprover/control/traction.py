@@ -79,40 +79,24 @@ class SlipTable:
         Number of Hermite pieces (default 1024).
     """
 
-    __slots__ = ("_ds", "_f_max", "_h", "_inv_h", "_n", "_s", "knots_ds", "knots_s")
+    __slots__ = ("_f_max", "_inv_h", "knots_ds", "knots_s")
 
     def __init__(self, patch: ContactPatch, pieces: int = 1024) -> None:
         if pieces < 1:
             raise ParameterError(f"SlipTable.pieces = {pieces!r}: expected pieces >= 1")
-        self._n = pieces
         self._f_max = patch.F_tmax
-        self._h = patch.F_tmax / pieces  # [N]
-        self._inv_h = 1.0 / self._h if self._h > 0.0 else 0.0
-        s = [patch.slip_for_traction(i * self._h) for i in range(pieces)] + [1.0]
-        self._s = s
-        self._ds = [self._h / patch.traction_slope(x) for x in s]  # ds/dF_t * h
-        self.knots_s = np.array(s)  # the same knots as arrays, for the compiled kernel
-        self.knots_ds = np.array(self._ds)
+        h = patch.F_tmax / pieces  # knot spacing [N]
+        self._inv_h = 1.0 / h if h > 0.0 else 0.0
+        s = [patch.slip_for_traction(i * h) for i in range(pieces)] + [1.0]
+        self.knots_s = np.array(s)  # slips at the knots
+        self.knots_ds = np.array([h / patch.traction_slope(x) for x in s])  # ds/dF_t * h
 
     def __call__(self, Ft: float) -> float:
         """Slip s in [-1, 1] with F_t(s) = Ft [N]; +-1 beyond +-F_tmax."""
         a = -Ft if Ft < 0.0 else Ft
         if a >= self._f_max:
             return 1.0 if Ft > 0.0 else (-1.0 if Ft < 0.0 else 0.0)
-        x = a * self._inv_h
-        i = int(x)
-        if i >= self._n:
-            i = self._n - 1
-        t = x - i
-        u = 1.0 - t
-        s = self._s
-        ds = self._ds
-        v = (
-            (1.0 + 2.0 * t) * u * u * s[i]
-            + t * u * u * ds[i]
-            + t * t * (3.0 - 2.0 * t) * s[i + 1]
-            - t * t * u * ds[i + 1]
-        )
+        v = kernels.hermite_slip(a, self._inv_h, self.knots_s, self.knots_ds)
         return v if Ft >= 0.0 else -v
 
 
@@ -195,22 +179,16 @@ class TractionControl:
                                        gt=0.0, unit="N")
         self.patch: ContactPatch = ContactModel(soil, vehicle.wheel).patch(vehicle.normal_load)
         self.slip_table = SlipTable(self.patch)
-        self._lat_max = self.patch.mu_ls * self.patch.Fn  # Eq. 6 saturation [N]
-        self._inv_dls = 1.0 / self.patch.d_ls
-        self._dl_max = self.lateral_cap * self.patch.d_ls  # [m] (inf when disabled)
-        self.force_cap = min(self.patch.F_tmax, vehicle.torque_limit / vehicle.radius)
-        self._dt = 1.0 / self.rate_hz
-        self._R = vehicle.radius
-        self._inv_l = 1.0 / self.patch.l if self.patch.l > 0.0 else 0.0
-        pos = vehicle.wheel_positions
-        self._x = [float(pos[i, 0]) for i in range(4)]
-        self._y = [float(pos[i, 1]) for i in range(4)]
-        self._geo = np.array([self._x, self._y])  # (2, 4) [m]
-        # The constants of kernels.traction_update, in its order.
+        p = self.patch
+        self.force_cap = min(p.F_tmax, vehicle.torque_limit / vehicle.radius)
+        self._geo = np.array(vehicle.wheel_positions, dtype=float).T.copy()  # (2, 4) [m]
+        # The constants of kernels.traction_update, in its order: dt [s], R [m], 1/l
+        # [1/m], force cap [N], R_r [N], sign speed [m/s], Eq. 6 saturation mu_ls F_n [N],
+        # the plastic limit of d_l [m] (inf when disabled), 1/d_ls [1/m], 1/static band.
         self._prm = np.array([
-            self._dt, self._R, self._inv_l, self.force_cap, self.patch.R_r,
-            self.sign_speed, self._lat_max, self._dl_max, self._inv_dls,
-            1.0 / self.static_band,
+            1.0 / self.rate_hz, vehicle.radius, 1.0 / p.l if p.l > 0.0 else 0.0,
+            self.force_cap, p.R_r, self.sign_speed, p.mu_ls * p.Fn,
+            self.lateral_cap * p.d_ls, 1.0 / p.d_ls, 1.0 / self.static_band,
         ])
         self.d_l = np.zeros(4)
         self.F_l = np.zeros(4)
