@@ -187,3 +187,26 @@ def test_integer_and_mixed_bounds_reach_the_certified_osqp_path() -> None:
         assert not res.fallback, res.status
         ref = get("qp-exact").allocate(*req)
         assert np.max(np.abs(res.forces - ref.forces)) <= 1e-9
+
+
+def test_the_certificate_is_what_makes_a_poor_workspace_exact() -> None:
+    """The same poor OSQP settings (1e-3, no polish) with and without the certificate,
+    on 200 saturating requests: without it some answers are off by more than 1e-3 N;
+    with it every answer is the optimum, and the re-solves were needed."""
+    poor = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False}
+    on = get("qp", interior_shortcut=False, backend_options=poor)
+    off = get("qp", interior_shortcut=False, backend_options={**poor, "certified": False})
+    exact = get("qp-exact")
+    rng = np.random.default_rng(5)
+    worst_on = worst_off = 0.0
+    for _ in range(200):
+        lo = list(-rng.uniform(5, 30, 4))
+        hi = list(rng.uniform(3, 20, 4))
+        req = ([rng.uniform(-90, 90), rng.uniform(-30, 30)], list(rng.uniform(-10, 10, 4)),
+               lo, hi)
+        ref = exact.allocate(*req).forces
+        worst_on = max(worst_on, float(np.max(np.abs(on.allocate(*req).forces - ref))))
+        worst_off = max(worst_off, float(np.max(np.abs(off.allocate(*req).forces - ref))))
+    assert worst_off > TOL_WHEEL
+    assert worst_on < 1e-6  # the certificate bound is 5e-5 N; measured 7.9e-8 N
+    assert on.backend.refines > 0  # type: ignore[attr-defined]
