@@ -210,3 +210,15 @@ def test_the_certificate_is_what_makes_a_poor_workspace_exact() -> None:
     assert worst_off > TOL_WHEEL
     assert worst_on < 1e-6  # the certificate bound is 5e-5 N; measured 7.9e-8 N
     assert on.backend.refines > 0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("backend", ["osqp", "cvxpy", *QPSOLVERS])
+def test_a_fixed_wheel_is_solved_by_every_backend(backend: str) -> None:
+    """A wheel with lower = upper (found by hypothesis: quadprog rejected the two
+    opposite inequalities of such a box as inconsistent and the QP fell back)."""
+    req: Request = ([1.25, 0.0], [0.0] * 4, [16.0, -16.0, -16.0, -16.0], [16.0] * 4)
+    res = get("qp", backend=backend, interior_shortcut=False).allocate(*req)
+    assert not res.fallback, res.status
+    ref = get("qp-exact").allocate(*req).forces
+    assert np.max(np.abs(res.forces - ref)) <= TOL_WHEEL_BY_BACKEND.get(backend, TOL_WHEEL)
+    assert res.forces[0] == pytest.approx(16.0, abs=TOL_BOUND)

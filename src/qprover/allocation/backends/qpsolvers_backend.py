@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ...errors import ParameterError, SolverNotFoundError
 from ..problem import AllocationQP
@@ -81,12 +82,8 @@ class QpsolversBackend:
         self.problem = problem
         self._qpsolvers = qpsolvers
         P = problem.hessian()
-        if solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers:
-            import scipy.sparse as sp
-
-            self._P: Any = sp.csc_matrix(P)
-        else:
-            self._P = P
+        self._sparse = solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
+        self._P: Any = self._as_matrix(P)
         # A set-up solve with fd 1 silenced swallows one-time banners (HiGHS prints one
         # from C on its first use). An exception here is a bad option, caught at set-up
         # rather than as a fallback on every call.
@@ -99,17 +96,33 @@ class QpsolversBackend:
                 f"{type(exc).__name__}: {exc}"
             ) from exc
 
+    def _as_matrix(self, M: NDArray[np.float64]) -> Any:
+        """M as the solver takes it: CSC for the sparse-only solvers, else dense."""
+        if self._sparse:
+            import scipy.sparse as sp
+
+            return sp.csc_matrix(M)
+        return M
+
     def solve(
         self, t_x: float, t_psi: float, lower: Sequence[float], upper: Sequence[float]
     ) -> tuple[BackendSolution, str]:
         """Solve one request with qpsolvers; return ``(x, status)``."""
         qps = self._qpsolvers
-        prob = qps.Problem(
-            self._P,
-            self.problem.linear_term(t_x, t_psi),
-            lb=np.array(lower, dtype=float),
-            ub=np.array(upper, dtype=float),
-        )
+        lb = np.array(lower, dtype=float)
+        ub = np.array(upper, dtype=float)
+        fixed = lb == ub
+        A = b = None
+        if fixed.any():
+            # A wheel with lower = upper is an equality. As a box, it becomes two opposite
+            # inequalities, which some solvers (quadprog) reject as inconsistent; so it
+            # is passed as A x = b and its box is widened (inactive) by 1 N.
+            A = self._as_matrix(np.eye(4)[fixed])
+            b = lb[fixed]
+            lb = np.where(fixed, lb - 1.0, lb)
+            ub = np.where(fixed, ub + 1.0, ub)
+        prob = qps.Problem(self._P, self.problem.linear_term(t_x, t_psi), A=A, b=b, lb=lb,
+                           ub=ub)
         old = sys.stdout
         sys.stdout = NULL_STREAM  # type: ignore[assignment]
         try:
