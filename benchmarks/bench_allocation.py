@@ -13,9 +13,10 @@ largest bound violation [N]) and the fallback count. Then a study of OSQP's sett
 (tolerances, polishing, eps, warm start, the KKT certificate) on a random and on a
 smooth stream, and the targets of issue 4 with the measured numbers.
 
-The back-end rows run with ``interior_shortcut=False``, so that every request reaches
-the back end (what the targets of issue 4 are about); one more row shows ``qp`` as
-the control loop uses it, with the shortcut.
+The back-end rows run with ``interior_shortcut=False, hot_start=False`` (``DIRECT``),
+so that every request reaches the back end (what the targets of issue 4 are about);
+one more row shows ``qp`` as the control loop uses it, with its certified guesses
+(on this stream of unrelated requests the hot start rarely applies).
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from qprover import allocation
 from qprover.allocation.exact import SaturatedQPExact, solve_levels
 from qprover.allocation.qp import SaturatedQP
 from qprover.vehicle import VehicleParams
+
+#: qp options that send every request to the back end.
+DIRECT = {"interior_shortcut": False, "hot_start": False}
 
 Request = tuple[list[float], list[float], list[float], list[float]]
 
@@ -135,9 +139,9 @@ def main(n: int = 10_000, quick: bool = False) -> None:
         ("pinv", allocation.get("pinv"), n),
         ("closed-form", allocation.get("closed-form"), n),
         ("qp-exact", allocation.get("qp-exact"), n),
-        ("qp [osqp]", allocation.get("qp", interior_shortcut=False), n),
-        ("qp [osqp] + interior shortcut", allocation.get("qp"), n),
-        ("qp [cvxpy, Clarabel]", allocation.get("qp", backend="cvxpy", interior_shortcut=False),
+        ("qp [osqp]", allocation.get("qp", **DIRECT), n),
+        ("qp [osqp] + hot start, interior shortcut", allocation.get("qp"), n),
+        ("qp [cvxpy, Clarabel]", allocation.get("qp", backend="cvxpy", **DIRECT),
          small),
     ]
     import qpsolvers
@@ -145,7 +149,7 @@ def main(n: int = 10_000, quick: bool = False) -> None:
     for s in sorted(qpsolvers.available_solvers):
         count = mid if s in ("daqp", "quadprog") else small
         rows.append((f"qp [qpsolvers:{s}]",
-                     allocation.get("qp", backend=f"qpsolvers:{s}", interior_shortcut=False),
+                     allocation.get("qp", backend=f"qpsolvers:{s}", **DIRECT),
                      count))
 
     print(f"stream: {n} requests, saturated fraction (qp-exact) measured below")
@@ -252,7 +256,7 @@ def _osqp_study(random: list[Request], smooth: list[Request]) -> None:
             w = weights[wname]
             def make(w: Any = w, eps: float = eps, opts: dict[str, Any] = opts) -> SaturatedQP:
                 return SaturatedQP(VEHICLE, weights=w, regularization=eps, backend_options=opts,
-                                   interior_shortcut=False)
+                                   **DIRECT)
 
             ref = SaturatedQPExact(VEHICLE, weights=w, regularization=eps)
             med, _ = per_call_us(make().allocate, stream)

@@ -227,7 +227,8 @@ class _NaN:
 def test_failing_backend_falls_back_to_clipped_pinv(
     backend: object, options: dict, status: str, req: Request
 ) -> None:
-    alloc = get("qp", backend=backend, backend_options=options, interior_shortcut=False)
+    alloc = get("qp", backend=backend, backend_options=options, interior_shortcut=False,
+                hot_start=False)
     for k in (1, 2):
         res = alloc.allocate(*req)  # never raises
         assert res.fallback and res.status.startswith(status)
@@ -255,7 +256,7 @@ def test_backend_factory_receives_the_problem_and_options() -> None:
             return [0.5, 0.5, 0.5, 0.5], SOLVED
 
     alloc = get("qp", backend=Probe, backend_options={"k": 1}, weights=(1.0, 2.0),
-                interior_shortcut=False)
+                interior_shortcut=False, hot_start=False)
     assert seen["opts"] == {"k": 1} and seen["problem"].weights == (1.0, 2.0)
     res = alloc.allocate(*REQ)
     assert not res.fallback and list(res.forces) == [0.5] * 4
@@ -271,7 +272,7 @@ def test_backend_factory_receives_the_problem_and_options() -> None:
 def test_qp_prints_nothing(backend: str, capfd: pytest.CaptureFixture[str]) -> None:
     """Nothing on stdout (fd 1 included), saturated or not: OSQP would otherwise print
     "Polishing not needed" on every unsaturated solve and HiGHS a banner once."""
-    alloc = get("qp", backend=backend, interior_shortcut=False)
+    alloc = get("qp", backend=backend, interior_shortcut=False, hot_start=False)
     for req in (REQ, ([0.0, 0.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4), ([300.0, 90.0], *REQ[1:])):
         alloc.allocate(*req)
     out, _ = capfd.readouterr()
@@ -317,20 +318,23 @@ def test_interior_shortcut_skips_the_back_end_only_inside_the_box(req: Request) 
     t_x, t_psi, _, _ = unpack_request(*req, p.a)  # the allocator's own t, to the last bit
     x_r, x_l = p.interior_optimum(t_x, t_psi)
     free = np.array([x_r, x_r, x_l, x_l])
-    inside = bool(np.all(free >= np.array(req[2])) and np.all(free <= np.array(req[3])))
+    # Feasible to the certificate's tolerance, 1e-12 (1 + |x|) (cells.cell_violation);
+    # an answer at such a tie is clipped onto the bound.
+    tol = 1e-12 * (1.0 + np.abs(free))
+    inside = bool(np.all(free >= np.array(req[2]) - tol) and np.all(free <= np.array(req[3]) + tol))
     assert alloc.interior == int(inside)
     assert alloc.backend.calls == int(not inside)  # type: ignore[attr-defined]
     ref = get("qp-exact").allocate(*req)
     np.testing.assert_allclose(res.forces, ref.forces, rtol=0, atol=1e-9)
     assert res.status == SOLVED and not res.fallback
     if inside:
-        np.testing.assert_allclose(res.forces, free, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.forces, free, rtol=1e-12, atol=1e-11)
 
 
 def test_interior_shortcut_can_be_turned_off_and_is_validated() -> None:
     req: Request = ([10.0, 1.0], [0.0] * 4, [-20.0] * 4, [20.0] * 4)  # well inside
     on = get("qp", backend=_Counting)
-    off = get("qp", backend=_Counting, interior_shortcut=False)
+    off = get("qp", backend=_Counting, interior_shortcut=False, hot_start=False)
     on.allocate(*req)
     off.allocate(*req)
     assert (on.interior, on.backend.calls) == (1, 0)  # type: ignore[attr-defined]
@@ -339,3 +343,97 @@ def test_interior_shortcut_can_be_turned_off_and_is_validated() -> None:
     assert on.interior == 0
     with pytest.raises(ParameterError, match="interior_shortcut = 'yes': expected a bool"):
         get("qp", interior_shortcut="yes")
+
+
+# -- the hot start of SaturatedQP (the previous call's active set, certified) ---------------
+
+
+def _arrays(req: Request) -> tuple:
+    """The request as the stacks pass it: a tuple wrench and float64 arrays."""
+    return (tuple(req[0]), *(np.array(v, dtype=float) for v in req[1:]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(first=requests(), second=requests(), as_arrays=st.booleans())
+def test_hot_start_never_changes_the_answer(first: Request, second: Request,
+                                            as_arrays: bool) -> None:
+    """Whatever the previous request left as the guess, the answer is the exact
+    optimum (qp-exact to 1e-9 N), and every call is answered exactly once: by the hot
+    start, the interior shortcut or the back end."""
+    alloc = get("qp", backend=_Counting)
+    for req in (first, second):
+        res = alloc.allocate(*(_arrays(req) if as_arrays else req))
+        ref = get("qp-exact").allocate(*req)
+        np.testing.assert_allclose(res.forces, ref.forces, rtol=0, atol=1e-9)
+        assert res.saturated == ref.saturated and not res.fallback
+    assert alloc.calls == 2
+    assert alloc.hot_starts + alloc.interior + alloc.backend.calls == 2  # type: ignore[attr-defined]
+
+
+def test_hot_start_reuses_the_active_set_until_it_changes() -> None:
+    """A saturated request reaches the back end once; the same active set then answers
+    without it, on arrays and on lists; a request on another active set, a reset and
+    hot_start=False each send it back to the back end."""
+    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)  # moment beyond the box
+    alloc = get("qp", backend=_Counting, interior_shortcut=False)
+    backend = alloc.backend
+    for k, req in enumerate((sat, sat, ([1.0, 29.0], *sat[1:]))):
+        res = alloc.allocate(*_arrays(req))
+        np.testing.assert_allclose(res.forces, get("qp-exact").allocate(*req).forces,
+                                   rtol=0, atol=1e-9)
+        assert (alloc.hot_starts, backend.calls) == (k, 1)  # type: ignore[attr-defined]
+    alloc.allocate(*sat)  # lists take the same path after the request check
+    assert (alloc.hot_starts, backend.calls) == (3, 1)  # type: ignore[attr-defined]
+    alloc.allocate([0.0, -30.0], *sat[1:])  # the other side saturates: a new active set
+    assert (alloc.hot_starts, backend.calls) == (3, 2)  # type: ignore[attr-defined]
+    alloc.reset()
+    assert alloc.hot_starts == 0
+    alloc.allocate(*sat)  # the guess was forgotten
+    assert (alloc.hot_starts, backend.calls) == (0, 3)  # type: ignore[attr-defined]
+    cold = get("qp", backend=_Counting, interior_shortcut=False, hot_start=False)
+    for _ in range(3):
+        cold.allocate(*sat)
+    assert (cold.hot_starts, cold.backend.calls) == (0, 3)  # type: ignore[attr-defined]
+    with pytest.raises(ParameterError, match="hot_start = 1: expected a bool"):
+        get("qp", hot_start=1)
+
+
+def test_a_fallback_forgets_the_hot_start_guess() -> None:
+    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)
+    alloc = get("qp", backend=_Counting, interior_shortcut=False)
+    alloc.allocate(*sat)
+    alloc.backend = _Failing()  # type: ignore[assignment]
+    alloc.allocate([0.0, -30.0], *sat[1:])  # a new active set, and the back end fails
+    assert alloc.fallbacks == 1
+    res = alloc.allocate(*sat)  # no guess left: the back end is asked (and fails) again
+    assert res.fallback and alloc.fallbacks == 2 and alloc.hot_starts == 0
+
+
+class _Failing:
+    name = "failing"
+
+    def solve(self, t_x: float, t_psi: float, lower: list, upper: list) -> tuple:
+        return None, "failing: no"
+
+
+@pytest.mark.parametrize("name", ["qp", "qp-exact"])
+@pytest.mark.parametrize(
+    ("lateral", "lower", "upper", "match"),
+    [
+        (np.zeros(5), -np.ones(4), np.ones(4), "expected 2, 4, 4 and 4 real numbers"),
+        (np.zeros(4), -np.ones(3), np.ones(4), "expected 2, 4, 4 and 4 real numbers"),
+        (np.array([0.0, np.nan, 0.0, 0.0]), -np.ones(4), np.ones(4), "expected finite values"),
+        (np.zeros(4), -np.ones(4), np.array([1.0, 1.0, -2.0, 1.0]), "lower <= upper"),
+        (np.zeros(4), np.array([-1.0, -np.inf, -1.0, -1.0]), np.ones(4), "lower <= upper"),
+        (np.zeros((2, 2)), -np.ones(4), np.ones(4), "expected 2, 4, 4 and 4 real numbers"),
+    ],
+)
+def test_array_requests_are_checked_like_lists(
+    name: str, lateral: np.ndarray, lower: np.ndarray, upper: np.ndarray, match: str
+) -> None:
+    """The compiled front checks arrays; a bad one raises the same named error."""
+    alloc = get(name)
+    with pytest.raises(ParameterError, match=match):
+        alloc.allocate((10.0, 1.0), lateral, lower, upper)
+    with pytest.raises(ParameterError, match="expected 2, 4, 4 and 4 real numbers"):
+        alloc.allocate((10.0,), np.zeros(4), -np.ones(4), np.ones(4))

@@ -54,7 +54,7 @@ def _alloc(name: str, **options: object) -> object:
 
 
 def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
-    qp = _alloc("qp", backend=backend, weights=weights, interior_shortcut=False)
+    qp = _alloc("qp", backend=backend, weights=weights, interior_shortcut=False, hot_start=False)
     ref = _alloc("qp-exact", weights=weights).allocate(*req)  # type: ignore[attr-defined]
     res = qp.allocate(*req)  # type: ignore[attr-defined]
     assert not res.fallback, res.status
@@ -92,7 +92,7 @@ def test_osqp_default_tolerance_is_not_enough() -> None:
     """Why the back end tightens OSQP: at OSQP's own defaults (1e-3 tolerances, no
     polishing) the split between the two wheels of a side, pinned only by the eps
     term, is off by far more than 1e-3 N on ordinary requests."""
-    loose = get("qp", interior_shortcut=False, backend_options={
+    loose = get("qp", interior_shortcut=False, hot_start=False, backend_options={
         "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False, "certified": False})
     ref = get("qp-exact")
     rng = np.random.default_rng(3)
@@ -166,7 +166,7 @@ def test_certificate_accepts_the_optimum_and_rejects_a_perturbed_answer(
 def test_uncertified_answers_are_solved_again_exactly(req: Request) -> None:
     """A deliberately poor fast workspace (1e-3, no polish): the certificate rejects
     its answers and the strict workspace gives the optimum."""
-    qp = get("qp", interior_shortcut=False, backend_options={
+    qp = get("qp", interior_shortcut=False, hot_start=False, backend_options={
         "eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False})
     res = qp.allocate(*req)
     ref = get("qp-exact").allocate(*req)
@@ -179,7 +179,7 @@ def test_uncertified_answers_are_solved_again_exactly(req: Request) -> None:
 def test_integer_and_mixed_bounds_reach_the_certified_osqp_path() -> None:
     """Bounds given as ints (or a mix) must not change the certificate's compiled
     types into a failure: the answer is the exact one, no fallback."""
-    qp = get("qp", interior_shortcut=False)
+    qp = get("qp", interior_shortcut=False, hot_start=False)
     for lo, hi in (([-20, -20, -20, -20], [10, 10, 10, 10]),
                    ([-20, -20.0, -20, -20.0], [10.0, 10, 10.0, 10])):
         req: Request = ([300.0, 40.0], [0.0] * 4, lo, hi)
@@ -194,8 +194,9 @@ def test_the_certificate_is_what_makes_a_poor_workspace_exact() -> None:
     on 200 saturating requests: without it some answers are off by more than 1e-3 N;
     with it every answer is the optimum, and the re-solves were needed."""
     poor = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False}
-    on = get("qp", interior_shortcut=False, backend_options=poor)
-    off = get("qp", interior_shortcut=False, backend_options={**poor, "certified": False})
+    on = get("qp", interior_shortcut=False, hot_start=False, backend_options=poor)
+    off = get("qp", interior_shortcut=False, hot_start=False,
+              backend_options={**poor, "certified": False})
     exact = get("qp-exact")
     rng = np.random.default_rng(5)
     worst_on = worst_off = 0.0
@@ -217,7 +218,7 @@ def test_a_fixed_wheel_is_solved_by_every_backend(backend: str) -> None:
     """A wheel with lower = upper (found by hypothesis: quadprog rejected the two
     opposite inequalities of such a box as inconsistent and the QP fell back)."""
     req: Request = ([1.25, 0.0], [0.0] * 4, [16.0, -16.0, -16.0, -16.0], [16.0] * 4)
-    res = get("qp", backend=backend, interior_shortcut=False).allocate(*req)
+    res = get("qp", backend=backend, interior_shortcut=False, hot_start=False).allocate(*req)
     assert not res.fallback, res.status
     ref = get("qp-exact").allocate(*req).forces
     assert np.max(np.abs(res.forces - ref)) <= TOL_WHEEL_BY_BACKEND.get(backend, TOL_WHEEL)

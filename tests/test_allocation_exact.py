@@ -17,7 +17,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_allocation_strategies import VEHICLE, Request, requests
 
@@ -146,15 +146,30 @@ def test_exhaustive_enumeration_is_exact(req: Request, w: tuple | None) -> None:
     """The enumeration fallback (normally unreachable) gives the same exact optimum."""
     alloc = SaturatedQPExact(VEHICLE, weights=w)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(exact, "_MAX_ITER", 1)
+        mp.setattr(exact, "MAX_WALK", 1)  # only the all-free cell, then the enumeration
         x = check_against_oracle(alloc, req)
-        x0 = alloc.allocate(*req).forces
-    assert np.array_equal(x, x0)
+        enumerated = alloc.exhaustive_calls
+    walked = alloc.allocate(*req).forces
+    np.testing.assert_allclose(x, walked, rtol=0, atol=1e-9)
+    assert enumerated <= 1
+
+
+def test_degenerate_box_makes_the_walk_cycle_and_the_enumeration_answers() -> None:
+    """Found by hypothesis: with wheel 1's box degenerate (lo = hi = 0) the walk from the
+    all-free cell cycles between the all-upper and all-lower cells, and the 81-cell
+    enumeration gives the optimum (checked against the rational oracle)."""
+    req: Request = ([0.0, 5.0], [0.0] * 4, [0.0, -5.0, -5.0, -5.0], [0.0, 5.0, 5.0, 5.0])
+    alloc = SaturatedQPExact(VEHICLE, weights=(1.0, 1.0))
+    x = check_against_oracle(alloc, req)
+    assert alloc.exhaustive_calls == 1
+    assert x[0] == 0.0 and x[1] == 5.0
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(requests())
 def test_active_set_iteration_never_needs_the_enumeration(req: Request) -> None:
+    """On boxes with lo < hi (a degenerate box can make the walk cycle: see below)."""
+    assume(all(lo < hi for lo, hi in zip(req[2], req[3], strict=True)))
     p = AllocationQP.for_vehicle(VEHICLE)
     alloc = SaturatedQPExact(VEHICLE)
     alloc.allocate(*req)

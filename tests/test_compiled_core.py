@@ -232,3 +232,34 @@ def test_shear_fraction_pair_matches_the_scalar_eq5(x: float) -> None:
     g, gd = shear_fraction_pair(x)
     assert g == pytest.approx(_shear_fraction(x), rel=1e-14, abs=1e-300)
     assert gd == pytest.approx(_shear_fraction_slope(x), rel=1e-12, abs=1e-15)
+
+
+# -- the allocation QP's cells ------------------------------------------------------------
+
+from qprover.allocation import cells  # noqa: E402
+from qprover.allocation.problem import AllocationQP  # noqa: E402
+
+_cell_code = st.integers(-1, 1)
+_bound = st.floats(-60.0, 60.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(_cell_code, _cell_code, _cell_code, _cell_code),
+       st.lists(st.tuples(_bound, _bound), min_size=4, max_size=4),
+       st.floats(-200.0, 200.0), st.floats(-60.0, 60.0), st.integers(1, 12),
+       st.booleans())
+def test_cell_walk_kernel_equals_its_interpreted_form(start, boxes, f_x, m_psi, max_walk,
+                                                      enumerate_all) -> None:
+    p = AllocationQP.for_vehicle(VEH, (1.0, 3.0))
+    lo = np.array([min(b) for b in boxes])
+    hi = np.array([max(b) for b in boxes])
+    c_r, c_l = p.side_targets(f_x, m_psi)
+    out = []
+    for fn in (cells.walk_cells, interpreted(cells.walk_cells)):
+        cell = np.full(4, cells.NO_CELL, dtype=np.int64)
+        x = np.full(4, np.nan)
+        res = fn(p.alpha, p.beta, p.regularization, c_r, c_l, lo, hi, *start, max_walk,
+                 enumerate_all, cell, x)
+        out.append((res, cell.tolist(), x.tolist()))
+    assert out[0][0] == out[1][0] and out[0][1] == out[1][1]
+    np.testing.assert_array_equal(out[0][2], out[1][2])

@@ -219,12 +219,16 @@ def _run(c, n=300):
     return np.array(out)
 
 
-@pytest.mark.parametrize("name", ["baseline", "model-based/pinv"])
+@pytest.mark.parametrize("name", ["baseline", "model-based/pinv", "model-based/qp"])
 def test_reset_restores_the_initial_state(name):
+    """Bit for bit, the allocator included (qp's counters and hot-start guess)."""
     ref = trajectory.get("figure-eight")
     c = control.get(name, V, SOIL, ref)
     a = _run(c)
+    calls = getattr(getattr(c, "allocator", None), "calls", None)
     c.reset()
+    if calls is not None:
+        assert c.allocator.calls == 0 and calls == 300
     b = _run(c)
     assert np.array_equal(a, b)
 

@@ -31,125 +31,37 @@ objective is strictly convex (at a tie, neighbouring cells give the same point).
 
 The solver starts from the all-free cell (the ridge solution), moves to the cell the
 new levels fall in, and stops at the first self-consistent cell: a finite active-set
-(piecewise-linear Newton) iteration. If it has not stopped after ``_MAX_ITER`` moves,
-it enumerates the 81 cells (never seen in the tests; counted in ``exhaustive_calls``).
-Only rounding separates the answer from the optimum: a cell is accepted at a tie
-when it is consistent to 1e-12 relative (see ``_violation``). Checked against an
-exact rational-arithmetic KKT enumeration to 1e-9 N (tests/test_allocation_exact.py).
-Plain floats throughout: no numpy in the loop (about 1.5 us of the 5 us per call).
+(piecewise-linear Newton) iteration. If it has not stopped after
+:data:`~qprover.allocation.cells.MAX_WALK` moves, it enumerates the 81 cells (never
+seen in the tests; counted in ``exhaustive_calls``). Only rounding separates the
+answer from the optimum: a cell is accepted at a tie when it is consistent to 1e-12
+relative (:func:`~qprover.allocation.cells.cell_violation`). Checked against an exact
+rational-arithmetic KKT enumeration to 1e-9 N (tests/test_allocation_exact.py).
+
+The cell solve, the consistency check and the walk are compiled
+(:mod:`qprover.allocation.cells`), and shared with ``qp``, which uses one cell
+solve as a certified guess before its back end.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..vehicle import VehicleParams
-from .base import SAT_TOL, AllocationResult, is_saturated
+from .base import AllocationResult
+from .cells import BAD_REQUEST, MAX_WALK, NO_CELL, is_vector, solve_on_cells, walk_cells
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
 
-_MAX_ITER = 12
 _perf_counter = time.perf_counter
 _tuple_new = tuple.__new__  # builds the named tuple without its Python-level __new__
-_REL_TOL = 1e-12
-_CELLS = tuple(itertools.product((-1, 0, 1), repeat=4))
-
-
-def _cell(
-    s: Sequence[int],
-    alpha: float,
-    beta: float,
-    eps: float,
-    c_r: float,
-    c_l: float,
-    lo: Sequence[float],
-    hi: Sequence[float],
-) -> tuple[float, float, float, float]:
-    """Solve the 2 x 2 system on cell ``s``; return (lambda_R, lambda_L, S_R, S_L)."""
-    s1, s2, s3, s4 = s
-    k_r = (s1 == 0) + (s2 == 0)
-    k_l = (s3 == 0) + (s4 == 0)
-    m_r = (lo[0] if s1 < 0 else hi[0] if s1 > 0 else 0.0) + (
-        lo[1] if s2 < 0 else hi[1] if s2 > 0 else 0.0
-    )
-    m_l = (lo[2] if s3 < 0 else hi[2] if s3 > 0 else 0.0) + (
-        lo[3] if s4 < 0 else hi[3] if s4 > 0 else 0.0
-    )
-    r_r = c_r - alpha * m_r - beta * m_l
-    r_l = c_l - beta * m_r - alpha * m_l
-    a11 = eps + alpha * k_r
-    a22 = eps + alpha * k_l
-    a12 = beta * k_l
-    a21 = beta * k_r
-    det = a11 * a22 - a12 * a21
-    lam_r = (r_r * a22 - a12 * r_l) / det
-    lam_l = (a11 * r_l - a21 * r_r) / det
-    return lam_r, lam_l, k_r * lam_r + m_r, k_l * lam_l + m_l
-
-
-def _violation(
-    s: Sequence[int],
-    lam_r: float,
-    lam_l: float,
-    s_r: float,
-    s_l: float,
-    alpha: float,
-    beta: float,
-    eps: float,
-    c_r: float,
-    c_l: float,
-    lo: Sequence[float],
-    hi: Sequence[float],
-) -> float:
-    """How far cell ``s``'s solution is from satisfying the cell's assumptions.
-
-    Measured relative to the tolerances: <= 1 means consistent.
-
-    - A free wheel's level must lie in its box, to ``1e-12 (1 + |lambda|)`` N.
-    - A pinned wheel on a side that has a free wheel shares that wheel's level, which
-      the cell's solve gives accurately: the level must lie beyond the bound, to the
-      same tolerance. (Its multiplier ``eps (bound - lambda)`` is of the order of
-      eps: a tolerance on it would accept a wrong split of the side.)
-    - On a side with every wheel pinned, the level ``-g / eps`` comes from a division
-      by eps; there the multiplier ``eps (bound - lambda)`` (half the gradient) must
-      have the sign that keeps the wheel pinned, to ``1e-12`` of the size of the
-      gradient's terms. Accepting a small wrong sign there moves no wheel by more
-      than about that tolerance over ``alpha``.
-    """
-    tol_g = _REL_TOL * (1.0 + abs(c_r) + abs(c_l) + (alpha + abs(beta)) * (abs(s_r) + abs(s_l)))
-    free_r = s[0] == 0 or s[1] == 0
-    free_l = s[2] == 0 or s[3] == 0
-    worst = 0.0
-    for i in range(4):
-        right = i < 2
-        lam = lam_r if right else lam_l
-        tol_x = _REL_TOL * (1.0 + abs(lam))
-        si = s[i]
-        if si == 0:
-            v = max(lo[i] - lam, lam - hi[i], 0.0) / tol_x
-        elif free_r if right else free_l:
-            v = max(lam - lo[i], 0.0) / tol_x if si < 0 else max(hi[i] - lam, 0.0) / tol_x
-        elif si < 0:
-            v = max(eps * (lam - lo[i]), 0.0) / tol_g
-        else:
-            v = max(eps * (hi[i] - lam), 0.0) / tol_g
-        worst = max(worst, v)
-    return worst
-
-
-def _free_cell(alpha: float, beta: float, eps: float) -> tuple[float, float]:
-    """``(a / det, b2 / det)`` of the all-free cell's 2 x 2 system."""
-    a11 = eps + 2.0 * alpha
-    b2 = 2.0 * beta
-    det = a11 * a11 - b2 * b2
-    return a11 / det, b2 / det
+_NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
 
 
 def solve_levels(
@@ -160,7 +72,6 @@ def solve_levels(
     c_l: float,
     lo: Sequence[float],
     hi: Sequence[float],
-    free_cell: tuple[float, float] | None = None,
 ) -> tuple[list[float], int, bool]:
     """Exact minimiser of the allocation QP from its side constants.
 
@@ -172,10 +83,6 @@ def solve_levels(
         ``w_X^2 t_X +- w_psi^2 b t_psi`` for the right and left side.
     lo, hi : sequence of 4 float
         Finite bounds [N], ``lo <= hi``.
-    free_cell : (float, float), optional
-        ``(a / det, b2 / det)`` of the all-free cell (``a = eps + 2 alpha``,
-        ``b2 = 2 beta``, ``det = a^2 - b2^2``), precomputed by the allocator;
-        computed here when omitted.
 
     Returns
     -------
@@ -187,89 +94,12 @@ def solve_levels(
         Whether a wheel is pinned or within :data:`~qprover.allocation.base.SAT_TOL`
         of a bound.
     """
-    lo1, lo2, lo3, lo4 = lo
-    hi1, hi2, hi3, hi4 = hi
-    # Cell 0: every wheel free, S_side = 2 lambda_side.
-    f1, f2 = free_cell if free_cell is not None else _free_cell(alpha, beta, eps)
-    lam_r = f1 * c_r - f2 * c_l
-    lam_l = f1 * c_l - f2 * c_r
-    s1 = -1 if lam_r <= lo1 else (1 if lam_r >= hi1 else 0)
-    s2 = -1 if lam_r <= lo2 else (1 if lam_r >= hi2 else 0)
-    s3 = -1 if lam_l <= lo3 else (1 if lam_l >= hi3 else 0)
-    s4 = -1 if lam_l <= lo4 else (1 if lam_l >= hi4 else 0)
-    it = 1
-    if s1 or s2 or s3 or s4:
-        found = False
-        # The body below is _cell() written inline on purpose: a function call per
-        # iteration costs about 0.3 us against this solver's 5 us budget. Keep the two in
-        # step; the exhaustive path (and the rational-oracle tests) use _cell().
-        while it < _MAX_ITER:
-            it += 1
-            k_r = (s1 == 0) + (s2 == 0)
-            k_l = (s3 == 0) + (s4 == 0)
-            m_r = (lo1 if s1 < 0 else hi1 if s1 > 0 else 0.0) + (
-                lo2 if s2 < 0 else hi2 if s2 > 0 else 0.0
-            )
-            m_l = (lo3 if s3 < 0 else hi3 if s3 > 0 else 0.0) + (
-                lo4 if s4 < 0 else hi4 if s4 > 0 else 0.0
-            )
-            r_r = c_r - alpha * m_r - beta * m_l
-            r_l = c_l - beta * m_r - alpha * m_l
-            a11 = eps + alpha * k_r
-            a22 = eps + alpha * k_l
-            a12 = beta * k_l
-            a21 = beta * k_r
-            det = a11 * a22 - a12 * a21
-            lam_r = (r_r * a22 - a12 * r_l) / det
-            lam_l = (a11 * r_l - a21 * r_r) / det
-            n1 = -1 if lam_r <= lo1 else (1 if lam_r >= hi1 else 0)
-            n2 = -1 if lam_r <= lo2 else (1 if lam_r >= hi2 else 0)
-            n3 = -1 if lam_l <= lo3 else (1 if lam_l >= hi3 else 0)
-            n4 = -1 if lam_l <= lo4 else (1 if lam_l >= hi4 else 0)
-            if n1 == s1 and n2 == s2 and n3 == s3 and n4 == s4:
-                found = True
-                break
-            # A change of cell: accept this one anyway if it is consistent to rounding
-            # (a tie at a breakpoint, where two neighbouring cells give the same point).
-            cell = (s1, s2, s3, s4)
-            s_r = k_r * lam_r + m_r
-            s_l = k_l * lam_l + m_l
-            if _violation(cell, lam_r, lam_l, s_r, s_l, alpha, beta, eps, c_r, c_l, lo, hi) <= 1.0:
-                found = True
-                break
-            s1, s2, s3, s4 = n1, n2, n3, n4
-        if not found:
-            it = -1
-            best = math.inf
-            for c in _CELLS:
-                sol = _cell(c, alpha, beta, eps, c_r, c_l, lo, hi)
-                v = _violation(c, *sol, alpha, beta, eps, c_r, c_l, lo, hi)
-                if v < best:
-                    best = v
-                    s1, s2, s3, s4 = c
-                    lam_r, lam_l = sol[0], sol[1]
-                    if v <= 1.0:
-                        break
-    if it == 1:
-        # The all-free cell was consistent: the levels are strictly inside every box.
-        sat = (
-            lam_r - lo1 <= SAT_TOL
-            or hi1 - lam_r <= SAT_TOL
-            or lam_r - lo2 <= SAT_TOL
-            or hi2 - lam_r <= SAT_TOL
-            or lam_l - lo3 <= SAT_TOL
-            or hi3 - lam_l <= SAT_TOL
-            or lam_l - lo4 <= SAT_TOL
-            or hi4 - lam_l <= SAT_TOL
-        )
-        return [lam_r, lam_r, lam_l, lam_l], it, sat
-    x = [
-        lo1 if s1 < 0 else hi1 if s1 > 0 else min(max(lam_r, lo1), hi1),
-        lo2 if s2 < 0 else hi2 if s2 > 0 else min(max(lam_r, lo2), hi2),
-        lo3 if s3 < 0 else hi3 if s3 > 0 else min(max(lam_l, lo3), hi3),
-        lo4 if s4 < 0 else hi4 if s4 > 0 else min(max(lam_l, lo4), hi4),
-    ]
-    return x, it, bool(s1 or s2 or s3 or s4) or is_saturated(x, lo, hi)
+    x = np.empty(4)
+    cell = np.full(4, NO_CELL, dtype=np.int64)
+    it, sat = walk_cells(float(alpha), float(beta), float(eps), float(c_r), float(c_l),
+                         np.array(lo, dtype=float), np.array(hi, dtype=float),
+                         0, 0, 0, 0, MAX_WALK, True, cell, x)
+    return x.tolist(), it, sat
 
 
 class SaturatedQPExact:
@@ -315,8 +145,9 @@ class SaturatedQPExact:
         self.weights: tuple[float, float] = self.problem.weights
         self.regularization: float = self.problem.regularization
         p = self.problem
-        self._consts = (p.a, p.alpha, p.beta, p.regularization, p.wx2, p.wpsi2_b)
-        self._free_cell = _free_cell(p.alpha, p.beta, p.regularization)
+        self._consts = (p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the walk's end (unused after)
+        self._x = np.empty(4)
         self.exhaustive_calls = 0
 
     def reset(self) -> None:
@@ -328,20 +159,26 @@ class SaturatedQPExact:
     ) -> AllocationResult:
         """Exact optimum for F* = (F_X [N], M_psi [N m]), F_l (4,) [N], bounds (4,) [N]."""
         t0 = _perf_counter()
-        a, alpha, beta, eps, wx2, wpsi2_b = self._consts
-        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
-        x, it, sat = solve_levels(
-            alpha,
-            beta,
-            eps,
-            wx2 * t_x + wpsi2_b * t_psi,
-            wx2 * t_x - wpsi2_b * t_psi,
-            lo,
-            hi,
-            self._free_cell,
-        )
+        a, wx2, wpsi2_b, alpha, beta, eps = self._consts
+        x, cell = self._x, self._cell
+        code = BAD_REQUEST
+        if is_vector(lateral) and is_vector(lower) and is_vector(upper):
+            try:  # the arrays go straight to the compiled walk, which checks them
+                w: Any = wrench
+                f_x, m_psi = w
+                code, it, sat = solve_on_cells(
+                    float(f_x), float(m_psi), lateral, lower, upper, a, wx2, wpsi2_b,
+                    alpha, beta, eps, False, MAX_WALK, True, cell, x)
+            except (TypeError, ValueError):
+                code = BAD_REQUEST
+        if code == BAD_REQUEST:  # any other input, or a bad request (raised here, named)
+            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
+            code, it, sat = solve_on_cells(
+                float(t_x), float(t_psi), _NO_LATERAL, np.array(lo, dtype=float),
+                np.array(hi, dtype=float), a, wx2, wpsi2_b, alpha, beta, eps, False,
+                MAX_WALK, True, cell, x)
         if it < 0:
             self.exhaustive_calls += 1
         return _tuple_new(  # type: ignore[no-any-return]
-            AllocationResult, (np.array(x), sat, "solved", False, _perf_counter() - t0)
+            AllocationResult, (x.copy(), sat, "solved", False, _perf_counter() - t0)
         )

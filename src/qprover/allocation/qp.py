@@ -6,13 +6,26 @@
 the answer is (to eps) the pseudo-inverse of Eq. 19; when it is not, the QP gives up
 the part of F* that costs least under ``W = diag(w_X, w_psi)``.
 
-Interior shortcut (``interior_shortcut=True``, the default). The objective is strictly
-convex, so when its unconstrained minimiser (closed form,
-:meth:`~qprover.allocation.problem.AllocationQP.interior_optimum`) lies inside the box
-it *is* the constrained optimum. The allocator checks that first (about 1 us) and calls
-the back end only for requests that meet a bound. On the paper's bend half of the
-control steps take the shortcut (``docs/allocation.md``); :attr:`SaturatedQP.interior`
-counts them. Turn it off to send every request to the back end (back-end studies).
+Certified guesses before the back end. The objective is strictly convex, so its optimum
+is the unique KKT point, and the KKT conditions on one *cell* (each wheel free or at
+one of its bounds) are a 2 x 2 linear system (:mod:`qprover.allocation.cells`). A
+cell whose solution is consistent with the cell's own assumptions is therefore the
+optimum, exact to rounding. Before calling the back end the allocator tries, in one
+compiled call (about 1 us):
+
+1. ``hot_start=True`` (default): the previous call's active set, the cell of the last
+   answer. In a control loop the bounds and the request move little from one period
+   to the next, so the active set rarely changes: this is the hot start of
+   active-set MPC solvers (qpOASES). The back end is called when the active set has
+   changed. :attr:`SaturatedQP.hot_starts` counts these answers.
+2. ``interior_shortcut=True`` (default): the all-free cell, the closed-form
+   unconstrained optimum (:meth:`~qprover.allocation.problem.AllocationQP.interior_optimum`),
+   which is the optimum when it lies inside the box. :attr:`SaturatedQP.interior`
+   counts these answers.
+
+On the paper's bend the back end then solves 6 of the 7,200 requests
+(``docs/allocation.md``). Turn both off to send every request to the back end
+(back-end studies and comparisons; ``benchmarks/bench_allocation.py`` does).
 
 A back-end failure (a status other than solved, a non-finite answer, or any exception)
 never reaches the control loop: the allocator returns the clipped pseudo-inverse
@@ -35,6 +48,14 @@ from ..errors import ParameterError
 from ..vehicle import VehicleParams
 from .backends import SOLVED, QPBackend, make_backend
 from .base import AllocationResult, is_saturated, make_result
+from .cells import (
+    BAD_REQUEST,
+    HOT_CELL_ANSWERED,
+    NEEDS_SOLVER,
+    NO_CELL,
+    is_vector,
+    solve_on_cells,
+)
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 from .pseudo_inverse import clipped_pseudo_inverse
 
@@ -42,6 +63,21 @@ __all__ = ["SaturatedQP"]
 
 _perf_counter = time.perf_counter
 _isfinite = math.isfinite
+_NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
+
+
+def _cell_of(x: Sequence[float], lo: Sequence[float], hi: Sequence[float],
+             cell: np.ndarray) -> None:
+    """The cell an answer ``x`` [N] sits on, into ``cell``: a wheel within
+    ``1e-6 (1 + |bound|)`` N of a bound counts as pinned there. Only a guess for the
+    next call, which certifies it before use."""
+    for i in range(4):
+        if x[i] <= lo[i] + 1e-6 * (1.0 + abs(lo[i])):
+            cell[i] = -1
+        elif x[i] >= hi[i] - 1e-6 * (1.0 + abs(hi[i])):
+            cell[i] = 1
+        else:
+            cell[i] = 0
 
 
 class SaturatedQP:
@@ -65,6 +101,9 @@ class SaturatedQP:
     interior_shortcut : bool, optional
         Return the unconstrained optimum without calling the back end when it lies
         inside the bounds (default True; see the module docstring).
+    hot_start : bool, optional
+        Try the previous call's active set, certified, before the back end (default
+        True; see the module docstring).
 
     Attributes
     ----------
@@ -74,9 +113,10 @@ class SaturatedQP:
         The QP's data.
     backend : QPBackend
         The back end.
-    calls, fallbacks, interior : int
+    calls, fallbacks, interior, hot_starts : int
         Calls made, calls that fell back to the clipped pseudo-inverse, and calls
-        answered by the interior shortcut (the back end was not called).
+        answered by the interior shortcut or by the hot start (the back end was not
+        called for these two).
     last_failure : str
         The status of the last fallback ("" if none yet).
 
@@ -97,6 +137,7 @@ class SaturatedQP:
         backend: str | Callable[..., QPBackend] = "osqp",
         backend_options: dict[str, Any] | None = None,
         interior_shortcut: bool = True,
+        hot_start: bool = True,
     ) -> None:
         self.vehicle = vehicle if vehicle is not None else VehicleParams.paper()
         self.problem = AllocationQP.for_vehicle(self.vehicle, weights, regularization)
@@ -110,36 +151,64 @@ class SaturatedQP:
                 f"SaturatedQP.interior_shortcut = {interior_shortcut!r}: expected a bool"
             )
         self.interior_shortcut = interior_shortcut
-        self.calls = 0
-        self.fallbacks = 0
-        self.interior = 0
-        self.last_failure = ""
+        if not isinstance(hot_start, bool):
+            raise ParameterError(f"SaturatedQP.hot_start = {hot_start!r}: expected a bool")
+        self.hot_start = hot_start
         self._a = self.problem.a
         self._b = self.problem.b
+        p = self.problem
+        self._consts = (p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
+        self._x = np.empty(4)  # the compiled front's answer [N]
+        self.reset()
 
     def reset(self) -> None:
-        """Zero the call, fallback and shortcut counters."""
+        """Zero the counters and forget the last active set (the hot start's guess)."""
         self.calls = 0
         self.fallbacks = 0
         self.interior = 0
+        self.hot_starts = 0
         self.last_failure = ""
+        self._cell[0] = NO_CELL
 
     def allocate(
         self, wrench: ArrayLike, lateral: ArrayLike, lower: ArrayLike, upper: ArrayLike
     ) -> AllocationResult:
         """Allocate F* = (F_X [N], M_psi [N m]) given F_l (4,) [N] and the bounds (4,) [N]."""
         t0 = _perf_counter()
-        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
         self.calls += 1
-        if self.interior_shortcut:
-            x_r, x_l = self.problem.interior_optimum(t_x, t_psi)
-            if (lo[0] <= x_r <= hi[0] and lo[1] <= x_r <= hi[1]
-                    and lo[2] <= x_l <= hi[2] and lo[3] <= x_l <= hi[3]):
+        hot, free = self.hot_start, self.interior_shortcut
+        cell, xs = self._cell, self._x
+        a, wx2, wpsi2_b, alpha, beta, eps = self._consts
+        code = BAD_REQUEST
+        if (hot or free) and is_vector(lateral) and is_vector(lower) and is_vector(upper):
+            try:  # the arrays go straight to the compiled front, which checks them
+                w: Any = wrench
+                f_x, m_psi = w
+                code, _, sat = solve_on_cells(
+                    float(f_x), float(m_psi), lateral, lower, upper, a, wx2, wpsi2_b,
+                    alpha, beta, eps, hot, int(free), False, cell, xs)
+            except (TypeError, ValueError):
+                code = BAD_REQUEST
+        if code > NEEDS_SOLVER:
+            if code == HOT_CELL_ANSWERED:
+                self.hot_starts += 1
+            else:
                 self.interior += 1
-                xs = [x_r, x_r, x_l, x_l]
-                return make_result(
-                    np.array(xs), is_saturated(xs, lo, hi), SOLVED, False, _perf_counter() - t0
-                )
+            return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
+        # Any other input (lists, ...), a bad request (raised here, named), or no guess.
+        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
+        if code == BAD_REQUEST and (hot or free):
+            code, _, sat = solve_on_cells(
+                float(t_x), float(t_psi), _NO_LATERAL, np.array(lo, dtype=float),
+                np.array(hi, dtype=float), a, wx2, wpsi2_b, alpha, beta, eps, hot,
+                int(free), False, cell, xs)
+            if code > NEEDS_SOLVER:
+                if code == HOT_CELL_ANSWERED:
+                    self.hot_starts += 1
+                else:
+                    self.interior += 1
+                return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
         try:
             sol, status = self.backend.solve(t_x, t_psi, lo, hi)
             if status == SOLVED:
@@ -152,9 +221,11 @@ class SaturatedQP:
         except Exception as exc:  # any back-end failure falls back; see the module doc
             status = f"{self.backend.name}: {type(exc).__name__}: {exc}"
         if status == SOLVED:
+            _cell_of(x, lo, hi, cell)  # the next call's hot-start guess
             return make_result(
                 np.array(x), is_saturated(x, lo, hi), status, False, _perf_counter() - t0
             )
+        cell[0] = NO_CELL
         x = clipped_pseudo_inverse(self._b, t_x, t_psi, lo, hi)
         self.fallbacks += 1
         self.last_failure = status

@@ -169,6 +169,11 @@ class ModelBasedStack(StackBase):
         self._reset_layer()
 
     def _reset_layer(self) -> None:
+        # The allocators start each run afresh: counters, and qp's hot-start guess.
+        for alloc in (self.allocator, self.low_speed_allocator):
+            reset = getattr(alloc, "reset", None)
+            if callable(reset):
+                reset()
         self.traction.reset()
         self.slip_servo.reset()
         self._s_ref = self.traction.s_ref

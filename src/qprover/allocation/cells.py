@@ -1,0 +1,327 @@
+"""The allocation QP's cells: the compiled active-set core of ``qp-exact`` and of ``qp``'s
+certified guesses.
+
+The theory is in :mod:`qprover.allocation.exact`. In short: the box QP's optimum lies
+on one *cell* (each wheel free, at its lower bound or at its upper bound); on a cell
+the KKT conditions are a linear 2 x 2 system in the two side levels
+``(lambda_R, lambda_L)``, and a cell whose solution is consistent with the cell's own
+assumptions satisfies the KKT conditions, so it *is* the optimum (unique: the
+objective is strictly convex). Checking one cell is therefore a certificate, exact to
+rounding, and costs a 2 x 2 solve.
+
+Cells are coded per wheel as ``-1`` (at the lower bound), ``0`` (free) or ``+1`` (at
+the upper bound). The kernels take the bounds as float64 arrays of 4 and write their
+answers into caller-owned arrays (no allocation per call):
+
+- :func:`cell_levels`: the cell's 2 x 2 solve;
+- :func:`cell_violation`: how far a cell's solution is from consistent (<= 1:
+  consistent, see its docstring);
+- :func:`walk_cells`: the active-set walk from a starting cell (``qp-exact`` starts
+  from the all-free cell, ``qp``'s hot start tries the previous call's cell alone),
+  with the enumeration of the 81 cells as the last resort;
+- :func:`solve_on_cells`: the allocators' compiled front: the request check, then
+  (``qp``) the previous call's cell and the all-free cell (the interior shortcut), or
+  (``qp-exact``) the whole walk from the all-free cell.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, TypeGuard
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._jit import jit
+from .base import SAT_TOL
+
+__all__ = [
+    "BAD_REQUEST",
+    "FREE_CELL_ANSWERED",
+    "HOT_CELL_ANSWERED",
+    "MAX_WALK",
+    "NEEDS_SOLVER",
+    "NO_CELL",
+    "REL_TOL",
+    "cell_levels",
+    "cell_violation",
+    "is_vector",
+    "solve_on_cells",
+    "walk_cells",
+]
+
+#: Relative tolerance of the consistency check (a tie at a breakpoint, rounding).
+REL_TOL = 1e-12
+#: Cells the walk visits before it enumerates all 81.
+MAX_WALK = 12
+#: ``cell[0]`` of a cell memory that holds no guess (after a reset or a fallback).
+NO_CELL = 2
+
+#: :func:`solve_on_cells` codes.
+BAD_REQUEST = -1
+NEEDS_SOLVER = 0
+HOT_CELL_ANSWERED = 1
+FREE_CELL_ANSWERED = 2
+
+
+_ND = np.ndarray
+_F8 = np.dtype(np.float64)
+
+
+def is_vector(v: Any) -> TypeGuard[NDArray[np.float64]]:
+    """Whether ``v`` is a float64 ndarray of one dimension: the compiled front's input
+    type (its length is checked by :func:`solve_on_cells`)."""
+    return type(v) is _ND and v.dtype is _F8 and v.ndim == 1
+
+
+@jit
+def cell_levels(
+    s1: int, s2: int, s3: int, s4: int,
+    alpha: float, beta: float, eps: float, c_r: float, c_l: float,
+    lo: NDArray[np.float64], hi: NDArray[np.float64],
+) -> tuple[float, float, float, float]:
+    """Solve the 2 x 2 system on cell ``(s1..s4)``; return (lambda_R, lambda_L, S_R, S_L).
+
+    ``S_side = k lambda_side + m`` with ``k`` the free wheels of the side and ``m`` the
+    sum of its pinned bounds [N]; the determinant
+    ``eps^2 + eps alpha (k_R + k_L) + (alpha^2 - beta^2) k_R k_L`` is > 0.
+    """
+    k_r = (s1 == 0) + (s2 == 0)
+    k_l = (s3 == 0) + (s4 == 0)
+    m_r = (lo[0] if s1 < 0 else hi[0] if s1 > 0 else 0.0) + (
+        lo[1] if s2 < 0 else hi[1] if s2 > 0 else 0.0
+    )
+    m_l = (lo[2] if s3 < 0 else hi[2] if s3 > 0 else 0.0) + (
+        lo[3] if s4 < 0 else hi[3] if s4 > 0 else 0.0
+    )
+    r_r = c_r - alpha * m_r - beta * m_l
+    r_l = c_l - beta * m_r - alpha * m_l
+    a11 = eps + alpha * k_r
+    a22 = eps + alpha * k_l
+    a12 = beta * k_l
+    a21 = beta * k_r
+    det = a11 * a22 - a12 * a21
+    lam_r = (r_r * a22 - a12 * r_l) / det
+    lam_l = (a11 * r_l - a21 * r_r) / det
+    return lam_r, lam_l, k_r * lam_r + m_r, k_l * lam_l + m_l
+
+
+@jit
+def _side_of(lam: float, lo: float, hi: float) -> int:
+    """The cell code of a wheel whose side level is ``lam``: -1, 0 or +1."""
+    return -1 if lam <= lo else (1 if lam >= hi else 0)
+
+
+@jit
+def cell_violation(
+    s1: int, s2: int, s3: int, s4: int,
+    lam_r: float, lam_l: float, s_r: float, s_l: float,
+    alpha: float, beta: float, eps: float, c_r: float, c_l: float,
+    lo: NDArray[np.float64], hi: NDArray[np.float64],
+) -> float:
+    """How far cell ``(s1..s4)``'s solution is from satisfying the cell's assumptions.
+
+    Measured relative to the tolerances: <= 1 means consistent.
+
+    - A free wheel's level must lie in its box, to ``1e-12 (1 + |lambda|)`` N.
+    - A pinned wheel on a side that has a free wheel shares that wheel's level, which
+      the cell's solve gives accurately: the level must lie beyond the bound, to the
+      same tolerance. (Its multiplier ``eps (bound - lambda)`` is of the order of
+      eps: a tolerance on it would accept a wrong split of the side.)
+    - On a side with every wheel pinned, the level ``-g / eps`` comes from a division
+      by eps; there the multiplier ``eps (bound - lambda)`` (half the gradient) must
+      have the sign that keeps the wheel pinned, to ``1e-12`` of the size of the
+      gradient's terms. Accepting a small wrong sign there moves no wheel by more
+      than about that tolerance over ``alpha``.
+    - A wheel with ``lo == hi`` is pinned whichever bound the cell names: its
+      multiplier may take either sign (without this the walk could cycle between
+      its two pins).
+    """
+    tol_g = REL_TOL * (1.0 + abs(c_r) + abs(c_l) + (alpha + abs(beta)) * (abs(s_r) + abs(s_l)))
+    free_r = s1 == 0 or s2 == 0
+    free_l = s3 == 0 or s4 == 0
+    worst = 0.0
+    for i in range(4):
+        si = s1 if i == 0 else s2 if i == 1 else s3 if i == 2 else s4
+        right = i < 2
+        lam = lam_r if right else lam_l
+        tol_x = REL_TOL * (1.0 + abs(lam))
+        if si == 0:
+            v = max(lo[i] - lam, lam - hi[i], 0.0) / tol_x
+        elif lo[i] == hi[i]:
+            v = 0.0
+        elif free_r if right else free_l:
+            v = max(lam - lo[i], 0.0) / tol_x if si < 0 else max(hi[i] - lam, 0.0) / tol_x
+        elif si < 0:
+            v = max(eps * (lam - lo[i]), 0.0) / tol_g
+        else:
+            v = max(eps * (hi[i] - lam), 0.0) / tol_g
+        worst = max(worst, v)
+    return worst
+
+
+@jit
+def _write_forces(
+    s1: int, s2: int, s3: int, s4: int, lam_r: float, lam_l: float,
+    lo: NDArray[np.float64], hi: NDArray[np.float64], x: NDArray[np.float64],
+) -> bool:
+    """The cell's forces into ``x`` (pinned wheels exactly on their bounds); return
+    whether a wheel is pinned or within :data:`~qprover.allocation.base.SAT_TOL` of a
+    bound."""
+    x[0] = lo[0] if s1 < 0 else hi[0] if s1 > 0 else min(max(lam_r, lo[0]), hi[0])
+    x[1] = lo[1] if s2 < 0 else hi[1] if s2 > 0 else min(max(lam_r, lo[1]), hi[1])
+    x[2] = lo[2] if s3 < 0 else hi[2] if s3 > 0 else min(max(lam_l, lo[2]), hi[2])
+    x[3] = lo[3] if s4 < 0 else hi[3] if s4 > 0 else min(max(lam_l, lo[3]), hi[3])
+    sat = s1 != 0 or s2 != 0 or s3 != 0 or s4 != 0
+    for i in range(4):
+        if x[i] <= lo[i] + SAT_TOL or x[i] >= hi[i] - SAT_TOL:
+            sat = True
+    return sat
+
+
+@jit
+def walk_cells(
+    alpha: float, beta: float, eps: float, c_r: float, c_l: float,
+    lo: NDArray[np.float64], hi: NDArray[np.float64],
+    s1: int, s2: int, s3: int, s4: int,
+    max_walk: int, enumerate_all: bool,
+    cell: NDArray[np.int64], x: NDArray[np.float64],
+) -> tuple[int, bool]:
+    """The active-set walk from cell ``(s1..s4)`` to the optimum.
+
+    Solve the cell, move to the cell its levels fall in, and stop at the first
+    self-consistent cell (a finite, piecewise-linear Newton iteration); a cell whose
+    levels fall in another cell is still accepted when it is consistent to rounding
+    (a tie at a breakpoint, where neighbouring cells give the same point).
+
+    Parameters
+    ----------
+    alpha, beta, eps, c_r, c_l : float
+        The side constants of :mod:`qprover.allocation.exact`.
+    lo, hi : (4,) float64 arrays
+        Finite bounds [N], ``lo <= hi``.
+    s1, s2, s3, s4 : int
+        The starting cell.
+    max_walk : int
+        Cells visited at most before giving up (or enumerating).
+    enumerate_all : bool
+        After ``max_walk`` cells, enumerate the 81 and take the most consistent one.
+    cell : (4,) int64 array
+        Output: the accepted cell (left untouched when nothing was accepted).
+    x : (4,) float64 array
+        Output: the optimal drawbar pulls [N] (untouched when nothing was accepted).
+
+    Returns
+    -------
+    (int, bool)
+        Cells visited (``-1``: the enumeration was needed; ``0``: no cell accepted
+        within ``max_walk`` and ``enumerate_all`` False), and whether the answer is
+        saturated (a wheel pinned or within ``SAT_TOL`` of a bound).
+    """
+    it = 0
+    while it < max_walk:
+        it += 1
+        lam_r, lam_l, s_r, s_l = cell_levels(s1, s2, s3, s4, alpha, beta, eps, c_r, c_l, lo, hi)
+        n1 = _side_of(lam_r, lo[0], hi[0])
+        n2 = _side_of(lam_r, lo[1], hi[1])
+        n3 = _side_of(lam_l, lo[2], hi[2])
+        n4 = _side_of(lam_l, lo[3], hi[3])
+        if (n1 == s1 and n2 == s2 and n3 == s3 and n4 == s4) or cell_violation(
+            s1, s2, s3, s4, lam_r, lam_l, s_r, s_l, alpha, beta, eps, c_r, c_l, lo, hi
+        ) <= 1.0:
+            cell[0], cell[1], cell[2], cell[3] = s1, s2, s3, s4
+            return it, _write_forces(s1, s2, s3, s4, lam_r, lam_l, lo, hi, x)
+        s1, s2, s3, s4 = n1, n2, n3, n4
+    if not enumerate_all:
+        return 0, False
+    best = math.inf
+    b1 = b2 = b3 = b4 = 0
+    blr = bll = 0.0
+    for c1 in range(-1, 2):
+        for c2 in range(-1, 2):
+            for c3 in range(-1, 2):
+                for c4 in range(-1, 2):
+                    lam_r, lam_l, s_r, s_l = cell_levels(
+                        c1, c2, c3, c4, alpha, beta, eps, c_r, c_l, lo, hi)
+                    v = cell_violation(c1, c2, c3, c4, lam_r, lam_l, s_r, s_l,
+                                       alpha, beta, eps, c_r, c_l, lo, hi)
+                    if v < best:
+                        best = v
+                        b1, b2, b3, b4 = c1, c2, c3, c4
+                        blr, bll = lam_r, lam_l
+    cell[0], cell[1], cell[2], cell[3] = b1, b2, b3, b4
+    return -1, _write_forces(b1, b2, b3, b4, blr, bll, lo, hi, x)
+
+
+@jit
+def cell_of(
+    x: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+    cell: NDArray[np.int64],
+) -> None:
+    """The cell an answer ``x`` [N] sits on, into ``cell``: a wheel within
+    ``1e-6 (1 + |bound|)`` N of a bound is taken as pinned there (a guess for the
+    next call, which certifies it)."""
+    for i in range(4):
+        if x[i] <= lo[i] + 1e-6 * (1.0 + abs(lo[i])):
+            cell[i] = -1
+        elif x[i] >= hi[i] - 1e-6 * (1.0 + abs(hi[i])):
+            cell[i] = 1
+        else:
+            cell[i] = 0
+
+
+@jit
+def solve_on_cells(
+    f_x: float, m_psi: float,
+    f_l: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+    a: float, wx2: float, wpsi2_b: float, alpha: float, beta: float, eps: float,
+    hot_start: bool, free_walk: int, enumerate_all: bool,
+    cell: NDArray[np.int64], x: NDArray[np.float64],
+) -> tuple[int, int, bool]:
+    """Check one allocation request, then answer it on the QP's cells if it can.
+
+    The request is ``F* = (f_x [N], m_psi [N m])``, the lateral forces ``f_l`` (4,)
+    [N] and the bounds ``lo``, ``hi`` (4,) [N]; ``t = F* - A_l F_l`` (Eq. 19). Then,
+    each answer certified by :func:`walk_cells` (exact to rounding when accepted):
+
+    1. ``hot_start``: the cell held in ``cell`` (the previous call's active set)
+       alone, unless ``cell[0] == NO_CELL``;
+    2. ``free_walk > 0``: the walk from the all-free cell, at most ``free_walk``
+       cells (1: the unconstrained optimum alone, ``qp``'s interior shortcut;
+       :data:`MAX_WALK` with ``enumerate_all``: ``qp-exact``), skipped when the
+       first guess was the all-free cell and ``free_walk == 1``.
+
+    Returns
+    -------
+    (int, int, bool)
+        The code: :data:`BAD_REQUEST` (sizes, NaN/inf, ``lo > hi``: the caller
+        raises the named error), :data:`NEEDS_SOLVER` (no answer: ask the back end),
+        :data:`HOT_CELL_ANSWERED` or :data:`FREE_CELL_ANSWERED` (``x`` and ``cell``
+        hold the answer); the cells the walk visited (``-1``: it enumerated); and
+        whether the answer is saturated.
+    """
+    if f_l.shape[0] != 4 or lo.shape[0] != 4 or hi.shape[0] != 4:
+        return BAD_REQUEST, 0, False
+    t_psi = m_psi - a * (f_l[1] + f_l[2] - f_l[0] - f_l[3])
+    if not math.isfinite(f_x + t_psi):
+        return BAD_REQUEST, 0, False
+    if not math.isfinite(lo[0] + lo[1] + lo[2] + lo[3] + hi[0] + hi[1] + hi[2] + hi[3]):
+        return BAD_REQUEST, 0, False
+    if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2] or lo[3] > hi[3]:
+        return BAD_REQUEST, 0, False
+    c_r = wx2 * f_x + wpsi2_b * t_psi
+    c_l = wx2 * f_x - wpsi2_b * t_psi
+    tried_free = False
+    if hot_start and cell[0] != NO_CELL:
+        s1, s2, s3, s4 = cell[0], cell[1], cell[2], cell[3]
+        it, sat = walk_cells(alpha, beta, eps, c_r, c_l, lo, hi, s1, s2, s3, s4, 1, False,
+                             cell, x)
+        if it > 0:
+            return HOT_CELL_ANSWERED, it, sat
+        tried_free = s1 == 0 and s2 == 0 and s3 == 0 and s4 == 0
+    if free_walk > 1 or (free_walk == 1 and not tried_free):
+        it, sat = walk_cells(alpha, beta, eps, c_r, c_l, lo, hi, 0, 0, 0, 0, free_walk,
+                             enumerate_all, cell, x)
+        if it != 0:
+            return FREE_CELL_ANSWERED, it, sat
+    return NEEDS_SOLVER, 0, False
