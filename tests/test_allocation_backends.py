@@ -214,12 +214,26 @@ def test_the_certificate_is_what_makes_a_poor_workspace_exact() -> None:
 
 
 @pytest.mark.parametrize("backend", ["osqp", "cvxpy", *QPSOLVERS])
-def test_a_fixed_wheel_is_solved_by_every_backend(backend: str) -> None:
-    """A wheel with lower = upper (found by hypothesis: quadprog rejected the two
-    opposite inequalities of such a box as inconsistent and the QP fell back)."""
-    req: Request = ([1.25, 0.0], [0.0] * 4, [16.0, -16.0, -16.0, -16.0], [16.0] * 4)
+@pytest.mark.parametrize(
+    "req",
+    [
+        # quadprog rejected the two opposite inequalities of such a box as inconsistent
+        ([1.25, 0.0], [0.0] * 4, [16.0, -16.0, -16.0, -16.0], [16.0] * 4),
+        # HiGHS found no solution with the wheel passed as an equality at 1.2e-7 N
+        ([0.0, 0.0], [0.0] * 4, [1.192092896e-07, -5.0, -5.0, -5.0],
+         [1.192092896e-07, 5.0, 5.0, 5.0]),
+        # every wheel fixed
+        ([3.0, 1.0], [0.0] * 4, [1.0, -2.0, 0.5, 0.0], [1.0, -2.0, 0.5, 0.0]),
+    ],
+    ids=["quadprog-case", "highs-case", "all-fixed"],
+)
+def test_a_fixed_wheel_is_solved_by_every_backend(backend: str, req: Request) -> None:
+    """Wheels with lower = upper (both cases found by hypothesis, each made one back end
+    fall back)."""
     res = get("qp", backend=backend, interior_shortcut=False, hot_start=False).allocate(*req)
     assert not res.fallback, res.status
     ref = get("qp-exact").allocate(*req).forces
     assert np.max(np.abs(res.forces - ref)) <= TOL_WHEEL_BY_BACKEND.get(backend, TOL_WHEEL)
-    assert res.forces[0] == pytest.approx(16.0, abs=TOL_BOUND)
+    fixed = np.array(req[2]) == np.array(req[3])
+    np.testing.assert_allclose(res.forces[fixed], np.array(req[2])[fixed], rtol=0,
+                               atol=TOL_BOUND)

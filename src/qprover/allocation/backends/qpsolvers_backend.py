@@ -111,18 +111,25 @@ class QpsolversBackend:
         qps = self._qpsolvers
         lb = np.array(lower, dtype=float)
         ub = np.array(upper, dtype=float)
+        q = self.problem.linear_term(t_x, t_psi)
         fixed = lb == ub
-        A = b = None
+        free = ~fixed
+        P = self._P
         if fixed.any():
-            # A wheel with lower = upper is an equality. As a box, it becomes two opposite
-            # inequalities, which some solvers (quadprog) reject as inconsistent; so it
-            # is passed as A x = b and its box is widened (inactive) by 1 N.
-            A = self._as_matrix(np.eye(4)[fixed])
-            b = lb[fixed]
-            lb = np.where(fixed, lb - 1.0, lb)
-            ub = np.where(fixed, ub + 1.0, ub)
-        prob = qps.Problem(self._P, self.problem.linear_term(t_x, t_psi), A=A, b=b, lb=lb,
-                           ub=ub)
+            # A wheel with lower = upper is fixed there: it is substituted out and the
+            # solver gets the QP of the other wheels (P_ff, q_f + P_fc x_c). Passed as a
+            # degenerate box, quadprog rejected it as inconsistent; passed as an
+            # equality, HiGHS found no solution for a bound of 1.2e-7 N (both found by
+            # hypothesis).
+            x = lb.copy()
+            if not free.any():
+                return x, SOLVED
+            P_full = self.problem.hessian()
+            q = q[free] + P_full[np.ix_(free, fixed)] @ lb[fixed]
+            P = self._as_matrix(P_full[np.ix_(free, free)])
+            lb = lb[free]
+            ub = ub[free]
+        prob = qps.Problem(P, q, lb=lb, ub=ub)
         old = sys.stdout
         sys.stdout = NULL_STREAM  # type: ignore[assignment]
         try:
@@ -135,4 +142,7 @@ class QpsolversBackend:
             sys.stdout = old
         if not sol.found or sol.x is None:
             return np.full(4, np.nan), f"{self.name}: no solution found"
+        if fixed.any():
+            x[free] = sol.x
+            return x, SOLVED
         return sol.x, SOLVED
