@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 import qprover.control as control
 import qprover.trajectory as trajectory
+from qprover._jit import jit
 from qprover.control.base import Controller
 from qprover.errors import ParameterError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
@@ -351,12 +352,12 @@ class ClosedLoop:
                 tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
                 if direct:  # the plant and the stack write their fields into the row
                     r = buf[k]
-                    r[first:first + 6] = m[1:7]  # the measurement: x, y, psi, vx, vy, r
+                    _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
+                            np.asarray(m.wheel_speeds, dtype=float),
+                            tau if type(tau) is np.ndarray else np.array(tau_l, dtype=float),
+                            first + 6 + nsim)
                     sim.log_into(r, first + 6)
-                    c = first + 6 + nsim
-                    r[c:c + 4] = m.wheel_speeds
-                    r[c + 4:c + 8] = tau_l
-                    ctrl.log_into(r, c + 8)  # type: ignore[attr-defined]
+                    ctrl.log_into(r, first + 14 + nsim)  # type: ignore[attr-defined]
                 else:
                     row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
                     row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
@@ -399,6 +400,26 @@ class ClosedLoop:
         data = np.hstack([data, self.vehicle.radius * omega])
         columns = [*columns, *(f"rim_speed_{i}" for i in _W)]
         return _result(self, columns, data, wall, error)
+
+
+@jit
+def _log_io(
+    row: NDArray[np.float64], start: int, x: float, y: float, psi: float, vx: float,
+    vy: float, yaw_rate: float, wheel_speeds: NDArray[np.float64],
+    torques: NDArray[np.float64], wheels: int,
+) -> None:
+    """The measurement's pose and velocities into ``row[start : start + 6]``, then its
+    wheel speeds [rad/s] and the torques [N m] into ``row[wheels : wheels + 8]`` (one
+    compiled call for the runner's direct log)."""
+    row[start] = x
+    row[start + 1] = y
+    row[start + 2] = psi
+    row[start + 3] = vx
+    row[start + 4] = vy
+    row[start + 5] = yaw_rate
+    for i in range(4):
+        row[wheels + i] = wheel_speeds[i]
+        row[wheels + 4 + i] = torques[i]
 
 
 #: The reference columns, first in every log and filled after the loop.

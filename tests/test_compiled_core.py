@@ -263,3 +263,30 @@ def test_cell_walk_kernel_equals_its_interpreted_form(start, boxes, f_x, m_psi, 
         out.append((res, cell.tolist(), x.tolist()))
     assert out[0][0] == out[1][0] and out[0][1] == out[1][1]
     np.testing.assert_array_equal(out[0][2], out[1][2])
+
+
+@pytest.mark.parametrize("stack", ["model-based/pinv", "model-based/qp"])
+def test_fused_stack_front_equals_the_layers_called_one_by_one(stack: str) -> None:
+    """The model-based stack's fused front (kernels.stack_front: tracking step and
+    traction estimates in one call) against the stack with the interpreted trajectory
+    controller, whose layers are called one by one: the same torques and estimates."""
+    from qprover import control
+
+    stacks = [control.get(stack, VEH, SAND, trajectory.get("figure-eight")) for _ in (0, 1)]
+    stacks[1].tracking.compiled = False
+    rng = np.random.default_rng(7)
+    for k in range(3000):
+        t = k * 1e-3
+        p = stacks[0].reference.sample(t)
+        off = 0.2 * math.sin(2.0 * t)
+        m = Measurement(t=t, x=p.x - off * math.sin(p.psi), y=p.y + off * math.cos(p.psi),
+                        psi=p.psi + 0.1 * math.sin(3.0 * t), vx=p.v + 0.1 * math.cos(t),
+                        vy=0.05 * math.sin(t), yaw_rate=0.3 * math.cos(2.0 * t),
+                        wheel_speeds=(p.v / VEH.radius) * (1.0 + 0.2 * rng.random(4)))
+        a, b = (s.step(t, m) for s in stacks)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9, err_msg=str(k))
+    for name in ("F_l", "lower", "upper", "sigma", "v_x", "d_l", "s_ref"):
+        np.testing.assert_allclose(getattr(stacks[0].traction, name),
+                                   getattr(stacks[1].traction, name), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(stacks[0].tracking.values, stacks[1].tracking.values,
+                               rtol=1e-9, atol=1e-12)

@@ -353,6 +353,44 @@ def tracking_step(
 
 
 @jit
+def stack_front(
+    t: float,
+    mx: float,
+    my: float,
+    mpsi: float,
+    mvx: float,
+    mvy: float,
+    myaw: float,
+    hold: bool,
+    s_proj: float,
+    gains: Array,
+    profile: Array,
+    segs: Array,
+    knots: Array,
+    ends: Array,
+    gl: Array,
+    out: Array,
+    wheel_speeds: Array,
+    geo: Array,
+    prm: Array,
+    d_l: Array,
+    F_l: Array,
+    sigma: Array,
+    lower: Array,
+    upper: Array,
+    v_x: Array,
+    dp_prev: Array,
+) -> tuple[float, bool]:
+    """:func:`tracking_step` then :func:`traction_update` in one call (the model-based
+    stack's layers above the allocation); returns what :func:`tracking_step` returns."""
+    s_arc, scanned = tracking_step(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, gains,
+                                   profile, segs, knots, ends, gl, out)
+    traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, d_l, F_l, sigma, lower, upper,
+                    v_x, dp_prev)
+    return s_arc, scanned
+
+
+@jit
 def wheel_torques(
     dp: Array,
     sigma: Array,

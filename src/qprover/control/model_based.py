@@ -209,9 +209,26 @@ class ModelBasedStack(StackBase):
         m = measurement
         w = kernels.four(m.wheel_speeds, "wheel_speeds")
         hold = self.integrator_hold and self._saturated  # the previous period's
-        F_X, M = self.tracking.step(t, m, self.reference, hold)
         tc = self.traction
-        tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
+        tr = self.tracking
+        ref = self.reference
+        c = getattr(ref, "compiled", None) if tr.compiled else None
+        if c is not None:  # tr.step then tc.update, in one compiled call
+            proj = ref.projector  # type: ignore[attr-defined]
+            out = tr._kout
+            s_arc, scanned = kernels.stack_front(
+                t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, tr._kgains,
+                c.profile, c.segs, c.knots, c.ends, c.gl, out, w, tc._geo, tc._prm, tc.d_l,
+                tc.F_l, tc.sigma, tc.lower, tc.upper, tc.v_x, tc.dp_prev,
+            )
+            proj._s = s_arc
+            if scanned:
+                proj.fallbacks += 1
+            F_X = float(out[2])
+            M = float(out[3])
+        else:
+            F_X, M = tr.step(t, m, ref, hold)
+            tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
 
         fallback = False
         try:
