@@ -53,6 +53,7 @@ from qprover.terramechanics import (
 )
 from qprover.vehicle import GRAVITY, VehicleParams
 
+from .body import body_handle, chipmunk_lib, memory_layout_verified
 from .errors import SimulationError
 from .sensors import SensorModel
 from .terrain import Terrain
@@ -339,92 +340,17 @@ class _WheelSet:
 
 
 # ---------------------------------------------------------------------------------------
-# The pymunk body, read and driven through Chipmunk's C functions
+# The pymunk body (planar_sim.body)
 # ---------------------------------------------------------------------------------------
 
-
-class _ChipmunkBody:
-    """One pymunk body and its space, driven through Chipmunk's C API (pymunk's cffi ``lib``).
-
-    pymunk's properties wrap each read in a ``Vec2d`` and ``Space.step`` adds Python
-    bookkeeping (bodies to check, deferred adds and removals, post-step callbacks) that
-    this plant never uses: together about 6 us per sub-step. This handle calls the same
-    C functions that those properties and ``Space.step`` call (``cpBodyGetPosition``,
-    ``cpSpaceStep`` ...), so the integration is Chipmunk's either way; the tests check
-    that it gives bit-identical trajectories to the public API (:class:`_PublicBody`).
-    """
-
-    __slots__ = ("_get_a", "_get_p", "_get_v", "_get_w", "_ptr", "_set_f", "_set_t",
-                 "_space_ptr", "_step")
-
-    def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any) -> None:
-        space.step(0.0)  # lets pymunk run its one-time checks of the added body
-        self._ptr = body._body  # cpBody*
-        self._space_ptr = space._space  # cpSpace*
-        self._get_p = lib.cpBodyGetPosition
-        self._get_a = lib.cpBodyGetAngle
-        self._get_v = lib.cpBodyGetVelocity
-        self._get_w = lib.cpBodyGetAngularVelocity
-        self._set_f = lib.cpBodySetForce
-        self._set_t = lib.cpBodySetTorque
-        self._step = lib.cpSpaceStep
-
-    def read(self) -> tuple[float, float, float, float, float, float]:
-        """(X, Y, psi, v_x world, v_y world, r) [m, m, rad, m/s, m/s, rad/s]."""
-        ptr = self._ptr
-        p = self._get_p(ptr)
-        v = self._get_v(ptr)
-        return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
-
-    def step_and_read(
-        self, fx: float, fy: float, mz: float, h: float
-    ) -> tuple[float, float, float, float, float, float]:
-        """Apply the world-frame force [N] and moment [N m], step the space by h [s],
-        and return the new :meth:`read`."""
-        ptr = self._ptr
-        self._set_f(ptr, (fx, fy))
-        self._set_t(ptr, mz)
-        self._step(self._space_ptr, h)
-        return self.read()
-
-
-class _PublicBody:
-    """The same operations as :class:`_ChipmunkBody` through pymunk's public API."""
-
-    __slots__ = ("body", "space")
-
-    def __init__(self, space: pymunk.Space, body: pymunk.Body) -> None:
-        self.space = space
-        self.body = body
-
-    def read(self) -> tuple[float, float, float, float, float, float]:
-        b = self.body
-        X, Y = b.position
-        vx, vy = b.velocity
-        return X, Y, b.angle, vx, vy, b.angular_velocity
-
-    def step_and_read(
-        self, fx: float, fy: float, mz: float, h: float
-    ) -> tuple[float, float, float, float, float, float]:
-        self.body.force = (fx, fy)
-        self.body.torque = mz
-        self.space.step(h)
-        return self.read()
-
-
-def _chipmunk_lib() -> Any:
-    """pymunk's cffi ``lib`` if it has the functions :class:`_ChipmunkBody` needs, else None."""
-    try:
-        from pymunk._chipmunk_cffi import lib
-    except ImportError:  # pragma: no cover - a pymunk without the cffi module
-        return None
-    names = ("cpBodyGetPosition", "cpBodyGetAngle", "cpBodyGetVelocity",
-             "cpBodyGetAngularVelocity", "cpBodySetForce", "cpBodySetTorque", "cpSpaceStep")
-    return lib if all(hasattr(lib, n) for n in names) else None
-
-
-#: pymunk's C functions, or None to use the public API (tests set it to None).
-CHIPMUNK_LIB: Any = _chipmunk_lib()
+_LIB_AND_FFI = chipmunk_lib()
+#: pymunk's cffi ``lib``, or None to use the public API (tests set it to None).
+CHIPMUNK_LIB: Any = _LIB_AND_FFI[0]
+#: pymunk's cffi ``ffi`` (for the cpBody memory view).
+CHIPMUNK_FFI: Any = _LIB_AND_FFI[1]
+#: Whether the cpBody memory layout was verified, so the body is read and driven in its
+#: memory (tests set it to False to use the C functions).
+CHIPMUNK_MEMORY: bool = memory_layout_verified(CHIPMUNK_LIB, CHIPMUNK_FFI)
 
 
 # ---------------------------------------------------------------------------------------
@@ -722,12 +648,8 @@ class Simulator:
         self._log_buf = np.zeros(len(self.LOG_FIELDS))  # log_values' block
         # plant_substep's body constants: h [s], M [kg], I_z [kg m^2], bounds.
         self._body_prm = np.array([self._h, self._M, self._Iz, self._v2_max, self._r_max])
-        lib = CHIPMUNK_LIB
-        self._cp: _ChipmunkBody | _PublicBody = (
-            _PublicBody(self._space, self._body)
-            if lib is None
-            else _ChipmunkBody(self._space, self._body, lib)
-        )
+        self._cp = body_handle(self._space, self._body, CHIPMUNK_LIB, CHIPMUNK_FFI,
+                               CHIPMUNK_MEMORY)
 
         self.reset()
 

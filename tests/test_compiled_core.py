@@ -85,16 +85,53 @@ def _trajectory(terrain: object, **kw: object) -> np.ndarray:
     [{}, {"load_transfer": True}, {"substeps": 3}, {"lateral_relaxation": "ground"}],
     ids=["default", "load-transfer", "substeps", "ground-relaxation"],
 )
-def test_chipmunk_handle_equals_the_public_pymunk_api(
+def test_chipmunk_handles_equal_the_public_pymunk_api(
     kw: dict, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """The memory-view handle, the C-function handle and pymunk's public API give the
+    same trajectory, bit for bit."""
+    from planar_sim import body
+
     terrain = Terrain(SAND, [SoilPatch(Rectangle(0.1, -5.0, 10.0, 5.0), get_preset("lete-sand"))])
-    fast = _trajectory(terrain, **kw)
+    assert simulator_module.CHIPMUNK_MEMORY  # the layout check passed on this pymunk
+    assert isinstance(Simulator(VEH, SAND)._cp, body.ChipmunkMemoryBody)
+    memory = _trajectory(terrain, **kw)
+    monkeypatch.setattr(simulator_module, "CHIPMUNK_MEMORY", False)
+    assert isinstance(Simulator(VEH, SAND)._cp, body.ChipmunkBody)
+    functions = _trajectory(terrain, **kw)
     monkeypatch.setattr(simulator_module, "CHIPMUNK_LIB", None)
+    assert isinstance(Simulator(VEH, SAND)._cp, body.PublicBody)
     public = _trajectory(terrain, **kw)
-    assert isinstance(Simulator(VEH, SAND)._cp, simulator_module._PublicBody)
-    np.testing.assert_array_equal(fast, public)
-    assert np.ptp(fast[:, 0]) > 0.3  # it moved (through the patch)
+    np.testing.assert_array_equal(memory, public)
+    np.testing.assert_array_equal(functions, public)
+    assert np.ptp(memory[:, 0]) > 0.3  # it moved (through the patch)
+
+
+def test_memory_layout_check_rejects_a_wrong_layout(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The layout check can fail: with the velocity offset moved by one float it reports
+    False (and the simulator would then use the C functions)."""
+    from planar_sim import body
+
+    lib, ffi = body.chipmunk_lib()
+    assert body.memory_layout_verified(lib, ffi)
+    monkeypatch.setattr(body, "_V", body._V + 1)
+    assert not body.memory_layout_verified(lib, ffi)
+    assert not body.memory_layout_verified(None, None)
+
+
+def test_memory_handle_is_not_used_in_a_space_that_sleeps() -> None:
+    import pymunk
+
+    from planar_sim import body
+
+    lib, ffi = body.chipmunk_lib()
+    space = pymunk.Space()
+    space.sleep_time_threshold = 0.5
+    b = pymunk.Body(1.0, 1.0)
+    space.add(b)
+    assert isinstance(body.body_handle(space, b, lib, ffi, True), body.ChipmunkBody)
+    space.sleep_time_threshold = math.inf
+    assert isinstance(body.body_handle(space, b, lib, ffi, True), body.ChipmunkMemoryBody)
 
 
 # -- the controller's per-wheel layer ----------------------------------------------------

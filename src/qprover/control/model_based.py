@@ -238,19 +238,15 @@ class ModelBasedStack(StackBase):
             slow = self.low_speed_allocator
             if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
                 alloc = slow  # stalled while the reference moves: the other priority
-            res = alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
-            fallback = res.fallback
-            self._status = res.status
-            self._alloc_time = res.solve_time_s
-            self._saturated = res.saturated
+            forces, self._saturated, self._status, fallback, self._alloc_time = alloc.allocate(
+                (F_X, M), tc.F_l, tc.lower, tc.upper)
             if not fallback:
-                forces = res.forces
                 f1, f2, f3, f4 = forces.tolist()
                 if math.isfinite(f1 + f2 + f3 + f4):
                     self._dp_a[:] = forces
                 else:  # a back end that reports success with NaN forces
                     fallback = True
-                    self._status = f"non-finite forces ({res.status})"
+                    self._status = f"non-finite forces ({self._status})"
         except Exception as exc:  # the loop must never stop on a solver failure
             fallback = True
             self._status = f"exception: {type(exc).__name__}: {exc}"

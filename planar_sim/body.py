@@ -1,0 +1,218 @@
+"""The plant's pymunk body: three handles with one interface, fastest first.
+
+The simulator reads the rover's rigid body once per sub-step and drives it with one
+world-frame force and moment; pymunk (Chipmunk) integrates it. Each handle offers
+
+- ``read()``: ``(X, Y, psi, v_x world, v_y world, r)`` [m, m, rad, m/s, m/s, rad/s];
+- ``step_and_read(fx, fy, mz, h)``: apply the force [N] and moment [N m], step the
+  space by ``h`` [s], and return the new ``read()``.
+
+The handles, chosen by :func:`body_handle`:
+
+:class:`ChipmunkMemoryBody`
+    Reads the body's position, velocity, angle and spin, and writes its force and
+    torque, straight in the ``cpBody`` struct's memory through a NumPy view, and calls
+    ``cpSpaceStep`` through pymunk's cffi ``lib``. pymunk's cffi declarations keep the
+    struct opaque, so the field offsets are those of Chipmunk 7's ``chipmunk_structs.h``
+    (``p`` at float 8, then ``v``, ``f``, ``a``, ``w``, ``t``) and are **verified** at
+    import on a throwaway body, both ways: values set through the C setters must read
+    back from the view, and values written in the view must read back through the C
+    getters (:func:`memory_layout_verified`). Writing ``f`` and ``t`` directly skips the
+    ``cpBodyActivate`` of ``cpBodySetForce``, which only matters for sleeping bodies, so
+    this handle is used only in a space with sleeping off (pymunk's default). About
+    3.5 us per control step faster than the next handle in the closed loop.
+:class:`ChipmunkBody`
+    The same C functions that pymunk's properties and ``Space.step`` call
+    (``cpBodyGetPosition``, ``cpSpaceStep`` ...) through pymunk's cffi ``lib``, without
+    pymunk's ``Vec2d`` wrapping and Python bookkeeping (about 6 us per sub-step less
+    than the public API).
+:class:`PublicBody`
+    pymunk's public API (the reference).
+
+The integration is Chipmunk's in every case, and the tests require bit-identical
+trajectories from the three (``tests/test_compiled_core.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+from qprover._jit import jit
+
+__all__ = [
+    "ChipmunkBody",
+    "ChipmunkMemoryBody",
+    "PublicBody",
+    "body_handle",
+    "chipmunk_lib",
+    "memory_layout_verified",
+]
+
+Reading = tuple[float, float, float, float, float, float]
+
+# Float64 offsets of the cpBody fields in Chipmunk 7 (chipmunk_structs.h): two function
+# pointers, m, m_inv, i, i_inv, cog (2), then:
+_P, _V, _F, _A, _W, _T = 8, 10, 12, 14, 15, 16
+_VIEW_FLOATS = 17
+
+
+class PublicBody:
+    """The body through pymunk's public API."""
+
+    __slots__ = ("body", "space")
+
+    def __init__(self, space: pymunk.Space, body: pymunk.Body) -> None:
+        self.space = space
+        self.body = body
+
+    def read(self) -> Reading:
+        b = self.body
+        X, Y = b.position
+        vx, vy = b.velocity
+        return X, Y, b.angle, vx, vy, b.angular_velocity
+
+    def step_and_read(self, fx: float, fy: float, mz: float, h: float) -> Reading:
+        self.body.force = (fx, fy)
+        self.body.torque = mz
+        self.space.step(h)
+        return self.read()
+
+
+class ChipmunkBody:
+    """The body through Chipmunk's C functions (pymunk's cffi ``lib``)."""
+
+    __slots__ = ("_body", "_get_a", "_get_p", "_get_v", "_get_w", "_ptr", "_set_f", "_set_t",
+                 "_space", "_space_ptr", "_step")
+
+    def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any) -> None:
+        space.step(0.0)  # lets pymunk run its one-time checks of the added body
+        self._space = space  # kept alive with the handle: the pointers below are theirs
+        self._body = body
+        self._ptr = body._body  # cpBody*
+        self._space_ptr = space._space  # cpSpace*
+        self._get_p = lib.cpBodyGetPosition
+        self._get_a = lib.cpBodyGetAngle
+        self._get_v = lib.cpBodyGetVelocity
+        self._get_w = lib.cpBodyGetAngularVelocity
+        self._set_f = lib.cpBodySetForce
+        self._set_t = lib.cpBodySetTorque
+        self._step = lib.cpSpaceStep
+
+    def read(self) -> Reading:
+        ptr = self._ptr
+        p = self._get_p(ptr)
+        v = self._get_v(ptr)
+        return p.x, p.y, self._get_a(ptr), v.x, v.y, self._get_w(ptr)
+
+    def step_and_read(self, fx: float, fy: float, mz: float, h: float) -> Reading:
+        ptr = self._ptr
+        self._set_f(ptr, (fx, fy))
+        self._set_t(ptr, mz)
+        self._step(self._space_ptr, h)
+        return self.read()
+
+
+@jit
+def _view_read(view: NDArray[np.float64]) -> Reading:
+    """(X, Y, psi, v_x, v_y, r) from a cpBody memory view."""
+    return view[_P], view[_P + 1], view[_A], view[_V], view[_V + 1], view[_W]
+
+
+@jit
+def _view_drive(view: NDArray[np.float64], fx: float, fy: float, mz: float) -> None:
+    """The body's force [N] and torque [N m] into a cpBody memory view."""
+    view[_F] = fx
+    view[_F + 1] = fy
+    view[_T] = mz
+
+
+def _body_view(body: pymunk.Body, ffi: Any) -> NDArray[np.float64]:
+    """A float64 view of the first fields of ``body``'s cpBody struct (no copy)."""
+    buf = ffi.buffer(ffi.cast("char *", body._body), 8 * _VIEW_FLOATS)
+    return np.frombuffer(buf, dtype=np.float64)
+
+
+class ChipmunkMemoryBody:
+    """The body's state read, and its force and torque written, in the cpBody struct's
+    memory (layout verified by :func:`memory_layout_verified`); ``cpSpaceStep`` through
+    pymunk's cffi ``lib``."""
+
+    __slots__ = ("_body", "_space", "_space_ptr", "_step", "_view")
+
+    def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any, ffi: Any) -> None:
+        space.step(0.0)  # lets pymunk run its one-time checks of the added body
+        self._space = space  # kept alive with the handle: the view is the body's memory
+        self._body = body
+        self._space_ptr = space._space
+        self._step = lib.cpSpaceStep
+        self._view = _body_view(body, ffi)
+
+    def read(self) -> Reading:
+        return _view_read(self._view)
+
+    def step_and_read(self, fx: float, fy: float, mz: float, h: float) -> Reading:
+        view = self._view
+        _view_drive(view, fx, fy, mz)
+        self._step(self._space_ptr, h)
+        return _view_read(view)
+
+
+def chipmunk_lib() -> tuple[Any, Any]:
+    """pymunk's cffi ``(lib, ffi)`` if ``lib`` has the functions the C handles need,
+    else ``(None, None)``."""
+    try:
+        from pymunk._chipmunk_cffi import ffi, lib
+    except ImportError:  # pragma: no cover - a pymunk without the cffi module
+        return None, None
+    names = ("cpBodyGetPosition", "cpBodyGetAngle", "cpBodyGetVelocity",
+             "cpBodyGetAngularVelocity", "cpBodySetForce", "cpBodySetTorque", "cpSpaceStep",
+             "cpBodyGetForce", "cpBodyGetTorque")
+    return (lib, ffi) if all(hasattr(lib, n) for n in names) else (None, None)
+
+
+def memory_layout_verified(lib: Any, ffi: Any) -> bool:
+    """Whether the cpBody field offsets of :class:`ChipmunkMemoryBody` hold for this
+    pymunk build, checked both ways on a throwaway body with distinct values."""
+    if lib is None or ffi is None:
+        return False
+    try:
+        space = pymunk.Space()
+        body = pymunk.Body(3.0, 7.0)
+        space.add(body)
+        ptr = body._body
+        lib.cpBodySetPosition(ptr, (1.25, -2.5))
+        lib.cpBodySetVelocity(ptr, (3.75, -4.125))
+        lib.cpBodySetAngle(ptr, 0.625)
+        lib.cpBodySetAngularVelocity(ptr, -0.875)
+        lib.cpBodySetForce(ptr, (11.5, -12.25))
+        lib.cpBodySetTorque(ptr, 13.375)
+        view = _body_view(body, ffi)
+        expected = {_P: 1.25, _P + 1: -2.5, _V: 3.75, _V + 1: -4.125, _F: 11.5,
+                    _F + 1: -12.25, _A: 0.625, _W: -0.875, _T: 13.375}
+        if any(view[i] != v for i, v in expected.items()):
+            return False
+        view[_F], view[_F + 1], view[_T] = -6.5, 7.75, -8.875
+        f = lib.cpBodyGetForce(ptr)
+        p = lib.cpBodyGetPosition(ptr)
+        return bool(f.x == -6.5 and f.y == 7.75 and lib.cpBodyGetTorque(ptr) == -8.875
+                    and p.x == 1.25 and p.y == -2.5)
+    except Exception:  # any surprise: use the C functions instead
+        return False
+
+
+def body_handle(
+    space: pymunk.Space, body: pymunk.Body, lib: Any, ffi: Any, memory: bool
+) -> ChipmunkMemoryBody | ChipmunkBody | PublicBody:
+    """The fastest handle allowed: the memory view when ``memory`` (the layout was
+    verified) and the space never sleeps, else the C functions when ``lib`` is given,
+    else the public API."""
+    if lib is None:
+        return PublicBody(space, body)
+    if memory and ffi is not None and math.isinf(space.sleep_time_threshold):
+        return ChipmunkMemoryBody(space, body, lib, ffi)
+    return ChipmunkBody(space, body, lib)
