@@ -23,6 +23,7 @@ from typing import Any
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover import control
+from qprover.control import kernels
 
 TARGET = 20.0  # issue 5: model-based/qp at least 20x faster than real time
 
@@ -67,11 +68,11 @@ def main(repeat: int = 3) -> None:
         (sim, "log_into", "log: plant log_into()"),
         (ctrl, "step", "controller: step() in all"),
         (ctrl, "log_into", "log: controller log_into()"),
-        (ctrl.tracking, "step", "  trajectory controller"),
-        (ctrl.traction, "update", "  traction estimates"),
+        (kernels, "stack_front", "  tracking + traction (stack_front)"),
         (ctrl.allocator, "allocate", "  allocation (qp)"),
         (ctrl.allocator.backend, "solve", "    of which OSQP back end"),
     ]
+    stack_front = kernels.stack_front
     for obj, name, label in parts:
         setattr(obj, name, _timed(acc, label, getattr(obj, name)))
     t0 = time.perf_counter()
@@ -84,10 +85,29 @@ def main(repeat: int = 3) -> None:
         print(f"  {label:32s} {acc[label] / n * 1e6:7.1f}")
     rest = wall - sum(acc[label] for _, _, label in parts[:5])
     print(f"  {'runner (row, loop, post-pass)':32s} {rest / n * 1e6:7.1f}")
+    kernels.stack_front = stack_front  # undo the timer
     be = alloc.backend
-    print(f"\nallocation calls {alloc.calls}: interior shortcut {alloc.interior}, OSQP "
-          f"{getattr(be, 'calls', '?')} (certificate re-solves {getattr(be, 'refines', '?')}), "
-          f"fallbacks {alloc.fallbacks}")
+    print(f"\nallocation calls {alloc.calls}: hot start {alloc.hot_starts}, interior shortcut "
+          f"{alloc.interior}, OSQP {getattr(be, 'calls', '?')} (certificate re-solves "
+          f"{getattr(be, 'refines', '?')}), fallbacks {alloc.fallbacks}")
+
+    # The same stack with OSQP on every request that meets a bound (hot start off), and
+    # on every request (both certified guesses off).
+    print("\nmodel-based/qp with its certified guesses turned off:")
+    for label, opts in (("hot_start = false", ["hot_start=false"]),
+                        ("hot_start = interior_shortcut = false",
+                         ["hot_start=false", "interior_shortcut=false"])):
+        sc_off = load_scenario("paper-right-bend",
+                               [f"controller.allocator.{o}" for o in opts])
+        best = float("inf")
+        for _ in range(repeat + 1):
+            loop = build_closed_loop(sc_off, "model-based/qp")
+            t0 = time.perf_counter()
+            loop.run()
+            best = min(best, time.perf_counter() - t0)
+        a = loop.controller.allocator  # type: ignore[attr-defined]
+        print(f"  {label:38s} {sc.duration_s / best:6.1f}x real time, {best / n * 1e6:6.1f} "
+              f"us/step, OSQP on {a.backend.calls} of {a.calls} steps")
 
 
 if __name__ == "__main__":

@@ -437,3 +437,25 @@ def test_array_requests_are_checked_like_lists(
         alloc.allocate((10.0, 1.0), lateral, lower, upper)
     with pytest.raises(ParameterError, match="expected 2, 4, 4 and 4 real numbers"):
         alloc.allocate((10.0,), np.zeros(4), -np.ones(4), np.ones(4))
+
+
+@pytest.mark.parametrize("name", ["qp", "qp-exact"])
+def test_every_input_form_gives_the_same_answer(name: str) -> None:
+    """Float lists, tuples, integer lists, float64 and integer arrays reach the same cell
+    solve (the compiled front takes float64 vectors and tuples of floats; the rest goes
+    through the request check first); a (4, 1) array is rejected with the named error."""
+    alloc = get(name, interior_shortcut=False) if name == "qp" else get(name)
+    base = alloc.allocate([60.0, 20.0], [1.0, -2.0, 3.0, 0.0], [-10.0] * 4, [10.0] * 4)
+    forms = [
+        ((60.0, 20.0), (1.0, -2.0, 3.0, 0.0), (-10.0,) * 4, (10.0,) * 4),
+        ([60, 20], [1, -2, 3, 0], [-10] * 4, [10] * 4),
+        (np.array([60.0, 20.0]), np.array([1.0, -2.0, 3.0, 0.0]), np.full(4, -10.0),
+         np.full(4, 10.0)),
+        (np.array([60, 20]), np.array([1, -2, 3, 0]), np.full(4, -10), np.full(4, 10)),
+    ]
+    for form in forms:
+        res = alloc.allocate(*form)
+        np.testing.assert_allclose(res.forces, base.forces, rtol=0, atol=1e-12)
+        assert res.saturated == base.saturated and res.status == SOLVED
+    with pytest.raises(ParameterError, match="lower"):
+        alloc.allocate([60.0, 20.0], np.zeros(4), np.full((4, 1), -10.0), np.full(4, 10.0))

@@ -11,7 +11,8 @@ rounding, and costs a 2 x 2 solve.
 
 Cells are coded per wheel as ``-1`` (at the lower bound), ``0`` (free) or ``+1`` (at
 the upper bound). The kernels take the bounds as float64 arrays of 4 and write their
-answers into caller-owned arrays (no allocation per call):
+answers into caller-owned arrays (no allocation per call); the bounds may also be
+tuples of four floats (:func:`as_floats`, the path of list inputs):
 
 - :func:`cell_levels`: the cell's 2 x 2 solve;
 - :func:`cell_violation`: how far a cell's solution is from consistent (<= 1:
@@ -43,9 +44,11 @@ __all__ = [
     "NEEDS_SOLVER",
     "NO_CELL",
     "REL_TOL",
+    "as_floats",
     "cell_levels",
     "cell_violation",
     "is_vector",
+    "qp_constants",
     "solve_on_cells",
     "walk_cells",
 ]
@@ -67,6 +70,56 @@ FREE_CELL_ANSWERED = 2
 _ND = np.ndarray
 _F8 = np.dtype(np.float64)
 
+#: Four values per wheel [N]: a float64 array or a tuple of four floats.
+Vector4 = NDArray[np.float64] | tuple[float, float, float, float]
+
+
+def qp_constants(a: float, wx2: float, wpsi2_b: float, alpha: float, beta: float,
+                 eps: float) -> NDArray[np.float64]:
+    """The ``consts`` array of :func:`solve_on_cells`: ``a`` [m] (Eq. 18's ``A_l``), the
+    weights' ``w_X^2``, ``w_psi^2 b``, ``alpha``, ``beta`` and the regularization."""
+    return np.array([a, wx2, wpsi2_b, alpha, beta, eps], dtype=float)
+
+
+def as_floats(v: Any) -> tuple[float, float, float, float]:
+    """Four numbers as a tuple of floats: how lists and tuples reach the kernels, which
+    take float64 arrays or such tuples (a tuple costs 0.1 us to build against 0.8 us for
+    a small array). Raises ValueError or TypeError for anything but four numbers."""
+    a, b, c, d = v
+    return float(a), float(b), float(c), float(d)
+
+
+_SEQUENCES = (list, tuple)
+
+
+def allocate_on_cells(
+    wrench: Any, lateral: Any, lower: Any, upper: Any, consts: NDArray[np.float64],
+    hot_start: bool, free_walk: int, enumerate_all: bool, cell: NDArray[np.int64],
+    x: NDArray[np.float64],
+) -> tuple[int, int, bool]:
+    """:func:`solve_on_cells` on a request as the allocators receive it.
+
+    float64 vectors go to the kernel as they are, lists and tuples as tuples of floats
+    (:func:`as_floats`); anything else, or anything that does not convert, returns
+    :data:`BAD_REQUEST` without calling the kernel, and the caller then runs
+    :func:`~qprover.allocation.problem.unpack_request`, which raises the named error
+    (or accepts the request, e.g. integer arrays, which the caller then converts).
+    """
+    try:
+        w = wrench.tolist() if type(wrench) is _ND else wrench
+        f_x, m_psi = w
+        if is_vector(lateral) and is_vector(lower) and is_vector(upper):
+            return solve_on_cells(float(f_x), float(m_psi), lateral, lower, upper, consts,
+                                  hot_start, free_walk, enumerate_all, cell, x)
+        if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
+                and type(upper) in _SEQUENCES):
+            return solve_on_cells(float(f_x), float(m_psi), as_floats(lateral),
+                                  as_floats(lower), as_floats(upper), consts, hot_start,
+                                  free_walk, enumerate_all, cell, x)
+    except (TypeError, ValueError):
+        pass
+    return BAD_REQUEST, 0, False
+
 
 def is_vector(v: Any) -> TypeGuard[NDArray[np.float64]]:
     """Whether ``v`` is a float64 ndarray of one dimension: the compiled front's input
@@ -78,7 +131,7 @@ def is_vector(v: Any) -> TypeGuard[NDArray[np.float64]]:
 def cell_levels(
     s1: int, s2: int, s3: int, s4: int,
     alpha: float, beta: float, eps: float, c_r: float, c_l: float,
-    lo: NDArray[np.float64], hi: NDArray[np.float64],
+    lo: Vector4, hi: Vector4,
 ) -> tuple[float, float, float, float]:
     """Solve the 2 x 2 system on cell ``(s1..s4)``; return (lambda_R, lambda_L, S_R, S_L).
 
@@ -117,7 +170,7 @@ def cell_violation(
     s1: int, s2: int, s3: int, s4: int,
     lam_r: float, lam_l: float, s_r: float, s_l: float,
     alpha: float, beta: float, eps: float, c_r: float, c_l: float,
-    lo: NDArray[np.float64], hi: NDArray[np.float64],
+    lo: Vector4, hi: Vector4,
 ) -> float:
     """How far cell ``(s1..s4)``'s solution is from satisfying the cell's assumptions.
 
@@ -163,7 +216,7 @@ def cell_violation(
 @jit
 def _write_forces(
     s1: int, s2: int, s3: int, s4: int, lam_r: float, lam_l: float,
-    lo: NDArray[np.float64], hi: NDArray[np.float64], x: NDArray[np.float64],
+    lo: Vector4, hi: Vector4, x: NDArray[np.float64],
 ) -> bool:
     """The cell's forces into ``x`` (pinned wheels exactly on their bounds); return
     whether a wheel is pinned or within :data:`~qprover.allocation.base.SAT_TOL` of a
@@ -182,7 +235,7 @@ def _write_forces(
 @jit
 def walk_cells(
     alpha: float, beta: float, eps: float, c_r: float, c_l: float,
-    lo: NDArray[np.float64], hi: NDArray[np.float64],
+    lo: Vector4, hi: Vector4,
     s1: int, s2: int, s3: int, s4: int,
     max_walk: int, enumerate_all: bool,
     cell: NDArray[np.int64], x: NDArray[np.float64],
@@ -254,34 +307,18 @@ def walk_cells(
 
 
 @jit
-def cell_of(
-    x: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
-    cell: NDArray[np.int64],
-) -> None:
-    """The cell an answer ``x`` [N] sits on, into ``cell``: a wheel within
-    ``1e-6 (1 + |bound|)`` N of a bound is taken as pinned there (a guess for the
-    next call, which certifies it)."""
-    for i in range(4):
-        if x[i] <= lo[i] + 1e-6 * (1.0 + abs(lo[i])):
-            cell[i] = -1
-        elif x[i] >= hi[i] - 1e-6 * (1.0 + abs(hi[i])):
-            cell[i] = 1
-        else:
-            cell[i] = 0
-
-
-@jit
 def solve_on_cells(
     f_x: float, m_psi: float,
-    f_l: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
-    a: float, wx2: float, wpsi2_b: float, alpha: float, beta: float, eps: float,
-    hot_start: bool, free_walk: int, enumerate_all: bool,
+    f_l: Vector4, lo: Vector4, hi: Vector4,
+    consts: NDArray[np.float64], hot_start: bool, free_walk: int, enumerate_all: bool,
     cell: NDArray[np.int64], x: NDArray[np.float64],
 ) -> tuple[int, int, bool]:
     """Check one allocation request, then answer it on the QP's cells if it can.
 
     The request is ``F* = (f_x [N], m_psi [N m])``, the lateral forces ``f_l`` (4,)
-    [N] and the bounds ``lo``, ``hi`` (4,) [N]; ``t = F* - A_l F_l`` (Eq. 19). Then,
+    [N] and the bounds ``lo``, ``hi`` (4,) [N]; ``t = F* - A_l F_l`` (Eq. 19).
+    ``consts`` holds the QP's constants ``(a [m], w_X^2, w_psi^2 b, alpha, beta, eps)``
+    (:func:`qp_constants`; one array: each argument costs about 0.1 us to pass). Then,
     each answer certified by :func:`walk_cells` (exact to rounding when accepted):
 
     1. ``hot_start``: the cell held in ``cell`` (the previous call's active set)
@@ -300,8 +337,14 @@ def solve_on_cells(
         hold the answer); the cells the walk visited (``-1``: it enumerated); and
         whether the answer is saturated.
     """
-    if f_l.shape[0] != 4 or lo.shape[0] != 4 or hi.shape[0] != 4:
+    if len(f_l) != 4 or len(lo) != 4 or len(hi) != 4:
         return BAD_REQUEST, 0, False
+    a = consts[0]
+    wx2 = consts[1]
+    wpsi2_b = consts[2]
+    alpha = consts[3]
+    beta = consts[4]
+    eps = consts[5]
     t_psi = m_psi - a * (f_l[1] + f_l[2] - f_l[0] - f_l[3])
     if not math.isfinite(f_x + t_psi):
         return BAD_REQUEST, 0, False

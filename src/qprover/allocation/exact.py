@@ -47,14 +47,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..vehicle import VehicleParams
 from .base import AllocationResult
-from .cells import BAD_REQUEST, MAX_WALK, NO_CELL, is_vector, solve_on_cells, walk_cells
+from .cells import (
+    BAD_REQUEST,
+    MAX_WALK,
+    NO_CELL,
+    allocate_on_cells,
+    as_floats,
+    qp_constants,
+    solve_on_cells,
+    walk_cells,
+)
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
@@ -97,7 +105,7 @@ def solve_levels(
     x = np.empty(4)
     cell = np.full(4, NO_CELL, dtype=np.int64)
     it, sat = walk_cells(float(alpha), float(beta), float(eps), float(c_r), float(c_l),
-                         np.array(lo, dtype=float), np.array(hi, dtype=float),
+                         as_floats(lo), as_floats(hi),
                          0, 0, 0, 0, MAX_WALK, True, cell, x)
     return x.tolist(), it, sat
 
@@ -145,7 +153,8 @@ class SaturatedQPExact:
         self.weights: tuple[float, float] = self.problem.weights
         self.regularization: float = self.problem.regularization
         p = self.problem
-        self._consts = (p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._a = p.a
+        self._kc = qp_constants(p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the walk's end (unused after)
         self._x = np.empty(4)
         self.exhaustive_calls = 0
@@ -159,24 +168,14 @@ class SaturatedQPExact:
     ) -> AllocationResult:
         """Exact optimum for F* = (F_X [N], M_psi [N m]), F_l (4,) [N], bounds (4,) [N]."""
         t0 = _perf_counter()
-        a, wx2, wpsi2_b, alpha, beta, eps = self._consts
-        x, cell = self._x, self._cell
-        code = BAD_REQUEST
-        if is_vector(lateral) and is_vector(lower) and is_vector(upper):
-            try:  # the arrays go straight to the compiled walk, which checks them
-                w: Any = wrench
-                f_x, m_psi = w
-                code, it, sat = solve_on_cells(
-                    float(f_x), float(m_psi), lateral, lower, upper, a, wx2, wpsi2_b,
-                    alpha, beta, eps, False, MAX_WALK, True, cell, x)
-            except (TypeError, ValueError):
-                code = BAD_REQUEST
-        if code == BAD_REQUEST:  # any other input, or a bad request (raised here, named)
-            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
+        x, cell, kc = self._x, self._cell, self._kc
+        code, it, sat = allocate_on_cells(wrench, lateral, lower, upper, kc, False, MAX_WALK,
+                                          True, cell, x)
+        if code == BAD_REQUEST:  # raises the named error, or accepts (e.g. int arrays)
+            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
             code, it, sat = solve_on_cells(
-                float(t_x), float(t_psi), _NO_LATERAL, np.array(lo, dtype=float),
-                np.array(hi, dtype=float), a, wx2, wpsi2_b, alpha, beta, eps, False,
-                MAX_WALK, True, cell, x)
+                float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi), kc,
+                False, MAX_WALK, True, cell, x)
         if it < 0:
             self.exhaustive_calls += 1
         return _tuple_new(  # type: ignore[no-any-return]

@@ -53,7 +53,9 @@ from .cells import (
     HOT_CELL_ANSWERED,
     NEEDS_SOLVER,
     NO_CELL,
-    is_vector,
+    allocate_on_cells,
+    as_floats,
+    qp_constants,
     solve_on_cells,
 )
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
@@ -157,7 +159,7 @@ class SaturatedQP:
         self._a = self.problem.a
         self._b = self.problem.b
         p = self.problem
-        self._consts = (p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._kc = qp_constants(p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
         self._x = np.empty(4)  # the compiled front's answer [N]
         self.reset()
@@ -179,36 +181,25 @@ class SaturatedQP:
         self.calls += 1
         hot, free = self.hot_start, self.interior_shortcut
         cell, xs = self._cell, self._x
-        a, wx2, wpsi2_b, alpha, beta, eps = self._consts
         code = BAD_REQUEST
-        if (hot or free) and is_vector(lateral) and is_vector(lower) and is_vector(upper):
-            try:  # the arrays go straight to the compiled front, which checks them
-                w: Any = wrench
-                f_x, m_psi = w
+        if hot or free:
+            code, _, sat = allocate_on_cells(wrench, lateral, lower, upper, self._kc, hot,
+                                             int(free), False, cell, xs)
+        unpacked = code == BAD_REQUEST
+        if unpacked:  # raises the named error, or accepts (e.g. int arrays)
+            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+            if hot or free:
                 code, _, sat = solve_on_cells(
-                    float(f_x), float(m_psi), lateral, lower, upper, a, wx2, wpsi2_b,
-                    alpha, beta, eps, hot, int(free), False, cell, xs)
-            except (TypeError, ValueError):
-                code = BAD_REQUEST
+                    float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi),
+                    self._kc, hot, int(free), False, cell, xs)
         if code > NEEDS_SOLVER:
             if code == HOT_CELL_ANSWERED:
                 self.hot_starts += 1
             else:
                 self.interior += 1
             return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
-        # Any other input (lists, ...), a bad request (raised here, named), or no guess.
-        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
-        if code == BAD_REQUEST and (hot or free):
-            code, _, sat = solve_on_cells(
-                float(t_x), float(t_psi), _NO_LATERAL, np.array(lo, dtype=float),
-                np.array(hi, dtype=float), a, wx2, wpsi2_b, alpha, beta, eps, hot,
-                int(free), False, cell, xs)
-            if code > NEEDS_SOLVER:
-                if code == HOT_CELL_ANSWERED:
-                    self.hot_starts += 1
-                else:
-                    self.interior += 1
-                return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
+        if not unpacked:  # the guesses ran on the request as given
+            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
         try:
             sol, status = self.backend.solve(t_x, t_psi, lo, hi)
             if status == SOLVED:
@@ -221,7 +212,8 @@ class SaturatedQP:
         except Exception as exc:  # any back-end failure falls back; see the module doc
             status = f"{self.backend.name}: {type(exc).__name__}: {exc}"
         if status == SOLVED:
-            _cell_of(x, lo, hi, cell)  # the next call's hot-start guess
+            if hot:
+                _cell_of(x, lo, hi, cell)  # the next call's hot-start guess
             return make_result(
                 np.array(x), is_saturated(x, lo, hi), status, False, _perf_counter() - t0
             )
