@@ -191,7 +191,17 @@ def main(n: int = 10_000, quick: bool = False) -> None:
     med_a, p99_a = per_call_us(ex.allocate, arr_stream)
     print(f"qp-exact with ndarray inputs: median {med_a:.2f} us, p99 {p99_a:.2f} us")
 
-    _osqp_study(stream[:mid], make_smooth_stream(mid))
+    # qp's certified guesses on a smooth stream (a control loop's): how often the
+    # previous active set or the unconstrained optimum answers without OSQP.
+    smooth = make_smooth_stream(mid)
+    guessing = SaturatedQP()
+    med_s, p99_s = per_call_us(guessing.allocate,
+                               [tuple(np.array(v) for v in req) for req in smooth])
+    print(f"qp with hot start and interior shortcut, smooth stream as arrays: median "
+          f"{med_s:.2f} us, p99 {p99_s:.2f} us; hot start {guessing.hot_starts}, interior "
+          f"{guessing.interior}, OSQP {guessing.backend.calls} of {guessing.calls} calls")
+
+    _osqp_study(stream[:mid], smooth)
 
     q_med = results["qp [osqp]"][0]
     e_med = results["qp-exact"][0]
