@@ -113,9 +113,8 @@ def layer_breakdown(stream: list[Measurement]) -> dict[str, float]:
         res = alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper)
         dp[:] = res.forces
         t3 = clock()
-        kernels.wheel_torques(dp, tc.sigma, Rr, s_max, f_max, inv_h, k_s, k_ds, tc.dp_prev,
-                              tc.s_ref, tc.v_x, w, servo.kernel_constants(), servo._integral,
-                              servo.s, servo.torque, servo._sat)
+        kernels.wheel_torques(dp, tc.state, Rr, s_max, f_max, inv_h, k_s, k_ds, w,
+                              servo.kernel_constants(), servo.state)
         t4 = clock()
         for k, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
             acc[k].append(dt / 1e3)

@@ -32,10 +32,13 @@ from ..terramechanics import shear_fraction_pair
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
 
 __all__ = [
+    "SERVO_ROWS",
+    "TRACTION_ROWS",
     "four",
     "hermite_slip",
     "slip_pi",
     "slip_targets",
+    "stack_front",
     "stack_log",
     "tracking_step",
     "traction_update",
@@ -43,6 +46,13 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+
+#: The rows of :attr:`TractionControl.state <qprover.control.traction.TractionControl.state>`,
+#: a (8, 4) block: the first seven in the order of :func:`traction_update`'s arguments.
+TRACTION_ROWS = ("d_l", "F_l", "sigma", "lower", "upper", "v_x", "dp_prev", "s_ref")
+#: The rows of :attr:`SlipPI.state <qprover.control.slip_servo.SlipPI.state>`, a (4, 4)
+#: block in the order of :func:`slip_pi`'s state arguments.
+SERVO_ROWS = ("integral", "s", "torque", "saturated")
 
 
 @jit
@@ -373,48 +383,40 @@ def stack_front(
     wheel_speeds: Array,
     geo: Array,
     prm: Array,
-    d_l: Array,
-    F_l: Array,
-    sigma: Array,
-    lower: Array,
-    upper: Array,
-    v_x: Array,
-    dp_prev: Array,
+    traction: Array,
 ) -> tuple[float, bool]:
-    """:func:`tracking_step` then :func:`traction_update` in one call (the model-based
-    stack's layers above the allocation); returns what :func:`tracking_step` returns."""
+    """:func:`tracking_step` then :func:`traction_update` on the rows of the traction
+    block ``traction`` (:data:`TRACTION_ROWS`) in one call (the model-based stack's
+    layers above the allocation); returns what :func:`tracking_step` returns."""
     s_arc, scanned = tracking_step(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, gains,
                                    profile, segs, knots, ends, gl, out)
-    traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, d_l, F_l, sigma, lower, upper,
-                    v_x, dp_prev)
+    traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, traction[0], traction[1],
+                    traction[2], traction[3], traction[4], traction[5], traction[6])
     return s_arc, scanned
 
 
 @jit
 def wheel_torques(
     dp: Array,
-    sigma: Array,
+    traction: Array,
     Rr: float,
     s_max: float,
     f_max: float,
     inv_h: float,
     knots_s: Array,
     knots_ds: Array,
-    dp_prev: Array,
-    s_ref: Array,
-    v_x: Array,
     wheel_speeds: Array,
     pi_prm: Array,
-    integral: Array,
-    s_meas: Array,
-    torque: Array,
-    saturated: Array,
+    servo: Array,
 ) -> bool:
     """:func:`slip_targets` then :func:`slip_pi` in one call (the model-based stack's
-    layer below the allocation); returns "capped"."""
-    capped = slip_targets(dp, sigma, Rr, s_max, f_max, inv_h, knots_s, knots_ds, dp_prev,
-                          s_ref)
-    slip_pi(s_ref, v_x, wheel_speeds, pi_prm, integral, s_meas, torque, saturated)
+    layer below the allocation), on the rows of the traction block ``traction``
+    (:data:`TRACTION_ROWS`) and of the slip servo's block ``servo``
+    (:data:`SERVO_ROWS`); returns "capped"."""
+    capped = slip_targets(dp, traction[2], Rr, s_max, f_max, inv_h, knots_s, knots_ds,
+                          traction[6], traction[7])
+    slip_pi(traction[7], traction[5], wheel_speeds, pi_prm, servo[0], servo[1], servo[2],
+            servo[3])
     return capped
 
 
@@ -422,27 +424,25 @@ def wheel_torques(
 def stack_log(
     tracking: Array,
     dp: Array,
-    F_l: Array,
-    lower: Array,
-    upper: Array,
-    s_ref: Array,
-    s_meas: Array,
+    traction: Array,
+    servo: Array,
     flags: tuple[float, float, float, float],
     row: Array,
     start: int,
 ) -> None:
     """``StackBase.LOG_FIELDS`` into ``row[start:]``: the trajectory controller's values
-    (``TrajectoryController.values[2:]``), the six per-wheel blocks, then ``flags`` =
-    (saturated, fallback, fallback count, allocation time [s])."""
+    (``TrajectoryController.values[2:]``), the six per-wheel blocks (DP*, then F_l,
+    lower, upper and s_ref from the traction block, the measured slips from the servo
+    block), then ``flags`` = (saturated, fallback, fallback count, allocation time [s])."""
     for j in range(9):
         row[start + j] = tracking[2 + j]
     b = start + 9
     for i in range(4):
         row[b + i] = dp[i]
-        row[b + 4 + i] = F_l[i]
-        row[b + 8 + i] = lower[i]
-        row[b + 12 + i] = upper[i]
-        row[b + 16 + i] = s_ref[i]
-        row[b + 20 + i] = s_meas[i]
+        row[b + 4 + i] = traction[1, i]
+        row[b + 8 + i] = traction[3, i]
+        row[b + 12 + i] = traction[4, i]
+        row[b + 16 + i] = traction[7, i]
+        row[b + 20 + i] = servo[1, i]
     for j in range(4):
         row[b + 24 + j] = flags[j]

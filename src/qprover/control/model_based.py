@@ -186,8 +186,7 @@ class ModelBasedStack(StackBase):
     def log_into(self, row: NDArray[np.float64], start: int) -> None:
         """:meth:`StackBase.log_into`, in one compiled call (the blocks are arrays)."""
         kernels.stack_log(
-            self.tracking.values, self._dp_a, self.traction.F_l, self.traction.lower,
-            self.traction.upper, self.traction.s_ref, self.slip_servo.s,
+            self.tracking.values, self._dp_a, self.traction.state, self.slip_servo.state,
             (float(self._saturated), float(self._fallback), float(self.fallback_count),
              float(self._alloc_time)),
             row, start,
@@ -218,8 +217,7 @@ class ModelBasedStack(StackBase):
             out = tr._kout
             s_arc, scanned = kernels.stack_front(
                 t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, tr._kgains,
-                c.profile, c.segs, c.knots, c.ends, c.gl, out, w, tc._geo, tc._prm, tc.d_l,
-                tc.F_l, tc.sigma, tc.lower, tc.upper, tc.v_x, tc.dp_prev,
+                c.profile, c.segs, c.knots, c.ends, c.gl, out, w, tc._geo, tc._prm, tc.state,
             )
             proj._s = s_arc
             if scanned:
@@ -265,9 +263,8 @@ class ModelBasedStack(StackBase):
         # in one compiled call on their state.
         Rr, s_max, f_max, inv_h, k_s, k_ds = self._wheel_consts
         capped = kernels.wheel_torques(
-            self._dp_a, tc.sigma, Rr, s_max, f_max, inv_h, k_s, k_ds, tc.dp_prev, tc.s_ref,
-            tc.v_x, w, servo.kernel_constants(), servo._integral, servo.s, servo.torque,
-            servo._sat,
+            self._dp_a, tc.state, Rr, s_max, f_max, inv_h, k_s, k_ds, w,
+            servo.kernel_constants(), servo.state,
         )
         tc.capped = capped
         if capped:

@@ -90,6 +90,10 @@ class SlipPI:
         The last torques [N m].
     saturated : list of bool
         Whether each wheel's torque was clipped on the last step.
+    state : ndarray, shape (4, 4)
+        The integrators, slips, torques and saturation flags (1.0 / 0.0) as the rows of
+        one block, in the order of :data:`qprover.control.kernels.SERVO_ROWS` (the
+        ``integral``, ``s`` and ``torque`` arrays are views of their rows).
 
     Notes
     -----
@@ -139,10 +143,9 @@ class SlipPI:
             patch.F_m if patch is not None else 0.0,
             patch.l_over_K if patch is not None else 0.0,
         ])
-        self._integral = np.zeros(4)
-        self.s = np.zeros(4)
-        self.torque = np.zeros(4)
-        self._sat = np.zeros(4)
+        # Rows of one (4, 4) block (kernels.SERVO_ROWS), one array for the fused kernels.
+        self.state = np.zeros((len(kernels.SERVO_ROWS), 4))
+        self._integral, self.s, self.torque, self._sat = self.state
         self.reset()
 
     def kernel_constants(self) -> NDArray[np.float64]:

@@ -140,6 +140,10 @@ class TractionControl:
         The last commanded drawbar pulls DP* [N].
     capped : bool
         Whether the last :meth:`slip_targets` capped a slip at s_max.
+    state : ndarray, shape (8, 4)
+        The eight arrays above as the rows of one block, in the order of
+        :data:`qprover.control.kernels.TRACTION_ROWS` (each attribute is a view of its
+        row).
 
     Notes
     -----
@@ -190,14 +194,11 @@ class TractionControl:
             self.force_cap, p.R_r, self.sign_speed, p.mu_ls * p.Fn,
             self.lateral_cap * p.d_ls, 1.0 / p.d_ls, 1.0 / self.static_band,
         ])
-        self.d_l = np.zeros(4)
-        self.F_l = np.zeros(4)
-        self.sigma = np.zeros(4)
-        self.v_x = np.zeros(4)
-        self.dp_prev = np.zeros(4)  # last commanded DP* [N]
-        self.lower = np.zeros(4)
-        self.upper = np.zeros(4)
-        self.s_ref = np.zeros(4)
+        # The estimates and outputs: rows of one (8, 4) block (kernels.TRACTION_ROWS), so
+        # that the fused kernels of the model-based stack take one array for all eight.
+        self.state = np.zeros((len(kernels.TRACTION_ROWS), 4))
+        (self.d_l, self.F_l, self.sigma, self.lower, self.upper, self.v_x,
+         self.dp_prev, self.s_ref) = self.state  # dp_prev: the last commanded DP* [N]
         self.reset()
 
     def reset(self) -> None:
