@@ -8,7 +8,7 @@ computed after it), the real-time factor against the issue-5 target of 20x for
 ``model-based/qp`` run into its parts by timing each call inside the real loop (the
 timers add about 0.1 us per part), and counts how often the allocation reached OSQP.
 
-The first run of a fresh checkout also compiles the numba kernels (about 9 s);
+The first run of a fresh checkout also compiles the numba kernels (about 15 s);
 the cache makes later runs start in well under a second. Best-of-N excludes it.
 """
 
