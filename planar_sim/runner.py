@@ -41,6 +41,7 @@ import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover._jit import jit
 from qprover.control.base import Controller
+from qprover.control.kernels import four
 from qprover.errors import ParameterError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.terramechanics import Soil, get_preset
@@ -352,10 +353,11 @@ class ClosedLoop:
                 tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
                 if direct:  # the plant and the stack write their fields into the row
                     r = buf[k]
+                    # four(): (4,) float64 as it is, else checked and converted (a kernel
+                    # does not bounds-check)
                     _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
-                            np.asarray(m.wheel_speeds, dtype=float),
-                            tau if type(tau) is np.ndarray else np.array(tau_l, dtype=float),
-                            first + 6 + nsim)
+                            four(m.wheel_speeds, "measurement.wheel_speeds"),
+                            four(tau, f"{self.stack} torques"), first + 6 + nsim)
                     sim.log_into(r, first + 6)
                     ctrl.log_into(r, first + 14 + nsim)  # type: ignore[attr-defined]
                 else:

@@ -459,3 +459,53 @@ def test_every_input_form_gives_the_same_answer(name: str) -> None:
         assert res.saturated == base.saturated and res.status == SOLVED
     with pytest.raises(ParameterError, match="lower"):
         alloc.allocate([60.0, 20.0], np.zeros(4), np.full((4, 1), -10.0), np.full(4, 10.0))
+
+
+# -- found in review: overflow, counters, non-numbers -------------------------------------
+
+
+@pytest.mark.parametrize("name", ["qp", "qp-exact"])
+def test_a_request_that_overflows_never_returns_a_stale_or_nan_answer(name: str) -> None:
+    """Numbers near the float range (valid to the request check, whose integer sums are
+    exact) make every cell solve overflow: the allocator falls back to the clipped
+    pseudo-inverse, flagged, instead of returning the previous answer or NaN."""
+    alloc = get(name)
+    first = alloc.allocate((5.0, 1.0), [0.0] * 4, [-1.0] * 4, [1.0] * 4)
+    big = 10**308
+    fixed = [big, big, -big, -big]
+    for req in (((0.0, 0.0), [0.0] * 4, fixed, list(fixed)),
+                ((1.5e308, -1.4e308), np.zeros(4), np.full(4, -1e300), np.full(4, 1e300))):
+        res = alloc.allocate(*req)
+        assert np.all(np.isfinite(res.forces)), res
+        assert not np.array_equal(res.forces, first.forces)
+        assert np.all(res.forces >= np.array(req[2], dtype=float))
+        assert np.all(res.forces <= np.array(req[3], dtype=float))
+        assert res.fallback or res.status == SOLVED
+
+
+def test_qp_counts_only_valid_requests() -> None:
+    alloc = get("qp")
+    lat, lo, hi = np.zeros(4), np.full(4, -100.0), np.full(4, 100.0)
+    alloc.allocate((50.0, 10.0), lat, lo, hi)
+    for bad in (((1.0,), lat, lo, hi), ((1.0, 2.0), lat, hi + 300.0, hi),
+                ((np.nan, 1.0), lat, lo, hi)):
+        with pytest.raises(ParameterError):
+            alloc.allocate(*bad)
+    assert alloc.calls == 1
+
+
+@pytest.mark.parametrize("name", ["qp", "qp-exact"])
+@pytest.mark.parametrize(
+    "req",
+    [
+        ("12", np.zeros(4), -np.ones(4), np.ones(4)),
+        ((1.0, 2.0), ["0", "0", "0", "0"], [-100] * 4, ["100"] * 4),
+        ((1.0, 2.0), [0.0] * 4, [-1.0] * 4, [1.0, 1.0, 1.0, 1j]),
+    ],
+    ids=["string-wrench", "string-lists", "complex-bound"],
+)
+def test_non_numbers_are_rejected_with_the_named_error(name: str, req: tuple) -> None:
+    """The compiled front converts lists with x + 0.0 and float(): strings and complex
+    numbers do not pass, and the request check raises its named error."""
+    with pytest.raises(ParameterError, match="expected"):
+        get(name).allocate(*req)

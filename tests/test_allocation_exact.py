@@ -17,12 +17,12 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_allocation_strategies import VEHICLE, Request, requests
 
-from qprover.allocation import exact, get
-from qprover.allocation.exact import SaturatedQPExact, solve_levels
+from qprover.allocation import cells, exact, get
+from qprover.allocation.exact import SaturatedQPExact
 from qprover.allocation.problem import AllocationQP
 from qprover.allocation.pseudo_inverse import clipped_pseudo_inverse
 
@@ -143,15 +143,22 @@ def test_qp_exact_is_the_exact_optimum(req: Request, w: tuple | None, eps: float
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(requests(), weights)
 def test_exhaustive_enumeration_is_exact(req: Request, w: tuple | None) -> None:
-    """The enumeration fallback (normally unreachable) gives the same exact optimum."""
+    """The enumeration (the walk's last resort) gives the same exact optimum: with the
+    walk cut to the all-free cell, every request whose unconstrained optimum is not
+    consistent goes to the enumeration, which must then agree with the oracle."""
     alloc = SaturatedQPExact(VEHICLE, weights=w)
+    p = alloc.problem
+    t_psi = req[0][1] - VEHICLE.a * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
+    c_r, c_l = p.side_targets(req[0][0], t_psi)
+    free, _ = cells.walk_cells(p.alpha, p.beta, p.regularization, c_r, c_l,
+                               np.array(req[2], dtype=float), np.array(req[3], dtype=float),
+                               0, 0, 0, 0, 1, False, np.zeros(4, dtype=np.int64), np.zeros(4))
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(exact, "MAX_WALK", 1)  # only the all-free cell, then the enumeration
         x = check_against_oracle(alloc, req)
-        enumerated = alloc.exhaustive_calls
+    assert alloc.exhaustive_calls == (0 if free == 1 else 1)
     walked = alloc.allocate(*req).forces
     np.testing.assert_allclose(x, walked, rtol=0, atol=1e-9)
-    assert enumerated <= 1
 
 
 def test_degenerate_box_makes_the_walk_cycle_and_the_enumeration_answers() -> None:
@@ -165,19 +172,19 @@ def test_degenerate_box_makes_the_walk_cycle_and_the_enumeration_answers() -> No
     assert x[0] == 0.0 and x[1] == 5.0
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
-@given(requests())
-def test_active_set_iteration_never_needs_the_enumeration(req: Request) -> None:
-    """On boxes with lo < hi (a degenerate box can make the walk cycle: see below)."""
-    assume(all(lo < hi for lo, hi in zip(req[2], req[3], strict=True)))
-    p = AllocationQP.for_vehicle(VEHICLE)
+def test_the_walk_can_cycle_on_non_overlapping_boxes_and_the_enumeration_answers() -> None:
+    """Found in review: wheel 1's box [63, 69] N and wheel 2's [-78, -42] N do not
+    overlap, so no common level frees both; the walk alternates between two cells and
+    the enumeration gives the optimum (checked against the rational oracle)."""
+    req: Request = (
+        [-276.88527462, 53.57726056],
+        [23.12306931, -19.01554474, 9.91876668, -2.80474918],
+        [62.97734599, -78.34238725, 5.36686402, -52.09385154],
+        [69.31544617, -42.25913167, 50.06639235, 11.25693051],
+    )
     alloc = SaturatedQPExact(VEHICLE)
-    alloc.allocate(*req)
-    assert alloc.exhaustive_calls == 0
-    t_psi = req[0][1] - VEHICLE.a * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
-    c_r, c_l = p.side_targets(req[0][0], t_psi)
-    _, it, _ = solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l, req[2], req[3])
-    assert 1 <= it <= 4
+    check_against_oracle(alloc, req)
+    assert alloc.exhaustive_calls == 1
 
 
 # -- structure ------------------------------------------------------------------------------

@@ -257,3 +257,16 @@ def test_log_into_writes_log_values(stack: str) -> None:
         # (the baseline logs NaN for its desired slips: compare NaN as equal)
         np.testing.assert_array_equal(row[3:3 + n], obj.log_values())  # type: ignore[attr-defined]
         assert np.isnan(row[:3]).all() and np.isnan(row[3 + n:]).all()
+
+
+def test_a_controller_returning_three_torques_gets_a_named_error() -> None:
+    """The direct log's kernel does not bounds-check, so the runner checks the torques
+    (found in review): three torques raise a ParameterError naming the stack."""
+    from qprover.errors import ParameterError
+
+    sc = load_scenario("paper-right-bend", ["duration_s=0.05"])
+    loop = build_closed_loop(sc, "model-based/qp")
+    step = loop.controller.step
+    loop.controller.step = lambda t, m: step(t, m)[:3]  # type: ignore[method-assign]
+    with pytest.raises(ParameterError, match=r"model-based/qp torques .* expected 4"):
+        loop.run()

@@ -44,6 +44,7 @@ __all__ = [
     "NEEDS_SOLVER",
     "NO_CELL",
     "REL_TOL",
+    "allocate_on_cells",
     "as_floats",
     "cell_levels",
     "cell_violation",
@@ -84,9 +85,10 @@ def qp_constants(a: float, wx2: float, wpsi2_b: float, alpha: float, beta: float
 def as_floats(v: Any) -> tuple[float, float, float, float]:
     """Four numbers as a tuple of floats: how lists and tuples reach the kernels, which
     take float64 arrays or such tuples (a tuple costs 0.1 us to build against 0.8 us for
-    a small array). Raises ValueError or TypeError for anything but four numbers."""
+    a small array). Raises ValueError or TypeError for anything but four real numbers
+    (``x + 0.0`` rejects strings, ``float`` rejects complex numbers)."""
     a, b, c, d = v
-    return float(a), float(b), float(c), float(d)
+    return float(a + 0.0), float(b + 0.0), float(c + 0.0), float(d + 0.0)
 
 
 _SEQUENCES = (list, tuple)
@@ -107,15 +109,19 @@ def allocate_on_cells(
     """
     try:
         w = wrench.tolist() if type(wrench) is _ND else wrench
+        if type(w) not in _SEQUENCES:
+            return BAD_REQUEST, 0, False
         f_x, m_psi = w
+        f_x = float(f_x + 0.0)
+        m_psi = float(m_psi + 0.0)
         if is_vector(lateral) and is_vector(lower) and is_vector(upper):
-            return solve_on_cells(float(f_x), float(m_psi), lateral, lower, upper, consts,
-                                  hot_start, free_walk, enumerate_all, cell, x)
+            return solve_on_cells(f_x, m_psi, lateral, lower, upper, consts, hot_start,
+                                  free_walk, enumerate_all, cell, x)
         if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
                 and type(upper) in _SEQUENCES):
-            return solve_on_cells(float(f_x), float(m_psi), as_floats(lateral),
-                                  as_floats(lower), as_floats(upper), consts, hot_start,
-                                  free_walk, enumerate_all, cell, x)
+            return solve_on_cells(f_x, m_psi, as_floats(lateral), as_floats(lower),
+                                  as_floats(upper), consts, hot_start, free_walk,
+                                  enumerate_all, cell, x)
     except (TypeError, ValueError):
         pass
     return BAD_REQUEST, 0, False
@@ -243,7 +249,9 @@ def walk_cells(
     """The active-set walk from cell ``(s1..s4)`` to the optimum.
 
     Solve the cell, move to the cell its levels fall in, and stop at the first
-    self-consistent cell (a finite, piecewise-linear Newton iteration); a cell whose
+    self-consistent cell (a piecewise-linear Newton iteration, without a guarantee: it
+    can cycle, e.g. when a side's two boxes do not overlap, and then the enumeration
+    answers); a cell whose
     levels fall in another cell is still accepted when it is consistent to rounding
     (a tie at a breakpoint, where neighbouring cells give the same point).
 
@@ -267,14 +275,18 @@ def walk_cells(
     Returns
     -------
     (int, bool)
-        Cells visited (``-1``: the enumeration was needed; ``0``: no cell accepted
-        within ``max_walk`` and ``enumerate_all`` False), and whether the answer is
-        saturated (a wheel pinned or within ``SAT_TOL`` of a bound).
+        Cells visited (``-1``: the enumeration was needed, and it takes the most
+        consistent cell; ``0``: no answer, either no cell accepted within ``max_walk``
+        and ``enumerate_all`` False, or a cell's levels overflowed to inf or NaN, which
+        a request near the float range can do), and whether the answer is saturated (a
+        wheel pinned or within ``SAT_TOL`` of a bound).
     """
     it = 0
     while it < max_walk:
         it += 1
         lam_r, lam_l, s_r, s_l = cell_levels(s1, s2, s3, s4, alpha, beta, eps, c_r, c_l, lo, hi)
+        if not math.isfinite(lam_r + lam_l):
+            return 0, False  # overflow (a request near the float range): no answer here
         n1 = _side_of(lam_r, lo[0], hi[0])
         n2 = _side_of(lam_r, lo[1], hi[1])
         n3 = _side_of(lam_l, lo[2], hi[2])
@@ -302,6 +314,8 @@ def walk_cells(
                         best = v
                         b1, b2, b3, b4 = c1, c2, c3, c4
                         blr, bll = lam_r, lam_l
+    if best == math.inf:  # every cell's solve overflowed (NaN): no answer
+        return 0, False
     cell[0], cell[1], cell[2], cell[3] = b1, b2, b3, b4
     return -1, _write_forces(b1, b2, b3, b4, blr, bll, lo, hi, x)
 

@@ -30,10 +30,11 @@ satisfies the KKT conditions, so it gives the optimum, which is unique because t
 objective is strictly convex (at a tie, neighbouring cells give the same point).
 
 The solver starts from the all-free cell (the ridge solution), moves to the cell the
-new levels fall in, and stops at the first self-consistent cell: a finite active-set
-(piecewise-linear Newton) iteration. If it has not stopped after
-:data:`~qprover.allocation.cells.MAX_WALK` moves, it enumerates the 81 cells (never
-seen in the tests; counted in ``exhaustive_calls``). Only rounding separates the
+new levels fall in, and stops at the first self-consistent cell: an active-set
+(piecewise-linear Newton) iteration. It can cycle (when a side's two boxes do not
+overlap, or a box is degenerate); if it has not stopped after
+:data:`~qprover.allocation.cells.MAX_WALK` moves, it enumerates the 81 cells (counted
+in ``exhaustive_calls``; none on the benchmark's stream). Only rounding separates the
 answer from the optimum: a cell is accepted at a tie when it is consistent to 1e-12
 relative (:func:`~qprover.allocation.cells.cell_violation`). Checked against an exact
 rational-arithmetic KKT enumeration to 1e-9 N (tests/test_allocation_exact.py).
@@ -56,6 +57,7 @@ from .base import AllocationResult
 from .cells import (
     BAD_REQUEST,
     MAX_WALK,
+    NEEDS_SOLVER,
     NO_CELL,
     allocate_on_cells,
     as_floats,
@@ -64,6 +66,7 @@ from .cells import (
     walk_cells,
 )
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
+from .pseudo_inverse import clipped_pseudo_inverse
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
 
@@ -130,14 +133,18 @@ class SaturatedQPExact:
     problem : AllocationQP
         The QP's data.
     exhaustive_calls : int
-        Calls that needed the exhaustive enumeration (none seen in the tests and the
-        benchmark; :func:`solve_levels` returns the cells visited per call).
+        Calls that needed the exhaustive enumeration because the walk cycled (none on
+        the benchmark's stream; it happens when a side's two boxes do not overlap or a
+        box is degenerate, see ``docs/allocation.md``).
+    fallbacks : int
+        Calls whose numbers overflow floating point (magnitudes near 1e308), answered
+        by the clipped pseudo-inverse with ``fallback=True``.
 
     Notes
     -----
-    ``allocate`` runs :func:`~qprover.allocation.problem.unpack_request` (shape,
-    finiteness and ``lower <= upper``; raises ParameterError). There is no solver
-    that can fail: ``fallback`` is always False.
+    ``allocate`` checks the request (shape, finiteness and ``lower <= upper``, as
+    :func:`~qprover.allocation.problem.unpack_request`; raises ParameterError). The
+    only fallback is the overflow above.
     """
 
     name = "qp-exact"
@@ -158,10 +165,12 @@ class SaturatedQPExact:
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the walk's end (unused after)
         self._x = np.empty(4)
         self.exhaustive_calls = 0
+        self.fallbacks = 0
 
     def reset(self) -> None:
-        """Zero :attr:`exhaustive_calls`."""
+        """Zero :attr:`exhaustive_calls` and :attr:`fallbacks`."""
         self.exhaustive_calls = 0
+        self.fallbacks = 0
 
     def allocate(
         self, wrench: ArrayLike, lateral: ArrayLike, lower: ArrayLike, upper: ArrayLike
@@ -176,6 +185,17 @@ class SaturatedQPExact:
             code, it, sat = solve_on_cells(
                 float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi), kc,
                 False, MAX_WALK, True, cell, x)
+        if code <= NEEDS_SOLVER:
+            # A valid request whose numbers overflow in floating point (near 1e308): no
+            # cell solve is finite. The clipped pseudo-inverse, flagged, as qp does.
+            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+            xs = clipped_pseudo_inverse(self.problem.b, t_x, t_psi, lo, hi)
+            self.fallbacks += 1
+            return _tuple_new(  # type: ignore[no-any-return]
+                AllocationResult,
+                (np.array(xs, dtype=float), True, "qp-exact: the cell solve overflowed",
+                 True, _perf_counter() - t0),
+            )
         if it < 0:
             self.exhaustive_calls += 1
         return _tuple_new(  # type: ignore[no-any-return]

@@ -178,7 +178,6 @@ class SaturatedQP:
     ) -> AllocationResult:
         """Allocate F* = (F_X [N], M_psi [N m]) given F_l (4,) [N] and the bounds (4,) [N]."""
         t0 = _perf_counter()
-        self.calls += 1
         hot, free = self.hot_start, self.interior_shortcut
         cell, xs = self._cell, self._x
         code = BAD_REQUEST
@@ -192,6 +191,7 @@ class SaturatedQP:
                 code, _, sat = solve_on_cells(
                     float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi),
                     self._kc, hot, int(free), False, cell, xs)
+        self.calls += 1  # a valid request (a bad one has raised above)
         if code > NEEDS_SOLVER:
             if code == HOT_CELL_ANSWERED:
                 self.hot_starts += 1
@@ -215,10 +215,12 @@ class SaturatedQP:
             if hot:
                 _cell_of(x, lo, hi, cell)  # the next call's hot-start guess
             return make_result(
-                np.array(x), is_saturated(x, lo, hi), status, False, _perf_counter() - t0
+                np.array(x, dtype=float), is_saturated(x, lo, hi), status, False,
+                _perf_counter() - t0
             )
         cell[0] = NO_CELL
         x = clipped_pseudo_inverse(self._b, t_x, t_psi, lo, hi)
         self.fallbacks += 1
         self.last_failure = status
-        return make_result(np.array(x), is_saturated(x, lo, hi), status, True, _perf_counter() - t0)
+        return make_result(np.array(x, dtype=float), is_saturated(x, lo, hi), status, True,
+                           _perf_counter() - t0)
