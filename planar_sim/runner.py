@@ -353,11 +353,18 @@ class ClosedLoop:
                 tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
                 if direct:  # the plant and the stack write their fields into the row
                     r = buf[k]
-                    # four(): (4,) float64 as it is, else checked and converted (a kernel
-                    # does not bounds-check)
-                    _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
-                            four(m.wheel_speeds, "measurement.wheel_speeds"),
-                            four(tau, f"{self.stack} torques"), first + 6 + nsim)
+                    # 1-D arrays go to the kernel, which checks their length; anything
+                    # else is checked and converted (four raises a named error)
+                    ws = m.wheel_speeds
+                    if type(ws) is not np.ndarray or ws.ndim != 1:
+                        ws = four(ws, "measurement.wheel_speeds")
+                    tau_a = tau
+                    if type(tau_a) is not np.ndarray or tau_a.ndim != 1:
+                        tau_a = four(tau, f"{self.stack} torques")
+                    if not _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, ws,
+                                   tau_a, first + 6 + nsim):
+                        four(ws, "measurement.wheel_speeds")  # raise, named
+                        four(tau, f"{self.stack} torques")
                     sim.log_into(r, first + 6)
                     ctrl.log_into(r, first + 14 + nsim)  # type: ignore[attr-defined]
                 else:
@@ -409,10 +416,13 @@ def _log_io(
     row: NDArray[np.float64], start: int, x: float, y: float, psi: float, vx: float,
     vy: float, yaw_rate: float, wheel_speeds: NDArray[np.float64],
     torques: NDArray[np.float64], wheels: int,
-) -> None:
+) -> bool:
     """The measurement's pose and velocities into ``row[start : start + 6]``, then its
     wheel speeds [rad/s] and the torques [N m] into ``row[wheels : wheels + 8]`` (one
-    compiled call for the runner's direct log)."""
+    compiled call for the runner's direct log). Returns False, writing nothing, unless
+    both arrays hold four values (a kernel does not bounds-check)."""
+    if wheel_speeds.shape[0] != 4 or torques.shape[0] != 4:
+        return False
     row[start] = x
     row[start + 1] = y
     row[start + 2] = psi
@@ -422,6 +432,7 @@ def _log_io(
     for i in range(4):
         row[wheels + i] = wheel_speeds[i]
         row[wheels + 4 + i] = torques[i]
+    return True
 
 
 #: The reference columns, first in every log and filled after the loop.

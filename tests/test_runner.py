@@ -270,3 +270,16 @@ def test_a_controller_returning_three_torques_gets_a_named_error() -> None:
     loop.controller.step = lambda t, m: step(t, m)[:3]  # type: ignore[method-assign]
     with pytest.raises(ParameterError, match=r"model-based/qp torques .* expected 4"):
         loop.run()
+
+
+@pytest.mark.parametrize("bad", [lambda tau: tau.reshape(4, 1), lambda tau: list(tau[:3])],
+                         ids=["column", "three-in-a-list"])
+def test_malformed_torques_get_the_named_error(bad) -> None:
+    from qprover.errors import ParameterError
+
+    sc = load_scenario("paper-right-bend", ["duration_s=0.05"])
+    loop = build_closed_loop(sc, "model-based/qp")
+    step = loop.controller.step
+    loop.controller.step = lambda t, m: bad(step(t, m))  # type: ignore[method-assign]
+    with pytest.raises(ParameterError, match="torques"):
+        loop.run()
