@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from .._jit import jit
 from .base import SAT_TOL
+from .problem import AllocationQP, unpack_request
 
 __all__ = [
     "BAD_REQUEST",
@@ -75,11 +76,12 @@ _F8 = np.dtype(np.float64)
 Vector4 = NDArray[np.float64] | tuple[float, float, float, float]
 
 
-def qp_constants(a: float, wx2: float, wpsi2_b: float, alpha: float, beta: float,
-                 eps: float) -> NDArray[np.float64]:
-    """The ``consts`` array of :func:`solve_on_cells`: ``a`` [m] (Eq. 18's ``A_l``), the
-    weights' ``w_X^2``, ``w_psi^2 b``, ``alpha``, ``beta`` and the regularization."""
-    return np.array([a, wx2, wpsi2_b, alpha, beta, eps], dtype=float)
+def qp_constants(problem: AllocationQP) -> NDArray[np.float64]:
+    """The ``consts`` array of :func:`solve_on_cells` for one QP: ``a`` [m] (Eq. 18's
+    ``A_l``), the weights' ``w_X^2``, ``w_psi^2 b``, ``alpha``, ``beta`` and the
+    regularization."""
+    p = problem
+    return np.array([p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization], dtype=float)
 
 
 def as_floats(v: Any) -> tuple[float, float, float, float]:
@@ -92,6 +94,7 @@ def as_floats(v: Any) -> tuple[float, float, float, float]:
 
 
 _SEQUENCES = (list, tuple)
+_NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
 
 
 def allocate_on_cells(
@@ -102,29 +105,31 @@ def allocate_on_cells(
     """:func:`solve_on_cells` on a request as the allocators receive it.
 
     float64 vectors go to the kernel as they are, lists and tuples as tuples of floats
-    (:func:`as_floats`); anything else, or anything that does not convert, returns
-    :data:`BAD_REQUEST` without calling the kernel, and the caller then runs
-    :func:`~qprover.allocation.problem.unpack_request`, which raises the named error
-    (or accepts the request, e.g. integer arrays, which the caller then converts).
+    (:func:`as_floats`). Anything else, or anything that does not convert, goes
+    through :func:`~qprover.allocation.problem.unpack_request` first, which raises the
+    named ParameterError for a bad request, or accepts it (e.g. integer arrays) and
+    hands the kernel its checked form. The code can still be :data:`BAD_REQUEST` for
+    a request the check accepts: numbers whose float sums overflow (near 1e308).
     """
     try:
         w = wrench.tolist() if type(wrench) is _ND else wrench
-        if type(w) not in _SEQUENCES:
-            return BAD_REQUEST, 0, False
-        f_x, m_psi = w
-        f_x = float(f_x + 0.0)
-        m_psi = float(m_psi + 0.0)
-        if is_vector(lateral) and is_vector(lower) and is_vector(upper):
-            return solve_on_cells(f_x, m_psi, lateral, lower, upper, consts, hot_start,
-                                  free_walk, enumerate_all, cell, x)
-        if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
-                and type(upper) in _SEQUENCES):
-            return solve_on_cells(f_x, m_psi, as_floats(lateral), as_floats(lower),
-                                  as_floats(upper), consts, hot_start, free_walk,
-                                  enumerate_all, cell, x)
+        if type(w) in _SEQUENCES:
+            f_x, m_psi = w
+            f_x = float(f_x + 0.0)
+            m_psi = float(m_psi + 0.0)
+            if is_vector(lateral) and is_vector(lower) and is_vector(upper):
+                return solve_on_cells(f_x, m_psi, lateral, lower, upper, consts, hot_start,
+                                      free_walk, enumerate_all, cell, x)
+            if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
+                    and type(upper) in _SEQUENCES):
+                return solve_on_cells(f_x, m_psi, as_floats(lateral), as_floats(lower),
+                                      as_floats(upper), consts, hot_start, free_walk,
+                                      enumerate_all, cell, x)
     except (TypeError, ValueError):
         pass
-    return BAD_REQUEST, 0, False
+    t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, float(consts[0]))
+    return solve_on_cells(float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi),
+                          consts, hot_start, free_walk, enumerate_all, cell, x)
 
 
 def is_vector(v: Any) -> TypeGuard[NDArray[np.float64]]:

@@ -55,14 +55,12 @@ from numpy.typing import ArrayLike
 from ..vehicle import VehicleParams
 from .base import AllocationResult
 from .cells import (
-    BAD_REQUEST,
     MAX_WALK,
     NEEDS_SOLVER,
     NO_CELL,
     allocate_on_cells,
     as_floats,
     qp_constants,
-    solve_on_cells,
     walk_cells,
 )
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
@@ -72,7 +70,6 @@ __all__ = ["SaturatedQPExact", "solve_levels"]
 
 _perf_counter = time.perf_counter
 _tuple_new = tuple.__new__  # builds the named tuple without its Python-level __new__
-_NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
 
 
 def solve_levels(
@@ -161,7 +158,7 @@ class SaturatedQPExact:
         self.regularization: float = self.problem.regularization
         p = self.problem
         self._a = p.a
-        self._kc = qp_constants(p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._kc = qp_constants(p)
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the walk's end (unused after)
         self._x = np.empty(4)
         self.exhaustive_calls = 0
@@ -179,12 +176,7 @@ class SaturatedQPExact:
         t0 = _perf_counter()
         x, cell, kc = self._x, self._cell, self._kc
         code, it, sat = allocate_on_cells(wrench, lateral, lower, upper, kc, False, MAX_WALK,
-                                          True, cell, x)
-        if code == BAD_REQUEST:  # raises the named error, or accepts (e.g. int arrays)
-            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
-            code, it, sat = solve_on_cells(
-                float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi), kc,
-                False, MAX_WALK, True, cell, x)
+                                          True, cell, x)  # raises on a bad request
         if code <= NEEDS_SOLVER:
             # A valid request whose numbers overflow in floating point (near 1e308): no
             # cell solve is finite. The clipped pseudo-inverse, flagged, as qp does.

@@ -49,14 +49,11 @@ from ..vehicle import VehicleParams
 from .backends import SOLVED, QPBackend, make_backend
 from .base import AllocationResult, is_saturated, make_result
 from .cells import (
-    BAD_REQUEST,
     HOT_CELL_ANSWERED,
     NEEDS_SOLVER,
     NO_CELL,
     allocate_on_cells,
-    as_floats,
     qp_constants,
-    solve_on_cells,
 )
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 from .pseudo_inverse import clipped_pseudo_inverse
@@ -65,7 +62,6 @@ __all__ = ["SaturatedQP"]
 
 _perf_counter = time.perf_counter
 _isfinite = math.isfinite
-_NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
 
 
 def _cell_of(x: Sequence[float], lo: Sequence[float], hi: Sequence[float],
@@ -159,7 +155,7 @@ class SaturatedQP:
         self._a = self.problem.a
         self._b = self.problem.b
         p = self.problem
-        self._kc = qp_constants(p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization)
+        self._kc = qp_constants(p)
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
         self._x = np.empty(4)  # the compiled front's answer [N]
         self.reset()
@@ -180,26 +176,19 @@ class SaturatedQP:
         t0 = _perf_counter()
         hot, free = self.hot_start, self.interior_shortcut
         cell, xs = self._cell, self._x
-        code = BAD_REQUEST
-        if hot or free:
+        if hot or free:  # raises the named error on a bad request
             code, _, sat = allocate_on_cells(wrench, lateral, lower, upper, self._kc, hot,
                                              int(free), False, cell, xs)
-        unpacked = code == BAD_REQUEST
-        if unpacked:  # raises the named error, or accepts (e.g. int arrays)
-            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
-            if hot or free:
-                code, _, sat = solve_on_cells(
-                    float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi),
-                    self._kc, hot, int(free), False, cell, xs)
-        self.calls += 1  # a valid request (a bad one has raised above)
-        if code > NEEDS_SOLVER:
-            if code == HOT_CELL_ANSWERED:
-                self.hot_starts += 1
-            else:
-                self.interior += 1
-            return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
-        if not unpacked:  # the guesses ran on the request as given
-            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+            if code > NEEDS_SOLVER:
+                self.calls += 1
+                if code == HOT_CELL_ANSWERED:
+                    self.hot_starts += 1
+                else:
+                    self.interior += 1
+                return make_result(xs.copy(), sat, SOLVED, False, _perf_counter() - t0)
+        # The back end's form of the request (and the check, when the guesses are off).
+        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+        self.calls += 1
         try:
             sol, status = self.backend.solve(t_x, t_psi, lo, hi)
             if status == SOLVED:
