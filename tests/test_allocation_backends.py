@@ -65,7 +65,12 @@ def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
     assert np.max(np.abs(At @ x - At @ x_ref)) <= tol_w, (At @ x, At @ x_ref)
     lo, hi = np.array(req[2]), np.array(req[3])
     assert np.all(x >= lo - TOL_BOUND) and np.all(x <= hi + TOL_BOUND)
-    assert res.saturated == ref.saturated or np.min(np.abs(np.r_[x - lo, hi - x])) < 1e-6
+    # At a tie a wheel may sit within the accuracy tolerance of its bound on either side
+    # of it, so the flags may differ there. (Hypothesis found OSQP under the moment
+    # priority leaving a wheel 2.1e-4 N inside the bound the optimum has it on: within
+    # the KKT certificate's bound, 1e-9 (1 + |q|) / (2 eps), about 5e-4 N there.)
+    tol_x = TOL_WHEEL_BY_BACKEND.get(backend, TOL_WHEEL)
+    assert res.saturated == ref.saturated or np.min(np.abs(np.r_[x - lo, hi - x])) < tol_x
 
 
 @pytest.mark.parametrize("weights", list(WEIGHTS), ids=list(WEIGHTS))
@@ -73,6 +78,19 @@ def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
 @given(req=requests())
 def test_osqp_matches_the_exact_optimum(weights: str, req: Request) -> None:
     check_backend("osqp", WEIGHTS[weights], req)
+
+
+def test_osqp_at_a_tie_under_the_moment_priority() -> None:
+    """The request hypothesis found: wheel 3's optimum is on its upper bound, and OSQP's
+    strict workspace leaves it 2.1e-4 N inside (1.7e-4 N off in all, flagged not
+    saturated). Within the certificate's bound; checked on every run."""
+    req: Request = (
+        [-5.103696725655022, -6.816525127696664],
+        [-24.81174708493079, -11.67853878686976, 10.494938932969397, 23.53433826233283],
+        [-28.198557379048076, -53.48808234429853, -18.324384318849216, -17.774049322841613],
+        [21.42256502520415, 5.380857246747961, 6.169030456348007, 14.872871222043365],
+    )
+    check_backend("osqp", WEIGHTS["moment"], req)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
@@ -224,8 +242,10 @@ def test_the_certificate_is_what_makes_a_poor_workspace_exact() -> None:
          [1.192092896e-07, 5.0, 5.0, 5.0]),
         # every wheel fixed
         ([3.0, 1.0], [0.0] * 4, [1.0, -2.0, 0.5, 0.0], [1.0, -2.0, 0.5, 0.0]),
+        # Clarabel through cvxpy failed on a box with no interior (lower = upper = 0)
+        ([-19.0, -4.37], [0.0] * 4, [-9.5, -10.0, 0.0, -5.0], [6.5, 6.0, 0.0, 5.0]),
     ],
-    ids=["quadprog-case", "highs-case", "all-fixed"],
+    ids=["quadprog-case", "highs-case", "all-fixed", "clarabel-case"],
 )
 def test_a_fixed_wheel_is_solved_by_every_backend(backend: str, req: Request) -> None:
     """Wheels with lower = upper (both cases found by hypothesis, each made one back end

@@ -7,6 +7,10 @@ with ``t``, ``lower`` and ``upper`` as cvxpy Parameters (the problem is compiled
 It is slow (about a millisecond per call): use it to check, not to control. The
 default solver is Clarabel (an interior-point method) at tight tolerances
 (:data:`DEFAULT_SOLVER_OPTIONS`).
+
+A wheel with lower = upper is fixed by an equality, ``x_i = lower_i``, and its box is
+widened by 1 N (inactive): as a box with no interior, Clarabel failed on it (found by
+hypothesis: a wheel with lower = upper = 0).
 """
 
 from __future__ import annotations
@@ -63,9 +67,12 @@ class CvxpyBackend:
         self._t = cp.Parameter(2)
         self._lo = cp.Parameter(4)
         self._hi = cp.Parameter(4)
+        self._fixed = cp.Parameter(4)  # 1.0 for a wheel with lower = upper, else 0.0
+        self._fixed_at = cp.Parameter(4)  # that wheel's value [N] (0.0 for the others)
         x, W, A_t, eps = self._x, problem.W, problem.A_t, problem.regularization
         objective = cp.Minimize(cp.sum_squares(W @ (A_t @ x - self._t)) + eps * cp.sum_squares(x))
-        self._prob = cp.Problem(objective, [self._lo <= x, x <= self._hi])
+        self._prob = cp.Problem(objective, [self._lo <= x, x <= self._hi,
+                                            cp.multiply(self._fixed, x) == self._fixed_at])
         self._optimal = cp.OPTIMAL
 
     def solve(
@@ -73,8 +80,13 @@ class CvxpyBackend:
     ) -> tuple[BackendSolution, str]:
         """Solve one request; return ``(x, status)``."""
         self._t.value = np.array([t_x, t_psi])
-        self._lo.value = np.array(lower, dtype=float)
-        self._hi.value = np.array(upper, dtype=float)
+        lo = np.array(lower, dtype=float)
+        hi = np.array(upper, dtype=float)
+        fixed = lo == hi
+        self._fixed.value = fixed.astype(float)
+        self._fixed_at.value = np.where(fixed, lo, 0.0)
+        self._lo.value = np.where(fixed, lo - 1.0, lo)
+        self._hi.value = np.where(fixed, hi + 1.0, hi)
         self._prob.solve(solver=self.solver, **self.solver_options)
         x = self._x.value
         if self._prob.status != self._optimal or x is None:
