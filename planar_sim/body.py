@@ -42,7 +42,7 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
-from qprover._jit import jit
+from qprover.compiled import jit
 
 __all__ = [
     "ChipmunkBody",

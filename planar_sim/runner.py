@@ -39,9 +39,9 @@ from numpy.typing import NDArray
 
 import qprover.control as control
 import qprover.trajectory as trajectory
-from qprover._jit import jit
+from qprover.compiled import jit
 from qprover.control.base import Controller
-from qprover.control.kernels import four
+from qprover.validation import four
 from qprover.errors import ParameterError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.terramechanics import Soil, get_preset

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover._validation import check_finite, check_range
+from qprover.validation import check_finite, check_range
 from qprover.errors import ParameterError
 from qprover.measurement import Measurement
 

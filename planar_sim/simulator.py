@@ -40,7 +40,7 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
-from qprover._validation import check_finite, check_range
+from qprover.validation import check_finite, check_range
 from qprover.errors import ParameterError
 from qprover.measurement import Measurement
 from qprover.terramechanics import (

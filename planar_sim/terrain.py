@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from qprover._validation import check_finite
+from qprover.validation import check_finite
 from qprover.errors import ParameterError
 from qprover.terramechanics import Soil
 

@@ -2,7 +2,7 @@
 
 :func:`advance_wheels` is the per-wheel arithmetic of :class:`planar_sim.simulator._WheelSet`
 (the equations are listed there and in ``docs/simulator.md``), written over arrays so
-that numba compiles it (:mod:`qprover._jit`). It reads the wheel states from ``st`` and
+that numba compiles it (:mod:`qprover.compiled`). It reads the wheel states from ``st`` and
 writes the new ones to ``st_new``; the caller commits them by swapping the two arrays
 once it has checked the step.
 
@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover._jit import jit
+from qprover.compiled import jit
 from qprover.terramechanics import shear_fraction_pair
 
 __all__ = ["advance_wheels", "plant_log", "plant_substep"]

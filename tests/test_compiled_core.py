@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planar_sim.simulator as simulator_module
+from qprover.validation import four
 from planar_sim import Simulator
 from planar_sim.terrain import Rectangle, SoilPatch, Terrain
 from planar_sim.wheel_kernel import advance_wheels
@@ -191,11 +192,11 @@ def test_slip_pi_kernel_equals_its_interpreted_form(s_ref, v, w, integ, implicit
 
 def test_four_accepts_four_numbers_and_rejects_the_rest() -> None:
     a = np.arange(4.0)
-    assert kernels.four(a, "x") is a
-    assert kernels.four([1, 2, 3, 4], "x").dtype == np.float64
+    assert four(a, "x") is a
+    assert four([1, 2, 3, 4], "x").dtype == np.float64
     for bad in ([1.0, 2.0], "abcd", np.zeros((2, 2)), [1.0, None, 2.0, 3.0]):
         with pytest.raises(ParameterError, match=r"(?s)x = .*expected 4 finite real numbers"):
-            kernels.four(bad, "x")
+            four(bad, "x")
 
 
 # -- the trajectory controller -------------------------------------------------------------

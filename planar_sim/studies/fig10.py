@@ -38,7 +38,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover._validation import check_range
+from qprover.validation import check_range
 from qprover.control import SlipPI
 from qprover.errors import ParameterError
 from qprover.slip_loop import PIGains, SampleHold, operating_point

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import check_range
+from .validation import check_range
 from .errors import ParameterError
 
 __all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]

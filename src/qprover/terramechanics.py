@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from ._jit import jit
-from ._validation import as_finite_array, check_range
+from .compiled import jit
+from .validation import as_finite_array, check_range
 from .errors import ParameterError
 
 __all__ = [

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import check_range
+from .validation import check_range
 from .errors import ParameterError
 from .terramechanics import Wheel
 

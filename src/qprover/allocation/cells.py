@@ -33,7 +33,7 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import jit
+from ..compiled import jit
 from .base import SAT_TOL
 from .problem import AllocationQP, unpack_request
 

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..vehicle import VehicleParams
 

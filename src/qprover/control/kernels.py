@@ -1,4 +1,4 @@
-"""The per-wheel layer of the model-based stack, compiled (:mod:`qprover._jit`).
+"""The per-wheel layer of the model-based stack, compiled (:mod:`qprover.compiled`).
 
 Three kernels, one per concept, each the float arithmetic of the class that calls it
 (the equations are in those classes' docstrings and in ``docs/control.md``):
@@ -26,15 +26,14 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import jit
-from ..errors import ParameterError
+from ..compiled import jit
+from ..validation import four
 from ..terramechanics import shear_fraction_pair
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
 
 __all__ = [
     "SERVO_ROWS",
     "TRACTION_ROWS",
-    "four",
     "hermite_slip",
     "slip_pi",
     "slip_targets",
@@ -251,32 +250,6 @@ def slip_pi(
             integ += kidt * e
         integral[i] = lim if integ > lim else (-lim if integ < -lim else integ)
         torque[i] = out
-
-
-_NDARRAY = np.ndarray
-_F64 = np.dtype(np.float64)
-
-
-def four(x: object, what: str) -> Array:
-    """``x`` as a (4,) float64 array (no copy when it already is one), for a kernel.
-
-    A (4,) float64 array passes as it is (the hot path); anything else is converted and
-    must then be four finite numbers (so ``None`` does not become a silent NaN).
-
-    Raises
-    ------
-    ParameterError
-        When ``x`` is not four real numbers; the message names ``what``.
-    """
-    if type(x) is _NDARRAY and x.dtype is _F64 and x.shape == (4,):  # type: ignore[attr-defined]
-        return x  # type: ignore[return-value]
-    try:
-        a = np.ascontiguousarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        a = None
-    if a is None or a.shape != (4,) or not np.isfinite(a).all():
-        raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
-    return a
 
 
 @jit

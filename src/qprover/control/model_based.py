@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import allocation
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil

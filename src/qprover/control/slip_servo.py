@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
 from . import kernels

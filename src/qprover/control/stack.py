@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..terramechanics import SLIP_SPEED_FLOOR

@@ -53,7 +53,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
 from ..vehicle import VehicleParams

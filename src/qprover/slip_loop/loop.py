@@ -31,7 +31,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from .plant import OperatingPoint
 

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq, minimize_scalar
 
-from .._validation import as_finite_array
+from ..validation import as_finite_array
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..vehicle import VehicleParams

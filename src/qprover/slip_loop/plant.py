@@ -27,7 +27,7 @@ from functools import lru_cache
 import control
 import numpy as np
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil, Wheel
 from ..vehicle import VehicleParams

@@ -12,7 +12,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_finite_array
+from ..validation import as_finite_array
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..vehicle import VehicleParams

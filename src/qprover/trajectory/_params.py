@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any, TypeVar
 
-from .._validation import check_range
+from ..validation import check_range
 from ..errors import ParameterError
 
 T = TypeVar("T")

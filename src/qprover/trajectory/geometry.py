@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .._validation import check_finite, check_range
+from ..validation import check_finite, check_range
 from ..errors import ParameterError
 
 __all__ = ["CLOTHOID_KNOT_SPACING", "Arc", "Clothoid", "Segment", "Straight"]

@@ -19,7 +19,7 @@ from bisect import bisect_right
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import check_finite, check_range
+from ..validation import check_finite, check_range
 from ..errors import ParameterError
 from .geometry import Arc, Clothoid, Pose, Segment, Straight
 

@@ -1,5 +1,5 @@
 """A :class:`~qprover.trajectory.path.Path` compiled to arrays, and the local projection
-of :class:`~qprover.trajectory.projection.LocalProjector` on it (:mod:`qprover._jit`).
+of :class:`~qprover.trajectory.projection.LocalProjector` on it (:mod:`qprover.compiled`).
 
 :func:`compile_path` turns a chain of :class:`Straight`, :class:`Arc` and
 :class:`Clothoid` segments into a :class:`PathTable`; :func:`project_local` is the
@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import jit
+from ..compiled import jit
 from .geometry import _GL_NODES, _GL_WEIGHTS, Arc, Clothoid, Straight
 from .path import Path
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 
-from .._validation import check_range
+from ..validation import check_range
 from .base import Projection
 from .path import Path
 from .path_kernel import compile_path, project_local

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._validation import check_range
+from ..validation import check_range
 
 __all__ = ["SpeedProfile"]
 

@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._jit import jit
+from ...compiled import jit
 from ...errors import ParameterError, SolverNotFoundError
 from ..problem import AllocationQP
 from ._quiet import NULL_STREAM

@@ -11,8 +11,11 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import ParameterError
+
+__all__ = ["as_finite_array", "check_finite", "check_range", "four"]
 
 
 def check_finite(owner: str, name: str, value: Any) -> float:
@@ -69,3 +72,29 @@ def as_finite_array(name: str, value: Any) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} = {value!r} contains NaN or inf: expected finite values")
     return arr
+
+
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+
+
+def four(x: object, what: str) -> NDArray[np.float64]:
+    """``x`` as a (4,) float64 array (no copy when it already is one), for a kernel.
+
+    A (4,) float64 array passes as it is (the hot path); anything else is converted and
+    must then be four finite numbers (so ``None`` does not become a silent NaN).
+
+    Raises
+    ------
+    ParameterError
+        When ``x`` is not four real numbers; the message names ``what``.
+    """
+    if type(x) is _NDARRAY and x.dtype is _F64 and x.shape == (4,):  # type: ignore[attr-defined]
+        return x  # type: ignore[return-value]
+    try:
+        a = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (4,) or not np.isfinite(a).all():
+        raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
+    return a
