@@ -15,20 +15,24 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
     PrivateAttr,
+    Strict,
     ValidationError,
     field_validator,
+    model_validator,
 )
 
 from qprover.errors import QproverError
 
 __all__ = [
+    "MAX_PHYSICS_STEPS",
+    "MIN_DT",
     "Scenario",
     "ScenarioError",
     "apply_overrides",
@@ -44,8 +48,16 @@ class ScenarioError(QproverError, ValueError):
     """A scenario file or override is invalid; the message names file, key path and value."""
 
 
+#: The smallest physics step [s] a scenario may ask for.
+MIN_DT = 1e-5
+#: The most physics steps (``duration_s / simulation.dt``) a scenario may ask for.
+MAX_PHYSICS_STEPS = 10_000_000
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # allow_inf_nan=False: every float of a scenario must be finite (nan, inf rejected)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True,
+                              allow_inf_nan=False)
 
 
 class VehicleSpec(_Strict):
@@ -122,7 +134,7 @@ class TerrainSpec(_Strict):
 class ReferenceSpec(_Strict):
     """``[reference]``: a path of ``qprover.trajectory`` and its parameters."""
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
     path: str = "right-bend"
 
     def params(self) -> dict[str, Any]:
@@ -160,7 +172,7 @@ class ControllerSpec(_Strict):
 class SimulationSpec(_Strict):
     """``[simulation]``: plant rate and options."""
 
-    dt: float = Field(1e-3, gt=0, le=0.05, description="physics step [s]")
+    dt: float = Field(1e-3, ge=MIN_DT, le=0.05, description="physics step [s]")
     options: dict[str, Any] = Field(default_factory=dict, description="Simulator keywords")
 
 
@@ -203,7 +215,8 @@ class Scenario(_Strict):
     name: str
     description: str = ""
     duration_s: float = Field(gt=0, le=600, description="simulated time [s]")
-    seed: int = 0
+    seed: Annotated[int, Strict()] = Field(
+        0, ge=0, description="seed of the sensor noise (an integer >= 0)")
     vehicle: VehicleSpec = VehicleSpec()
     terrain: TerrainSpec = TerrainSpec()
     estimate: SoilSpec | None = Field(
@@ -228,18 +241,189 @@ class Scenario(_Strict):
             raise ValueError("must be finite")
         return v
 
+    @model_validator(mode="after")
+    def _bounded(self) -> Scenario:
+        steps = self.duration_s / self.simulation.dt
+        if steps > MAX_PHYSICS_STEPS * (1 + 1e-9):
+            raise ValueError(
+                f"simulation.dt = {self.simulation.dt!r} with duration_s = {self.duration_s!r} "
+                f"is {steps:.3g} physics steps: expected at most {MAX_PHYSICS_STEPS:,} "
+                f"(a larger dt or a shorter duration)")
+        _check_initial_speeds(self)
+        return self
+
+
+def _check_initial_speeds(sc: Scenario) -> None:
+    """The initial speeds must lie inside the simulator's sanity limits (its defaults)."""
+    from qprover.vehicle import VehicleParams
+
+    from .simulator import SanityLimits
+
+    lim = SanityLimits()
+    init = sc.initial
+    speed = math.hypot(init.vx, init.vy)
+    if speed >= lim.body_speed:
+        raise ValueError(f"initial.vx, initial.vy = {init.vx!r}, {init.vy!r}: the ground speed "
+                         f"{speed:g} m/s is beyond the simulator's limit: expected < "
+                         f"{lim.body_speed:g} m/s")
+    if abs(init.yaw_rate) >= lim.yaw_rate:
+        raise ValueError(f"initial.yaw_rate = {init.yaw_rate!r}: expected |yaw_rate| < "
+                         f"{lim.yaw_rate:g} rad/s (the simulator's limit)")
+    radius = sc.vehicle.radius if sc.vehicle.radius is not None else VehicleParams.paper().radius
+    for i, w in enumerate(init.wheel_speeds):
+        if abs(w) * radius >= lim.rim_speed:
+            raise ValueError(
+                f"initial.wheel_speeds.{i} = {w!r}: the rim speed {abs(w) * radius:g} m/s is "
+                f"beyond the simulator's limit: expected |omega| < {lim.rim_speed / radius:g} "
+                f"rad/s (rim speed < {lim.rim_speed:g} m/s)")
+
 
 # ---------------------------------------------------------------------------------------
 
 
+_MODEL_NAMES: set[str] = set()  # names of the spec classes (pydantic's union tags)
+
+
+def _is_tag(part: object) -> bool:
+    """A union branch in a pydantic error location (``SlipGainsSpec``, ``literal[...]``)."""
+    if not _MODEL_NAMES:
+        _MODEL_NAMES.update(c.__name__ for c in _all_specs(_Strict))
+    return isinstance(part, str) and (part in _MODEL_NAMES or "[" in part)
+
+
+def _all_specs(cls: type) -> list[type]:
+    out = []
+    for sub in cls.__subclasses__():
+        out += [sub, *_all_specs(sub)]
+    return out
+
+
+def _field(loc: tuple[Any, ...]) -> Any:
+    """The pydantic FieldInfo at a key path of :class:`Scenario`, or None."""
+    model: Any = Scenario
+    info = None
+    for part in loc:
+        fields = getattr(model, "model_fields", None)
+        if not isinstance(part, str) or fields is None or part not in fields:
+            return None
+        info = fields[part]
+        ann = info.annotation
+        model = next((a for a in getattr(ann, "__args__", (ann,))
+                      if isinstance(a, type) and issubclass(a, BaseModel)), None)
+    return info
+
+
+def _expected(e: dict[str, Any]) -> str:
+    """What a pydantic error expected, in plain words."""
+    kind, ctx, msg = e["type"], e.get("ctx") or {}, e["msg"]
+    bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
+              "less_than_equal": "<="}
+    if kind in bounds:
+        bound = next(iter(ctx.values()), "?")
+        return f"out of range: expected a value {bounds[kind]} {bound}"
+    if kind == "finite_number":
+        return "not finite: expected a finite number"
+    if kind in ("int_type", "int_parsing", "int_from_float"):
+        return "expected an integer"
+    if kind in ("float_type", "float_parsing"):
+        return "expected a number"
+    if kind in ("too_long", "too_short"):
+        n = ctx.get("max_length") if kind == "too_long" else ctx.get("min_length")
+        return f"expected {'at most' if kind == 'too_long' else 'at least'} {n} values, " \
+               f"got {ctx.get('actual_length', '?')}"
+    if kind == "literal_error":
+        return f"expected {ctx.get('expected', msg)}"
+    if kind.startswith("value_error"):
+        return msg.removeprefix("Value error, ")
+    return msg
+
+
 def _format_errors(source: str, exc: ValidationError) -> str:
+    errors = exc.errors()
+    # A union (slip_gains: a table or "loopshaped"): keep the branch that matches the
+    # kind of value given (a table: the table's errors), without the branch tags.
+    tagged: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    plain: list[dict[str, Any]] = []
+    for e in errors:
+        loc = tuple(e["loc"])
+        tags = [i for i, p in enumerate(loc) if _is_tag(p)]
+        if tags:
+            tagged.setdefault(loc[:tags[0]], []).append(e)
+        else:
+            plain.append(e)
+    for base, group in tagged.items():
+        keep = []
+        for e in group:
+            loc = tuple(e["loc"])
+            tag = loc[len(base)]
+            literal = "[" in str(tag)
+            if literal and len({str(x["loc"][len(base)]) for x in group}) == 1:
+                keep.append({**e, "loc": base})  # only the literal branch failed
+            elif not literal:
+                keep.append({**e, "loc": base + loc[len(base) + 1:]})
+        given = _value_at(errors, base)
+        if not isinstance(given, dict):  # a string or number: the literal branch speaks
+            names = sorted({str(e["loc"][len(base)]) for e in group
+                            if "[" in str(e["loc"][len(base)])})
+            lits = ", ".join(n.removeprefix("literal[").removesuffix("]") for n in names)
+            keep = [{"type": "union", "loc": base, "input": given, "ctx": {},
+                     "msg": f"expected {lits} or a table of values"}]
+        plain += keep
+    # Tuples of fixed length: "rectangle.2 Field required" -> "rectangle: expected 4 values".
+    short: dict[tuple[Any, ...], int] = {}
+    rest: list[dict[str, Any]] = []
+    for e in plain:
+        loc = tuple(e["loc"])
+        if e["type"] == "missing" and loc and isinstance(loc[-1], int):
+            short[loc[:-1]] = max(short.get(loc[:-1], 0), loc[-1] + 1)
+        else:
+            rest.append(e)
     lines = [f"{source}: invalid scenario"]
-    for e in exc.errors():
-        path = ".".join(str(p) for p in e["loc"]) or "(top level)"
+    for loc, n in short.items():
+        value = next(e["input"] for e in plain if tuple(e["loc"][:-1]) == loc)
+        got = len(value) if isinstance(value, list | tuple) else "?"
+        lines.append(f"  {_path(loc)} = {value!r}: expected {n} values, got {got}")
+    for e in rest:
+        loc = tuple(e["loc"])
+        if not loc:  # a check across keys: its message names them
+            lines.append(f"  {_expected(e)}")
+            continue
+        path = _path(loc)
+        if e["type"] == "missing":
+            info = _field(loc)
+            what = f" ({info.description})" if info is not None and info.description else ""
+            lines.append(f"  {path} is missing: expected a value{what}")
+            continue
+        if e["type"] == "extra_forbidden":
+            info = _field(loc[:-1]) if len(loc) > 1 else None
+            model = Scenario if len(loc) == 1 else _model_of(info)
+            known = sorted(model.model_fields) if model is not None else []
+            lines.append(f"  {path} is not a known key" +
+                         (f": expected one of {known}" if known else ""))
+            continue
         value = e.get("input")
         shown = repr(value) if not isinstance(value, dict) else "{...}"
-        lines.append(f"  {path} = {shown}: {e['msg']}")
+        lines.append(f"  {path} = {shown}: {_expected(e)}")
     return "\n".join(lines)
+
+
+def _model_of(info: Any) -> Any:
+    if info is None:
+        return None
+    ann = info.annotation
+    return next((a for a in getattr(ann, "__args__", (ann,))
+                 if isinstance(a, type) and issubclass(a, BaseModel)), None)
+
+
+def _value_at(errors: list[dict[str, Any]], base: tuple[Any, ...]) -> Any:
+    for e in errors:
+        if tuple(e["loc"]) == (*base, e["loc"][len(base)]) and "[" in str(e["loc"][len(base)]):
+            return e.get("input")
+    return None
+
+
+def _path(loc: tuple[Any, ...]) -> str:
+    return ".".join(str(p) for p in loc) or "(top level)"
 
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
@@ -269,11 +453,17 @@ def builtin_text(name: str) -> str:
 
 
 def _read(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
+    """Built-in names first; then a path to a file, or any name ending in ``.toml``."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if isinstance(name_or_path, str) and name_or_path in builtin_names():
+        text, source = builtin_text(name_or_path), f"<builtin {name_or_path}>"
+    elif p.suffix == ".toml" or p.is_file():
         if not p.is_file():
             raise ScenarioError(f"{p}: no such scenario file")
-        text, source = p.read_text(encoding="utf-8"), str(p)
+        try:
+            text, source = p.read_text(encoding="utf-8"), str(p)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"{p}: cannot read the scenario file: {exc}") from None
     else:
         text, source = builtin_text(str(name_or_path)), f"<builtin {name_or_path}>"
     try:
