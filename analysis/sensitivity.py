@@ -1,9 +1,10 @@
 """The paper's claim over a neighbourhood of gains, and the closed loop's known sensitivities.
 
-``MODEL_NOTES.md`` asks that the claim (baseline unstable, model-based stable on the
-paper's bend) be reported over a stated neighbourhood of trajectory gains, and that the
-sensitivities to the desired-slip cap, the lateral relaxation law and the QP weights be
-measured. This script runs the paper's scenario over such grids:
+``docs/theory.md`` (*Known sensitivities of the closed loop*) asks that the claim
+(baseline unstable, model-based stable on the paper's bend) be reported over a stated
+neighbourhood of trajectory gains, and that the sensitivities to the desired-slip cap,
+the lateral relaxation law and the QP weights be measured. This script runs the paper's
+scenario over such grids:
 
 * ``claim``: baseline, model-based/pinv and model-based/qp over 48 gain sets around the
   defaults (k_dpsi in {4, 8, 16, 25} x k_ppsi in {7.5, 15, 30, 60} x k_f in {1, 2, 4});

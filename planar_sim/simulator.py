@@ -10,7 +10,7 @@ gives the equations in full):
 
 1. contact-point velocity in the body frame, ``v_x,i = u - r y_i``,
    ``v_y,i = v + r x_i``;
-2. slip ``s_i`` (Eq. 1 as corrected in MODEL_NOTES, the formula of
+2. slip ``s_i`` (Eq. 1 as corrected in ``docs/theory.md``, the formula of
    :func:`qprover.terramechanics.slip_ratio`);
 3. spin ``J d(omega)/dt = Gamma - R F_t(s)``, advanced linearly-implicitly (one
    backward-Euler Newton step with the local slope dF_t/ds ds/domega), which is stable
@@ -116,7 +116,7 @@ class SanityLimits:
 class SimState:
     """An immutable snapshot of the four-wheel plant.
 
-    Wheel arrays are indexed by the wheel numbering of ``MODEL_NOTES.md`` (0: rear
+    Wheel arrays are indexed by the wheel numbering of ``docs/theory.md`` (0: rear
     right, 1: front right, 2: front left, 3: rear left) and are read-only.
 
     Attributes
@@ -794,7 +794,7 @@ class Simulator:
         Parameters
         ----------
         torques : sequence or array of 4 floats
-            Motor torques Gamma_1..4 [N m], wheels in the order of ``MODEL_NOTES.md``;
+            Motor torques Gamma_1..4 [N m], wheels in the order of ``docs/theory.md``;
             each is saturated at ``+-vehicle.torque_limit``.
 
         Raises

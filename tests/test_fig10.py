@@ -2,7 +2,7 @@
 
 References: the nonlinear one-wheel model (planar_sim.OneWheelSimulator + SlipPI), the
 linear loop of qprover.slip_loop re-derived here as a plain numpy recursion / scipy ODE,
-and the exact slip formula of MODEL_NOTES.md.
+and the exact slip formula of docs/theory.md.
 """
 
 from __future__ import annotations

@@ -33,7 +33,7 @@ DT = 1e-3
 
 
 def _slip(v: float, rw: float) -> float:
-    """Eq. 1 as corrected in MODEL_NOTES, with the 0.05 m/s denominator floor."""
+    """Eq. 1 as corrected in docs/theory.md, with the 0.05 m/s denominator floor."""
     s = (rw - v) / max(abs(rw), abs(v), SLIP_SPEED_FLOOR)
     return min(1.0, max(-1.0, s))
 

@@ -70,7 +70,7 @@ CARRYING = [n for n in preset_names() if _carries_the_rover(n)]
 
 def nonlinear_rhs(cm: ContactModel, veh: VehicleParams, x: np.ndarray, torque: float
                   ) -> np.ndarray:
-    """d(omega, v)/dt of one wheel carrying the quarter mass (MODEL_NOTES, Eq. 3, Eq. 21)."""
+    """d(omega, v)/dt of one wheel carrying the quarter mass (docs/theory.md, Eq. 3, Eq. 21)."""
     omega, v = float(x[0]), float(x[1])
     Fn = (veh.m_c + 4.0 * veh.m_r) * GRAVITY / 4.0
     s = slip_ratio(v, veh.radius * omega)
@@ -163,7 +163,7 @@ def test_hand_derived_values_at_zero_slip() -> None:
     assert op.slope == pytest.approx(k, rel=1e-12)
     assert op.pole == pytest.approx(k * (0.1**2 / 1.03e-2 + 1.0 / m_q) / v0, rel=1e-12)
     assert op.gain == pytest.approx(0.1 / (1.03e-2 * v0), rel=1e-12)
-    # orientation values of MODEL_NOTES (F_m = 29.8 N, l = 40 mm): p about 62 rad/s at 1 m/s
+    # docs/theory.md's sand (F_m = 29.83 N, l = 40.2 mm): p about 62 rad/s at 1 m/s
     assert op.pole * v0 == pytest.approx(62.2, abs=0.2)
 
 
@@ -416,7 +416,7 @@ def test_discrete_stability_matches_jury(v0, s0, kp, ki) -> None:
 
 
 def test_table_i_sampled_loop_unstable_at_low_speed() -> None:
-    # MODEL_NOTES: the literal 1 kHz PI with Table I's gains is unstable below ~1.5 m/s.
+    # docs/stability.md: the literal 1 kHz PI with Table I's gains is unstable below ~1.5 m/s.
     g = PIGains.table_i()
     for v0 in (0.25, 0.5, 1.0):
         assert not analyze(VEH, SAND, v0, 0.0, g, HOLD).stable

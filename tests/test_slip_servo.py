@@ -1,5 +1,5 @@
 """The slip PI (Section III-E, Fig. 9): torque limits, anti-windup after a long
-saturation, the two discretisations against MODEL_NOTES' low-speed instability, and
+saturation, the two discretisations against the low-speed instability (docs/stability.md), and
 golden values. The plant is an independent single wheel written here (explicit Euler
 at 10 us sub-steps between 1 kHz control samples, the ground speed held constant as on
 a treadmill)."""
@@ -111,7 +111,7 @@ def test_no_overshoot_from_windup_after_a_long_saturation(disc):
 
 
 # ---------------------------------------------------------------------------------------
-# Discretisation (MODEL_NOTES, "Known sensitivities")
+# Discretisation (docs/theory.md, "Known sensitivities of the closed loop")
 # ---------------------------------------------------------------------------------------
 
 

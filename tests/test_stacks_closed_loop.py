@@ -55,7 +55,7 @@ def test_model_based_stack_follows_a_straight_line_within_1_cm(stack):
 def test_paper_bend_at_the_default_gains():
     """At the default gains the paper's claim holds on this simulator: the baseline's
     wheels run away in the bend, the model-based stack (Eq. 19) recovers the path.
-    A regression guard on the defaults, not a proof of the claim (MODEL_NOTES: it is
+    A regression guard on the defaults, not a proof of the claim (docs/theory.md: it is
     gain-dependent; docs/control.md reports a neighbourhood of gains)."""
     _, d_mb, _, rim_mb = closed_loop("model-based/pinv", trajectory.RightBend.paper(), 12.0)
     _, _, _, rim_bl = closed_loop("baseline", trajectory.RightBend.paper(), 12.0)

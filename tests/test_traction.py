@@ -32,7 +32,7 @@ def test_patch_is_the_eq21_load_on_the_estimated_soil():
     assert t.patch.Fn == pytest.approx((14.0 + 4.0) * 9.81 / 4.0)  # Eq. 21
     assert t.patch.F_tmax == pytest.approx(CM.max_traction(FN))
     assert t.patch.R_r == pytest.approx(CM.rolling_resistance(FN))
-    # orientation values of MODEL_NOTES: F_tmax = 21.6 N, R_r = 7.0 N
+    # docs/theory.md, the paper's sand in numbers: F_tmax = 21.55 N, R_r = 6.951 N
     assert t.patch.F_tmax == pytest.approx(21.6, abs=0.05)
     assert t.patch.R_r == pytest.approx(7.0, abs=0.05)
 

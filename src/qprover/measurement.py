@@ -33,7 +33,7 @@ class Measurement(NamedTuple):
     yaw_rate : float
         Yaw rate [rad/s] (gyro), positive counter-clockwise.
     wheel_speeds : ndarray, shape (4,)
-        Wheel spin rates omega_i [rad/s] (encoders), wheels 1-4 of ``MODEL_NOTES.md``.
+        Wheel spin rates omega_i [rad/s] (encoders), wheels 1-4 of ``docs/theory.md``.
     """
 
     t: float

@@ -1,7 +1,6 @@
 """Wheel-soil interaction: Bekker-Wong pressure-sinkage and Janosi-Hanamoto shear.
 
-Implements the paper's Eqs. 1-6 as corrected in ``MODEL_NOTES.md`` (see
-``docs/theory.md``):
+Implements the paper's Eqs. 1-6 as corrected in ``docs/theory.md``:
 
 * Eq. 1, slip rate: one formula over all of R^2, ``s = (R w - v) / max(|R w|, |v|)``,
   regularised below :data:`SLIP_SPEED_FLOOR`.
@@ -134,7 +133,7 @@ class Soil:
         """Build a soil with the project's lateral defaults ``mu_ls = tan(phi)``, ``d_ls = K``.
 
         Parameters are as in :class:`Soil`; ``mu_ls`` and ``d_ls`` default to the
-        assumptions of ``MODEL_NOTES.md`` (the same shear law sideways).
+        assumptions of ``docs/theory.md``, *Conventions* (the same shear law sideways).
         """
         phi_ok = check_range("Soil", "phi", phi, gt=0.0, lt=math.pi / 2, unit="rad")
         return cls(
@@ -153,7 +152,7 @@ class Soil:
         """The paper's dry sand (Table I), with ``mu_ls = tan(phi)`` and ``d_ls = K``.
 
         ``mu_ls`` and ``d_ls`` are not in Table I; they are the documented assumptions of
-        ``MODEL_NOTES.md``.
+        ``docs/theory.md``, *Conventions*.
         """
         return cls.from_bekker(
             n=0.705, k_c=6940.0, k_phi=505800.0, c=1150.0, phi=math.radians(31.5), K=0.0115
@@ -732,7 +731,7 @@ def slip_ratio(v: ArrayLike, R_omega: ArrayLike, *, floor: float = SLIP_SPEED_FL
 
     ``s = (R w - v) / max(|R w|, |v|, floor)``, clipped to [-1, 1].
 
-    Above the floor (``max(|v|, |R w|) >= floor``) this is exactly the notes' formula:
+    Above the floor (``max(|v|, |R w|) >= floor``) this is exactly Eq. 1 as corrected:
     Eq. 1's first branch ``1 - v/(R w)`` for ``R w >= v > 0`` and ``R w / v - 1`` (< 0,
     skid) for ``v > R w > 0``. Below it the denominator is held at ``floor`` so that s
     is continuous everywhere, finite at (0, 0), odd under ``(v, R w) -> (-v, -R w)``,

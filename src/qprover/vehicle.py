@@ -1,6 +1,6 @@
 """Vehicle parameters of the four-wheel skid-steering rover and its force geometry.
 
-Frames and wheel numbering follow ``MODEL_NOTES.md``: body frame x forward, y left;
+Frames and wheel numbering (``docs/theory.md``, *Conventions*): body frame x forward, y left;
 wheel 1 rear right (-a, -b), 2 front right (+a, -b), 3 front left (+a, +b), 4 rear
 left (-a, +b). The yaw moment about G is ``M = sum(x_i F_y,i - y_i F_x,i)``.
 """
@@ -92,10 +92,10 @@ class VehicleParams:
 
     @classmethod
     def paper(cls, **overrides: Any) -> VehicleParams:
-        """Table I of the paper plus the notes' assumptions.
+        """Table I of the paper plus the project's documented assumptions.
 
         The yaw inertia (plate plus point masses, 1.52 kg m^2) and the 5 N m motor
-        torque limit are not in Table I; ``MODEL_NOTES.md`` fixes them. Keyword
+        torque limit are not in Table I; ``docs/theory.md``, *Conventions*, fixes them. Keyword
         arguments override single fields.
         """
         m_c, m_r, a, b = 14.0, 1.0, 0.35, 0.23

@@ -7,7 +7,7 @@ For one vehicle geometry (a, b) and a request, the QP is
 with ``x`` the four drawbar pulls DP_i [N], ``t = F* - A_l F_l`` the part of the
 desired wrench F* = (F_X [N], M_psi [N m]) left to the drawbar pulls once the
 estimated lateral forces F_l [N] are accounted for (Eq. 19, corrected as in
-``MODEL_NOTES.md``), ``W = diag(w_X, w_psi)`` and ``eps`` the regularization.
+``docs/theory.md``, *Conventions*), ``W = diag(w_X, w_psi)`` and ``eps`` the regularization.
 
 In the standard form ``1/2 x' P x + q' x`` used by the QP back ends,
 
@@ -82,7 +82,7 @@ def unpack_request(
     """Check one allocation request and return ``(t_X, t_psi, lower, upper)``.
 
     ``t = F* - A_l F_l`` (Eq. 19 with ``A_l`` of Eq. 18 as corrected in
-    ``MODEL_NOTES.md``: ``A_l = [[0,0,0,0],[-a,a,a,-a]]``) as numbers (the caller's
+    ``docs/theory.md``: ``A_l = [[0,0,0,0],[-a,a,a,-a]]``) as numbers (the caller's
     floats, or ints); the bounds come back as lists of 4 numbers.
 
     This is the check every allocator runs on its hot path (about 1 us): lengths,
@@ -218,7 +218,7 @@ class AllocationQP:
 
     @property
     def A_l(self) -> NDArray[np.float64]:
-        """(2, 4) Eq. 18 as corrected in ``MODEL_NOTES.md``."""
+        """(2, 4) Eq. 18 as corrected in ``docs/theory.md``, *Conventions*."""
         a = self.a
         return np.array([[0.0, 0.0, 0.0, 0.0], [-a, a, a, -a]])
 

@@ -4,7 +4,7 @@
 K_i = 1000), saturated at the motor torque limit. There is no derivative term: the slip
 rate is a discontinuous function of (v, R omega) (Fig. 3), as the paper argues.
 
-The measured slip uses the corrected Eq. 1 of ``MODEL_NOTES.md``
+The measured slip uses the corrected Eq. 1 (``docs/theory.md``, *Slip rate*)
 (:func:`~qprover.terramechanics.slip_scalar`) with the encoder's rim speed ``R omega_i``
 and the wheel centre's forward ground speed ``v_x,i = vx - r y_i`` (body velocity plus
 yaw rate times the wheel position).
@@ -15,7 +15,7 @@ Discretisation (``discretisation=``):
     The PI literally, sampled at the control rate with a zero-order hold. Its loop gain
     per sample is about ``R K_p dt ds/domega / J``, with ``ds/domega = R / v`` near
     s = 0: ``R^2 K_p dt / (J v)`` = 2.9 / v [m/s] with Table I at 1 kHz. Above 2, below
-    about 1.5 m/s, the sampled loop is unstable and limit-cycles (``MODEL_NOTES.md``).
+    about 1.5 m/s, the sampled loop is unstable and limit-cycles (``docs/stability.md``).
 ``"implicit"`` (default)
     The proportional term acts on the slip predicted at the end of the period rather
     than the sampled one: ``Gamma = K_p (s* - s_next) + I`` with the linearised wheel

@@ -35,7 +35,7 @@ Anti-windup, two mechanisms:
   clipped); the integrators then keep their value. The stacks do this only with
   ``integrator_hold=True`` (default False, as the paper): with the pseudo-inverse
   allocation, the wound-up speed integral is what frees a rover stuck at rest with a
-  heading error (it cannot pivot on this soil, ``MODEL_NOTES.md``), and holding it
+  heading error (it cannot pivot on this soil, ``docs/theory.md``), and holding it
   left the rover stuck (``docs/control.md``).
 """
 
@@ -69,7 +69,7 @@ class TrackingGains:
     """Gains of the trajectory controller (Eqs. 10-12), SI units.
 
     The paper gives none. The defaults are tuned for the paper's rover (m = 18 kg,
-    I_z = 1.52 kg m^2) on the paper's sand; ``MODEL_NOTES.md`` warns that the
+    I_z = 1.52 kg m^2) on the paper's sand; ``docs/theory.md`` warns that the
     closed-loop verdicts depend on them, so every study should state its gains and
     vary them (see ``docs/control.md``).
 
@@ -89,7 +89,8 @@ class TrackingGains:
         Heading integral gain [N m/(rad s)].
     k_dpsi : float
         Heading derivative gain [N m s/rad]: 8 (damping ratio about 0.84 on the bare
-        inertia) is the "moderate damping" of ``MODEL_NOTES.md``.
+        inertia): a moderate damping, at which the baseline fails on the bend
+        (``docs/results.md``).
     k_f : float
         Distance gain of Eq. 10 [1/m]: the heading correction is atan(k_f d).
     i_limit_X : float

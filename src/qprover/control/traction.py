@@ -28,9 +28,9 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
    ``v_lat,i = vy + r x_i`` and ``v_x,i = vx - r y_i`` are the wheel centre's body-frame
    velocity (r the yaw rate, (x_i, y_i) the wheel position, l the contact length): d_l
    grows with lateral sliding and relaxes as the wheel meets fresh soil, at the rim or
-   the ground speed, whichever is larger (``MODEL_NOTES.md``: relaxing with |R omega|
-   alone locks the stack). It is integrated by backward (implicit) Euler at the control
-   rate, unconditionally stable:
+   the ground speed, whichever is larger (relaxing with |R omega| alone locks the
+   stack: ``docs/theory.md``, *Known sensitivities of the closed loop*). It is
+   integrated by backward (implicit) Euler at the control rate, unconditionally stable:
    ``d_l <- (d_l + dt v_lat) / (1 + dt max(|R omega|, |v_x|) / l)``, then held within
    the simulator's plastic limit ``|d_l| <= lateral_cap d_ls`` (default 5: beyond it
    Eq. 6 is within 0.7 % of saturation and the soil flows, so a long slide does not
@@ -42,8 +42,8 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
    once from the exact inverse and its slope (within 1e-9 of the exact inversion on
    every built-in soil, about 5x faster than the Newton iteration; tested). The
    default cap 0.9 is deliberate: asking a wheel for s = +-1 asks it to spin (or lock)
-   without bound (Fig. 3), and ``MODEL_NOTES.md`` reports that letting s* reach 1 made
-   the model-based stack unstable on most gain sets while 0.9-0.95 kept it stable.
+   without bound (Fig. 3); a cap of 0.99 made the model-based stack run away on every
+   measured gain set (``docs/theory.md``, *Known sensitivities of the closed loop*).
 """
 
 from __future__ import annotations

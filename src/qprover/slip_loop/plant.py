@@ -2,7 +2,7 @@
 
 Model (straight-line motion, one wheel carrying the quarter mass, ``docs/stability.md``)::
 
-    J  d(omega)/dt = Gamma - R F_t(s)              wheel spin (MODEL_NOTES)
+    J  d(omega)/dt = Gamma - R F_t(s)              wheel spin (theory.md)
     m_q dv/dt      = F_t(s) - R_r sign(v)          body, drawbar pull (Eq. 3)
     s = (R omega - v) / max(|R omega|, |v|, floor) slip rate (Eq. 1 as corrected)
 

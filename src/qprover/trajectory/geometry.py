@@ -3,7 +3,7 @@
 Every segment is a planar curve of constant or linearly varying curvature, given by its
 start pose and its length, and parametrised by the arc length ``u`` from its start
 (``0 <= u <= length``). Curvature is positive to the left (counter-clockwise turning),
-as the heading psi in ``MODEL_NOTES.md``.
+as the heading psi (``docs/theory.md``, *Conventions*).
 
 * :class:`Straight` and :class:`Arc` have exact closed forms.
 * :class:`Clothoid` (curvature linear in u) has an exact heading; its position is the

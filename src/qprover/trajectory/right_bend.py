@@ -2,15 +2,15 @@
 acceleration, with a minimum radius of curvature of 0.54 m.
 
 The paper gives only the cruise speed and the minimum radius. The project fixes the
-rest (``MODEL_NOTES.md``, "The manoeuvre"; the same choice as the independent
-re-implementation quoted under "Known sensitivities"):
+rest (``docs/control.md``, *Reference paths*; close to the manoeuvre of an independent
+re-implementation of the stack: 1 m/s^2 to 1.7 m/s, 0.3 m clothoids, >= 4 s of straight):
 
 * acceleration from rest at 1 m/s^2 to 1.7 m/s (1.7 s, 1.445 m);
 * a 2.0 m straight lead-in, so the rover cruises for 0.33 s before the bend;
 * a 0.3 m clothoid from curvature 0 to -1/0.54 m^-1 (turning right), a 0.54 m-radius
   arc, and a 0.3 m clothoid back to 0, turning right by 90 deg in all: each clothoid
   turns by 0.278 rad, the arc by the remaining 1.015 rad (0.548 m of arc);
-* an 8 m straight run-out: 4.7 s at 1.7 m/s, more than the >= 4 s the notes ask for, so
+* an 8 m straight run-out: 4.7 s at 1.7 m/s, more than 4 s, so
   a divergence that appears about 3.5 s after the bend is inside the run.
 
 The path starts at the origin heading along +x and ends heading along -y.
