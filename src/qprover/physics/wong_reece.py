@@ -1,0 +1,469 @@
+"""Wong-Reece rigid-wheel model: stress distributions integrated over the contact angle.
+
+Compiled scalar kernels, no validation (the public API :mod:`qprover.wong_reece`
+validates). The equations are those of issue 13, stated in ``docs/wong-reece.md``:
+theta is measured from the vertical at the wheel's bottom, positive towards the front;
+``theta1 = arccos(1 - z/R)`` is the entry angle, ``theta_m = kappa theta1`` with
+``kappa = a0 + a1 s`` (clamped to [0, 1]) the angle of the largest normal stress and
+``theta2 = -lambda theta1`` the exit angle.
+
+Quadrature
+----------
+Both intervals are integrated by Gauss-Legendre after a change of variable that maps
+the interval onto u in [0, 1] with the point where sigma vanishes at u = 0:
+
+* front, ``[theta_m, theta1]``: ``theta = theta1 (1 - (1 - kappa) u^q)``;
+* rear, ``[theta2, theta_m]``: ``theta = theta1 (-lambda + (kappa + lambda) u^q)``.
+
+Near its zero, sigma behaves as ``(distance)^n``; with the power map the integrand
+behaves as ``u^(q (n + 1) - 1)`` times a smooth function, which Gauss-Legendre resolves
+far better than the raw ``(distance)^n`` (whose derivative is infinite for n < 1). The
+same map makes the rear stress at node u equal to the front stress at node u (the
+issue's rear law maps ``[theta2, theta_m]`` linearly onto ``[theta_m, theta1]``), so one
+power evaluation serves both intervals. Every angle is ``theta1`` times a function of u
+alone, so ``dW/dtheta1`` is integrated in the same pass (analytic, for the Newton solve
+of the sinkage).
+
+Parameter array
+---------------
+:func:`wr_params` builds the flat float64 array that every kernel takes; its layout is
+given by the ``WR_*`` index constants below, used by the builder and the kernels alike.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..compiled import jit
+
+__all__ = [
+    "WR_A0",
+    "WR_A1",
+    "WR_B",
+    "WR_C",
+    "WR_K",
+    "WR_KEQ",
+    "WR_KRN",
+    "WR_KY",
+    "WR_LAMBDA",
+    "WR_MAXIT",
+    "WR_N",
+    "WR_NODES",
+    "WR_Q",
+    "WR_R",
+    "WR_SIZE",
+    "WR_STATUS_NOT_CONVERGED",
+    "WR_STATUS_OK",
+    "WR_STATUS_SUNK",
+    "WR_TANPHI",
+    "WR_TOL",
+    "gauss_nodes",
+    "wr_integrals",
+    "wr_lateral_force",
+    "wr_params",
+    "wr_solve",
+    "wr_wheel_forces",
+]
+
+# -- layout of the parameter array ---------------------------------------------------
+WR_R = 0  #: wheel radius R [m]
+WR_B = 1  #: wheel width b [m]
+WR_N = 2  #: sinkage exponent n [-]
+WR_KEQ = 3  #: k_eq = k_c / b + k_phi [N/m^(n+2)]
+WR_KRN = 4  #: k_eq R^n [N/m^2]: the stress scale
+WR_C = 5  #: cohesion c [Pa]
+WR_TANPHI = 6  #: tan(phi) [-]
+WR_K = 7  #: longitudinal shear modulus K [m]
+WR_A0 = 8  #: a0 of theta_m = (a0 + a1 s) theta1 [-]
+WR_A1 = 9  #: a1 [-]
+WR_LAMBDA = 10  #: rear ratio lambda, theta2 = -lambda theta1 [-]
+WR_KY = 11  #: lateral shear modulus K_y [m]
+WR_Q = 12  #: exponent q of the quadrature's power map [-]
+WR_TOL = 13  #: relative tolerance of the sinkage solve |W - Fn| <= tol Fn [-]
+WR_MAXIT = 14  #: iteration cap of the sinkage solve [-]
+WR_SIZE = 15  #: length of the array
+
+#: Gauss-Legendre nodes per interval (chosen by the convergence test, docs/wong-reece.md).
+WR_NODES = 10
+#: Default exponent of the power map u -> u^q.
+WR_MAP_POWER = 2.0
+
+#: Solve status: converged to tolerance.
+WR_STATUS_OK = 0
+#: Solve status: the iteration cap was reached (the best iterate is returned).
+WR_STATUS_NOT_CONVERGED = 1
+#: Solve status: W(theta1 = pi/2) < Fn, the wheel sinks past its radius (z = R returned).
+WR_STATUS_SUNK = 2
+
+_HALF_PI = 0.5 * math.pi
+
+
+def gauss_nodes(m: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Legendre nodes and weights on [0, 1] (``m`` of each).
+
+    Parameters
+    ----------
+    m : int
+        Node count, ``m >= 1``.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Nodes u in (0, 1) [-] and weights summing to 1 [-].
+    """
+    x, w = np.polynomial.legendre.leggauss(int(m))
+    return np.ascontiguousarray(0.5 * (x + 1.0)), np.ascontiguousarray(0.5 * w)
+
+
+_GL_U, _GL_W = gauss_nodes(WR_NODES)
+
+
+def wr_params(
+    *,
+    R: float,
+    b: float,
+    n: float,
+    k_c: float,
+    k_phi: float,
+    c: float,
+    phi: float,
+    K: float,
+    a0: float = 0.4,
+    a1: float = 0.15,
+    rear_ratio: float = 0.0,
+    K_y: float | None = None,
+    q: float = WR_MAP_POWER,
+    tol: float = 1e-12,
+    maxit: int = 40,
+) -> NDArray[np.float64]:
+    """Build the flat parameter array of the kernels (no validation).
+
+    Parameters
+    ----------
+    R, b : float
+        Wheel radius and width [m].
+    n, k_c, k_phi : float
+        Bekker exponent [-], cohesive [N/m^(n+1)] and frictional [N/m^(n+2)] moduli.
+    c, phi, K : float
+        Cohesion [Pa], friction angle [rad], shear modulus [m].
+    a0, a1 : float
+        Coefficients of ``theta_m = (a0 + a1 s) theta1`` [-].
+    rear_ratio : float
+        lambda of ``theta2 = -lambda theta1`` [-].
+    K_y : float, optional
+        Lateral shear modulus [m]; defaults to K.
+    q : float
+        Exponent of the quadrature's power map [-].
+    tol : float
+        Relative tolerance of the sinkage solve [-].
+    maxit : int
+        Iteration cap of the sinkage solve.
+
+    Returns
+    -------
+    ndarray
+        ``(WR_SIZE,)`` float64, laid out by the ``WR_*`` constants.
+    """
+    p = np.zeros(WR_SIZE)
+    k_eq = k_c / b + k_phi
+    p[WR_R] = R
+    p[WR_B] = b
+    p[WR_N] = n
+    p[WR_KEQ] = k_eq
+    p[WR_KRN] = k_eq * R**n
+    p[WR_C] = c
+    p[WR_TANPHI] = math.tan(phi)
+    p[WR_K] = K
+    p[WR_A0] = a0
+    p[WR_A1] = a1
+    p[WR_LAMBDA] = rear_ratio
+    p[WR_KY] = K if K_y is None else K_y
+    p[WR_Q] = q
+    p[WR_TOL] = tol
+    p[WR_MAXIT] = maxit
+    return p
+
+
+@jit
+def _shear(
+    sig: float, dsig: float, g: float, th1: float, s1: float, c1: float, th: float,
+    sth: float, cth: float, rho: float, locked: bool, R: float, c: float, t: float,
+    K: float,
+) -> tuple[float, float]:
+    """Shear stress tau [Pa] at theta = g theta1 and d tau / d theta1 [Pa/rad].
+
+    ``j = R [(theta1 - theta) - rho (sin theta1 - sin theta)]`` with ``rho = v/(R w)``
+    (``1 - s`` driving, ``1/(1 + s)`` skidding); ``tau = sign(j) (c + sigma tan phi)
+    (1 - exp(-|j|/K))``; a locked wheel (``rho`` infinite) has the saturated
+    ``tau = -(c + sigma tan phi)``.
+    """
+    cap = c + sig * t
+    if locked:
+        return -cap, -t * dsig
+    j = R * ((th1 - th) - rho * (s1 - sth))
+    dj = R * ((1.0 - g) - rho * (c1 - g * cth))
+    e = math.exp(-abs(j) / K)
+    frac = 1.0 - e
+    if j < 0.0:
+        frac = -frac
+    return cap * frac, t * dsig * frac + cap * e * dj / K
+
+
+@jit
+def wr_integrals(
+    s: float, th1: float, p: NDArray[np.float64], us: NDArray[np.float64],
+    ws: NDArray[np.float64],
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The contact integrals at slip s and entry angle theta1 (one quadrature pass).
+
+    Parameters
+    ----------
+    s : float
+        Slip [-] in [-1, 1]: ``(R w - v)/(R w)`` driving (s >= 0), ``R w / v - 1``
+        skidding (s < 0), -1 for a locked wheel.
+    th1 : float
+        Entry angle theta1 [rad] in (0, pi/2].
+    p : ndarray
+        Parameter array (:func:`wr_params`).
+    us, ws : ndarray
+        Gauss-Legendre nodes and weights on [0, 1] (:func:`gauss_nodes`).
+
+    Returns
+    -------
+    tuple of float
+        ``(W [N], dW/dtheta1 [N/rad], DP [N], T [N m], H [N], R_s [N], Fy_max [N],
+        theta_m [rad])``: vertical force, its slope, drawbar pull ``H - R_s``, torque,
+        thrust ``R b int tau cos``, soil resistance ``R b int sigma sin``, lateral
+        capacity ``R b int (c + sigma tan phi)``, angle of the largest normal stress.
+    """
+    R = p[WR_R]
+    n = p[WR_N]
+    krn = p[WR_KRN]
+    c = p[WR_C]
+    t = p[WR_TANPHI]
+    K = p[WR_K]
+    lam = p[WR_LAMBDA]
+    q = p[WR_Q]
+    kappa = p[WR_A0] + p[WR_A1] * s
+    if kappa < 0.0:
+        kappa = 0.0
+    elif kappa > 1.0:
+        kappa = 1.0
+    locked = False
+    if s >= 0.0:
+        rho = 1.0 - s
+    elif s > -1.0 + 1e-12:
+        rho = 1.0 / (1.0 + s)
+    else:
+        rho = 0.0
+        locked = True
+    s1 = math.sin(th1)
+    c1 = math.cos(th1)
+    fk = 1.0 - kappa
+    rk = kappa + lam
+    W = 0.0
+    dW = 0.0
+    H = 0.0
+    Rs = 0.0
+    T = 0.0
+    Fy = 0.0
+    for i in range(us.shape[0]):
+        u = us[i]
+        v = u**q
+        dv = ws[i] * q * v / u  # weight times dv/du
+        # front angle theta_f = theta1 - 2B, A = theta1 - B (half-angle identities)
+        B = 0.5 * th1 * fk * v
+        sB = math.sin(B)
+        cB = math.cos(B)
+        sA = s1 * cB - c1 * sB
+        cA = c1 * cB + s1 * sB
+        sf = sA * cB - cA * sB
+        cf = cA * cB + sA * sB
+        D = 2.0 * sA * sB  # cos(theta_f) - cos(theta1) >= 0
+        gf = 1.0 - fk * v
+        if D > 0.0:
+            sig = krn * math.exp(n * math.log(D))
+            bsb = B / sB if B > 1e-8 else 1.0
+            ratio = cA / sA + bsb * sf / (th1 * sA)  # (sin th1 - g sin th_f) / D
+            dsig = n * sig * ratio
+        else:
+            sig = 0.0
+            dsig = 0.0
+        cap = c + sig * t
+        # front interval
+        hf = fk * dv
+        if hf > 0.0:
+            thf = th1 * gf
+            tau, dtau = _shear(sig, dsig, gf, th1, s1, c1, thf, sf, cf, rho, locked, R, c, t, K)
+            W += hf * (sig * cf + tau * sf)
+            dW += hf * (dsig * cf - sig * sf * gf + dtau * sf + tau * cf * gf)
+            H += hf * tau * cf
+            Rs += hf * sig * sf
+            T += hf * tau
+            Fy += hf * cap
+        # rear interval: same sigma as the front node (linear map of the issue's law)
+        hr = rk * dv
+        if hr > 0.0:
+            gr = -lam + rk * v
+            thr = th1 * gr
+            sr = math.sin(thr)
+            cr = math.cos(thr)
+            tau, dtau = _shear(sig, dsig, gr, th1, s1, c1, thr, sr, cr, rho, locked, R, c, t, K)
+            W += hr * (sig * cr + tau * sr)
+            dW += hr * (dsig * cr - sig * sr * gr + dtau * sr + tau * cr * gr)
+            H += hr * tau * cr
+            Rs += hr * sig * sr
+            T += hr * tau
+            Fy += hr * cap
+    Rb = R * p[WR_B] * th1
+    W *= Rb
+    H *= Rb
+    Rs *= Rb
+    Fy *= Rb
+    dW = W / th1 + Rb * dW
+    T *= R * Rb
+    return W, dW, H - Rs, T, H, Rs, Fy, kappa * th1
+
+
+@jit
+def _initial_angle(Fn: float, p: NDArray[np.float64]) -> float:
+    """Cold start: theta1 from the flat-plate estimate.
+
+    ``Fn = (3 - n)/3 b k_eq sqrt(2R) z^(n + 1/2)`` (the paper's Eq. 2 with ``k_eq``).
+    """
+    R = p[WR_R]
+    n = p[WR_N]
+    f = max(3.0 - n, 0.5) / 3.0 * p[WR_B] * p[WR_KEQ] * math.sqrt(2.0 * R)
+    z = (Fn / f) ** (1.0 / (n + 0.5))
+    if z >= R:
+        return _HALF_PI
+    return math.acos(1.0 - z / R)
+
+
+@jit
+def wr_solve(
+    s: float, Fn: float, th_guess: float, p: NDArray[np.float64], us: NDArray[np.float64],
+    ws: NDArray[np.float64],
+) -> tuple[float, float, float, float, float, float, float, float, float, int, int]:
+    """Solve W(theta1) = Fn for the entry angle and return the forces there.
+
+    Newton's method on theta1 with the analytic slope, inside a bracket that starts as
+    [0, pi/2] and shrinks with every evaluation; a step that leaves the bracket is
+    replaced by bisection (the end pi/2 is tried once, to detect a wheel that sinks
+    past its radius). Stops when ``|W - Fn| <= tol Fn``; the forces returned are those
+    of the last evaluation, so W is consistent with them.
+
+    Parameters
+    ----------
+    s : float
+        Slip [-] in [-1, 1].
+    Fn : float
+        Normal load [N], >= 0 (0 gives a wheel out of contact: everything 0).
+    th_guess : float
+        Warm start theta1 [rad]; <= 0 or NaN for a cold start.
+    p, us, ws : ndarray
+        Parameter array, quadrature nodes and weights.
+
+    Returns
+    -------
+    tuple
+        ``(theta1 [rad], W [N], DP [N], T [N m], H [N], R_s [N], Fy_max [N],
+        theta_m [rad], dW/dtheta1 [N/rad], iterations, status)``.
+    """
+    if not Fn > 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, WR_STATUS_OK
+    tol = p[WR_TOL] * Fn
+    maxit = int(p[WR_MAXIT])
+    th = th_guess
+    if not (th > 0.0):
+        th = _initial_angle(Fn, p)
+    elif th > _HALF_PI:
+        th = _HALF_PI
+    lo = 0.0
+    hi = _HALF_PI
+    tried_hi = False
+    W = dW = DP = T = H = Rs = Fy = thm = 0.0
+    it = 0
+    status = WR_STATUS_NOT_CONVERGED
+    while it < maxit:
+        it += 1
+        W, dW, DP, T, H, Rs, Fy, thm = wr_integrals(s, th, p, us, ws)
+        F = W - Fn
+        if abs(F) <= tol:
+            status = WR_STATUS_OK
+            break
+        if th >= _HALF_PI:
+            tried_hi = True
+        if F < 0.0:
+            lo = th
+            if tried_hi and th >= _HALF_PI:
+                status = WR_STATUS_SUNK
+                break
+        else:
+            hi = th
+        nxt = th - F / dW if dW > 0.0 else -1.0
+        if not (lo < nxt < hi):
+            if hi >= _HALF_PI and not tried_hi and nxt >= hi:
+                nxt = _HALF_PI
+            else:
+                nxt = 0.5 * (lo + hi)
+        if hi - lo <= 4e-16 * hi:
+            break
+        th = nxt
+    return th, W, DP, T, H, Rs, Fy, thm, dW, it, status
+
+
+@jit
+def wr_wheel_forces(
+    s: float, Fn: float, z_guess: float, p: NDArray[np.float64]
+) -> tuple[float, float, float, float, float, float, int]:
+    """The plant's entry point: sinkage and forces of one wheel, warm-started.
+
+    Parameters
+    ----------
+    s : float
+        Slip [-] in [-1, 1] (the plant's slip rate).
+    Fn : float
+        Normal load [N] (<= 0: out of contact, everything 0).
+    z_guess : float
+        Previous sinkage [m] as the warm start (<= 0: cold start).
+    p : ndarray
+        Parameter array (:func:`wr_params`); the plant should use a tolerance near
+        1e-8 (``WR_TOL``).
+
+    Returns
+    -------
+    tuple
+        ``(z [m], DP [N], T [N m], W [N], R_s [N], Fy_max [N], status)``: sinkage,
+        drawbar pull, torque, the vertical force reached (the check of W = Fn), the
+        soil resistance part of DP (``DP = H - R_s``), the lateral capacity and the
+        solve status (``WR_STATUS_*``). Uses ``WR_NODES`` nodes per interval.
+    """
+    R = p[WR_R]
+    th0 = -1.0
+    if z_guess > 0.0:
+        x = 1.0 - z_guess / R
+        th0 = math.acos(x) if x > 0.0 else _HALF_PI
+    th, W, DP, T, _H, Rs, Fy, _thm, _dW, _it, status = wr_solve(s, Fn, th0, p, _GL_U, _GL_W)
+    z = R * (1.0 - math.cos(th))
+    return z, DP, T, W, Rs, Fy, status
+
+
+@jit
+def wr_lateral_force(d_l: float, fy_max: float, K_y: float) -> float:
+    """Lateral force [N] of a contact with lateral patch displacement d_l [m].
+
+    ``F_y = -sign(d_l) Fy_max (1 - exp(-|d_l| / K_y))``: the Wong-Reece lateral capacity
+    ``Fy_max = R b int (c + sigma tan phi) dtheta`` [N] mobilised by the displacement
+    state the plant already carries (Ishigami et al. 2007's lateral shear law with the
+    residence-time displacement replaced by a relaxing state, ``docs/wong-reece.md``).
+    """
+    mag = -fy_max * math.expm1(-abs(d_l) / K_y)
+    if d_l > 0.0:
+        return -mag
+    if d_l < 0.0:
+        return mag
+    return 0.0
