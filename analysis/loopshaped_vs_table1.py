@@ -5,7 +5,7 @@ Runs the paper's bend with each model-based stack twice: the slip PI at Table I'
 ``qprover.slip_loop.loopshape`` (targets: crossover >= 5 rad/s, PM >= 45 deg, Ms <= 2).
 Prints the main job's metrics side by side and writes ``comparison.json``::
 
-    .venv/bin/python analysis/loopshaped_vs_table1.py --out results/loopshaped
+    .venv/bin/python -m analysis.loopshaped_vs_table1 --out results/loopshaped
 """
 
 from __future__ import annotations

@@ -18,10 +18,10 @@ scenario over such grids:
   a force priority while nearly stopped (``low_speed_allocator_options``, weights
   (3, 1/b), below 0.15 m/s and below 0.3 m/s).
 
-``qp-exact`` solves the same QP as ``qp`` exactly and five times faster, so the
+``qp-exact`` solves the same QP as ``qp`` exactly and faster (``docs/results.md``), so the
 sensitivity studies use it. Usage::
 
-    .venv/bin/python analysis/sensitivity.py --out results/sensitivity [--jobs 2]
+    .venv/bin/python -m analysis.sensitivity --out results/sensitivity [--jobs 2]
 
 Writes ``runs.parquet`` (one row per run) and ``summary.json``, and prints the tables
 that ``docs/results.md`` quotes.

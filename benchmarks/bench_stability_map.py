@@ -23,7 +23,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from planar_sim.studies.stability_map import run_stability_map
+from analysis.stability_map import run_stability_map
 
 SPEC = textwrap.dedent("""\
     name = "bench"

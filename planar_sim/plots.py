@@ -20,8 +20,7 @@ from matplotlib.figure import Figure
 
 from qprover.metrics import StabilityCriterion
 
-from .runner import RunResult, build_vehicle
-from .soil_report import save_figure
+from .runner import RunResult, build_vehicle, write_atomic
 
 __all__ = [
     "plot_allocation",
@@ -34,6 +33,15 @@ __all__ = [
     "save_comparison_figures",
     "save_run_figures",
 ]
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    """Write a figure atomically (temporary file, then rename; mode per the umask), close it."""
+    fmt = path.suffix.lstrip(".") or "png"
+    try:
+        return write_atomic(path, lambda p: fig.savefig(p, dpi=120, format=fmt))
+    finally:
+        plt.close(fig)
+
 
 _WHEEL_NAMES = ("1 rear right", "2 front right", "3 front left", "4 rear left")
 

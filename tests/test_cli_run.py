@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 from typer.testing import CliRunner
 
-from planar_sim.cli import app
+from analysis.cli import app
 
 runner = CliRunner()
 SHORT = ["--set", "duration_s=1.0"]
@@ -32,7 +32,7 @@ def test_compare_two_stacks(tmp_path: Path) -> None:
     res = runner.invoke(app, ["compare", "straight", "--controllers", "baseline,model-based/pinv",
                               *SHORT, "--out", str(tmp_path), "-q", "--no-figures"])
     assert res.exit_code == 0, res.output
-    comp = json.loads((tmp_path / "comparison.json").read_text())
+    comp = json.loads((tmp_path / "comparison.json").read_text())["stacks"]
     assert set(comp) == {"baseline", "model-based/pinv"}
     assert "rms_cross_track_m" in comp["baseline"]
     assert (tmp_path / "model-based_pinv" / "log.parquet").exists()
@@ -76,7 +76,7 @@ def test_ctrl_c_during_compare_keeps_what_ran(tmp_path: Path, monkeypatch) -> No
     real_run = runner_mod.ClosedLoop.run
     calls = {"n": 0}
 
-    def run_then_interrupt(self, progress=None):  # type: ignore[no-untyped-def]
+    def run_then_interrupt(self, progress=None, **kw):  # type: ignore[no-untyped-def]
         calls["n"] += 1
         if calls["n"] == 2:  # Ctrl-C in the second stack, after 300 control steps
             ctrl = self.controller
@@ -90,14 +90,24 @@ def test_ctrl_c_during_compare_keeps_what_ran(tmp_path: Path, monkeypatch) -> No
                 return real_step(t, m)
 
             ctrl.step = step
-        return real_run(self, progress)
+        return real_run(self, progress, **kw)
 
     monkeypatch.setattr(runner_mod.ClosedLoop, "run", run_then_interrupt)
     res = runner.invoke(app, ["compare", "straight", "--controllers",
                               "baseline,model-based/pinv,model-based/qp", *SHORT,
                               "--out", str(tmp_path), "-q", "--no-figures"])
     assert res.exit_code == 130, res.output
-    comp = json.loads((tmp_path / "comparison.json").read_text())
-    assert list(comp) == ["baseline", "model-based/pinv"]  # the third never started
+    assert "Traceback" not in res.output
+    record = json.loads((tmp_path / "comparison.json").read_text())
+    assert record["complete"] is False and record["interrupted"] is True
+    assert record["not_run"] == ["model-based/qp"]  # the third never started
+    comp = record["stacks"]
+    assert list(comp) == ["baseline", "model-based/pinv"]
+    assert comp["baseline"]["partial"] is False and comp["baseline"]["status"] == "stable"
     assert comp["model-based/pinv"]["partial"] is True
+    assert comp["model-based/pinv"]["status"] == "interrupted"
     assert len(pd.read_parquet(tmp_path / "model-based_pinv" / "log.parquet")) == 300
+    meta = json.loads((tmp_path / "model-based_pinv" / "metrics.json").read_text())
+    assert meta["partial"] is True and meta["status"] == "interrupted"
+    assert meta["recovered"] is False and meta["diverged_at_s"] is None
+    assert "interrupted: 1 of 3 stacks finished" in res.output

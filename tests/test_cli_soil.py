@@ -6,7 +6,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from planar_sim.cli import app
+from analysis.cli import app
 
 runner = CliRunner()
 

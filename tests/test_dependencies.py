@@ -1,4 +1,12 @@
-"""The dependency rule: qprover <- planar_sim <- analysis, checked on the source's imports."""
+"""The dependency rule: qprover <- planar_sim <- analysis, checked on the source's imports.
+
+* ``src/qprover`` (the controller library) imports neither ``planar_sim`` nor ``analysis``
+  nor any optional dependency at module level (those are imported on demand, or guarded
+  by :mod:`qprover.extras`);
+* ``planar_sim`` (the plant and host) never imports ``analysis``;
+* no module outside ``src/qprover`` imports a private qprover module (``qprover._x`` or
+  ``qprover.pkg._x``).
+"""
 
 from __future__ import annotations
 
@@ -10,38 +18,97 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _imported_top_levels(path: Path) -> set[str]:
+def _imported_modules(path: Path, *, top_level_only: bool = False) -> set[str]:
+    """Absolute module names imported by a file (``from x import y`` gives x and x.y).
+
+    ``top_level_only`` keeps the imports executed when the module is imported (not those
+    inside functions or classes).
+    """
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
+    if top_level_only:  # imports under module-level if/try blocks count too
+        stack, nodes = list(tree.body), []
+        while stack:
+            n = stack.pop()
+            nodes.append(n)
+            if isinstance(n, ast.If | ast.Try | ast.With):
+                stack.extend(ast.iter_child_nodes(n))
     names: set[str] = set()
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
+            names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
     return names
+
+
+def _imported_top_levels(path: Path, **kw: bool) -> set[str]:
+    return {m.split(".")[0] for m in _imported_modules(path, **kw)}
+
+
+def _rel(p: Path) -> str:
+    return str(p.relative_to(ROOT))
+
+
+def _is_private_qprover_module(name: str) -> bool:
+    """``qprover._x`` or ``qprover.pkg._x`` that is a module (a private *name* imported
+    from a public module is not a module and is not flagged)."""
+    parts = name.split(".")
+    if parts[0] != "qprover" or not any(p.startswith("_") for p in parts[1:]):
+        return False
+    where = ROOT / "src" / Path(*parts)
+    return where.with_suffix(".py").is_file() or (where / "__init__.py").is_file()
 
 
 LIB_FILES = sorted((ROOT / "src" / "qprover").rglob("*.py"))
 SIM_FILES = sorted((ROOT / "planar_sim").rglob("*.py"))
+ANALYSIS_FILES = sorted((ROOT / "analysis").rglob("*.py"))
+OUTSIDE_FILES = sorted(
+    p for d in ("planar_sim", "analysis", "tests", "benchmarks") for p in (ROOT / d).rglob("*.py")
+)
+#: What the core install does not have (the extras); src/qprover imports them on demand.
+OPTIONAL = {"pandas", "pyarrow", "matplotlib", "typer", "rich", "pydantic", "cvxpy",
+            "qpsolvers", "daqp", "quadprog", "pymunk", "dask", "distributed"}
 
 
 def test_there_is_code_to_check() -> None:
-    assert len(LIB_FILES) >= 5 and len(SIM_FILES) >= 2
+    assert len(LIB_FILES) >= 5 and len(SIM_FILES) >= 2 and len(ANALYSIS_FILES) >= 5
 
 
-@pytest.mark.parametrize("path", LIB_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize("path", LIB_FILES, ids=_rel)
 def test_library_imports_no_simulator(path: Path) -> None:
     bad = _imported_top_levels(path) & {"planar_sim", "analysis", "pymunk"}
-    assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}: qprover must stay pure"
+    assert not bad, f"{_rel(path)} imports {sorted(bad)}: qprover must stay pure"
 
 
-@pytest.mark.parametrize("path", SIM_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize("path", LIB_FILES, ids=_rel)
+def test_library_imports_no_extra_at_import_time(path: Path) -> None:
+    bad = _imported_top_levels(path, top_level_only=True) & OPTIONAL
+    assert not bad, (f"{_rel(path)} imports {sorted(bad)} at module level: the core install "
+                     "lacks them; import them where they are used")
+
+
+@pytest.mark.parametrize("path", SIM_FILES, ids=_rel)
 def test_simulator_imports_no_analysis(path: Path) -> None:
     bad = _imported_top_levels(path) & {"analysis"}
-    assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+    assert not bad, f"{_rel(path)} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("path", OUTSIDE_FILES, ids=_rel)
+def test_no_private_qprover_module_outside_the_library(path: Path) -> None:
+    private = sorted(m for m in _imported_modules(path) if _is_private_qprover_module(m))
+    assert not private, f"{_rel(path)} imports private qprover modules {private}"
 
 
 def test_checker_detects_a_violation(tmp_path: Path) -> None:
     f = tmp_path / "x.py"
-    f.write_text("import os\nfrom planar_sim.simulator import Simulator\n")
+    f.write_text("import os\nfrom planar_sim.simulator import Simulator\n"
+                 "from qprover.slip_loop import _freq\n"
+                 "def f():\n    import pandas\n")
     assert "planar_sim" in _imported_top_levels(f)
+    assert _is_private_qprover_module("qprover.slip_loop._freq")
+    assert "qprover.slip_loop._freq" in _imported_modules(f)
+    assert not _is_private_qprover_module("qprover.terramechanics._shear_fraction")
+    assert "pandas" in _imported_top_levels(f)
+    assert "pandas" not in _imported_top_levels(f, top_level_only=True)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planar_sim.studies.fig10 import (
+from analysis.fig10 import (
     FIG10_S_REF,
     fig10_study,
     linear_prediction,

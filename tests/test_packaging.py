@@ -29,3 +29,20 @@ def test_every_subpackage_is_declared() -> None:
 def test_typed_markers() -> None:
     assert (ROOT / "src" / "qprover" / "py.typed").exists()
     assert (ROOT / "planar_sim" / "py.typed").exists()
+    assert (ROOT / "analysis" / "py.typed").exists()
+
+
+def test_study_specs_ship_as_package_data() -> None:
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert "specs/*.toml" in data["package-data"]["analysis"]
+    assert list((ROOT / "analysis" / "specs").glob("*.toml"))
+
+
+def test_core_dependencies_are_light() -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    core = {d.split(">")[0].split("<")[0].split("=")[0].strip() for d in project["dependencies"]}
+    assert core == {"numpy", "scipy", "osqp", "numba"}
+    extras = project["optional-dependencies"]
+    assert {"sim", "sweep", "solvers", "all", "dev"} <= set(extras)
+    assert any(d.startswith("pymunk") and "<8" in d for d in extras["sim"])
+    assert project["scripts"]["qprover"] == "analysis.cli:app"

@@ -1,4 +1,4 @@
-"""The slip-loop study's files and the plotting functions (data in, Figure out)."""
+"""The slip-loop study (data from qprover, files from analysis) and its plots."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import pytest
 from matplotlib.figure import Figure
 
+from analysis.slip_loop_study import write_slip_loop_study
 from qprover.errors import ParameterError
 from qprover.slip_loop import (
     PIGains,
@@ -36,19 +37,21 @@ def _strict(text: str):
 
 @pytest.mark.slow
 def test_study_writes_figures(tmp_path) -> None:
-    study = slip_loop_study(tmp_path, v0=(0.5, 2.0), s0=(-0.5, 0.5))
-    names = {p.name for p in study.files}
+    _, files = write_slip_loop_study(tmp_path, v0=(0.5, 2.0), s0=(-0.5, 0.5))
+    names = {p.name for p in files}
     assert len(names) == 2 + 2 * 4 + 2 * 2  # JSON, maps, Bode and Nyquist per gain set
     assert "margin_map_table-i_c2d-forward-1000-hz.png" in names
     assert {"bode_table-i.png", "nyquist_fig10.png"} <= names
-    for p in study.files:
+    for p in files:
         assert p.exists() and p.stat().st_size > 0
+        if p.suffix == ".png":
+            assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_study_writes_margins_and_loopshaped(tmp_path) -> None:
     v0, s0 = (0.5, 2.0), (-0.5, 0.5)
-    study = slip_loop_study(tmp_path, v0=v0, s0=s0, figures=False)
-    assert {p.name for p in study.files} == {"margins.json", "loopshaped.json"}
+    study, files = write_slip_loop_study(tmp_path, v0=v0, s0=s0, figures=False)
+    assert {p.name for p in files} == {"margins.json", "loopshaped.json"}
     m = _strict((tmp_path / "margins.json").read_text())
     rows = m["rows"]
     # 2 gain sets x 4 samplings x 4 points + 2 loop-shaped designs x 4 points
@@ -71,7 +74,20 @@ def test_study_writes_margins_and_loopshaped(tmp_path) -> None:
 
 def test_study_rejects_unknown_soil(tmp_path) -> None:
     with pytest.raises(ParameterError, match="preset"):
-        slip_loop_study(tmp_path, soil="moon-dust", figures=False)
+        slip_loop_study(soil="moon-dust")
+    with pytest.raises(ParameterError, match="preset"):
+        write_slip_loop_study(tmp_path, soil="moon-dust", figures=False)
+    assert not any(tmp_path.iterdir())
+
+
+def test_library_study_writes_no_files(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    steps: list[tuple[str, int, int]] = []
+    study = slip_loop_study(v0=(0.5,), s0=(0.2,), progress=lambda *a: steps.append(a))
+    assert not any(tmp_path.iterdir())
+    assert steps[-1][1] == steps[-1][2] == 2 * 4 + 3
+    assert study.margins_record()["rows"] and "scheduled-forward" in study.loopshaped_record()
+    assert len(study.figure_names()) == 2 * 4 + 2 * 2
 
 
 def test_plots_return_figures() -> None:

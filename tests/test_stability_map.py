@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from analysis import stability_map as sm
 from planar_sim.runner import run_scenario
 from planar_sim.scenario import ScenarioError, parse_scenario
-from planar_sim.studies import stability_map as sm
 from qprover.errors import ParameterError
 from qprover.trajectory import RightBend
 
@@ -221,7 +221,7 @@ def test_collect_rows_takes_only_the_grid_and_skips_corrupt_files(cheap_tasks, t
 
 
 def test_heatmap_draws_stable_unstable_and_error_cells(cheap_tasks):
-    from planar_sim.studies.plots import stability_heatmap
+    from analysis.plots import stability_heatmap
 
     _, _, tasks = cheap_tasks
     rows = [_fake_row(t, stable=(i % 3 != 0), status="error" if i == 4 else "ok")
@@ -266,7 +266,7 @@ def test_killed_map_completes_on_rerun_without_missing_or_duplicate_rows(tmp_pat
     spec = _spec(tmp_path, after=1.5)
     out = tmp_path / "out"
     runs = out / "runs"
-    cmd = [sys.executable, "-m", "planar_sim.studies.stability_map", str(spec), "--out",
+    cmd = [sys.executable, "-m", "analysis.stability_map", str(spec), "--out",
            str(out), "--workers", "2", "--no-progress", "--no-figures"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)

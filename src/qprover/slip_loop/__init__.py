@@ -11,13 +11,18 @@
 * :func:`loop_response` and :mod:`~qprover.slip_loop.plots`: data, then figures.
 * :func:`loopshape`: PI gains (a pair or scheduled on speed) for a target crossover,
   phase margin and Ms over an envelope, with every point where the targets are missed.
-* :func:`slip_loop_study`: the study behind ``analysis/slip_loop_study.py``.
+* :func:`slip_loop_study`: the study behind ``qprover analyze slip-loop``, as data (it
+  writes no file; :mod:`analysis.slip_loop_study` writes it).
 
 Plotting functions live in :mod:`qprover.slip_loop.plots` (imported on demand, so that
 importing this package does not import matplotlib).
 """
 
 from __future__ import annotations
+
+from ..extras import require_all as _require_all
+
+_require_all("slip-loop", "qprover.slip_loop (the linear analysis)", ("control",))
 
 from .design import GainSchedule, LoopShapingResult, LoopTargets, TargetMiss, loopshape
 from .loop import PIGains, SampleHold, loop_transfer, pi_controller, sampled_plant

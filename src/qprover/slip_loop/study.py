@@ -1,24 +1,24 @@
 """The slip-loop study: margin maps, Bode and Nyquist figures, loop-shaped gains.
 
-:func:`slip_loop_study` is what ``analysis/slip_loop_study.py`` (and the ``qprover analyze
-slip-loop`` command) run. It writes into ``out_dir``:
+:func:`slip_loop_study` computes the study and returns it as data
+(:class:`SlipLoopStudy`); it writes no file. :mod:`analysis.slip_loop_study` (and the
+``qprover analyze slip-loop`` command) writes it:
 
-* ``margins.json``: one row per operating point, gain set and sampling (v0, s0, kp, ki,
-  gain margin, phase margin [deg], crossover [rad/s], Ms, bandwidth [rad/s], stable);
-  infinite or undefined values are JSON null;
-* ``loopshaped.json``: the loop-shaped gains (scheduled on speed and a single pair for the
-  forward PI, scheduled for the implicit PI), their targets and every point where a
-  target is missed;
-* ``margin_map_<gains>_<sampling>.png``, ``bode_<gains>.png``, ``nyquist_<gains>.png``.
+* ``margins.json`` (:meth:`SlipLoopStudy.margins_record`): one row per operating point,
+  gain set and sampling (v0, s0, kp, ki, gain margin, phase margin [deg], crossover
+  [rad/s], Ms, bandwidth [rad/s], stable); infinite or undefined values are JSON null;
+* ``loopshaped.json`` (:meth:`SlipLoopStudy.loopshaped_record`): the loop-shaped gains
+  (scheduled on speed and a single pair for the forward PI, scheduled for the implicit
+  PI), their targets and every point where a target is missed;
+* the figures of :meth:`SlipLoopStudy.figures` (matplotlib, imported on demand):
+  ``margin_map_<gains>_<sampling>.png``, ``bode_<gains>.png``, ``nyquist_<gains>.png``.
 """
 
 from __future__ import annotations
 
-import json
 import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,7 @@ from ..errors import ParameterError
 from ..terramechanics import Soil, get_preset
 from ..vehicle import VehicleParams
 from .design import LoopShapingResult, LoopTargets, loopshape
-from .loop import PIGains, SampleHold
+from .loop import PIGains, SampleHold, sampling_label
 from .margins import MarginMap, margin_map
 
 __all__ = [
@@ -47,6 +47,9 @@ DEFAULT_TARGETS = LoopTargets(crossover=5.0, min_phase_margin_deg=45.0, max_sens
 #: Operating points of the Bode and Nyquist figures (v0 [m/s], s0 [-]).
 RESPONSE_POINTS = ((0.5, 0.2), (1.5, 0.2), (3.0, 0.2), (1.0, 0.8), (1.0, -0.5))
 
+#: ``progress(step, done, total)``: called before each step of the study.
+Progress = Callable[[str, int, int], None]
+
 
 def paper_gain_sets() -> dict[str, PIGains]:
     """The paper's two gain sets: Table I (300, 1000) and Fig. 10 (100, 100)."""
@@ -55,7 +58,7 @@ def paper_gain_sets() -> dict[str, PIGains]:
 
 @dataclass(frozen=True)
 class SlipLoopStudy:
-    """What :func:`slip_loop_study` computed and wrote.
+    """What :func:`slip_loop_study` computed.
 
     Attributes
     ----------
@@ -64,13 +67,23 @@ class SlipLoopStudy:
     designs : dict
         ``name -> LoopShapingResult``: ``"scheduled-forward"``, ``"single-forward"`` and
         ``"scheduled-implicit"`` (the discretisation of the sampled PI they assume).
-    files : tuple of Path
-        Every file written.
+    soil_name : str
+        The preset name, or ``"custom"``.
+    rate_hz : float
+        Control rate of the sample-and-hold [Hz].
+    gain_sets : dict
+        ``name -> PIGains`` analysed.
+    vehicle, soil :
+        The vehicle and soil of the linearisation (for the figures).
     """
 
     maps: Mapping[tuple[str, str], MarginMap]
     designs: Mapping[str, LoopShapingResult]
-    files: tuple[Path, ...]
+    soil_name: str = "custom"
+    rate_hz: float = 1000.0
+    gain_sets: Mapping[str, PIGains] = field(default_factory=dict)
+    vehicle: VehicleParams | None = field(default=None, repr=False)
+    soil: Soil | None = field(default=None, repr=False)
 
     def summary(self) -> str:
         """Human-readable lines: stability per map, then the loop-shaping results."""
@@ -85,13 +98,75 @@ class SlipLoopStudy:
             lines.append(f"[{name}] {d.summary()}")
         return "\n".join(lines)
 
+    def margins_record(self) -> dict[str, Any]:
+        """The content of ``margins.json``: metadata and one row per point (JSON-safe)."""
+        rows: list[dict[str, Any]] = []
+        for (name, _), m in self.maps.items():
+            rows.extend({"gain_set": name, **r.to_dict()} for r in m.rows)
+        for name in ("scheduled-forward", "scheduled-implicit"):
+            if name in self.designs:
+                rows.extend({"gain_set": f"loopshaped-{name}", **r.to_dict()}
+                            for r in self.designs[name].rows)
+        return {
+            "soil": self.soil_name,
+            "rate_hz": self.rate_hz,
+            "gain_sets": {k: {"kp": g.kp, "ki": g.ki} for k, g in self.gain_sets.items()},
+            "null_means": "infinite or undefined: gm with no phase crossover, pm/wc with no "
+            "gain crossover, ms for an unstable loop, bandwidth above the grid",
+            "units": {"v0": "m/s", "s0": "-", "kp": "N m", "ki": "N m/s", "gm": "-",
+                      "gm_db": "dB", "pm_deg": "deg", "wc": "rad/s", "ms": "-",
+                      "bandwidth": "rad/s"},
+            "rows": rows,
+        }
+
+    def loopshaped_record(self) -> dict[str, Any]:
+        """The content of ``loopshaped.json``: every design (JSON-safe)."""
+        return {"soil": self.soil_name, **{k: d.to_dict() for k, d in self.designs.items()}}
+
+    def figure_names(self) -> list[str]:
+        """File names of :meth:`figures`, in order, without drawing anything."""
+        names = [f"margin_map_{_slug(name)}_{_slug(samp)}.png" for name, samp in self.maps]
+        for name in self.gain_sets:
+            names += [f"bode_{_slug(name)}.png", f"nyquist_{_slug(name)}.png"]
+        return names
+
+    def figures(self, progress: Progress | None = None) -> Iterator[tuple[str, Any]]:
+        """Yield ``(file name, matplotlib Figure)``: margin maps, Bode and Nyquist plots.
+
+        Needs matplotlib (imported here, not when the package is imported).
+        """
+        from .plots import bode_plot, margin_map_plot, nyquist_plot
+        from .response import loop_response
+
+        if self.vehicle is None or self.soil is None:
+            raise ParameterError("figures: this study was built without its vehicle and soil")
+        names = self.figure_names()
+        k = 0
+        for (name, samp), m in self.maps.items():
+            if progress is not None:
+                progress(f"figure {names[k]}", k, len(names))
+            k += 1
+            yield names[k - 1], margin_map_plot(
+                m, title=f"{name}: kp={m.gains.kp:g}, ki={m.gains.ki:g} ({samp}); "
+                "x = unstable")
+        hold = SampleHold.at_rate(self.rate_hz)
+        for name, gains in self.gain_sets.items():
+            resp = [loop_response(self.vehicle, self.soil, v, s, gains, hold)
+                    for v, s in RESPONSE_POINTS]
+            v, s = RESPONSE_POINTS[1]
+            resp.append(loop_response(self.vehicle, self.soil, v, s, gains, None))
+            for fn in (bode_plot, nyquist_plot):
+                if progress is not None:
+                    progress(f"figure {names[k]}", k, len(names))
+                k += 1
+                yield names[k - 1], fn(resp, title=f"{name}: kp={gains.kp:g}, ki={gains.ki:g}")
+
 
 def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
 
 
 def slip_loop_study(
-    out_dir: str | Path,
     *,
     soil: str | Soil = "paper-dry-sand",
     vehicle: VehicleParams | None = None,
@@ -100,14 +175,12 @@ def slip_loop_study(
     rate_hz: float = 1000.0,
     gain_sets: Mapping[str, PIGains] | None = None,
     targets: LoopTargets = DEFAULT_TARGETS,
-    figures: bool = True,
+    progress: Progress | None = None,
 ) -> SlipLoopStudy:
-    """Run the slip-loop study and write its files (see the module docstring).
+    """Compute the slip-loop study (see the module docstring); write nothing.
 
     Parameters
     ----------
-    out_dir : str or Path
-        Output directory (created).
     soil : str or Soil
         A preset name (``qprover.terramechanics.preset_names()``) or a Soil.
     vehicle : VehicleParams, optional
@@ -120,8 +193,8 @@ def slip_loop_study(
         Named PI gains to analyse; default :func:`paper_gain_sets`.
     targets : LoopTargets
         Targets of the loop-shaping design (over the same grid, at ``rate_hz``).
-    figures : bool
-        False writes the JSON files only.
+    progress : callable, optional
+        ``progress(step, done, total)``, called before each margin map and design.
 
     Returns
     -------
@@ -133,81 +206,35 @@ def slip_loop_study(
         raise ParameterError(f"soil = {soil!r}: expected a preset name or a Soil")
     veh = VehicleParams.paper() if vehicle is None else vehicle
     sets = dict(paper_gain_sets() if gain_sets is None else gain_sets)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     hold = SampleHold.at_rate(rate_hz)
     implicit = SampleHold.at_rate(rate_hz, discretisation="implicit")
     samplings: list[SampleHold | None] = [
         None, hold, implicit, SampleHold.at_rate(rate_hz, method="pade")
     ]
+    total = len(sets) * len(samplings) + 3
+    done = 0
+
+    def step(what: str) -> None:
+        nonlocal done
+        if progress is not None:
+            progress(what, done, total)
+        done += 1
 
     maps: dict[tuple[str, str], MarginMap] = {}
     for name, gains in sets.items():
         for samp in samplings:
+            step(f"margin map {name}, {sampling_label(samp)}")
             m = margin_map(veh, soil_obj, v0, s0, gains, samp)
             maps[(name, m.sampling)] = m
-    designs = {
-        "scheduled-forward": loopshape(veh, soil_obj, targets, v0, s0, sampling=hold),
-        "single-forward": loopshape(veh, soil_obj, targets, v0, s0, sampling=hold,
-                                    schedule=False),
-        "scheduled-implicit": loopshape(veh, soil_obj, targets, v0, s0, sampling=implicit),
-    }
-
-    rows: list[dict[str, Any]] = []
-    for (name, _), m in maps.items():
-        rows.extend({"gain_set": name, **r.to_dict()} for r in m.rows)
-    for name in ("scheduled-forward", "scheduled-implicit"):
-        rows.extend({"gain_set": f"loopshaped-{name}", **r.to_dict()}
-                    for r in designs[name].rows)
-    files: list[Path] = []
-    meta = {
-        "soil": soil_name,
-        "rate_hz": rate_hz,
-        "gain_sets": {k: {"kp": g.kp, "ki": g.ki} for k, g in sets.items()},
-        "null_means": "infinite or undefined: gm with no phase crossover, pm/wc with no "
-        "gain crossover, ms for an unstable loop, bandwidth above the grid",
-        "units": {"v0": "m/s", "s0": "-", "kp": "N m", "ki": "N m/s", "gm": "-",
-                  "gm_db": "dB", "pm_deg": "deg", "wc": "rad/s", "ms": "-",
-                  "bandwidth": "rad/s"},
-    }
-    p = out / "margins.json"
-    p.write_text(json.dumps({**meta, "rows": rows}, indent=1))
-    files.append(p)
-    p = out / "loopshaped.json"
-    p.write_text(json.dumps(
-        {"soil": soil_name, **{k: d.to_dict() for k, d in designs.items()}}, indent=1
-    ))
-    files.append(p)
-
-    if figures:
-        files.extend(_write_figures(out, veh, soil_obj, sets, maps, samplings))
-    return SlipLoopStudy(maps=maps, designs=designs, files=tuple(files))
-
-
-def _write_figures(
-    out: Path,
-    veh: VehicleParams,
-    soil: Soil,
-    sets: Mapping[str, PIGains],
-    maps: Mapping[tuple[str, str], MarginMap],
-    samplings: Sequence[SampleHold | None],
-) -> list[Path]:
-    from .plots import bode_plot, margin_map_plot, nyquist_plot
-    from .response import loop_response
-
-    files: list[Path] = []
-    for (name, samp), m in maps.items():
-        p = out / f"margin_map_{_slug(name)}_{_slug(samp)}.png"
-        margin_map_plot(m, title=f"{name}: kp={m.gains.kp:g}, ki={m.gains.ki:g} ({samp}); "
-                        "x = unstable").savefig(p, dpi=110)
-        files.append(p)
-    hold = samplings[1]
-    for name, gains in sets.items():
-        resp = [loop_response(veh, soil, v, s, gains, hold) for v, s in RESPONSE_POINTS]
-        v, s = RESPONSE_POINTS[1]
-        resp.append(loop_response(veh, soil, v, s, gains, None))
-        for kind, fn in (("bode", bode_plot), ("nyquist", nyquist_plot)):
-            p = out / f"{kind}_{_slug(name)}.png"
-            fn(resp, title=f"{name}: kp={gains.kp:g}, ki={gains.ki:g}").savefig(p, dpi=110)
-            files.append(p)
-    return files
+    step("loop shaping: scheduled-forward")
+    designs = {"scheduled-forward": loopshape(veh, soil_obj, targets, v0, s0, sampling=hold)}
+    step("loop shaping: single-forward")
+    designs["single-forward"] = loopshape(veh, soil_obj, targets, v0, s0, sampling=hold,
+                                          schedule=False)
+    step("loop shaping: scheduled-implicit")
+    designs["scheduled-implicit"] = loopshape(veh, soil_obj, targets, v0, s0,
+                                              sampling=implicit)
+    if progress is not None:
+        progress("done", total, total)
+    return SlipLoopStudy(maps=maps, designs=designs, soil_name=soil_name, rate_hz=rate_hz,
+                         gain_sets=sets, vehicle=veh, soil=soil_obj)

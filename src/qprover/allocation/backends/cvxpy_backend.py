@@ -4,7 +4,7 @@
     subject to lower <= x <= upper
 
 with ``t``, ``lower`` and ``upper`` as cvxpy Parameters (the problem is compiled once).
-It is slow (about a millisecond per call): use it to check, not to control. The
+It is slow (``docs/results.md``, *Speed*): use it to check, not to control. The
 default solver is Clarabel (an interior-point method) at tight tolerances
 (:data:`DEFAULT_SOLVER_OPTIONS`).
 
@@ -55,9 +55,9 @@ class CvxpyBackend:
     ) -> None:
         try:
             import cvxpy as cp
-        except ImportError as exc:  # pragma: no cover - cvxpy is a dependency
+        except ImportError as exc:  # pragma: no cover - cvxpy is in qprover[solvers]
             raise SolverNotFoundError(
-                f"backend 'cvxpy' needs cvxpy: pip install cvxpy ({exc})"
+                f'backend \'cvxpy\' needs cvxpy: pip install "qprover[solvers]" ({exc})'
             ) from exc
         self.problem = problem
         self.solver = solver

@@ -64,15 +64,17 @@ class QpsolversBackend:
     def __init__(self, problem: AllocationQP, solver: str, **options: Any) -> None:
         try:
             import qpsolvers
-        except ImportError as exc:  # pragma: no cover - qpsolvers is a dependency
+        except ImportError as exc:  # pragma: no cover - qpsolvers is in qprover[solvers]
             raise SolverNotFoundError(
-                f"backend 'qpsolvers:{solver}' needs qpsolvers: pip install qpsolvers ({exc})"
+                f"backend 'qpsolvers:{solver}' needs qpsolvers: "
+                f'pip install "qprover[solvers]" ({exc})'
             ) from exc
         if solver not in qpsolvers.available_solvers:
             raise SolverNotFoundError(
                 f"backend 'qpsolvers:{solver}': qpsolvers has no solver {solver!r} installed "
                 f"(installed: {sorted(qpsolvers.available_solvers)}); install it with "
-                f"`pip install qpsolvers[{solver}]` or the solver's own package"
+                f"`pip install \"qprover[solvers]\"`, `pip install qpsolvers[{solver}]` "
+                "or the solver's own package"
             )
         if "verbose" in options:
             raise ParameterError(f"QpsolversBackend({solver}): 'verbose' is not an option")

@@ -38,16 +38,15 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover.validation import check_range
+from planar_sim import OneWheelSimulator
+from planar_sim.runner import write_atomic
 from qprover.control import SlipPI
 from qprover.errors import ParameterError
 from qprover.slip_loop import PIGains, SampleHold, operating_point
 from qprover.slip_loop.loop import pi_controller, sampled_plant
 from qprover.terramechanics import SLIP_SPEED_FLOOR, Soil, get_preset
+from qprover.validation import check_range
 from qprover.vehicle import VehicleParams
-
-from ..runner import write_atomic
-from ..simulator import OneWheelSimulator
 
 __all__ = [
     "FIG10_S_REF",
@@ -55,6 +54,7 @@ __all__ = [
     "LinearPrediction",
     "StartAnalysis",
     "StepResponse",
+    "cli_main",
     "fig10_study",
     "linear_prediction",
     "main",
@@ -650,3 +650,23 @@ def main(out: str | Path, *, soil: str = "paper-dry-sand", figures: bool = True)
     print(study.summary())
     print(f"wrote {len(study.files)} files to {out} in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def cli_main(argv: list[str] | None = None) -> int:
+    """``python -m analysis.fig10 --out DIR [--soil NAME] [--no-figures]``."""
+    import argparse
+
+    from qprover.terramechanics import preset_names
+
+    ap = argparse.ArgumentParser(prog="python -m analysis.fig10",
+                                 description="Fig. 10: the slip step response of one wheel "
+                                             "from rest (s* = 0.8, Kp = Ki = 100).")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--soil", default="paper-dry-sand", choices=preset_names())
+    ap.add_argument("--no-figures", action="store_true", help="write the data files only")
+    args = ap.parse_args(argv)
+    return main(args.out, soil=args.soil, figures=not args.no_figures)
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli_main())

@@ -7,8 +7,6 @@ object of arrays, and the ``plot_*`` functions take it and return a matplotlib f
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +20,7 @@ from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
+from planar_sim.plots import save_figure
 from qprover.errors import ParameterError
 from qprover.terramechanics import (
     ContactModel,
@@ -152,21 +151,6 @@ def plot_slip_map(c: SoilCurves) -> Figure:
            title="Slip rate s(v, $R\\omega$)", aspect="equal")
     fig.tight_layout()
     return fig
-
-
-def save_figure(fig: Figure, path: Path) -> Path:
-    """Write a figure atomically (temporary file, then rename) and close it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix, prefix=".tmp-")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def _list_presets(console: Console) -> None:

@@ -1,5 +1,5 @@
-"""The ``qprover`` command line (typer). It lives in planar_sim, the closed-loop host, so
-that the controller library never depends on the simulator."""
+"""The ``qprover`` command line (typer). It lives in ``analysis``, above the controller
+library and the simulator, so that neither depends on it."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def run(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run one controller stack on a scenario: log, metrics and figures."""
-    from .jobs import run_job
+    from planar_sim.jobs import run_job
 
     raise typer.Exit(run_job(scenario, controller, set_, out, csv=csv,
                              figures=not no_figures, show_progress=not quiet))
@@ -81,7 +81,7 @@ def compare(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run several stacks on one scenario: a metrics table, comparison.json, overlays."""
-    from .jobs import compare_job
+    from planar_sim.jobs import compare_job
 
     stacks = [s.strip() for s in controllers.split(",") if s.strip()] if controllers else None
     raise typer.Exit(compare_job(scenario, stacks, set_, out, csv=csv,
@@ -91,7 +91,7 @@ def compare(
 @app.command()
 def scenarios() -> None:
     """List the built-in scenarios."""
-    from .jobs import scenarios_job
+    from planar_sim.jobs import scenarios_job
 
     raise typer.Exit(scenarios_job())
 
@@ -103,7 +103,7 @@ app.add_typer(scenario_app, name="scenario")
 @scenario_app.command("show")
 def scenario_show(name: str = typer.Argument(..., help="Built-in scenario name.")) -> None:
     """Print a built-in scenario's TOML (copy it, edit it, run it)."""
-    from .jobs import show_job
+    from planar_sim.jobs import show_job
 
     raise typer.Exit(show_job(name))
 
@@ -122,42 +122,29 @@ def analyze_slip_loop(
 ) -> None:
     """Margins of the slip PI (Table I and Fig. 10 gains), loop-shaped gains, figures."""
     from qprover.errors import ParameterError
-    from qprover.slip_loop import slip_loop_study
+
+    from .slip_loop_study import write_slip_loop_study
 
     try:
-        study = slip_loop_study(out, soil=soil, rate_hz=rate_hz, figures=not no_figures)
+        study, files = write_slip_loop_study(out, soil=soil, rate_hz=rate_hz,
+                                             figures=not no_figures)
     except ParameterError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     typer.echo(study.summary())
-    typer.echo(f"wrote {len(study.files)} files to {out}/ (margins.json, loopshaped.json, ...)")
+    typer.echo(f"wrote {len(files)} files to {out}/ (margins.json, loopshaped.json, ...)")
 
 
 @app.command()
 def regress(
     update: bool = typer.Option(False, "--update", help="Rewrite the golden metrics."),
-    golden: Path = typer.Option(Path("tests/regression/golden.json"), help="Golden file."),
+    golden: Path | None = typer.Option(
+        None, help="Golden file (default: the one shipped with planar_sim)."),
 ) -> None:
     """Check tracking metrics against the golden file (or rewrite it with --update)."""
-    from . import regression
+    from planar_sim.regression import regress_job
 
-    def progress(name: str, stack: str) -> None:
-        typer.echo(f"  running {name} / {stack}", err=True)
-
-    if update:
-        data = regression.update(golden, progress)
-        n = sum(len(v) for v in data.values())
-        typer.echo(f"wrote {n} golden cases to {golden} (git diff shows what moved)")
-        return
-    if not golden.is_file():
-        typer.echo(f"error: no golden file at {golden}: run `qprover regress --update`", err=True)
-        raise typer.Exit(2)
-    findings = regression.check(golden, progress)
-    for f in findings:
-        typer.echo(f"REGRESSION {f}")
-    if findings:
-        raise typer.Exit(1)
-    typer.echo("no regression: every tracking metric within tolerance, no verdict flipped")
+    raise typer.Exit(regress_job(update, golden))
 
 
 @analyze_app.command("stability-map")
@@ -172,7 +159,7 @@ def analyze_stability_map(
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the heat maps."),
 ) -> None:
     """Closed-loop stability over (cruise speed, minimum radius) per soil and stack, on dask."""
-    from .studies import stability_map
+    from . import stability_map
 
     raise typer.Exit(stability_map.main(spec, out, scheduler=scheduler, workers=workers,
                                         progress=not no_progress, figures=not no_figures))
@@ -185,6 +172,6 @@ def analyze_fig10(
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figure."),
 ) -> None:
     """Fig. 10: one-wheel slip step response from rest (s* = 0.8, Kp = Ki = 100)."""
-    from .studies import fig10
+    from . import fig10
 
     raise typer.Exit(fig10.main(out, soil=soil, figures=not no_figures))

@@ -35,7 +35,7 @@ def fig10_plot(study: Fig10Study, *, zoom_s: float = 0.03) -> Any:
     Parameters
     ----------
     study : Fig10Study
-        From :func:`planar_sim.studies.fig10.fig10_study`.
+        From :func:`analysis.fig10.fig10_study`.
     zoom_s : float
         Length of the zoom on the start [s].
 

@@ -15,7 +15,7 @@ The geometry of each point (the *duration rule*, ``[duration]``):
 * ``run_out = v * after_bend_s + run_out_margin_m``; the run lasts until
   ``after_bend_s`` after the bend ends, so it stays inside the path
   (``duration < PathReference.duration``) and sees a divergence that appears late
-  (``MODEL_NOTES.md``: about 3.5 s after the bend).
+  (``docs/theory.md``, *Known sensitivities of the closed loop*).
 
 The runs are tasks on dask.distributed: by default a :class:`distributed.LocalCluster`
 on localhost with one single-threaded worker process per core (no dashboard); with
@@ -47,14 +47,19 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from planar_sim.runner import run_scenario, write_atomic
+from planar_sim.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    builtin_text,
+    parse_scenario,
+)
 from qprover import control
 from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics
 from qprover.trajectory import RightBend
 from qprover.trajectory.right_bend import RightBendParams
-
-from ..runner import run_scenario, write_atomic
-from ..scenario import Scenario, ScenarioError, apply_overrides, builtin_text, parse_scenario
 
 __all__ = [
     "ROW_VERSION",
@@ -716,9 +721,9 @@ def main(
 
 
 def cli_main(argv: Sequence[str] | None = None) -> int:
-    """``python -m planar_sim.studies.stability_map SPEC --out DIR [...]``."""
+    """``python -m analysis.stability_map SPEC --out DIR [...]``."""
     ap = argparse.ArgumentParser(
-        prog="python -m planar_sim.studies.stability_map",
+        prog="python -m analysis.stability_map",
         description="Stability map of the closed loop on dask.distributed.")
     ap.add_argument("spec", help="SPEC TOML")
     ap.add_argument("--out", required=True, help="output directory")
