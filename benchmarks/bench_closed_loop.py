@@ -6,9 +6,9 @@ at 1 kHz, 7.2 s simulated. Prints, per stack, the best-of-N wall time of
 computed after it), the real-time factor against the issue-5 target of 20x for
 ``model-based/qp``, and the microseconds per control step. Then it splits one
 ``model-based/qp`` run into its parts by timing each call inside the real loop (the
-timers add about 0.1 us per part), and counts how often the allocation reached OSQP.
+timers add a little to each part), and counts how often the allocation reached OSQP.
 
-The first run of a fresh checkout also compiles the numba kernels (about 15 s);
+The first run of a fresh checkout also compiles the numba kernels (``docs/results.md``);
 the cache makes later runs start in well under a second. Best-of-N excludes it.
 """
 

@@ -19,13 +19,12 @@ The handles, chosen by :func:`body_handle`:
     back from the view, and values written in the view must read back through the C
     getters (:func:`memory_layout_verified`). Writing ``f`` and ``t`` directly skips the
     ``cpBodyActivate`` of ``cpBodySetForce``, which only matters for sleeping bodies, so
-    this handle is used only in a space with sleeping off (pymunk's default). About
-    3.5 us per control step faster than the next handle in the closed loop.
+    this handle is used only in a space with sleeping off (pymunk's default). The
+    fastest of the three in the closed loop (``docs/simulator.md``, *Speed*).
 :class:`ChipmunkBody`
     The same C functions that pymunk's properties and ``Space.step`` call
     (``cpBodyGetPosition``, ``cpSpaceStep`` ...) through pymunk's cffi ``lib``, without
-    pymunk's ``Vec2d`` wrapping and Python bookkeeping (about 6 us per sub-step less
-    than the public API).
+    pymunk's ``Vec2d`` wrapping and Python bookkeeping (faster than the public API).
 :class:`PublicBody`
     pymunk's public API (the reference).
 

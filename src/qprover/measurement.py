@@ -18,7 +18,7 @@ class Measurement(NamedTuple):
     """One sample of the rover's sensors (immutable).
 
     A named tuple: it is built once per control step, and a frozen dataclass costs
-    about 4 us more to construct. Build it with keywords, as a dataclass.
+    more to construct. Build it with keywords, as a dataclass.
 
     Attributes
     ----------

@@ -17,7 +17,7 @@ Two layers:
 * :class:`ContactPatch` holds everything that depends only on the soil, the wheel and
   the normal load (sinkage, contact length, F_m, F_tmax, ...). It is computed once per
   load and cached; its methods take and return plain floats and are the hot path used
-  four times per control step (a few microseconds each).
+  four times per control step (``docs/results.md``, *Speed*).
 """
 
 from __future__ import annotations

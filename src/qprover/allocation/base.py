@@ -24,7 +24,8 @@ class AllocationResult(NamedTuple):
     """The outcome of one allocation (immutable).
 
     A named tuple rather than a frozen dataclass: it is built once per control step
-    (1 kHz) and a frozen dataclass costs about 1 us more to construct.
+    (1 kHz) and a frozen dataclass costs more to construct (``docs/allocation.md``,
+    *The interface*).
 
     Attributes
     ----------
@@ -74,7 +75,7 @@ def make_result(
     forces: NDArray[np.float64], saturated: bool, status: str, fallback: bool, solve_time_s: float
 ) -> AllocationResult:
     """Build an :class:`AllocationResult` without the named tuple's Python-level
-    ``__new__`` (0.3 us instead of 0.6 us: it runs once per control step)."""
+    ``__new__`` (faster, and it runs once per control step)."""
     return _tuple_new(AllocationResult, (forces, saturated, status, fallback, solve_time_s))  # type: ignore[no-any-return]
 
 

@@ -86,8 +86,8 @@ def qp_constants(problem: AllocationQP) -> NDArray[np.float64]:
 
 def as_floats(v: Any) -> tuple[float, float, float, float]:
     """Four numbers as a tuple of floats: how lists and tuples reach the kernels, which
-    take float64 arrays or such tuples (a tuple costs 0.1 us to build against 0.8 us for
-    a small array). Raises ValueError or TypeError for anything but four real numbers
+    take float64 arrays or such tuples (a tuple is cheaper to build than a small array,
+    ``docs/allocation.md``). Raises ValueError or TypeError for anything but four real numbers
     (``x + 0.0`` rejects strings, ``float`` rejects complex numbers)."""
     a, b, c, d = v
     return float(a + 0.0), float(b + 0.0), float(c + 0.0), float(d + 0.0)
@@ -337,7 +337,7 @@ def solve_on_cells(
     The request is ``F* = (f_x [N], m_psi [N m])``, the lateral forces ``f_l`` (4,)
     [N] and the bounds ``lo``, ``hi`` (4,) [N]; ``t = F* - A_l F_l`` (Eq. 19).
     ``consts`` holds the QP's constants ``(a [m], w_X^2, w_psi^2 b, alpha, beta, eps)``
-    (:func:`qp_constants`; one array: each argument costs about 0.1 us to pass). Then,
+    (:func:`qp_constants`; one array, since each kernel argument costs time to pass). Then,
     each answer certified by :func:`walk_cells` (exact to rounding when accepted):
 
     1. ``hot_start``: the cell held in ``cell`` (the previous call's active set)

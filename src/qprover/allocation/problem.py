@@ -85,7 +85,7 @@ def unpack_request(
     ``docs/theory.md``: ``A_l = [[0,0,0,0],[-a,a,a,-a]]``) as numbers (the caller's
     floats, or ints); the bounds come back as lists of 4 numbers.
 
-    This is the check every allocator runs on its hot path (about 1 us): lengths,
+    This is the check every allocator runs on its hot path (``docs/allocation.md``): lengths,
     finiteness of the target (a NaN or inf anywhere in ``wrench`` or ``lateral``
     reaches it), finiteness of the bounds and ``lower_i <= upper_i``. Arrays are
     converted with ``tolist``; the bounds to lists (lists are used as they are).

@@ -11,7 +11,7 @@ is the unique KKT point, and the KKT conditions on one *cell* (each wheel free o
 one of its bounds) are a 2 x 2 linear system (:mod:`qprover.allocation.cells`). A
 cell whose solution is consistent with the cell's own assumptions is therefore the
 optimum, exact to rounding. Before calling the back end the allocator tries, in one
-compiled call (about 1 us):
+compiled call (``docs/allocation.md``, *The allocators*):
 
 1. ``hot_start=True`` (default): the previous call's active set, the cell of the last
    answer. In a control loop the bounds and the request move little from one period
@@ -23,8 +23,8 @@ compiled call (about 1 us):
    which is the optimum when it lies inside the box. :attr:`SaturatedQP.interior`
    counts these answers.
 
-On the paper's bend the back end then solves 6 of the 7,200 requests
-(``docs/allocation.md``). Turn both off to send every request to the back end
+On the paper's bend the back end then solves only a handful of the requests
+(``docs/results.md``, *Speed*). Turn both off to send every request to the back end
 (back-end studies and comparisons; ``benchmarks/bench_allocation.py`` does).
 
 A back-end failure (a status other than solved, a non-finite answer, or any exception)

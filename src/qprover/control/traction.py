@@ -40,7 +40,7 @@ at the Eq. 21 normal load ``F_n = (m_c + 4 m_r) g / 4``:
    ``s* = slip_for_traction(F_t*)`` (Eq. 5 inverted), capped at ``|s*| <= s_max``. The
    inversion is read from a table of 1024 cubic Hermite pieces over [0, F_tmax] built
    once from the exact inverse and its slope (within 1e-9 of the exact inversion on
-   every built-in soil, about 5x faster than the Newton iteration; tested). The
+   every built-in soil, faster than the Newton iteration; tested). The
    default cap 0.9 is deliberate: asking a wheel for s = +-1 asks it to spin (or lock)
    without bound (Fig. 3); a cap of 0.99 made the model-based stack run away on every
    measured gain set (``docs/theory.md``, *Known sensitivities of the closed loop*).

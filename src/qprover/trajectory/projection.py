@@ -21,7 +21,7 @@ Algorithm (per call):
    on ``g`` inside the grid bracket refines it.
 
 A path made of the built-in segment types is projected by the compiled form of this
-algorithm (:func:`qprover.trajectory.path_kernel.project_local`, about 1 us a call);
+algorithm (:func:`qprover.trajectory.path_kernel.project_local`);
 the methods below are its interpreted reference (``compiled=False``) and serve paths
 with other segment types.
 """

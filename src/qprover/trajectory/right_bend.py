@@ -11,7 +11,7 @@ re-implementation of the stack: 1 m/s^2 to 1.7 m/s, 0.3 m clothoids, >= 4 s of s
   arc, and a 0.3 m clothoid back to 0, turning right by 90 deg in all: each clothoid
   turns by 0.278 rad, the arc by the remaining 1.015 rad (0.548 m of arc);
 * an 8 m straight run-out: 4.7 s at 1.7 m/s, more than 4 s, so
-  a divergence that appears about 3.5 s after the bend is inside the run.
+  a divergence that appears seconds after the bend is inside the run.
 
 The path starts at the origin heading along +x and ends heading along -y.
 """

@@ -34,7 +34,7 @@ NULL_STREAM = _NullStream()
 def fd_stdout_silenced() -> Iterator[None]:
     """Send file descriptor 1 (and ``sys.stdout``) to /dev/null inside the block.
 
-    For set-up only (it costs tens of microseconds): C libraries that write to fd 1
+    For set-up only (it is slow): C libraries that write to fd 1
     directly are silenced too.
     """
     sys.stdout.flush()

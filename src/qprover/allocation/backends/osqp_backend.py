@@ -25,12 +25,11 @@ in docs/allocation.md:
 
 Fast settings and the certificate (the defaults since issue 5). ADMM only has to find
 the active bounds; the polish then gives the exact optimum. So the workspace runs at a
-loose tolerance (``eps_abs = eps_rel = 1e-4``) and ``rho = 3``, cold started. In the
-paper's bend closed loop that is a median of 20 iterations and 15.2 us of OSQP time per
-call, against 45 and 21.5 us at the former strict settings (``STRICT_SETTINGS``); on
-the 10,000-request benchmark stream 23.1 us per call (``docs/allocation.md``). Warm
-starting was measured too: faster on the closed loop's smooth stream by about 1 us per
-step, slower on unrelated requests (27.5 against 23.5 us), so it stays off.
+loose tolerance (``eps_abs = eps_rel = 1e-4``) and ``rho = 3``, cold started: fewer
+iterations and less OSQP time per call than at the former strict settings
+(``STRICT_SETTINGS``; measured in ``docs/allocation.md``, *QP back ends*, and
+``docs/results.md``, *Speed*). Warm starting was measured too: faster on the closed
+loop's smooth stream, slower on unrelated requests, so it stays off.
 
 A loose ADMM can misidentify a weakly active bound: without a check, the moment
 priority (1, 4/b) on the benchmark's random requests was 4.4 N off. So every answer is
@@ -38,12 +37,12 @@ priority (1, 4/b) on the benchmark's random requests was 4.4 N off. So every ans
 1e-9 N; the gradient ``P x + q`` zero on free wheels and of the right sign on wheels at
 a bound, to 1e-9 (1 + |q|)). An answer that fails is solved again on a second, strict
 workspace (the former defaults: ``STRICT_SETTINGS``, 1e-9, cold start) and
-:attr:`OSQPBackend.refines` counts it (18 of those 2,000 requests; none in the paper's
-bend). A passing answer is within ``1e-9 (1 + |q|) / (2 eps)`` of the optimum (the
+:attr:`OSQPBackend.refines` counts it (``docs/allocation.md`` gives the counts). A
+passing answer is within ``1e-9 (1 + |q|) / (2 eps)`` of the optimum (the
 QP's smallest curvature is 2 eps), 5e-5 N at the default eps; measured, 1.1e-10 N.
 
-Speed. The public ``OSQP.update``/``OSQP.solve`` add tens of microseconds of Python
-per call (clipping the bounds, building a result namespace). When the wrapper exposes
+Speed. The public ``OSQP.update``/``OSQP.solve`` add Python work to every call
+(clipping the bounds, building a result namespace). When the wrapper exposes
 its compiled solver (``OSQP._solver``, osqp >= 1.0) the back end calls it directly and
 holds its solution and info views; otherwise it uses the public API.
 
@@ -179,7 +178,7 @@ class OSQPBackend:
         fast = all(hasattr(raw, m) for m in ("update_data_vec", "solve", "solution", "info"))
         self._raw = raw if fast else None
         # The compiled solver's solution and info structs are views that each solve
-        # refreshes: hold them instead of fetching them per call (2.5 us saved).
+        # refreshes: hold them instead of fetching them per call.
         self._sol: Any = raw.solution if fast else None
         self._info: Any = raw.info if fast else None
         self._last_lo: Sequence[float] | None = None
