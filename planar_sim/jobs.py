@@ -1,9 +1,20 @@
 """The jobs behind the command line: run, compare, list and show scenarios.
 
-Each job returns an exit code: 0 on success, 2 for invalid input (nothing written),
-1 when a run diverged (its partial log is still written, flagged ``partial``), 130 when
-it was interrupted with Ctrl-C (what ran is written, flagged ``partial``; ``compare``
-skips the remaining stacks).
+Each job returns an exit code, one rule for ``run`` and ``compare``:
+
+====  ==================================================================================
+code  meaning
+====  ==================================================================================
+0     every run reached the scenario's duration (``stable`` or not: see its metrics)
+1     a run diverged: the plant left its sanity bounds (its partial log is written,
+      flagged ``partial``; ``compare`` runs the other stacks)
+2     invalid input (scenario, override, stack): nothing run, nothing written
+130   interrupted with Ctrl-C: what finished is written, the interrupted run flagged
+      ``partial`` with status ``interrupted``; ``compare`` skips the remaining stacks
+====  ==================================================================================
+
+Tables and the "wrote ..." lines go to stdout; errors, warnings, the progress bar and
+the "compiling kernels" notice go to stderr (the progress bar only on a terminal).
 """
 
 from __future__ import annotations
@@ -22,14 +33,15 @@ from qprover import control
 from qprover.errors import QproverError
 
 from .errors import SimulationError
-from .runner import RunResult, build_closed_loop, write_atomic
+from .runner import ClosedLoop, RunResult, build_closed_loop, write_atomic
 from .scenario import ScenarioError, builtin_names, builtin_text, load_scenario
 
 __all__ = ["METRIC_COLUMNS", "compare_job", "metrics_table", "run_job", "scenarios_job",
            "show_job"]
 
-#: Metrics shown in the comparison table: (key, header, format).
+#: Metrics shown in the metrics table: (key, header, format).
 METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("status", "status", "{}"),
     ("stable", "stable", "{}"),
     ("diverged_at_s", "fails at [s]", "{:.2f}"),
     ("recovered", "recovered", "{}"),
@@ -44,6 +56,8 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("fallback_count", "fallbacks", "{}"),
     ("realtime_factor", "x real time", "{:.1f}"),
 )
+
+COMPILING = "compiling kernels (first run only)…"
 
 
 @contextmanager
@@ -63,44 +77,98 @@ def _progress(console: Console, label: str, enabled: bool) -> Iterator[Callable[
         yield update
 
 
+def _short_names(stacks: Sequence[str]) -> list[str]:
+    """Column heads: ``model-based/qp`` -> ``qp`` when that stays unambiguous."""
+    short = [s.removeprefix("model-based/") for s in stacks]
+    return short if len(set(short)) == len(short) else list(stacks)
+
+
 def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Table:
-    """A rich table of :data:`METRIC_COLUMNS`: one row per metric, one column per stack."""
-    table = Table(title=title)
+    """A rich table of :data:`METRIC_COLUMNS`: one row per metric, one column per stack.
+
+    Stack names are shortened to their allocator (``model-based/qp`` -> ``qp``), and
+    said so in the caption, so that five stacks fit an 80-column terminal unclipped.
+    """
+    names = _short_names(list(rows))
+    caption = "qp, pinv, ...: model-based/<allocator>" if names != list(rows) else None
+    table = Table(title=title, caption=caption)
     table.add_column("metric", style="bold", no_wrap=True)
-    for stack in rows:
-        table.add_column(stack, justify="right")
+    for name in names:
+        table.add_column(name, justify="right", no_wrap=True, min_width=len(name))
     for key, head, fmt in METRIC_COLUMNS:
+        if key == "status" and not any("status" in m for m in rows.values()):
+            continue
         cells = []
         for m in rows.values():
             v = m.get(key)
             cells.append("-" if v is None else fmt.format(v))
-        table.add_row(head, *cells)
+        table.add_row(_escape(head), *cells)
     return table
 
 
-def _load(console: Console, scenario: str, overrides: Sequence[str]) -> Any:
+def _row(res: RunResult) -> dict[str, Any]:
+    """A stack's record in the table and ``comparison.json``."""
+    return {"status": res.status, "error": res.error, **res.metrics.to_dict(),
+            "compile_time_s": res.compile_time_s}
+
+
+def _load(err: Console, scenario: str, overrides: Sequence[str]) -> Any:
     try:
         return load_scenario(scenario, list(overrides))
     except ScenarioError as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        err.print(f"[red]error:[/red] {_escape(str(exc))}", highlight=False, soft_wrap=True)
         return None
 
 
-def _run_one(console: Console, sc: Any, stack: str, show_progress: bool) -> RunResult | None:
+def _build(err: Console, sc: Any, stack: str) -> ClosedLoop | None:
     try:
-        loop = build_closed_loop(sc, stack)
+        return build_closed_loop(sc, stack)
     except (ScenarioError, QproverError) as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        err.print(f"[red]error:[/red] {_escape(str(exc))}", highlight=False, soft_wrap=True)
         return None
-    with _progress(console, stack, show_progress) as cb:
+
+
+def _escape(text: str) -> str:
+    from rich.markup import escape
+
+    return escape(text)
+
+
+def _run_one(err: Console, loop: ClosedLoop, show_progress: bool) -> RunResult | int:
+    """Run one built loop: its result, or an exit code (1 diverged at once, 130 Ctrl-C)."""
+    stack = loop.stack
+    compile_s = 0.0
+    if loop.needs_warm_up():
+        if show_progress and err.is_terminal:
+            with err.status(COMPILING):
+                compile_s = loop.warm_up()
+        else:
+            if show_progress:
+                err.print(COMPILING, highlight=False)
+            compile_s = loop.warm_up()
+    with _progress(err, stack, show_progress and err.is_terminal) as cb:
         try:
-            res = loop.run(progress=cb)
+            res = loop.run(progress=cb, warm_up=False)
         except SimulationError as exc:  # diverged before two control steps: no log
-            console.print(f"[red]error:[/red] {stack}: {exc}", highlight=False)
-            return None
-    if res.error:
-        console.print(f"[yellow]warning:[/yellow] {stack}: {res.error} (log kept, partial)")
+            err.print(f"[red]error:[/red] {stack}: {_escape(str(exc))}", highlight=False,
+                      soft_wrap=True)
+            return 1
+    res.compile_time_s = compile_s
+    if res.interrupted:
+        err.print(f"[yellow]interrupted:[/yellow] {stack}: {res.error} (log kept, partial)",
+                  highlight=False)
+    elif res.error:
+        err.print(f"[yellow]warning:[/yellow] {stack}: {_escape(res.error)} (log kept, partial)",
+                  highlight=False, soft_wrap=True)
     return res
+
+
+def _write_run(res: RunResult, out: Path, csv: bool, figures: bool) -> None:
+    from .plots import save_run_figures
+
+    res.save(out, csv=csv)
+    if figures:
+        save_run_figures(res, out)
 
 
 def run_job(
@@ -113,28 +181,30 @@ def run_job(
     show_progress: bool = True,
 ) -> int:
     """``qprover run``: one stack on one scenario; writes the log, metrics and figures."""
-    from .plots import save_run_figures
-
-    console = Console()
-    sc = _load(console, scenario, overrides)
+    console, err = Console(), Console(stderr=True)
+    sc = _load(err, scenario, overrides)
     if sc is None:
         return 2
-    res = _run_one(console, sc, stack or sc.controller.stack, show_progress)
-    if res is None:
+    loop = _build(err, sc, stack or sc.controller.stack)
+    if loop is None:
         return 2
-    res.save(out, csv=csv)
-    if figures:
-        save_run_figures(res, out)
-    console.print(metrics_table(f"{sc.name}", {res.stack: res.metrics.to_dict()}))
+    try:
+        res = _run_one(err, loop, show_progress)
+        if isinstance(res, int):
+            return res
+        _write_run(res, out, csv, figures and not res.interrupted)
+    except KeyboardInterrupt:
+        err.print("interrupted: nothing more written (every file written is whole)")
+        return 130
+    console.print(metrics_table(f"{sc.name}", {res.stack: _row(res)}))
     console.print(f"wrote {out}/ (metrics.json, log.{'csv' if csv else 'parquet'}, "
-                  f"scenario.toml{', figures' if figures else ''})")
-    if _interrupted(res):
+                  f"scenario.toml{', figures' if figures and not res.interrupted else ''})",
+                  highlight=False)
+    if res.interrupted:
+        err.print(f"interrupted: {res.error}; the partial run is in {out}/ "
+                  "(metrics.json: partial true, status interrupted)", highlight=False)
         return 130
     return 1 if res.partial else 0
-
-
-def _interrupted(res: RunResult) -> bool:
-    return res.error is not None and res.error.startswith("interrupted")
 
 
 def compare_job(
@@ -146,42 +216,78 @@ def compare_job(
     figures: bool = True,
     show_progress: bool = True,
 ) -> int:
-    """``qprover compare``: every stack (or the listed ones) on one scenario."""
-    from .plots import save_comparison_figures, save_run_figures
+    """``qprover compare``: every stack (or the listed ones) on one scenario.
 
-    console = Console()
-    sc = _load(console, scenario, overrides)
+    Each stack's folder is written as soon as it has run. ``comparison.json`` holds
+    ``{"scenario", "complete", "interrupted", "stacks": {stack: metrics}, "not_run"}``;
+    after a Ctrl-C it lists what finished and the interrupted stack (``partial``).
+    """
+    from .plots import save_comparison_figures
+
+    console, err = Console(), Console(stderr=True)
+    sc = _load(err, scenario, overrides)
     if sc is None:
         return 2
     names = list(stacks) if stacks else control.available()
     unknown = [s for s in names if s not in control.available()]
     if unknown:
-        console.print(f"[red]error:[/red] unknown stack(s) {unknown}: expected some of "
-                      f"{control.available()}")
+        err.print(f"[red]error:[/red] unknown stack(s) {unknown}: expected some of "
+                  f"{control.available()}", highlight=False, soft_wrap=True)
         return 2
-    results: list[RunResult] = []
-    interrupted = False
-    for stack in names:
-        res = _run_one(console, sc, stack, show_progress)
-        if res is None:
+    loops = []
+    for stack in names:  # every stack is built (validated) before anything runs
+        loop = _build(err, sc, stack)
+        if loop is None:
             return 2
-        results.append(res)
-        if _interrupted(res):
-            interrupted = True  # Ctrl-C: keep what ran, skip the remaining stacks
-            break
-    rows = {r.stack: r.metrics.to_dict() for r in results}
-    for r in results:
-        sub = out / r.stack.replace("/", "_")
-        r.save(sub, csv=csv)
-        if figures:
-            save_run_figures(r, sub)
+        loops.append(loop)
+    results: list[RunResult] = []
+    failed: list[str] = []
+    interrupted = False
+    done: list[str] = []
+    try:
+        for loop in loops:
+            res = _run_one(err, loop, show_progress)
+            if isinstance(res, int):
+                if res == 130:
+                    interrupted = True
+                    break
+                failed.append(loop.stack)
+                done.append(loop.stack)
+                continue
+            results.append(res)
+            _write_run(res, out / res.stack.replace("/", "_"), csv,
+                       figures and not res.interrupted)
+            done.append(loop.stack)
+            if res.interrupted:
+                interrupted = True  # Ctrl-C: keep what ran, skip the remaining stacks
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    rows = {r.stack: _row(r) for r in results}
+    not_run = [s for s in names if s not in done]
+    record = {"scenario": sc.name, "complete": not interrupted and not not_run,
+              "interrupted": interrupted, "stacks": rows, "not_run": not_run,
+              "failed_at_start": failed}
     write_atomic(out / "comparison.json",
-                 lambda p: p.write_text(json.dumps(rows, indent=2) + "\n"))
-    if figures:
+                 lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+    if figures and results and not interrupted:
         save_comparison_figures(results, out)
-    console.print(metrics_table(f"{sc.name}: comparison", rows))
-    console.print(f"figures and logs in {out}/ (compare_*.png; one folder per stack)")
-    return 130 if interrupted else 0
+    if rows:
+        console.print(metrics_table(f"{sc.name}: comparison", rows))
+    console.print(f"wrote {out}/ (comparison.json; one folder per stack"
+                  f"{'; compare_*.png' if figures and results and not interrupted else ''})",
+                  highlight=False)
+    if interrupted:
+        part = [r.stack for r in results if r.interrupted]
+        err.print(f"interrupted: {len([r for r in results if not r.interrupted])} of "
+                  f"{len(names)} stacks finished"
+                  + (f", {part[0]} partial" if part else "")
+                  + (f", not run: {', '.join(not_run)}" if not_run else "")
+                  + "; comparison.json lists what ran (complete: false)", highlight=False)
+        return 130
+    if failed or any(r.partial for r in results):
+        return 1
+    return 0
 
 
 def scenarios_job() -> int:
@@ -191,8 +297,11 @@ def scenarios_job() -> int:
     table.add_column("name", style="bold", no_wrap=True)
     table.add_column("description")
     for name in builtin_names():
-        sc = load_scenario(name)
-        table.add_row(name, sc.description)
+        try:
+            description = load_scenario(name).description
+        except ScenarioError as exc:  # a broken built-in: say so, list the others
+            description = f"(invalid: {exc})"
+        table.add_row(name, description)
     console.print(table)
     return 0
 

@@ -1,6 +1,7 @@
 """CI regression on tracking error: golden metrics per (scenario, stack).
 
-The golden file (``tests/regression/golden.json`` in the repository) maps
+The golden file ships with the package (``planar_sim/regression_golden.json``,
+:data:`DEFAULT_GOLDEN`, found whatever the working directory) and maps
 ``scenario -> stack -> metrics``. :func:`check` re-runs every case and reports a
 :class:`Finding` for each tracking metric that got worse beyond its tolerance and for
 each flip of ``stable``. ``qprover regress`` prints them; ``--update`` rewrites the file
@@ -29,21 +30,26 @@ metrics after the divergence describe a chaotic path and are not compared.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .runner import run_scenario, write_atomic
-from .scenario import load_scenario
+from .scenario import ScenarioError, builtin_names, load_scenario
 
 __all__ = [
     "CASES",
     "DEFAULT_GOLDEN",
     "TOLERANCES",
     "Finding",
+    "GoldenError",
     "check",
     "compute",
+    "load_golden",
+    "missing_cases",
+    "regress_job",
     "update",
 ]
 
@@ -79,7 +85,12 @@ DIVERGENCE_SLACK_S = 0.25
 STORED = (*TOLERANCES, "stable", "diverged_at_s", "recovered", "slip_saturated_fraction",
           "energy_J")
 
-DEFAULT_GOLDEN = Path("tests") / "regression" / "golden.json"
+#: The golden file shipped with the package (the tests use the same file).
+DEFAULT_GOLDEN = Path(__file__).with_name("regression_golden.json")
+
+
+class GoldenError(ScenarioError):
+    """The golden file is missing, not JSON, or names an unknown case or lacks a metric."""
 
 
 @dataclass(frozen=True)
@@ -144,14 +155,65 @@ def compare(
     return findings
 
 
+def load_golden(golden_path: Path = DEFAULT_GOLDEN) -> dict[str, dict[str, dict[str, Any]]]:
+    """Read and check a golden file: every case a built-in scenario and a stack, with
+    every stored metric. Raises :class:`GoldenError` naming the file and the problem."""
+    from qprover import control
+
+    path = Path(golden_path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GoldenError(f"{path}: no such golden file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GoldenError(f"{path}: cannot read the golden file: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise GoldenError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise GoldenError(f"{path}: expected an object scenario -> stack -> metrics")
+    for name, stacks in data.items():
+        if name not in builtin_names():
+            raise GoldenError(f"{path}: {name!r} is not a built-in scenario: expected one of "
+                              f"{builtin_names()}")
+        if not isinstance(stacks, dict):
+            raise GoldenError(f"{path}: {name}: expected an object stack -> metrics")
+        for stack, m in stacks.items():
+            if stack not in control.available():
+                raise GoldenError(f"{path}: {name} / {stack!r} is not a stack: expected one of "
+                                  f"{control.available()}")
+            missing = [k for k in STORED if not isinstance(m, dict) or k not in m]
+            if missing:
+                raise GoldenError(f"{path}: {name} / {stack} lacks the metric(s) {missing}")
+            bad = [k for k in TOLERANCES if not isinstance(m[k], int | float)
+                   or isinstance(m[k], bool) or not math.isfinite(m[k])]
+            if bad:
+                raise GoldenError(f"{path}: {name} / {stack}: {bad} must be finite numbers")
+    return data
+
+
+def missing_cases(
+    golden: dict[str, dict[str, dict[str, Any]]],
+    cases: Sequence[tuple[str, Sequence[str]]] = CASES,
+) -> list[tuple[str, str]]:
+    """The (scenario, stack) of :data:`CASES` that the golden file lacks."""
+    return [(name, stack) for name, stacks in cases for stack in stacks
+            if stack not in golden.get(name, {})]
+
+
 def check(
     golden_path: Path = DEFAULT_GOLDEN,
     progress: Callable[[str, str], None] | None = None,
 ) -> list[Finding]:
-    """Re-run the golden file's cases and return the regressions (empty: all pass)."""
-    golden = json.loads(Path(golden_path).read_text())
+    """Re-run the golden file's cases and return the regressions (empty: all pass).
+
+    A case of :data:`CASES` missing from the golden file is a finding (``(case)``,
+    ``missing``). Raises :class:`GoldenError` for a bad golden file.
+    """
+    golden = load_golden(golden_path)
+    findings = [Finding(name, stack, "(case)", "missing from the golden file", "not checked",
+                        None) for name, stack in missing_cases(golden)]
     cases = [(name, tuple(stacks)) for name, stacks in golden.items()]
-    return compare(golden, compute(cases, progress))
+    return findings + compare(golden, compute(cases, progress))
 
 
 def update(
@@ -164,3 +226,35 @@ def update(
     write_atomic(Path(golden_path), lambda p: p.write_text(text))
     return data
 
+
+
+def regress_job(update_golden: bool = False, golden_path: Path | None = None) -> int:
+    """``qprover regress``: 0 no regression, 1 a regression, 2 a bad or missing golden file.
+
+    The golden file defaults to the one shipped with the package, whatever the working
+    directory. ``--update`` rewrites it after an intended change; it is never the fix
+    for a missing file (that would compare the code with itself).
+    """
+    import sys
+
+    path = DEFAULT_GOLDEN if golden_path is None else Path(golden_path)
+
+    def progress(name: str, stack: str) -> None:
+        print(f"  running {name} / {stack}", file=sys.stderr)
+
+    if update_golden:
+        data = update(path, progress)
+        n = sum(len(v) for v in data.values())
+        print(f"wrote {n} golden cases to {path} (git diff shows what moved)")
+        return 0
+    try:
+        findings = check(path, progress)
+    except GoldenError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for f in findings:
+        print(f"REGRESSION {f}")
+    if findings:
+        return 1
+    print("no regression: every tracking metric within tolerance, no verdict flipped")
+    return 0

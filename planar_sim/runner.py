@@ -22,6 +22,7 @@ Reliability:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -41,11 +42,11 @@ import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover.compiled import jit
 from qprover.control.base import Controller
-from qprover.validation import four
-from qprover.errors import ParameterError
+from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.terramechanics import Soil, get_preset
 from qprover.trajectory.base import Reference
+from qprover.validation import four
 from qprover.vehicle import VehicleParams
 
 from .errors import SimulationError
@@ -73,17 +74,23 @@ _W = (1, 2, 3, 4)
 _FIELD_MSG = re.compile(r"^[A-Za-z_][\w.]*\.(\w+) = (.*)$", re.S)
 
 
-def _at(path: str, fn: Callable[[], Any]) -> Any:
+def _at(path: str, fn: Callable[[], Any], where: dict[str, str] | None = None) -> Any:
     """Run a constructor; re-raise its ParameterError as a ScenarioError at ``path``.
 
     A library message ``Owner.field = value ...`` becomes ``path.field = value ...``, so
-    the error names the scenario's key path (``controller.gains.k_f = -1.0 ...``).
+    the error names the scenario's key path (``controller.gains.k_f = -1.0 ...``);
+    ``where`` maps a field to its own table when it is not ``path`` (``weights`` ->
+    ``controller.allocator``).
     """
     try:
         return fn()
     except ParameterError as exc:
         m = _FIELD_MSG.match(str(exc))
-        msg = f"{path}.{m.group(1)} = {m.group(2)}" if m else f"{path}: {exc}"
+        if m:
+            table = (where or {}).get(m.group(1), path)
+            msg = f"{table}.{m.group(1)} = {m.group(2)}"
+        else:
+            msg = f"{path}: {exc}"
         raise ScenarioError(msg) from None
 
 
@@ -185,7 +192,16 @@ def build_controller(
     if stack != "baseline":
         opts.update(s_max=c.s_max, allocator_options=dict(c.allocator))
         opts.update(slip_gains_for(sc, vehicle, estimate))
-    return _at("controller", lambda: control.get(stack, vehicle, estimate, reference, **opts))
+    where = {**{k: "controller.allocator" for k in c.allocator},
+             **{k: "controller.options" for k in c.options}}
+    try:
+        return _at("controller", lambda: control.get(stack, vehicle, estimate, reference, **opts),
+                   where)
+    except QproverError as exc:
+        if isinstance(exc, ScenarioError) or "backend" not in c.allocator:
+            raise
+        raise ScenarioError(f"controller.allocator.backend = {c.allocator['backend']!r}: "
+                            f"{exc}") from None
 
 
 # ---------------------------------------------------------------------------------------
@@ -194,18 +210,30 @@ def build_controller(
 
 
 def write_atomic(path: Path, write: Callable[[Path], object]) -> Path:
-    """Write a file through a temporary sibling and an atomic rename."""
+    """Write a file through a temporary sibling and an atomic rename.
+
+    The file gets the mode of any new file, ``0o666 & ~umask`` (0644 under umask 022),
+    not the 0600 of the temporary.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @dataclass
@@ -234,6 +262,7 @@ class RunResult:
     data: NDArray[np.float64]
     metrics: RunMetrics
     error: str | None = None
+    compile_time_s: float = 0.0
     _index: dict[str, int] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -243,6 +272,21 @@ class RunResult:
     def partial(self) -> bool:
         """True when the run stopped before the scenario's duration."""
         return self.metrics.partial
+
+    @property
+    def interrupted(self) -> bool:
+        """True when Ctrl-C stopped the run."""
+        return self.error is not None and self.error.startswith("interrupted")
+
+    @property
+    def status(self) -> str:
+        """``"stable"``, ``"unstable"`` (ran to the end, failed the criterion),
+        ``"diverged"`` (the plant left its sanity bounds) or ``"interrupted"``."""
+        if self.interrupted:
+            return "interrupted"
+        if self.error is not None:
+            return "diverged"
+        return "stable" if self.metrics.stable else "unstable"
 
     def __getitem__(self, name: str) -> NDArray[np.float64]:
         """One column of the log."""
@@ -264,8 +308,9 @@ class RunResult:
     def save(self, out: Path, *, csv: bool = False) -> list[Path]:
         """Write ``metrics.json``, ``log.parquet`` (or ``log.csv``) and ``scenario.toml``."""
         out = Path(out)
-        meta = {"stack": self.stack, "scenario": self.scenario.name, "error": self.error,
-                **self.metrics.to_dict()}
+        meta = {"stack": self.stack, "scenario": self.scenario.name, "status": self.status,
+                "error": self.error, **self.metrics.to_dict(),
+                "compile_time_s": self.compile_time_s}
         written = [
             write_atomic(out / "metrics.json",
                          lambda p: p.write_text(json.dumps(meta, indent=2) + "\n")),
@@ -302,11 +347,51 @@ class ClosedLoop:
     steps_per_control: int
     criterion: StabilityCriterion = field(default_factory=StabilityCriterion)
 
+    def needs_warm_up(self) -> bool:
+        """True until a loop of this kind has run in this process (kernels not loaded)."""
+        return _warm_key(self) not in _WARMED
+
+    def warm_up(self) -> float:
+        """Compile the loop's kernels (or load them from numba's cache) outside any timing.
+
+        Runs a throwaway copy of this loop for a few control steps, once per kind of
+        loop (stack, path, patches) in a process; returns the seconds it took (0.0
+        when already done). The run itself is untouched: the copy has its own plant,
+        controller and reference.
+        """
+        key = _warm_key(self)
+        if key in _WARMED:
+            return 0.0
+        t0 = time.perf_counter()
+        sc = self.scenario
+        short = sc.model_copy(update={"duration_s": _WARM_STEPS / sc.controller.rate_hz})
+        try:
+            _build_closed_loop(short, self.stack)._run(None, 0.0)
+        except SimulationError:
+            pass  # a copy that diverges at once still compiled what it ran
+        _WARMED.add(key)
+        return time.perf_counter() - t0
+
     def run(
         self,
         progress: Callable[[float, float], None] | None = None,
+        *,
+        warm_up: bool = True,
     ) -> RunResult:
-        """Run the loop for the scenario's duration; see the module docstring."""
+        """Run the loop for the scenario's duration; see the module docstring.
+
+        With ``warm_up`` (the default) the kernels are compiled first by
+        :meth:`warm_up`, so ``wall_time_s`` and ``realtime_factor`` time the simulation
+        alone; the compile time is the result's ``compile_time_s``.
+        """
+        compile_s = self.warm_up() if warm_up else 0.0
+        return self._run(progress, compile_s)
+
+    def _run(
+        self,
+        progress: Callable[[float, float], None] | None,
+        compile_s: float,
+    ) -> RunResult:
         sc = self.scenario
         sim, ctrl, ref = self.simulator, self.controller, self.reference
         init = sc.initial
@@ -408,7 +493,21 @@ class ClosedLoop:
         omega = data[:, [columns.index(f"omega_{i}") for i in _W]]
         data = np.hstack([data, self.vehicle.radius * omega])
         columns = [*columns, *(f"rim_speed_{i}" for i in _W)]
-        return _result(self, columns, data, wall, error)
+        res = _result(self, columns, data, wall, error)
+        res.compile_time_s = compile_s
+        return res
+
+
+#: Control steps of the throwaway loop of :meth:`ClosedLoop.warm_up`.
+_WARM_STEPS = 20
+#: Kinds of loop already warmed up in this process (see :func:`_warm_key`).
+_WARMED: set[tuple[Any, ...]] = set()
+
+
+def _warm_key(loop: ClosedLoop) -> tuple[Any, ...]:
+    sc = loop.scenario
+    return (loop.stack, sc.reference.path, bool(sc.terrain.patches),
+            sc.controller.slip_gains == "loopshaped")
 
 
 @jit
@@ -538,6 +637,10 @@ def _result(
         partial=error is not None,
         criterion=loop.criterion,
     )
+    if error is not None and error.startswith("interrupted"):
+        # stopped by the user: neither a divergence nor a recovery
+        metrics = dataclasses.replace(metrics, diverged_at_s=None, failure="interrupted",
+                                      recovered=False)
     return RunResult(scenario=loop.scenario, stack=loop.stack, columns=columns, data=data,
                      metrics=metrics, error=error)
 
@@ -572,9 +675,15 @@ def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:
             f"controller.rate_hz = {sc.controller.rate_hz:g} and simulation.dt = "
             f"{sc.simulation.dt:g}: the control period must be a whole number of physics steps"
         )
+    # the scenario sets these from its own tables: not options
+    options = [o for o in Simulator._OPTIONS if o not in ("sensors", "seed", "limits")]
+    for key in sc.simulation.options:
+        if key not in options:
+            raise ScenarioError(f"simulation.options.{key} = {sc.simulation.options[key]!r} is "
+                                f"not a Simulator option: expected one of {options}")
     sim = _at("simulation", lambda: Simulator(
         vehicle, terrain, sc.simulation.dt, sensors=build_sensors(sc), seed=sc.seed,
-        **sc.simulation.options))
+        **sc.simulation.options), {k: "simulation.options" for k in sc.simulation.options})
     ctrl = build_controller(sc, stack, vehicle, estimate, build_reference(sc))
     return ClosedLoop(scenario=sc, stack=stack, vehicle=vehicle, simulator=sim,
                       controller=ctrl, reference=build_reference(sc), steps_per_control=nsub)

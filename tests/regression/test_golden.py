@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import copy
 import json
-from pathlib import Path
 
 import pytest
 
 from planar_sim import regression
 
-GOLDEN = Path(__file__).with_name("golden.json")
+GOLDEN = regression.DEFAULT_GOLDEN  # shipped with the package: planar_sim/regression_golden.json
 
 
 @pytest.fixture(scope="module")
