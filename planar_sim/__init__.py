@@ -7,15 +7,9 @@ shape) and its sensors (:class:`SensorModel`, :class:`Noise`). See
 """
 
 from .errors import SimulationError
+from .one_wheel import OneWheelSimulator, OneWheelState
 from .sensors import Noise, SensorModel
-from .simulator import (
-    LOAD_QUANTUM,
-    OneWheelSimulator,
-    OneWheelState,
-    SanityLimits,
-    SimState,
-    Simulator,
-)
+from .simulator import LOAD_QUANTUM, SanityLimits, SimState, Simulator
 from .terrain import Polygon, Rectangle, Shape, SoilPatch, Terrain
 
 __all__ = [

@@ -7,17 +7,19 @@ world-frame force and moment; pymunk (Chipmunk) integrates it. Each handle offer
 - ``step_and_read(fx, fy, mz, h)``: apply the force [N] and moment [N m], step the
   space by ``h`` [s], and return the new ``read()``.
 
-The handles, chosen by :func:`body_handle`:
+The handles, chosen by :func:`body_handle` from the simulator's ``body_access`` option
+(``"memory"``, ``"functions"`` or ``"api"``; :data:`BODY_ACCESS`):
 
 :class:`ChipmunkMemoryBody`
     Reads the body's position, velocity, angle and spin, and writes its force and
     torque, straight in the ``cpBody`` struct's memory through a NumPy view, and calls
     ``cpSpaceStep`` through pymunk's cffi ``lib``. pymunk's cffi declarations keep the
     struct opaque, so the field offsets are those of Chipmunk 7's ``chipmunk_structs.h``
-    (``p`` at float 8, then ``v``, ``f``, ``a``, ``w``, ``t``) and are **verified** at
-    import on a throwaway body, both ways: values set through the C setters must read
-    back from the view, and values written in the view must read back through the C
-    getters (:func:`memory_layout_verified`). Writing ``f`` and ``t`` directly skips the
+    (``p`` at float 8, then ``v``, ``f``, ``a``, ``w``, ``t``) and are **verified**
+    before first use, once per process (:func:`memory_access_verified`, cached), on a
+    throwaway body, both ways: values set through the C setters must read back from
+    the view, and values written in the view must read back through the C getters
+    (:func:`memory_layout_verified`). Writing ``f`` and ``t`` directly skips the
     ``cpBodyActivate`` of ``cpBodySetForce``, which only matters for sleeping bodies, so
     this handle is used only in a space with sleeping off (pymunk's default). The
     fastest of the three in the closed loop (``docs/simulator.md``, *Speed*).
@@ -30,12 +32,17 @@ The handles, chosen by :func:`body_handle`:
 
 The integration is Chipmunk's in every case, and the tests require bit-identical
 trajectories from the three (``tests/test_compiled_core.py``).
+
+Importing this module builds no pymunk space: pymunk's cffi ``lib`` is looked up and the
+memory layout is checked on the first call of :func:`chipmunk_lib` and
+:func:`memory_access_verified` (both cached).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pymunk
@@ -44,13 +51,22 @@ from numpy.typing import NDArray
 from qprover.compiled import jit
 
 __all__ = [
+    "BODY_ACCESS",
+    "BodyAccess",
     "ChipmunkBody",
     "ChipmunkMemoryBody",
     "PublicBody",
     "body_handle",
     "chipmunk_lib",
+    "memory_access_verified",
     "memory_layout_verified",
+    "open_body",
 ]
+
+#: How the simulator reaches its pymunk body (the ``body_access`` option), fastest first:
+#: the cpBody memory view, Chipmunk's C functions, pymunk's public API.
+BodyAccess = Literal["memory", "functions", "api"]
+BODY_ACCESS: tuple[str, ...] = ("memory", "functions", "api")
 
 Reading = tuple[float, float, float, float, float, float]
 
@@ -64,6 +80,7 @@ class PublicBody:
     """The body through pymunk's public API."""
 
     __slots__ = ("body", "space")
+    kind = "api"
 
     def __init__(self, space: pymunk.Space, body: pymunk.Body) -> None:
         self.space = space
@@ -87,6 +104,7 @@ class ChipmunkBody:
 
     __slots__ = ("_body", "_get_a", "_get_p", "_get_v", "_get_w", "_ptr", "_set_f", "_set_t",
                  "_space", "_space_ptr", "_step")
+    kind = "functions"
 
     def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any) -> None:
         space.step(0.0)  # lets pymunk run its one-time checks of the added body
@@ -142,6 +160,7 @@ class ChipmunkMemoryBody:
     pymunk's cffi ``lib``."""
 
     __slots__ = ("_body", "_space", "_space_ptr", "_step", "_view")
+    kind = "memory"
 
     def __init__(self, space: pymunk.Space, body: pymunk.Body, lib: Any, ffi: Any) -> None:
         space.step(0.0)  # lets pymunk run its one-time checks of the added body
@@ -161,9 +180,10 @@ class ChipmunkMemoryBody:
         return _view_read(view)
 
 
+@functools.cache
 def chipmunk_lib() -> tuple[Any, Any]:
     """pymunk's cffi ``(lib, ffi)`` if ``lib`` has the functions the C handles need,
-    else ``(None, None)``."""
+    else ``(None, None)`` (looked up on the first call, then cached)."""
     try:
         from pymunk._chipmunk_cffi import ffi, lib
     except ImportError:  # pragma: no cover - a pymunk without the cffi module
@@ -204,14 +224,39 @@ def memory_layout_verified(lib: Any, ffi: Any) -> bool:
         return False
 
 
+@functools.cache
+def memory_access_verified() -> bool:
+    """Whether this process may read and drive the body in the cpBody struct's memory:
+    :func:`memory_layout_verified` on pymunk's cffi ``lib`` and ``ffi``, run once (on a
+    throwaway space and body) at the first call and cached."""
+    return memory_layout_verified(*chipmunk_lib())
+
+
 def body_handle(
     space: pymunk.Space, body: pymunk.Body, lib: Any, ffi: Any, memory: bool
 ) -> ChipmunkMemoryBody | ChipmunkBody | PublicBody:
-    """The fastest handle allowed: the memory view when ``memory`` (the layout was
-    verified) and the space never sleeps, else the C functions when ``lib`` is given,
+    """The fastest handle allowed: the memory view when ``memory`` (the caller verified
+    the layout) and the space never sleeps, else the C functions when ``lib`` is given,
     else the public API."""
     if lib is None:
         return PublicBody(space, body)
     if memory and ffi is not None and math.isinf(space.sleep_time_threshold):
         return ChipmunkMemoryBody(space, body, lib, ffi)
     return ChipmunkBody(space, body, lib)
+
+
+def open_body(
+    space: pymunk.Space, body: pymunk.Body, access: BodyAccess
+) -> ChipmunkMemoryBody | ChipmunkBody | PublicBody:
+    """The handle for a ``body_access`` option (:data:`BODY_ACCESS`).
+
+    ``"memory"`` gives the memory view if :func:`memory_access_verified` and the space
+    never sleeps, else falls back to the C functions; ``"functions"`` gives the C
+    functions; either falls back to the public API if pymunk's cffi ``lib`` lacks them.
+    ``"api"`` gives the public API. The handle's ``kind`` says which one it is.
+    """
+    if access == "api":
+        return PublicBody(space, body)
+    lib, ffi = chipmunk_lib()
+    memory = access == "memory" and lib is not None and memory_access_verified()
+    return body_handle(space, body, lib, ffi, memory)

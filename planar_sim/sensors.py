@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover.validation import check_finite, check_range
 from qprover.errors import ParameterError
 from qprover.measurement import Measurement
+from qprover.validation import check_finite, check_range
 
 __all__ = ["Noise", "SensorModel"]
 

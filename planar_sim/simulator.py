@@ -25,8 +25,12 @@ then the four wheel forces are applied to the body (resultant force and moment a
 and pymunk advances the body by h (Chipmunk's order: the pose with the velocity at the
 start of the sub-step, then the velocity with the forces; the forces then reset).
 
-:class:`OneWheelSimulator` is the same wheel law on a single wheel carrying a quarter
-of the vehicle in straight-line motion (the paper's Fig. 10 set-up), without pymunk.
+The package's other modules hold the parts: the wheels' states and law
+(:mod:`planar_sim.wheel_set`, compiled in :mod:`planar_sim.wheel_kernel`), the pymunk
+body handles (:mod:`planar_sim.body`), the shared options and checks, among them
+:class:`SanityLimits` (:mod:`planar_sim.options`), the kernels' array layouts
+(:mod:`planar_sim.layout`), and the one-wheel rig of the paper's Fig. 10
+(:mod:`planar_sim.one_wheel`).
 """
 
 from __future__ import annotations
@@ -34,35 +38,39 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
-from qprover.validation import check_finite, check_range
-from qprover.errors import ParameterError
 from qprover.measurement import Measurement
-from qprover.terramechanics import (
-    SLIP_SPEED_FLOOR,
-    ContactModel,
-    ContactPatch,
-    Soil,
-    slip_ratio,
-    slip_scalar,
-)
-from qprover.vehicle import GRAVITY, VehicleParams
+from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, slip_scalar
+from qprover.validation import check_finite, check_range
+from qprover.vehicle import VehicleParams
 
-from .body import body_handle, chipmunk_lib, memory_layout_verified
+from .body import BodyAccess, open_body
 from .errors import SimulationError
+from .layout import body_array
+from .options import (
+    SanityLimits,
+    check_body_access,
+    check_cap,
+    check_instance,
+    check_int,
+    check_relaxation,
+    check_torques,
+    four_floats,
+    make_rng,
+    reject_unknown,
+)
 from .sensors import SensorModel
 from .terrain import Terrain
-from .wheel_kernel import advance_wheels, plant_log, plant_substep
+from .wheel_kernel import plant_log, plant_substep
+from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet
 
 __all__ = [
     "LOAD_QUANTUM",
-    "OneWheelSimulator",
-    "OneWheelState",
     "SanityLimits",
     "SimState",
     "Simulator",
@@ -72,44 +80,12 @@ __all__ = [
 #: patches (sinkage, contact length, F_m ...) come from a cache instead of a root solve.
 LOAD_QUANTUM = 0.01
 
-#: Safety factor of the rolling-resistance stick law: in the stuck regime the
-#: wheel-centre velocity shrinks by at least this factor per sub-step, never reverses.
-_STICK_FACTOR = 0.5
-
 _tuple_new = tuple.__new__  # builds a named tuple without its Python-level __new__
-
-RelaxationLaw = Literal["max", "rim", "ground"]
-_RELAXATION_CODES = {"max": 0, "rim": 1, "ground": 2}
 
 
 # ---------------------------------------------------------------------------------------
 # Parameters and snapshots
 # ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class SanityLimits:
-    """Bounds beyond which the state counts as diverged.
-
-    Parameters
-    ----------
-    body_speed : float
-        Largest ground speed of G [m/s] (default 50).
-    rim_speed : float
-        Largest rim speed ``|R omega|`` of any wheel [m/s] (default 100).
-    yaw_rate : float
-        Largest ``|yaw rate|`` [rad/s] (default 100).
-    """
-
-    body_speed: float = 50.0
-    rim_speed: float = 100.0
-    yaw_rate: float = 100.0
-
-    def __post_init__(self) -> None:
-        units = {"body_speed": "m/s", "rim_speed": "m/s", "yaw_rate": "rad/s"}
-        for name, unit in units.items():
-            v = check_range("SanityLimits", name, getattr(self, name), gt=0.0, unit=unit)
-            object.__setattr__(self, name, v)
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,273 +171,6 @@ def _new_state(*values: Any) -> SimState:
 
 
 # ---------------------------------------------------------------------------------------
-# The wheel law, shared by both simulators (compiled: planar_sim.wheel_kernel)
-# ---------------------------------------------------------------------------------------
-
-
-class _WheelSet:
-    """The wheels' own states (spin, patch displacement) and the wheel-soil law.
-
-    :meth:`advance` evaluates one sub-step of every wheel from the body's velocity and
-    writes the results to a scratch array; :meth:`commit` swaps it in once the caller
-    has checked them. Used with four wheels by :class:`Simulator` and with one by
-    :class:`OneWheelSimulator`, so that both integrate the same law. The arithmetic is
-    the compiled :func:`planar_sim.wheel_kernel.advance_wheels`.
-
-    Per wheel i, with the contact-point velocity (v_x, v_y) in the body frame, the rim
-    speed ``R omega`` and the sub-step h:
-
-    * Eq. 1 (corrected): ``s = (R omega - v_x) / max(|R omega|, |v_x|, floor)``,
-      clipped to [-1, 1] (``qprover.terramechanics.slip_ratio``);
-    * Eq. 5: ``F_t(s)`` and its slope ``dF_t/ds`` (evaluated together, one ``expm1``);
-    * spin ``J domega/dt = Gamma - R F_t``, linearly implicit:
-      ``d_omega = h (Gamma - R F_t) / (J + h R k)``, ``k = dF_t/ds ds/domega >= 0``; the
-      traction applied to the body is the same linearised ``F_t + k d_omega``, clipped
-      to ``+-F_tmax``;
-    * Eqs. 3-4: ``DP = F_t + F_rr``, ``F_rr = -clip(F_t + m_s v_x / h, -R_r, R_r)``
-      (rolling resistance as an implicit Coulomb stick law);
-    * lateral: ``d_l <- (d_l + h v_y) / (1 + h V_roll / L)``, clipped to
-      ``+-cap d_ls``, then Eq. 6 (corrected) ``F_l(d_l)``.
-
-    Attributes
-    ----------
-    st : ndarray, shape (5, n)
-        The current wheel states, rows omega [rad/s], d_l [m], and the traction F_t,
-        drawbar pull DP and lateral force F_l [N] applied over the last sub-step.
-    consts : ndarray, shape (n, 10)
-        Each wheel's :meth:`constants` (set with :meth:`set_constants`).
-    """
-
-    __slots__ = ("L_fixed", "cap", "consts", "geo", "prm", "st", "st_n")
-
-    def __init__(
-        self,
-        px: list[float],
-        py: list[float],
-        *,
-        R: float,
-        J: float,
-        h: float,
-        floor: float,
-        m_stick: float,
-        relax_law: int,
-        L_fixed: float | None,
-        cap: float,
-        rim_limit: float,
-    ) -> None:
-        n = len(px)
-        self.geo = np.array([px, py], dtype=float)  # wheel positions, body frame [m]
-        # h [s], R [m], J [kg m^2], floor [m/s], m_s / h [kg/s], V_roll law (0 max(|R
-        # omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)), rim-speed bound [m/s].
-        self.prm = np.array([h, R, J, floor, m_stick / h, float(relax_law), rim_limit])
-        self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
-        self.cap = cap  # |d_l| <= cap * d_ls
-        self.consts = np.zeros((n, 10))
-        self.st = np.zeros((5, n))
-        self.st_n = np.zeros((5, n))  # scratch
-
-    @property
-    def omega(self) -> NDArray[np.float64]:
-        """Spin rates [rad/s] (a view of ``st``)."""
-        return self.st[0]
-
-    @property
-    def dl(self) -> NDArray[np.float64]:
-        """Lateral patch displacements [m]."""
-        return self.st[1]
-
-    @property
-    def ft(self) -> NDArray[np.float64]:
-        """Traction applied over the last sub-step [N]."""
-        return self.st[2]
-
-    @property
-    def fx(self) -> NDArray[np.float64]:
-        """Drawbar pull applied over the last sub-step [N]."""
-        return self.st[3]
-
-    @property
-    def fy(self) -> NDArray[np.float64]:
-        """Lateral force applied over the last sub-step [N]."""
-        return self.st[4]
-
-    def reset(self, omega: Sequence[float], dl: Sequence[float]) -> None:
-        self.st[:] = 0.0
-        self.st_n[:] = 0.0
-        self.st[0] = omega
-        self.st[1] = dl
-
-    def set_constants(self, i: int, c: tuple[float, ...]) -> None:
-        """Give wheel i the constants ``c`` (a :meth:`constants` tuple)."""
-        self.consts[i] = c
-
-    def constants(self, p: ContactPatch) -> tuple[float, ...]:
-        """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
-
-        ``(l/K, F_m, F_tmax, R_r, L, d_l max, -mu_ls F_n, d_ls, z, F_n)``, with L the
-        relaxation length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
-        """
-        L = p.l if self.L_fixed is None else self.L_fixed
-        return (
-            p.l_over_K,
-            p.F_m,
-            p.F_tmax,
-            p.R_r,
-            L,
-            self.cap * p.d_ls,
-            -p.mu_ls * p.Fn,
-            p.d_ls,
-            p.z,
-            p.Fn,
-        )
-
-    def advance(
-        self, u: float, w: float, r: float, gam: tuple[float, ...]
-    ) -> tuple[float, float, float, str]:
-        """One sub-step of every wheel; return (F_X, F_Y, M_z, problem).
-
-        ``(u, w)`` is G's velocity in the body frame [m/s], ``r`` the yaw rate [rad/s],
-        ``gam`` the motor torques [N m] (a tuple of floats). F_X, F_Y [N] and M_z [N m]
-        are the resultant of the wheel forces on the body, in the body frame and about
-        G. ``problem`` is empty, or says which wheel's rim speed left the bound (or
-        became NaN).
-        """
-        FX, FY, MZ, bad = advance_wheels(
-            self.consts, self.geo, self.prm, u, w, r, gam, self.st, self.st_n
-        )
-        if bad < 0:
-            return FX, FY, MZ, ""
-        rim = abs(self.prm[1] * self.st_n[0, bad])
-        return FX, FY, MZ, f"wheel {bad + 1} rim speed |R omega| = {rim:.6g} m/s"
-
-    def commit(self) -> None:
-        """Swap the last :meth:`advance` results in as the current state."""
-        self.st, self.st_n = self.st_n, self.st
-
-
-# ---------------------------------------------------------------------------------------
-# The pymunk body (planar_sim.body)
-# ---------------------------------------------------------------------------------------
-
-_LIB_AND_FFI = chipmunk_lib()
-#: pymunk's cffi ``lib``, or None to use the public API (tests set it to None).
-CHIPMUNK_LIB: Any = _LIB_AND_FFI[0]
-#: pymunk's cffi ``ffi`` (for the cpBody memory view).
-CHIPMUNK_FFI: Any = _LIB_AND_FFI[1]
-#: Whether the cpBody memory layout was verified, so the body is read and driven in its
-#: memory (tests set it to False to use the C functions).
-CHIPMUNK_MEMORY: bool = memory_layout_verified(CHIPMUNK_LIB, CHIPMUNK_FFI)
-
-
-# ---------------------------------------------------------------------------------------
-# Option checking
-# ---------------------------------------------------------------------------------------
-
-
-def _reject_unknown(owner: str, unknown: dict[str, Any], known: Sequence[str]) -> None:
-    if unknown:
-        raise ParameterError(
-            f"{owner} got unknown keyword(s) {sorted(unknown)}: expected one of {list(known)}"
-        )
-
-
-def _check_int(owner: str, name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected an integer >= {lo}")
-    return int(value)
-
-
-def _check_relaxation(owner: str, value: Any) -> RelaxationLaw:
-    if value not in _RELAXATION_CODES:
-        raise ParameterError(
-            f"{owner}.lateral_relaxation = {value!r}: expected 'max' (V_roll = "
-            "max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' (V_roll = "
-            "max(|R omega|, hypot(v_x, v_y)))"
-        )
-    return value  # type: ignore[no-any-return]
-
-
-def _check_cap(owner: str, value: Any) -> float:
-    if isinstance(value, float | int) and value == math.inf:
-        return math.inf
-    return check_range(owner, "lateral_cap", value, gt=0.0, unit="multiples of d_ls")
-
-
-def _make_rng(seed: Any) -> tuple[np.random.Generator, Any]:
-    if isinstance(seed, np.random.Generator):
-        return seed, None
-    if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
-        ss = np.random.SeedSequence(None if seed is None else int(seed))
-        return np.random.default_rng(ss), ss
-    raise ParameterError(
-        f"seed = {seed!r}: expected None, an integer or a numpy.random.Generator"
-    )
-
-
-def _check_torques(torques: Any) -> tuple[float, float, float, float]:
-    """Return four finite floats or raise ParameterError (shape, NaN, inf, type)."""
-    if type(torques) is tuple and len(torques) == 4:
-        g1, g2, g3, g4 = torques
-        # Fast path: four plain floats (x - x == 0 is False for NaN and inf).
-        if (
-            type(g1) is float
-            and type(g2) is float
-            and type(g3) is float
-            and type(g4) is float
-            and g1 - g1 == 0.0
-            and g2 - g2 == 0.0
-            and g3 - g3 == 0.0
-            and g4 - g4 == 0.0
-        ):
-            return g1, g2, g3, g4
-    if isinstance(torques, np.ndarray):
-        if torques.shape != (4,):
-            raise ParameterError(
-                f"torques has shape {torques.shape}: expected four motor torques, shape (4,) "
-                "[N m]"
-            )
-        items = torques.tolist()
-    elif isinstance(torques, list | tuple):
-        if len(torques) != 4:
-            raise ParameterError(
-                f"torques = {torques!r} has {len(torques)} values: expected four motor "
-                "torques [N m]"
-            )
-        items = list(torques)
-    else:
-        raise ParameterError(
-            f"torques = {torques!r}: expected a sequence or array of four motor torques [N m]"
-        )
-    for g in items:
-        if isinstance(g, bool) or not (
-            isinstance(g, int | float | np.integer | np.floating)
-            or (isinstance(g, np.ndarray) and g.ndim == 0 and g.dtype.kind in "iuf")
-        ):
-            raise ParameterError(f"torques = {torques!r}: expected four real numbers [N m]")
-    g1, g2, g3, g4 = (float(g) for g in items)
-    if not (math.isfinite(g1) and math.isfinite(g2) and math.isfinite(g3) and math.isfinite(g4)):
-        raise ParameterError(f"torques = {torques!r} contains NaN or inf: expected finite [N m]")
-    return g1, g2, g3, g4
-
-
-def _four(owner: str, name: str, value: Any, unit: str) -> list[float]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"{owner}.{name} = {value!r}: expected four real numbers [{unit}]"
-        ) from None
-    if arr.shape != (4,):
-        raise ParameterError(
-            f"{owner}.{name} = {value!r} has shape {arr.shape}: expected four values [{unit}]"
-        )
-    out = [float(v) for v in arr.tolist()]
-    if not all(math.isfinite(v) for v in out):
-        raise ParameterError(f"{owner}.{name} = {value!r} contains NaN or inf: expected finite")
-    return out
-
-
-# ---------------------------------------------------------------------------------------
 # The four-wheel simulator
 # ---------------------------------------------------------------------------------------
 
@@ -510,6 +219,13 @@ class Simulator:
         :data:`qprover.terramechanics.SLIP_SPEED_FLOOR`).
     limits : SanityLimits
         Divergence bounds (default 50 m/s body speed, 100 m/s rim speed, 100 rad/s).
+    body_access : {"memory", "functions", "api"}
+        How the pymunk body is read and driven (``planar_sim.body``; the trajectory is
+        bit-identical in every case): ``"memory"`` (default) in the cpBody struct's
+        memory once its layout is verified (a cached check, run at the first
+        simulator), falling back to ``"functions"`` if the check fails;
+        ``"functions"`` through Chipmunk's C functions; ``"api"`` through pymunk's
+        public API. :attr:`body_access_used` says which one is in use.
 
     Raises
     ------
@@ -540,6 +256,7 @@ class Simulator:
         "lateral_cap",
         "slip_floor",
         "limits",
+        "body_access",
     )
 
     def __init__(
@@ -558,38 +275,36 @@ class Simulator:
         lateral_cap: float = 5.0,
         slip_floor: float = SLIP_SPEED_FLOOR,
         limits: SanityLimits | None = None,
+        body_access: BodyAccess = "memory",
         **unknown: Any,
     ) -> None:
         o = "Simulator"
-        _reject_unknown(o, unknown, ("vehicle", "terrain", "dt", *self._OPTIONS))
-        if not isinstance(vehicle, VehicleParams):
-            raise ParameterError(f"{o}.vehicle = {vehicle!r}: expected a VehicleParams")
+        reject_unknown(o, unknown, ("vehicle", "terrain", "dt", *self._OPTIONS))
+        check_instance(o, "vehicle", vehicle, VehicleParams, "a VehicleParams")
         self.vehicle = vehicle
         self.terrain = Terrain.coerce(terrain)
         self.dt = check_range(o, "dt", dt, gt=0.0, unit="s")
-        self.substeps = _check_int(o, "substeps", substeps, 1)
-        if not isinstance(load_transfer, bool):
-            raise ParameterError(f"{o}.load_transfer = {load_transfer!r}: expected a bool")
+        self.substeps = check_int(o, "substeps", substeps, 1)
+        check_instance(o, "load_transfer", load_transfer, bool, "a bool")
         self.load_transfer = load_transfer
         self.cg_height = check_range(o, "cg_height", cg_height, gt=0.0, unit="m")
         sensors = SensorModel.ideal() if sensors is None else sensors
-        if not isinstance(sensors, SensorModel):
-            raise ParameterError(f"{o}.sensors = {sensors!r}: expected a SensorModel")
+        check_instance(o, "sensors", sensors, SensorModel, "a SensorModel")
         self.sensors = sensors
         self._ideal_sensors = sensors.is_ideal  # measure() then skips SensorModel.read
-        self._rng, self._seed_seq = _make_rng(seed)
-        self.lateral_relaxation = _check_relaxation(o, lateral_relaxation)
+        self._rng, self._seed_seq = make_rng(seed)
+        self.lateral_relaxation = check_relaxation(o, lateral_relaxation)
         self.relaxation_length = (
             None
             if relaxation_length is None
             else check_range(o, "relaxation_length", relaxation_length, gt=0.0, unit="m")
         )
-        self.lateral_cap = _check_cap(o, lateral_cap)
+        self.lateral_cap = check_cap(o, lateral_cap)
         self.slip_floor = check_range(o, "slip_floor", slip_floor, gt=0.0, unit="m/s")
         limits = SanityLimits() if limits is None else limits
-        if not isinstance(limits, SanityLimits):
-            raise ParameterError(f"{o}.limits = {limits!r}: expected a SanityLimits")
+        check_instance(o, "limits", limits, SanityLimits, "a SanityLimits")
         self.limits = limits
+        self.body_access = check_body_access(o, body_access)
         self._v2_max = limits.body_speed**2  # [m^2/s^2]
         self._r_max = limits.yaw_rate  # [rad/s]
 
@@ -607,8 +322,8 @@ class Simulator:
         # Stick-law mass m_s [kg]: the largest per-wheel mass for which a stuck wheel's
         # velocity cannot overshoot zero in either body mode that moves v_x,i (surge:
         # 4 m_s / M <= 1; yaw: 4 m_s b^2 / I_z <= 1), times a safety factor.
-        m_s = _STICK_FACTOR * min(self._M / 4.0, self._Iz / (4.0 * v.b * v.b))
-        self._wheels = _WheelSet(
+        m_s = STICK_FACTOR * min(self._M / 4.0, self._Iz / (4.0 * v.b * v.b))
+        self._wheels = WheelSet(
             self._px,
             self._py,
             R=self._R,
@@ -616,7 +331,7 @@ class Simulator:
             h=self._h,
             floor=self.slip_floor,
             m_stick=m_s,
-            relax_law=_RELAXATION_CODES[self.lateral_relaxation],
+            relax_law=RELAXATION_CODES[self.lateral_relaxation],
             L_fixed=self.relaxation_length,
             cap=self.lateral_cap,
             rim_limit=limits.rim_speed,
@@ -646,10 +361,11 @@ class Simulator:
         self._body = pymunk.Body(self._M, self._Iz, body_type=pymunk.Body.DYNAMIC)
         self._space.add(self._body)
         self._log_buf = np.zeros(len(self.LOG_FIELDS))  # log_values' block
-        # plant_substep's body constants: h [s], M [kg], I_z [kg m^2], bounds.
-        self._body_prm = np.array([self._h, self._M, self._Iz, self._v2_max, self._r_max])
-        self._cp = body_handle(self._space, self._body, CHIPMUNK_LIB, CHIPMUNK_FFI,
-                               CHIPMUNK_MEMORY)
+        # plant_substep's body constants (planar_sim.layout).
+        self._body_prm = body_array(
+            h=self._h, M=self._M, I_z=self._Iz, v2_max=self._v2_max, r_max=self._r_max
+        )
+        self._cp = open_body(self._space, self._body, self.body_access)
 
         self.reset()
 
@@ -694,7 +410,7 @@ class Simulator:
             For a non-finite value, a wrong shape or an unknown keyword.
         """
         o = "Simulator.reset"
-        _reject_unknown(
+        reject_unknown(
             o, unknown, ("x", "y", "psi", "vx", "vy", "yaw_rate", "wheel_speeds", "d_l", "t")
         )
         x = check_finite(o, "x", x)
@@ -704,8 +420,8 @@ class Simulator:
         vy = check_finite(o, "vy", vy)
         yaw_rate = check_finite(o, "yaw_rate", yaw_rate)
         t = check_finite(o, "t", t)
-        omegas = _four(o, "wheel_speeds", wheel_speeds, "rad/s")
-        dls = _four(o, "d_l", d_l, "m")
+        omegas = four_floats(o, "wheel_speeds", wheel_speeds)  # [rad/s]
+        dls = four_floats(o, "d_l", d_l)  # [m]
 
         body = self._body
         c, s = math.cos(psi), math.sin(psi)
@@ -781,6 +497,13 @@ class Simulator:
                 consts[i] = c
                 self._wheels.set_constants(i, c)
 
+    @property
+    def body_access_used(self) -> BodyAccess:
+        """How the body is reached: ``body_access``, or what it fell back to
+        (``"functions"`` if the memory layout could not be verified or the space can
+        sleep, ``"api"`` if pymunk's cffi ``lib`` lacks Chipmunk's functions)."""
+        return self._cp.kind  # type: ignore[return-value]
+
     # -- stepping -----------------------------------------------------------------------
 
     @property
@@ -805,7 +528,7 @@ class Simulator:
             If the state would become NaN or inf or leave :class:`SanityLimits`. The
             plant stays at the last good state, carried by the error as ``last_state``.
         """
-        g = _check_torques(torques)
+        g = check_torques(torques)
         lim = self._tau_max
         g1, g2, g3, g4 = g
         gam: tuple[float, ...] = g
@@ -850,7 +573,7 @@ class Simulator:
         # The force [N] and the moment [N m], then pymunk steps the body by h; the body
         # is read once, here, for the next sub-step, measure() and log_values().
         self._store_body(*self._cp.step_and_read(fxw, fyw, MZ, self._h))
-        ws.st, ws.st_n = ws.st_n, ws.st  # commit (inline _WheelSet.commit)
+        ws.st, ws.st_n = ws.st_n, ws.st  # commit (inline WheelSet.commit)
         self._ax = ax
         self._ay = ay
         self._k += 1
@@ -894,7 +617,7 @@ class Simulator:
         if snap is not None:
             return snap
         X, Y, psi, u, w, r = self._bs
-        omega, dl, ft, fx, fy = self._wheels.st.tolist()
+        omega, dl, ft, fx, fy = self._wheels.st.tolist()  # layout: wheel_kernel.WHEEL_ST
         cs = self._consts
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
         block = np.array(
@@ -905,8 +628,8 @@ class Simulator:
                 *fx,
                 *fy,
                 *ft,
-                *[c[8] for c in cs],
-                *[c[9] for c in cs],
+                *[c[8] for c in cs],  # layout: wheel_kernel.WHEEL_CONSTS (z)
+                *[c[9] for c in cs],  # layout: wheel_kernel.WHEEL_CONSTS (F_n)
             ],
             dtype=float,
         ).reshape(8, 4)
@@ -967,201 +690,4 @@ class Simulator:
             w,
             r,
             self._wheels.st[0],
-        )
-
-
-# ---------------------------------------------------------------------------------------
-# One wheel in straight-line motion
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class OneWheelState:
-    """Snapshot of :class:`OneWheelSimulator`.
-
-    Attributes
-    ----------
-    t : float
-        Time [s].
-    x : float
-        Distance travelled [m].
-    v : float
-        Speed of the wheel centre [m/s].
-    omega : float
-        Spin rate [rad/s].
-    slip : float
-        Slip rate at this state [-] (``slip_ratio(v, R omega)``).
-    traction : float
-        Raw traction F_t [N] applied over the last sub-step.
-    drawbar_pull : float
-        Net longitudinal force ``F_t - R_r`` [N] applied over the last sub-step.
-    sinkage : float
-        Static sinkage [m].
-    """
-
-    t: float
-    x: float
-    v: float
-    omega: float
-    slip: float
-    traction: float
-    drawbar_pull: float
-    sinkage: float
-
-
-class OneWheelSimulator:
-    """A single wheel carrying a quarter of the vehicle, in straight-line motion.
-
-    The paper's Fig. 10 set-up (a slip step response from rest). The wheel law is the
-    four-wheel :class:`Simulator`'s (same spin update, same rolling-resistance stick
-    law); the carried mass moves as pymunk moves the body (Chipmunk's order: the
-    position with the speed at the start of the sub-step, then the speed with the
-    force). No pymunk.
-
-    Parameters
-    ----------
-    vehicle : VehicleParams
-        Wheel radius, spin inertia J, torque limit; the default mass.
-    soil : Soil
-        The soil.
-    dt : float
-        Step [s], ``dt > 0`` (default 1 ms).
-    mass : float or None
-        Carried mass [kg]; default ``(m_c + 4 m_r) / 4``. The normal load is
-        ``mass * g`` (Eq. 21 for the default).
-    substeps : int
-        Sub-steps per step (default 1).
-    slip_floor : float
-        Speed floor of the slip denominator [m/s].
-    limits : SanityLimits
-        Divergence bounds (body and rim speeds are used).
-    """
-
-    def __init__(
-        self,
-        vehicle: VehicleParams,
-        soil: Soil,
-        dt: float = 1e-3,
-        *,
-        mass: float | None = None,
-        substeps: int = 1,
-        slip_floor: float = SLIP_SPEED_FLOOR,
-        limits: SanityLimits | None = None,
-        **unknown: Any,
-    ) -> None:
-        o = "OneWheelSimulator"
-        _reject_unknown(
-            o, unknown, ("vehicle", "soil", "dt", "mass", "substeps", "slip_floor", "limits")
-        )
-        if not isinstance(vehicle, VehicleParams):
-            raise ParameterError(f"{o}.vehicle = {vehicle!r}: expected a VehicleParams")
-        if not isinstance(soil, Soil):
-            raise ParameterError(f"{o}.soil = {soil!r}: expected a qprover.terramechanics.Soil")
-        self.vehicle = vehicle
-        self.soil = soil
-        self.dt = check_range(o, "dt", dt, gt=0.0, unit="s")
-        self.mass = (
-            vehicle.total_mass / 4.0
-            if mass is None
-            else check_range(o, "mass", mass, gt=0.0, unit="kg")
-        )
-        self.substeps = _check_int(o, "substeps", substeps, 1)
-        self.slip_floor = check_range(o, "slip_floor", slip_floor, gt=0.0, unit="m/s")
-        limits = SanityLimits() if limits is None else limits
-        if not isinstance(limits, SanityLimits):
-            raise ParameterError(f"{o}.limits = {limits!r}: expected a SanityLimits")
-        self.limits = limits
-        self._h = self.dt / self.substeps
-        self.patch = ContactModel(soil, vehicle.wheel).patch(self.mass * GRAVITY)
-        self._wheels = _WheelSet(
-            [0.0],
-            [0.0],
-            R=vehicle.radius,
-            J=vehicle.J,
-            h=self._h,
-            floor=self.slip_floor,
-            m_stick=_STICK_FACTOR * self.mass,
-            relax_law=0,
-            L_fixed=None,
-            cap=5.0,
-            rim_limit=limits.rim_speed,
-        )
-        self._consts = [self._wheels.constants(self.patch)]
-        self._wheels.set_constants(0, self._consts[0])
-        self.reset()
-
-    def reset(
-        self,
-        *,
-        x: float = 0.0,
-        v: float = 0.0,
-        omega: float = 0.0,
-        t: float = 0.0,
-        **unknown: Any,
-    ) -> None:
-        """Put the wheel at position x [m], speed v [m/s], spin omega [rad/s], time t [s]."""
-        o = "OneWheelSimulator.reset"
-        _reject_unknown(o, unknown, ("x", "v", "omega", "t"))
-        self._x = check_finite(o, "x", x)
-        self._v = check_finite(o, "v", v)
-        self._wheels.reset([check_finite(o, "omega", omega)], [0.0])
-        self._t0 = check_finite(o, "t", t)
-        self._k = 0
-
-    @property
-    def t(self) -> float:
-        """Current time [s]."""
-        return self._t0 + self._k * self._h
-
-    def step(self, torque: float) -> None:
-        """Advance by dt under the motor torque [N m] (saturated at the torque limit).
-
-        Raises
-        ------
-        ParameterError
-            If ``torque`` is not a finite number.
-        SimulationError
-            If the state would leave the sanity limits (the wheel stays at the last
-            good state, carried by the error).
-        """
-        if isinstance(torque, bool) or not isinstance(torque, float | int | np.floating):
-            raise ParameterError(f"torque = {torque!r}: expected a finite number [N m]")
-        g = float(torque)
-        if not math.isfinite(g):
-            raise ParameterError(f"torque = {torque!r} is not finite: expected [N m]")
-        lim = self.vehicle.torque_limit
-        gam = (lim if g > lim else (-lim if g < -lim else g),)
-        h = self._h
-        vmax = self.limits.body_speed
-        wheels = self._wheels
-        for _ in range(self.substeps):
-            v = self._v
-            fx, _, _, bad = wheels.advance(v, 0.0, 0.0, gam)
-            v1 = v + h * fx / self.mass
-            if not abs(v1) < vmax:
-                bad = bad or f"speed v = {v1:.6g} m/s"
-            if bad:
-                raise SimulationError(
-                    f"the one-wheel simulation diverged after t = {self.t:.6g} s: {bad}",
-                    last_state=self.state,
-                )
-            wheels.commit()
-            self._x += h * v  # Chipmunk's order: the position first, with the old speed,
-            self._v = v1  # then the speed
-            self._k += 1
-
-    @property
-    def state(self) -> OneWheelState:
-        """Snapshot of the current state."""
-        R = self.vehicle.radius
-        (omega,), _, (ft,), (fx,), _ = self._wheels.st.tolist()
-        return OneWheelState(
-            t=self.t,
-            x=self._x,
-            v=self._v,
-            omega=omega,
-            slip=slip_ratio(self._v, R * omega, floor=self.slip_floor),
-            traction=ft,
-            drawbar_pull=fx,
-            sinkage=self.patch.z,
         )

@@ -28,9 +28,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from qprover.validation import check_finite
 from qprover.errors import ParameterError
 from qprover.terramechanics import Soil
+from qprover.validation import check_finite
 
 __all__ = ["Polygon", "Rectangle", "Shape", "SoilPatch", "Terrain"]
 

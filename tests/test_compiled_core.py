@@ -10,13 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import planar_sim.simulator as simulator_module
-from qprover.validation import four
 from planar_sim import Simulator
+from planar_sim.layout import body_array
 from planar_sim.terrain import Rectangle, SoilPatch, Terrain
 from planar_sim.wheel_kernel import advance_wheels
 from qprover.errors import ParameterError
 from qprover.terramechanics import ContactModel, Soil, get_preset
+from qprover.validation import four
 from qprover.vehicle import VehicleParams
 
 VEH = VehicleParams.paper()
@@ -86,23 +86,22 @@ def _trajectory(terrain: object, **kw: object) -> np.ndarray:
     [{}, {"load_transfer": True}, {"substeps": 3}, {"lateral_relaxation": "ground"}],
     ids=["default", "load-transfer", "substeps", "ground-relaxation"],
 )
-def test_chipmunk_handles_equal_the_public_pymunk_api(
-    kw: dict, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The memory-view handle, the C-function handle and pymunk's public API give the
-    same trajectory, bit for bit."""
+def test_chipmunk_handles_equal_the_public_pymunk_api(kw: dict) -> None:
+    """The memory-view handle, the C-function handle and pymunk's public API (the
+    ``body_access`` option) give the same trajectory, bit for bit."""
     from planar_sim import body
 
     terrain = Terrain(SAND, [SoilPatch(Rectangle(0.1, -5.0, 10.0, 5.0), get_preset("lete-sand"))])
-    assert simulator_module.CHIPMUNK_MEMORY  # the layout check passed on this pymunk
-    assert isinstance(Simulator(VEH, SAND)._cp, body.ChipmunkMemoryBody)
+    assert body.memory_access_verified()  # the layout check passed on this pymunk
+    handles = {"memory": body.ChipmunkMemoryBody, "functions": body.ChipmunkBody,
+               "api": body.PublicBody}
+    for access, cls in handles.items():
+        sim = Simulator(VEH, SAND, body_access=access)
+        assert isinstance(sim._cp, cls) and sim.body_access_used == access
+    assert Simulator(VEH, SAND).body_access_used == "memory"  # the default
     memory = _trajectory(terrain, **kw)
-    monkeypatch.setattr(simulator_module, "CHIPMUNK_MEMORY", False)
-    assert isinstance(Simulator(VEH, SAND)._cp, body.ChipmunkBody)
-    functions = _trajectory(terrain, **kw)
-    monkeypatch.setattr(simulator_module, "CHIPMUNK_LIB", None)
-    assert isinstance(Simulator(VEH, SAND)._cp, body.PublicBody)
-    public = _trajectory(terrain, **kw)
+    functions = _trajectory(terrain, body_access="functions", **kw)
+    public = _trajectory(terrain, body_access="api", **kw)
     np.testing.assert_array_equal(memory, public)
     np.testing.assert_array_equal(functions, public)
     assert np.ptp(memory[:, 0]) > 0.3  # it moved (through the patch)
@@ -133,6 +132,51 @@ def test_memory_handle_is_not_used_in_a_space_that_sleeps() -> None:
     assert isinstance(body.body_handle(space, b, lib, ffi, True), body.ChipmunkBody)
     space.sleep_time_threshold = math.inf
     assert isinstance(body.body_handle(space, b, lib, ffi, True), body.ChipmunkMemoryBody)
+
+
+def test_memory_access_falls_back_to_the_c_functions_when_unverified(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """body_access="memory" uses the memory view only once the cached layout check has
+    passed; when it fails the simulator uses the C functions (same trajectory)."""
+    from planar_sim import body
+
+    monkeypatch.setattr(body, "memory_access_verified", lambda: False)
+    sim = Simulator(VEH, SAND, body_access="memory")
+    assert isinstance(sim._cp, body.ChipmunkBody) and sim.body_access_used == "functions"
+
+
+def test_pymunk_is_not_touched_at_import_and_the_layout_check_runs_once() -> None:
+    """Importing planar_sim builds no pymunk.Space and runs no layout check; the first
+    Simulator runs the check (one throwaway space), later ones reuse it."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import pymunk
+        made = []
+        class CountingSpace(pymunk.Space):
+            def __init__(self, *a, **k):
+                made.append(1)
+                super().__init__(*a, **k)
+        pymunk.Space = CountingSpace
+        import planar_sim
+        from planar_sim import body
+        assert not made, made
+        assert body.memory_access_verified.cache_info().currsize == 0
+        assert body.chipmunk_lib.cache_info().currsize == 0
+        from qprover.terramechanics import Soil
+        from qprover.vehicle import VehicleParams
+        planar_sim.Simulator(VehicleParams.paper(), Soil.paper_dry_sand())
+        assert len(made) == 2, made  # the check's throwaway space and the plant's
+        planar_sim.Simulator(VehicleParams.paper(), Soil.paper_dry_sand())
+        assert len(made) == 3, made
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=False)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
 # -- the controller's per-wheel layer ----------------------------------------------------
@@ -246,7 +290,8 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
     from planar_sim.wheel_kernel import plant_substep
 
     consts, geo, prm, st_ = _wheel_inputs(u, 3.0 * u, 0.001, 0.0)
-    body = np.array([1e-3, 18.0, 1.52, 2.0**2, 3.0])  # tight bounds: the checks fire too
+    # tight bounds: the checks fire too
+    body = body_array(h=1e-3, M=18.0, I_z=1.52, v2_max=2.0**2, r_max=3.0)
     gam = (torque, 0.3 * torque, -torque, 1.0)
     c, s = math.cos(psi), math.sin(psi)
     a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((5, 4)))
@@ -258,18 +303,28 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
 
 @settings(max_examples=300, deadline=None)
 @given(x=st.one_of(st.floats(0.0, 2e-3), st.floats(0.0, 50.0)))
-def test_shear_fraction_pair_matches_the_scalar_eq5(x: float) -> None:
-    """The compiled g and g' of Eq. 5 (shared by the plant's wheel law and the slip PI)
-    against the interpreted scalar kernels of qprover.terramechanics."""
-    from qprover.terramechanics import (
-        _shear_fraction,
-        _shear_fraction_slope,
-        shear_fraction_pair,
-    )
+def test_shear_fraction_matches_its_closed_form_and_its_interpreted_form(x: float) -> None:
+    """The one Eq. 5 kernel, g(x) = 1 - (1 - e^-x)/x and g'(x), compiled, against its
+    interpreted form (bit for bit) and against independent forms: the closed form in
+    exp (x >= 1e-2) or a 12-term Taylor series summed exactly (x < 1e-2)."""
+    from fractions import Fraction
 
-    g, gd = shear_fraction_pair(x)
-    assert g == pytest.approx(_shear_fraction(x), rel=1e-14, abs=1e-300)
-    assert gd == pytest.approx(_shear_fraction_slope(x), rel=1e-12, abs=1e-15)
+    from qprover.physics import shear_fraction
+
+    g, gd = shear_fraction(x)
+    assert (g, gd) == shear_fraction.py_func(x)
+    if x >= 1e-2:
+        e = math.exp(-x)
+        assert g == pytest.approx(1.0 - (1.0 - e) / x, rel=1e-12)
+        assert gd == pytest.approx((1.0 - e * (1.0 + x)) / (x * x), rel=1e-10)
+    else:
+        # g = sum_{k>=1} (-1)^(k+1) x^k / (k+1)!,  g' = sum_{k>=1} (-1)^(k+1) k x^(k-1) / (k+1)!
+        fx = Fraction(x)
+        fact = [math.factorial(k + 1) for k in range(13)]
+        g_ref = sum((-1) ** (k + 1) * fx**k / fact[k] for k in range(1, 13))
+        gd_ref = sum((-1) ** (k + 1) * k * fx ** (k - 1) / fact[k] for k in range(1, 13))
+        assert g == pytest.approx(float(g_ref), rel=1e-14, abs=1e-300)
+        assert gd == pytest.approx(float(gd_ref), rel=1e-12, abs=1e-15)
 
 
 # -- the allocation QP's cells ------------------------------------------------------------

@@ -639,12 +639,24 @@ def test_non_positive_or_non_finite_dt_raises(dt: float) -> None:
         dict(seed="x"),
         dict(sensors="ideal"),
         dict(limits=(1, 2, 3)),
+        dict(body_access="direct"),
+        dict(body_access=None),
     ],
 )
 def test_bad_options_raise_value_error_naming_them(kw) -> None:
     name = next(iter(kw))
     with pytest.raises(ValueError, match=name):
         Simulator(VEH, SAND, **kw)
+
+
+def test_body_access_error_names_the_field_the_value_and_the_choices() -> None:
+    with pytest.raises(
+        ParameterError, match=r"Simulator\.body_access = 'mem': expected 'memory' .*'functions'"
+        r" .*or 'api'"
+    ):
+        Simulator(VEH, SAND, body_access="mem")  # type: ignore[arg-type]
+    for access in ("memory", "functions", "api"):
+        assert Simulator(VEH, SAND, body_access=access).body_access == access
 
 
 def test_bad_vehicle_and_terrain_raise() -> None:

@@ -1,0 +1,173 @@
+"""The wheels of the plant: their own states and the wheel-soil law, for n wheels.
+
+:class:`WheelSet` holds each wheel's spin rate and lateral patch displacement, the
+per-wheel constants of its :class:`qprover.terramechanics.ContactPatch`, and advances
+them one sub-step through the compiled :mod:`planar_sim.wheel_kernel`. The four-wheel
+:class:`planar_sim.Simulator` and the one-wheel :class:`planar_sim.OneWheelSimulator`
+both use it, so that both integrate the same law. Internal to ``planar_sim``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qprover.terramechanics import ContactPatch
+
+from .wheel_kernel import advance_wheels
+
+__all__ = ["RELAXATION_CODES", "STICK_FACTOR", "RelaxationLaw", "WheelSet"]
+
+#: Safety factor of the rolling-resistance stick law: in the stuck regime the
+#: wheel-centre velocity shrinks by at least this factor per sub-step, never reverses.
+STICK_FACTOR = 0.5
+
+#: Rolling speed of the lateral relaxation law (the ``lateral_relaxation`` option).
+RelaxationLaw = Literal["max", "rim", "ground"]
+#: The kernel's code of each law (``prm``'s relaxation law entry).
+RELAXATION_CODES = {"max": 0, "rim": 1, "ground": 2}
+
+
+class WheelSet:
+    """The wheels' own states (spin, patch displacement) and the wheel-soil law.
+
+    :meth:`advance` evaluates one sub-step of every wheel from the body's velocity and
+    writes the results to a scratch array; :meth:`commit` swaps it in once the caller
+    has checked them. Used with four wheels by :class:`Simulator` and with one by
+    :class:`OneWheelSimulator`, so that both integrate the same law. The arithmetic is
+    the compiled :func:`planar_sim.wheel_kernel.advance_wheels`.
+
+    Per wheel i, with the contact-point velocity (v_x, v_y) in the body frame, the rim
+    speed ``R omega`` and the sub-step h:
+
+    * Eq. 1 (corrected): ``s = (R omega - v_x) / max(|R omega|, |v_x|, floor)``,
+      clipped to [-1, 1] (``qprover.terramechanics.slip_ratio``);
+    * Eq. 5: ``F_t(s)`` and its slope ``dF_t/ds`` (evaluated together, one ``expm1``);
+    * spin ``J domega/dt = Gamma - R F_t``, linearly implicit:
+      ``d_omega = h (Gamma - R F_t) / (J + h R k)``, ``k = dF_t/ds ds/domega >= 0``; the
+      traction applied to the body is the same linearised ``F_t + k d_omega``, clipped
+      to ``+-F_tmax``;
+    * Eqs. 3-4: ``DP = F_t + F_rr``, ``F_rr = -clip(F_t + m_s v_x / h, -R_r, R_r)``
+      (rolling resistance as an implicit Coulomb stick law);
+    * lateral: ``d_l <- (d_l + h v_y) / (1 + h V_roll / L)``, clipped to
+      ``+-cap d_ls``, then Eq. 6 (corrected) ``F_l(d_l)``.
+
+    Attributes
+    ----------
+    st : ndarray, shape (5, n)
+        The current wheel states, rows omega [rad/s], d_l [m], and the traction F_t,
+        drawbar pull DP and lateral force F_l [N] applied over the last sub-step.
+    consts : ndarray, shape (n, 10)
+        Each wheel's :meth:`constants` (set with :meth:`set_constants`).
+    """
+
+    __slots__ = ("L_fixed", "cap", "consts", "geo", "prm", "st", "st_n")
+
+    def __init__(
+        self,
+        px: list[float],
+        py: list[float],
+        *,
+        R: float,
+        J: float,
+        h: float,
+        floor: float,
+        m_stick: float,
+        relax_law: int,
+        L_fixed: float | None,
+        cap: float,
+        rim_limit: float,
+    ) -> None:
+        n = len(px)
+        self.geo = np.array([px, py], dtype=float)  # wheel positions, body frame [m]
+        # h [s], R [m], J [kg m^2], floor [m/s], m_s / h [kg/s], V_roll law (0 max(|R
+        # omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)), rim-speed bound [m/s].
+        self.prm = np.array(  # layout: wheel_kernel.WHEEL_PRM
+            [h, R, J, floor, m_stick / h, float(relax_law), rim_limit]
+        )
+        self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
+        self.cap = cap  # |d_l| <= cap * d_ls
+        self.consts = np.zeros((n, 10))  # layout: wheel_kernel.WHEEL_CONSTS
+        self.st = np.zeros((5, n))  # layout: wheel_kernel.WHEEL_ST
+        self.st_n = np.zeros((5, n))  # scratch
+
+    @property
+    def omega(self) -> NDArray[np.float64]:
+        """Spin rates [rad/s] (a view of ``st``)."""
+        return self.st[0]
+
+    @property
+    def dl(self) -> NDArray[np.float64]:
+        """Lateral patch displacements [m]."""
+        return self.st[1]
+
+    @property
+    def ft(self) -> NDArray[np.float64]:
+        """Traction applied over the last sub-step [N]."""
+        return self.st[2]
+
+    @property
+    def fx(self) -> NDArray[np.float64]:
+        """Drawbar pull applied over the last sub-step [N]."""
+        return self.st[3]
+
+    @property
+    def fy(self) -> NDArray[np.float64]:
+        """Lateral force applied over the last sub-step [N]."""
+        return self.st[4]
+
+    def reset(self, omega: Sequence[float], dl: Sequence[float]) -> None:
+        self.st[:] = 0.0
+        self.st_n[:] = 0.0
+        self.st[0] = omega
+        self.st[1] = dl
+
+    def set_constants(self, i: int, c: tuple[float, ...]) -> None:
+        """Give wheel i the constants ``c`` (a :meth:`constants` tuple)."""
+        self.consts[i] = c
+
+    def constants(self, p: ContactPatch) -> tuple[float, ...]:
+        """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
+
+        ``(l/K, F_m, F_tmax, R_r, L, d_l max, -mu_ls F_n, d_ls, z, F_n)``, with L the
+        relaxation length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
+        """
+        L = p.l if self.L_fixed is None else self.L_fixed
+        return (  # layout: wheel_kernel.WHEEL_CONSTS
+            p.l_over_K,
+            p.F_m,
+            p.F_tmax,
+            p.R_r,
+            L,
+            self.cap * p.d_ls,
+            -p.mu_ls * p.Fn,
+            p.d_ls,
+            p.z,
+            p.Fn,
+        )
+
+    def advance(
+        self, u: float, w: float, r: float, gam: tuple[float, ...]
+    ) -> tuple[float, float, float, str]:
+        """One sub-step of every wheel; return (F_X, F_Y, M_z, problem).
+
+        ``(u, w)`` is G's velocity in the body frame [m/s], ``r`` the yaw rate [rad/s],
+        ``gam`` the motor torques [N m] (a tuple of floats). F_X, F_Y [N] and M_z [N m]
+        are the resultant of the wheel forces on the body, in the body frame and about
+        G. ``problem`` is empty, or says which wheel's rim speed left the bound (or
+        became NaN).
+        """
+        FX, FY, MZ, bad = advance_wheels(
+            self.consts, self.geo, self.prm, u, w, r, gam, self.st, self.st_n
+        )
+        if bad < 0:
+            return FX, FY, MZ, ""
+        rim = abs(self.prm[1] * self.st_n[0, bad])  # layout: wheel_kernel.WHEEL_PRM (R)
+        return FX, FY, MZ, f"wheel {bad + 1} rim speed |R omega| = {rim:.6g} m/s"
+
+    def commit(self) -> None:
+        """Swap the last :meth:`advance` results in as the current state."""
+        self.st, self.st_n = self.st_n, self.st
