@@ -508,6 +508,11 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) 
     if overrides:
         data = apply_overrides(data, overrides, source)
         source = f"{source} (with --set overrides)"
+        keys = {o.split("=", 1)[0].strip() for o in overrides}
+        if "description" not in keys and isinstance(data.get("description"), str):
+            # the description speaks of the file's values: say what was changed
+            data["description"] = (f"{data['description']} (overridden: "
+                                   f"{', '.join(o.strip() for o in overrides)})")
     return parse_scenario(data, source)
 
 
