@@ -1,36 +1,78 @@
 """The plant's wheel law, compiled: one sub-step of every wheel in one call.
 
-:func:`advance_wheels` is the per-wheel arithmetic of :class:`planar_sim.simulator._WheelSet`
-(the equations are listed there and in ``docs/simulator.md``), written over arrays so
-that numba compiles it (:mod:`qprover.compiled`). It reads the wheel states from ``st`` and
-writes the new ones to ``st_new``; the caller commits them by swapping the two arrays
-once it has checked the step.
+:func:`advance_wheels` is the per-wheel arithmetic of :class:`planar_sim.wheel_set.WheelSet`
+(the equations are listed in ``docs/simulator.md``), over arrays so that numba compiles
+it (:mod:`qprover.compiled`); every model equation in it is a kernel of
+:mod:`qprover.physics`. It reads the wheel states from ``st`` and writes the new ones to
+``st_new``; the caller commits them by swapping the two arrays once it has checked the
+step.
 
-Array layout (n wheels):
+Array layouts (n wheels), each row named once here and used by the builders:
 
-``consts`` (n, 10)
-    per wheel ``(l/K, F_m [N], F_tmax [N], R_r [N], L [m], d_l max [m], -mu_ls F_n [N],
-    d_ls [m], z [m], F_n [N])`` (:meth:`_WheelSet.constants`);
+``consts`` (n, len(:class:`WheelConst`))
+    per wheel, the constants of its (soil, load) contact;
 ``geo`` (2, n)
     wheel positions x_i, y_i in the body frame [m];
-``prm`` (7,)
-    ``(h [s], R [m], J [kg m^2], slip floor [m/s], m_s / h [kg/s], relaxation law code,
-    rim-speed bound [m/s])``;
-``st``, ``st_new`` (5, n)
-    rows omega [rad/s], d_l [m], F_t [N], DP [N], F_l [N].
+``prm`` (len(:class:`WheelPrm`),)
+    the wheel set's constants;
+``st``, ``st_new`` (len(:class:`WheelState`), n)
+    the wheel states and last forces.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover.compiled import jit
-from qprover.terramechanics import shear_fraction_pair
+from qprover.compiled import Layout, jit
+from qprover.physics import (
+    janosi_traction,
+    lateral_force,
+    relax_lateral,
+    rolling_speed,
+    slip,
+    slip_partials,
+)
 
-__all__ = ["advance_wheels", "plant_log", "plant_substep"]
+__all__ = ["WheelConst", "WheelPrm", "WheelState", "advance_wheels", "plant_log",
+           "plant_substep"]
+
+
+class WheelConst(Layout):
+    """One wheel's row of ``consts``: its contact at the current soil and load."""
+
+    L_OVER_K = 0  # l / K [-]
+    F_M = 1  # maximum shear force F_m [N] (Eq. 5)
+    F_TMAX = 2  # F_t(1) [N]
+    R_R = 3  # compaction resistance R_r [N] (Eq. 4)
+    L = 4  # relaxation length [m] (the contact length l unless fixed)
+    DL_MAX = 5  # plastic limit of d_l [m]
+    MU_FN = 6  # Eq. 6 saturation mu_ls F_n [N]
+    D_LS = 7  # lateral shear modulus d_ls [m]
+    Z = 8  # sinkage [m]
+    FN = 9  # normal load [N]
+
+
+class WheelPrm(Layout):
+    """``prm``: the wheel set's constants."""
+
+    H = 0  # physics sub-step [s]
+    R = 1  # wheel radius [m]
+    J = 2  # wheel spin inertia [kg m^2]
+    FLOOR = 3  # slip speed floor [m/s]
+    C_STICK = 4  # stick damping m_s / h [kg/s] of the static rolling resistance
+    RELAX_LAW = 5  # qprover.physics.ROLL_MAX, ROLL_RIM or ROLL_GROUND
+    RIM_LIMIT = 6  # rim-speed bound [m/s]
+
+
+class WheelState(Layout):
+    """The rows of ``st``: the states (omega, d_l) and the last sub-step's forces."""
+
+    OMEGA = 0  # spin rate [rad/s]
+    D_L = 1  # lateral patch displacement [m]
+    F_T = 2  # raw traction [N]
+    DP = 3  # drawbar pull [N]
+    F_L = 4  # lateral force [N]
 
 
 @jit
@@ -52,54 +94,31 @@ def advance_wheels(
     frame, moment about G). ``bad`` is -1, or the index of the first wheel whose new
     rim speed left the bound or is NaN.
     """
-    h = prm[0]
-    R = prm[1]
-    J = prm[2]
-    floor = prm[3]
-    c_stick = prm[4]
-    relax_law = prm[5]
-    rim_limit = prm[6]
+    h = prm[WheelPrm.H]
+    R = prm[WheelPrm.R]
+    J = prm[WheelPrm.J]
+    floor = prm[WheelPrm.FLOOR]
+    c_stick = prm[WheelPrm.C_STICK]
+    relax_law = int(prm[WheelPrm.RELAX_LAW])
+    rim_limit = prm[WheelPrm.RIM_LIMIT]
     FX = 0.0
     FY = 0.0
     MZ = 0.0
     bad = -1
     for i in range(consts.shape[0]):
-        lk = consts[i, 0]
-        fm = consts[i, 1]
-        fmax = consts[i, 2]
-        rr = consts[i, 3]
-        L = consts[i, 4]
-        dmax = consts[i, 5]
-        c_lat = consts[i, 6]
-        d_ls = consts[i, 7]
+        fmax = consts[i, WheelConst.F_TMAX]
+        rr = consts[i, WheelConst.R_R]
+        L = consts[i, WheelConst.L]
         xi = geo[0, i]
         yi = geo[1, i]
         g = gam[i]
         vx = u - r * yi  # contact-point velocity, body frame [m/s]
         vy = w + r * xi
-        om = st[0, i]
-        Rw = R * om
-        arw = Rw if Rw >= 0.0 else -Rw
-        avx = vx if vx >= 0.0 else -vx
-        # Eq. 1 (corrected) and ds/d(R omega).
-        if arw >= avx and arw > floor:
-            den = arw
-            dsd = vx / (Rw * arw)
-        else:
-            den = avx if avx > floor else floor
-            dsd = 1.0 / den
-        s = (Rw - vx) / den
-        if s > 1.0:
-            s = 1.0
-            dsd = 0.0
-        elif s < -1.0:
-            s = -1.0
-            dsd = 0.0
-        # Eq. 5 (odd extension) and its slope, x = |s| l / K: F_t = F_m g(x),
-        # dF_t/ds = F_m (l/K) g'(x), g(x) = 1 - (1 - e^-x)/x (series near 0).
-        gx, gd = shear_fraction_pair((s if s >= 0.0 else -s) * lk)
-        ft = fm * gx if s >= 0.0 else -fm * gx
-        k = fm * lk * gd * dsd * R  # dF_t/domega [N s], >= 0
+        om = st[WheelState.OMEGA, i]
+        # Eq. 1 (corrected) and ds/d(R omega); Eq. 5 (odd) and dF_t/ds.
+        s, dsd, _ = slip_partials(vx, R * om, floor)
+        ft, dft = janosi_traction(s, consts[i, WheelConst.F_M], consts[i, WheelConst.L_OVER_K])
+        k = dft * dsd * R  # dF_t/domega [N s], >= 0
         # Spin, linearly implicit: J domega/dt = Gamma - R F_t.
         d_om = h * (g - R * ft) / (J + h * R * k)
         om1 = om + d_om
@@ -118,36 +137,20 @@ def advance_wheels(
             fx = -c_stick * vx
         # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected).
         rw1 = R * om1
-        a_rw = rw1 if rw1 >= 0.0 else -rw1
-        if relax_law == 0.0:
-            v_roll = a_rw if a_rw > avx else avx
-        elif relax_law == 1.0:
-            v_roll = a_rw
-        else:
-            vg = math.sqrt(vx * vx + vy * vy)
-            v_roll = a_rw if a_rw > vg else vg
         if L > 0.0:
-            d = (st[1, i] + h * vy) / (1.0 + h * v_roll / L)
-            if d > dmax:
-                d = dmax
-            elif d < -dmax:
-                d = -dmax
+            v_roll = rolling_speed(relax_law, rw1, vx, vy)
+            d = relax_lateral(st[WheelState.D_L, i], h, vy, v_roll, L,
+                              consts[i, WheelConst.DL_MAX])
         else:
             d = 0.0  # no contact (zero load): nothing to shear
-        # Eq. 6 (corrected): F_l = -sign(d_l) mu_ls F_n (1 - exp(-|d_l| / d_ls)).
-        if d > 0.0:
-            fy = -(c_lat * math.expm1(-d / d_ls))
-        elif d < 0.0:
-            fy = c_lat * math.expm1(d / d_ls)
-        else:
-            fy = 0.0
-        if not a_rw < rim_limit and bad < 0:
+        fy = lateral_force(d, consts[i, WheelConst.MU_FN], consts[i, WheelConst.D_LS])
+        if not abs(rw1) < rim_limit and bad < 0:
             bad = i
-        st_new[0, i] = om1
-        st_new[1, i] = d
-        st_new[2, i] = ft
-        st_new[3, i] = fx
-        st_new[4, i] = fy
+        st_new[WheelState.OMEGA, i] = om1
+        st_new[WheelState.D_L, i] = d
+        st_new[WheelState.F_T, i] = ft
+        st_new[WheelState.DP, i] = fx
+        st_new[WheelState.F_L, i] = fy
         FX += fx
         FY += fy
         MZ += xi * fy - yi * fx  # moment about G
@@ -201,9 +204,8 @@ def plant_log(
 ) -> None:
     """``Simulator.LOG_FIELDS`` into ``row[start:]``: the pose (X, Y [m], psi [rad]), the
     body-frame velocity (u, w [m/s], r [rad/s]), then per wheel block omega, slip, d_l,
-    DP, F_l. The slip is Eq. 1 (corrected, ``qprover.terramechanics.slip_scalar``) at
-    the body speed u and yaw rate r: ``(R omega - v_x) / max(|R omega|, |v_x|, floor)``
-    clipped to [-1, 1], with ``v_x = u - r y_i``."""
+    DP, F_l. The slip is Eq. 1 (corrected, :func:`qprover.physics.slip`) at the body
+    speed u and yaw rate r, with ``v_x = u - r y_i``."""
     row[start] = X
     row[start + 1] = Y
     row[start + 2] = psi
@@ -211,16 +213,13 @@ def plant_log(
     row[start + 4] = w
     row[start + 5] = r
     n = st.shape[1]
-    R = prm[1]
-    floor = prm[3]
+    R = prm[WheelPrm.R]
+    floor = prm[WheelPrm.FLOOR]
     b = start + 6
     for i in range(n):
-        vx = u - r * geo[1, i]
-        rw = R * st[0, i]
-        den = max(abs(rw), abs(vx), floor)
-        s = (rw - vx) / den
-        row[b + i] = st[0, i]
-        row[b + n + i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-        row[b + 2 * n + i] = st[1, i]
-        row[b + 3 * n + i] = st[3, i]
-        row[b + 4 * n + i] = st[4, i]
+        om = st[WheelState.OMEGA, i]
+        row[b + i] = om
+        row[b + n + i] = slip(u - r * geo[1, i], R * om, floor)
+        row[b + 2 * n + i] = st[WheelState.D_L, i]
+        row[b + 3 * n + i] = st[WheelState.DP, i]
+        row[b + 4 * n + i] = st[WheelState.F_L, i]

@@ -132,8 +132,8 @@ class WheelSet:
     def constants(self, p: ContactPatch) -> tuple[float, ...]:
         """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
 
-        ``(l/K, F_m, F_tmax, R_r, L, d_l max, -mu_ls F_n, d_ls, z, F_n)``, with L the
-        relaxation length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
+        The row of :class:`~planar_sim.wheel_kernel.WheelConst`, with L the relaxation
+        length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
         """
         L = p.l if self.L_fixed is None else self.L_fixed
         return (  # layout: wheel_kernel.WHEEL_CONSTS
@@ -143,7 +143,7 @@ class WheelSet:
             p.R_r,
             L,
             self.cap * p.d_ls,
-            -p.mu_ls * p.Fn,
+            p.mu_ls * p.Fn,
             p.d_ls,
             p.z,
             p.Fn,

@@ -309,7 +309,7 @@ def test_shear_fraction_matches_its_closed_form_and_its_interpreted_form(x: floa
     exp (x >= 1e-2) or a 12-term Taylor series summed exactly (x < 1e-2)."""
     from fractions import Fraction
 
-    from qprover.physics import shear_fraction
+    from qprover.physics import SERIES_X, shear_fraction
 
     g, gd = shear_fraction(x)
     assert (g, gd) == shear_fraction.py_func(x)
@@ -323,8 +323,11 @@ def test_shear_fraction_matches_its_closed_form_and_its_interpreted_form(x: floa
         fact = [math.factorial(k + 1) for k in range(13)]
         g_ref = sum((-1) ** (k + 1) * fx**k / fact[k] for k in range(1, 13))
         gd_ref = sum((-1) ** (k + 1) * k * fx ** (k - 1) / fact[k] for k in range(1, 13))
-        assert g == pytest.approx(float(g_ref), rel=1e-14, abs=1e-300)
-        assert gd == pytest.approx(float(gd_ref), rel=1e-12, abs=1e-15)
+        # the series branch is exact to rounding; above SERIES_X the expm1 form loses
+        # about eps / x to cancellation (g) and 2 eps / x (g')
+        series = x < SERIES_X
+        assert g == pytest.approx(float(g_ref), rel=1e-14 if series else 1e-12, abs=1e-300)
+        assert gd == pytest.approx(float(gd_ref), rel=1e-12 if series else 1e-9, abs=1e-15)
 
 
 # -- the allocation QP's cells ------------------------------------------------------------

@@ -16,11 +16,14 @@ fresh process pays only the cache load after the first run (``docs/results.md``,
 from __future__ import annotations
 
 from collections.abc import Callable
+from enum import IntEnum
 from typing import Any, TypeVar, cast
 
 import numba
+import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["jit"]
+__all__ = ["Layout", "jit"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -28,3 +31,33 @@ F = TypeVar("F", bound=Callable[..., Any])
 def jit(func: F) -> F:
     """Compile ``func`` in nopython mode, cached on disk, without fastmath."""
     return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
+
+
+class Layout(IntEnum):
+    """The named rows of a flat float64 array that a kernel reads and a builder fills.
+
+    A kernel indexes ``prm[MyLayout.DT]`` (numba compiles an ``IntEnum`` member to a
+    constant); the builder calls ``MyLayout.pack(dt=..., ...)`` with one keyword per
+    member (the member's name in lower case), so both sides name every row and a missing
+    or unknown row is an error rather than a silent shift.
+    """
+
+    @classmethod
+    def pack(cls, **values: float) -> NDArray[np.float64]:
+        """The array of the layout's rows from one keyword per member (lower-case name).
+
+        Raises
+        ------
+        TypeError
+            When a row is missing or a keyword names no row.
+        """
+        names = {m.name.lower(): m for m in cls}
+        missing = sorted(set(names) - set(values))
+        unknown = sorted(set(values) - set(names))
+        if missing or unknown:
+            raise TypeError(
+                f"{cls.__name__}.pack: missing rows {missing}, unknown rows {unknown}")
+        out = np.empty(len(cls))
+        for name, member in names.items():
+            out[member] = float(values[name])
+        return out

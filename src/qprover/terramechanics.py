@@ -31,9 +31,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from .compiled import jit
 from .validation import as_finite_array, check_range
 from .errors import ParameterError
+from .physics import (
+    bekker_normal_force,
+    compaction_resistance,
+    contact_length,
+    invert_shear_fraction,
+    janosi_traction,
+    lateral_force,
+    max_shear_force,
+    slip,
+)
 
 __all__ = [
     "SLIP_SPEED_FLOOR",
@@ -42,6 +51,8 @@ __all__ = [
     "Soil",
     "SoilPreset",
     "Wheel",
+    "WongReece",
+    "WongReeceSolution",
     "get_preset",
     "preset_names",
     "presets",
@@ -51,9 +62,6 @@ __all__ = [
 #: Speed below which the slip denominator is floored [m/s]. ``slip_ratio`` is exact
 #: wherever ``max(|v|, |R w|) >= SLIP_SPEED_FLOOR``.
 SLIP_SPEED_FLOOR = 0.05
-
-#: Below this value of ``x = |s| l / K`` the traction uses its Taylor series.
-_SERIES_X = 1e-3
 
 FloatOrArray = float | NDArray[np.float64]
 
@@ -317,70 +325,8 @@ def get_preset(name: str) -> Soil:
 
 
 # ---------------------------------------------------------------------------------------
-# Scalar kernels (plain floats, no validation): the hot path
+# The cached contact at one load (the equations are the kernels of qprover.physics)
 # ---------------------------------------------------------------------------------------
-
-
-def _shear_fraction(x: float) -> float:
-    """``1 - (1 - exp(-x)) / x`` for x >= 0, with its Taylor series near 0 (Eq. 5)."""
-    if x < _SERIES_X:
-        return x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
-    return 1.0 + math.expm1(-x) / x
-
-
-@jit
-def shear_fraction_pair(x: float) -> tuple[float, float]:
-    """Compiled ``(g(x), g'(x))`` of Eq. 5, ``g(x) = 1 - (1 - e^-x) / x`` for x >= 0,
-    with the Taylor series below ``_SERIES_X`` and one ``expm1`` above it: the form
-    the compiled kernels use (the plant's wheel law, the slip PI's traction estimate).
-    Traction is ``F_t = F_m g(|s| l/K)``, its slope ``dF_t/ds = F_m (l/K) g'``."""
-    if x < _SERIES_X:
-        return (x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0))),
-                0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0)))
-    em = math.expm1(-x)
-    return 1.0 + em / x, (-em - x * (em + 1.0)) / (x * x)
-
-
-def _shear_fraction_slope(x: float) -> float:
-    """d/dx of :func:`_shear_fraction`: ``(1 - exp(-x)(1 + x)) / x^2``."""
-    if x < _SERIES_X:
-        return 0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0))
-    e = math.exp(-x)
-    return (-math.expm1(-x) - x * e) / (x * x)
-
-
-def _invert_shear_fraction(f: float, x_max: float) -> float:
-    """Solve ``_shear_fraction(x) = f`` for x in [0, x_max], given 0 <= f < g(x_max).
-
-    The shear fraction g is increasing and concave with g(x) <= x/2, so ``x0 = 2 f`` is a
-    lower bound of the root and Newton's method from it converges monotonically from
-    the left (each tangent lies above g) and quadratically near the root. It needs no
-    bracketing root finder and stops in at most a few iterations.
-    """
-    if f <= 0.0:
-        return 0.0
-    if f < 0.3:
-        x = 2.0 * f  # lower bound: monotone from the left
-    else:
-        # One fixed-point step of x = (1 - exp(-x)) / (1 - f) from 1 / (1 - f): within a
-        # few per cent of the root; Newton's first step lands left of it, then monotone.
-        q = 1.0 - f
-        x = -math.expm1(-1.0 / q) / q
-    for _ in range(60):
-        if x < _SERIES_X:
-            h = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0))) - f
-            d = 0.5 - x * (1.0 / 3.0 - x * (1.0 / 8.0 - x / 30.0))
-        else:
-            em = math.expm1(-x)
-            h = 1.0 + em / x - f
-            d = (-em - x * (em + 1.0)) / (x * x)
-        step = h / d
-        x -= step
-        if x <= 0.0:
-            x = 2.0 * f
-        elif abs(step) <= 1e-12 * x:
-            break  # quadratic convergence: the next step would be below rounding
-    return min(max(x, 0.0), x_max)
 
 
 @dataclass(frozen=True)
@@ -431,27 +377,24 @@ class ContactPatch:
 
     def traction(self, s: float) -> float:
         """Raw traction F_t(s) [N] for a slip s in [-1, 1] (Eq. 5, odd extension)."""
-        if s >= 0.0:
-            return self.F_m * _shear_fraction(s * self.l_over_K)
-        return -self.F_m * _shear_fraction(-s * self.l_over_K)
+        return janosi_traction(s, self.F_m, self.l_over_K)[0]
 
     def traction_slope(self, s: float) -> float:
         """dF_t/ds [N] at slip s (used by linearisations and stiffness estimates)."""
-        return self.F_m * self.l_over_K * _shear_fraction_slope(abs(s) * self.l_over_K)
+        return janosi_traction(s, self.F_m, self.l_over_K)[1]
 
     def slip_for_traction(self, Ft: float) -> float:
         """Slip s in [-1, 1] at which F_t(s) = Ft; +-1 beyond +-F_tmax (Eq. 5 inverted)."""
         a = abs(Ft)
         if a >= self.F_tmax:
             return math.copysign(1.0, Ft) if a > 0.0 else 0.0
-        x = _invert_shear_fraction(a / self.F_m, self.l_over_K)
+        x = invert_shear_fraction(a / self.F_m, self.l_over_K)
         s = x / self.l_over_K
         return s if Ft >= 0.0 else -s
 
     def lateral_force(self, d_l: float) -> float:
         """Lateral force [N] opposing the lateral displacement d_l [m] (Eq. 6 corrected)."""
-        mag = -self.mu_ls * self.Fn * math.expm1(-abs(d_l) / self.d_ls)
-        return -mag if d_l > 0.0 else (mag if d_l < 0.0 else 0.0)
+        return lateral_force(d_l, self.mu_ls * self.Fn, self.d_ls)
 
 
 # ---------------------------------------------------------------------------------------
@@ -543,16 +486,7 @@ class ContactModel:
 
     def _normal_force_scalar(self, z: float) -> float:
         soil, w = self.soil, self.wheel
-        if z <= 0.0:
-            return 0.0
-        l = math.sqrt(w.diameter * z - z * z)
-        r = min(w.width, l)
-        # Eq. 2
-        return (
-            (w.width * (soil.k_c / r + soil.k_phi) * (3.0 - soil.n) * math.sqrt(w.diameter))
-            * z ** ((2.0 * soil.n + 1.0) / 2.0)
-            / 3.0
-        )
+        return bekker_normal_force(z, w.diameter, w.width, soil.n, soil.k_c, soil.k_phi)
 
     def normal_force(self, z: ArrayLike) -> FloatOrArray:
         """Normal force F_n(z) [N] at sinkage z [m] (Eq. 2, r = min(w_w, l(z)))."""
@@ -599,16 +533,12 @@ class ContactModel:
         _check_load(key)
         soil, w = self.soil, self.wheel
         z = self._sinkage_scalar(key)
-        l = math.sqrt(max(w.diameter * z - z * z, 0.0))
+        l = contact_length(z, w.diameter)
         r = min(w.width, l)
-        if z > 0.0:
-            # Eq. 4
-            R_r = w.width * z ** (soil.n + 1.0) / (soil.n + 1.0) * (soil.k_c / r + soil.k_phi)
-        else:
-            R_r = 0.0
-        F_m = l * w.width * soil.c + key * math.tan(soil.phi)  # Eq. 5
+        R_r = compaction_resistance(z, w.diameter, w.width, soil.n, soil.k_c, soil.k_phi)
+        F_m = max_shear_force(l, w.width, soil.c, soil.phi, key)
         l_over_K = l / soil.K
-        F_tmax = F_m * _shear_fraction(l_over_K)
+        F_tmax = janosi_traction(1.0, F_m, l_over_K)[0]
         p = ContactPatch(
             Fn=key,
             z=z,
@@ -685,7 +615,7 @@ class ContactModel:
         dd = as_finite_array("d_l", d_l)
         ff = _check_load(Fn)
         soil = self.soil
-        vals = np.sign(dd) * soil.mu_ls * np.expm1(-np.abs(dd) / soil.d_ls) * ff
+        vals = _lateral_force_v(dd, soil.mu_ls * ff, soil.d_ls)
         return _out(np.asarray(vals, dtype=float) + 0.0, d_l, Fn)
 
     def slip_for_traction(self, Ft: ArrayLike, Fn: ArrayLike) -> FloatOrArray:
@@ -714,10 +644,12 @@ class ContactModel:
 
 
 def slip_scalar(v: float, R_omega: float, floor: float = SLIP_SPEED_FLOOR) -> float:
-    """Unvalidated scalar slip rate for the hot path; see :func:`slip_ratio`."""
-    den = max(abs(R_omega), abs(v), floor)
-    s = (R_omega - v) / den
-    return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    """Unvalidated scalar slip rate: the kernel :func:`qprover.physics.slip` with the
+    project's default floor (see :func:`slip_ratio`)."""
+    return slip(v, R_omega, floor)
+
+_slip_v = np.vectorize(slip, otypes=[float])
+_lateral_force_v = np.vectorize(lateral_force, otypes=[float])
 
 
 @overload
@@ -758,6 +690,8 @@ def slip_ratio(v: ArrayLike, R_omega: ArrayLike, *, floor: float = SLIP_SPEED_FL
     check_range("slip_ratio", "floor", floor, gt=0.0, unit="m/s")
     vv = as_finite_array("v", v)
     rw = as_finite_array("R_omega", R_omega)
-    den = np.maximum(np.maximum(np.abs(vv), np.abs(rw)), floor)
-    s = np.clip((rw - vv) / den, -1.0, 1.0)
+    s = _slip_v(vv, rw, floor)
     return _out(np.asarray(s, dtype=float), v, R_omega)
+
+
+from .wong_reece import WongReece, WongReeceSolution  # noqa: E402

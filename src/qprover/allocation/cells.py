@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import jit
+from ..physics import lateral_moment
 from .base import SAT_TOL
 from .problem import AllocationQP, unpack_request
 
@@ -364,7 +365,7 @@ def solve_on_cells(
     alpha = consts[3]
     beta = consts[4]
     eps = consts[5]
-    t_psi = m_psi - a * (f_l[1] + f_l[2] - f_l[0] - f_l[3])
+    t_psi = m_psi - lateral_moment(a, f_l[0], f_l[1], f_l[2], f_l[3])  # Eq. 19
     if not math.isfinite(f_x + t_psi):
         return BAD_REQUEST, 0, False
     if not math.isfinite(lo[0] + lo[1] + lo[2] + lo[3] + hi[0] + hi[1] + hi[2] + hi[3]):

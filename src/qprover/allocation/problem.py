@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
+from ..physics import lateral_moment
+from ..validation import check_range
 from ..vehicle import VehicleParams
 
 __all__ = [
@@ -112,7 +113,9 @@ def unpack_request(
         f1, f2, f3, f4 = lat
         l1, l2, l3, l4 = lo
         h1, h2, h3, h4 = hi
-        t_psi = mz - a * (f2 + f3 - f1 - f4)  # Eq. 19: t = F* - A_l F_l
+        # x + 0.0 rejects strings (and float() complex numbers) before the kernel sees them
+        t_psi = mz - lateral_moment(a, float(f1 + 0.0), float(f2 + 0.0), float(f3 + 0.0),
+                                    float(f4 + 0.0))  # Eq. 19: t = F* - A_l F_l
         # NaN and inf propagate through a sum, so one isfinite checks them all
         # (magnitudes beyond ~1e307 N are rejected too, as overflowing).
         finite = _isfinite(fx + t_psi)
@@ -261,8 +264,9 @@ class AllocationQP:
 
     def target(self, wrench: ArrayLike, lateral: ArrayLike) -> NDArray[np.float64]:
         """(2,) ``t = F* - A_l F_l`` [N, N m] (Eq. 19)."""
-        w = np.asarray(wrench, dtype=float)
-        return w - self.A_l @ np.asarray(lateral, dtype=float)
+        fx, mz = np.asarray(wrench, dtype=float).tolist()
+        f1, f2, f3, f4 = np.asarray(lateral, dtype=float).tolist()
+        return np.array([fx, mz - lateral_moment(self.a, f1, f2, f3, f4)])
 
     # -- evaluation (tests, diagnostics) ---------------------------------------------------
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..physics import eq20_split
 from ..vehicle import VehicleParams
 from .base import AllocationResult, is_saturated, make_result
 from .problem import unpack_request
@@ -28,10 +29,7 @@ def clipped_pseudo_inverse(
     ``x_i = t_X / 4 +- t_psi / (4 b)`` (+ for the right wheels 1, 2), then
     ``min(max(x_i, lo_i), hi_i)``.
     """
-    base = 0.25 * t_x
-    diff = 0.25 * t_psi / b
-    right = base + diff
-    left = base - diff
+    right, left = eq20_split(t_x, t_psi, b)
     return [
         min(max(right, lo[0]), hi[0]),
         min(max(right, lo[1]), hi[1]),
@@ -93,4 +91,6 @@ class ClosedFormAllocator(PseudoInverseAllocator):
 
     def _build_pinv(self) -> NDArray[np.float64]:
         b = self.vehicle.b
-        return np.array([[b, 1.0], [b, 1.0], [b, -1.0], [b, -1.0]]) / (4.0 * b)  # Eq. 20
+        # Eq. 20's columns: the split of a unit force and of a unit moment.
+        (rx, lx), (rm, lm) = eq20_split(1.0, 0.0, b), eq20_split(0.0, 1.0, b)
+        return np.array([[rx, rm], [rx, rm], [lx, lm], [lx, lm]])

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..measurement import Measurement
+from ..physics import eq20_split
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
 from .stack import StackBase
@@ -63,7 +64,7 @@ class BaselineStack(StackBase):
             integrator_hold=integrator_hold,
         )
         v = self.vehicle
-        self._inv4b = 1.0 / (4.0 * v.b)
+        self._b = v.b
         self._tmax = v.torque_limit
         f = v.torque_limit / v.radius  # the DP a saturated motor gives [N]
         self._lower = [-f] * 4
@@ -77,8 +78,7 @@ class BaselineStack(StackBase):
         F_X, M = self.tracking.step(t, m, self.reference, hold)
         self._wheel_kinematics(m.vx, m.yaw_rate, m.wheel_speeds.tolist())
         t1 = time.perf_counter()
-        right = 0.25 * F_X + M * self._inv4b  # Eq. 22 with Eq. 20, wheels 1-2
-        left = 0.25 * F_X - M * self._inv4b  # wheels 3-4
+        right, left = eq20_split(F_X, M, self._b)  # Eq. 22 with Eq. 20: wheels 1-2, 3-4
         dp = self._dp
         dp[0] = dp[1] = right
         dp[2] = dp[3] = left

@@ -26,21 +26,28 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled import jit
+from ..compiled import Layout, jit
+from ..physics import janosi_traction, lateral_force, relax_lateral, slip_partials
 from ..validation import four
-from ..terramechanics import shear_fraction_pair
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
 
 __all__ = [
     "SERVO_ROWS",
     "TRACTION_ROWS",
+    "SlipPIPrm",
+    "TrackingOut",
+    "TrackingPrm",
+    "TractionPrm",
+    "four",
     "hermite_slip",
     "slip_pi",
     "slip_targets",
     "stack_front",
     "stack_log",
+    "tracking_law",
     "tracking_step",
     "traction_update",
+    "travel_sign",
     "wheel_torques",
 ]
 
@@ -52,6 +59,87 @@ TRACTION_ROWS = ("d_l", "F_l", "sigma", "lower", "upper", "v_x", "dp_prev", "s_r
 #: The rows of :attr:`SlipPI.state <qprover.control.slip_servo.SlipPI.state>`, a (4, 4)
 #: block in the order of :func:`slip_pi`'s state arguments.
 SERVO_ROWS = ("integral", "s", "torque", "saturated")
+
+
+class TractionPrm(Layout):
+    """The constants of :func:`traction_update` (:meth:`TractionControl.kernel_args
+    <qprover.control.traction.TractionControl.kernel_args>` fills them)."""
+
+    DT = 0  # control period [s]
+    R = 1  # wheel radius [m]
+    L = 2  # relaxation length: the patch's contact length l [m] (inf: no relaxation)
+    FORCE_CAP = 3  # traction bound min(F_tmax, torque limit / R) [N]
+    R_R = 4  # rolling resistance R_r [N]
+    SIGN_SPEED = 5  # speed over which R_r changes side [m/s]
+    MU_FN = 6  # Eq. 6 saturation mu_ls F_n [N]
+    DL_MAX = 7  # plastic limit of d_l [m] (inf when disabled)
+    D_LS = 8  # lateral shear modulus d_ls [m]
+    INV_BAND = 9  # 1 / static band [1/N]
+
+
+class SlipPIPrm(Layout):
+    """The constants of :func:`slip_pi` (:meth:`SlipPI.kernel_constants
+    <qprover.control.slip_servo.SlipPI.kernel_constants>` fills them)."""
+
+    R = 0  # wheel radius [m]
+    KP = 1  # proportional gain [N m]
+    KI_DT = 2  # integral gain times the period [N m]
+    TORQUE_LIMIT = 3  # [N m]
+    FLOOR = 4  # slip speed floor [m/s]
+    IMPLICIT = 5  # 1.0: linearly implicit PI, 0.0: forward
+    G0 = 6  # dt R / J [s/(kg m)]
+    F_M = 7  # the estimated patch's F_m [N] (0: no traction term)
+    L_OVER_K = 8  # the estimated patch's l / K [-]
+
+
+class TrackingPrm(Layout):
+    """The gains of :func:`tracking_law` (:class:`~qprover.control.tracking.TrajectoryController`
+    fills them from its :class:`~qprover.control.tracking.TrackingGains`)."""
+
+    K_PX = 0
+    K_IX = 1
+    K_PPSI = 2
+    K_IPSI = 3
+    K_DPSI = 4
+    K_F = 5
+    INT_E_V_MAX = 6  # [m]
+    INT_E_PSI_MAX = 7  # [rad s]
+    DT = 8  # [s]
+    PATH_HEADING = 9  # 1.0: path heading, 0.0: time heading
+
+
+class TrackingOut(Layout):
+    """The in/out block of :func:`tracking_law`: the integrators on entry, then the
+    step's values (:attr:`TrajectoryController.values
+    <qprover.control.tracking.TrajectoryController.values>`)."""
+
+    INT_E_V = 0  # [m]
+    INT_E_PSI = 1  # [rad s]
+    F_X = 2  # [N] (Eq. 11)
+    M_PSI = 3  # [N m] (Eq. 12)
+    E_V = 4  # [m/s] (Eq. 8)
+    E_PSI = 5  # [rad] (Eq. 9)
+    E_PSI_DOT = 6  # [rad/s]
+    D = 7  # signed distance [m]
+    PSI_TILDE = 8  # [rad] (Eq. 10)
+    V_REF = 9  # [m/s]
+    S_ARC = 10  # [m]
+
+
+@jit
+def travel_sign(v_x: float, dp_prev: float, sign_speed: float, inv_band: float) -> float:
+    """The side sigma in [-1, 1] on which R_r acts for a wheel at forward speed v_x
+    [m/s]: ``v_x / sign_speed`` clipped, and near rest blended with the side of the last
+    commanded drawbar pull dp_prev [N] over the static band (``inv_band`` = 1 / band
+    [1/N]) (:mod:`qprover.control.traction`)."""
+    r = v_x / sign_speed
+    if r >= 1.0:
+        return 1.0
+    if r <= -1.0:
+        return -1.0
+    q = dp_prev * inv_band
+    q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+    return r + (1.0 - abs(r)) * q
 
 
 @jit
@@ -72,49 +160,32 @@ def traction_update(
 ) -> None:
     """One control period of the traction layer's estimates, in place.
 
-    ``geo`` (2, 4): wheel x_i, y_i [m]. ``prm``: ``(dt [s], R [m], 1/l [1/m], force
-    cap [N], R_r [N], sign speed [m/s], mu_ls F_n [N], d_l max [m], 1/d_ls [1/m],
-    1/static band [1/N])``. Writes d_l [m], F_l [N], sigma, lower, upper [N], v_x [m/s].
+    ``geo`` (2, 4): wheel x_i, y_i [m]; ``prm``: :class:`TractionPrm`. Writes d_l [m]
+    (implicit relaxation, :func:`~qprover.physics.relax_lateral`), F_l [N] (Eq. 6
+    corrected, :func:`~qprover.physics.lateral_force`), sigma, lower, upper [N] and the
+    wheel-centre forward speeds v_x [m/s].
     """
-    dt = prm[0]
-    R = prm[1]
-    inv_l = prm[2]
-    cap = prm[3]
-    Rr = prm[4]
-    ss = prm[5]
-    fmax = prm[6]
-    dl_max = prm[7]
-    inv_dls = prm[8]
-    inv_band = prm[9]
+    dt = prm[TractionPrm.DT]
+    R = prm[TractionPrm.R]
+    L = prm[TractionPrm.L]
+    cap = prm[TractionPrm.FORCE_CAP]
+    Rr = prm[TractionPrm.R_R]
+    ss = prm[TractionPrm.SIGN_SPEED]
+    mu_fn = prm[TractionPrm.MU_FN]
+    dl_max = prm[TractionPrm.DL_MAX]
+    d_ls = prm[TractionPrm.D_LS]
+    inv_band = prm[TractionPrm.INV_BAND]
     for i in range(4):
         vxi = vx - yaw_rate * geo[1, i]  # wheel-centre forward speed [m/s]
         v_x[i] = vxi
         v_lat = vy + yaw_rate * geo[0, i]  # wheel-centre lateral speed [m/s]
         rw = abs(R * wheel_speeds[i])
         a = abs(vxi)
-        rate = (rw if rw > a else a) * inv_l  # relaxation rate [1/s]
-        d = (d_l[i] + dt * v_lat) / (1.0 + dt * rate)  # implicit Euler
-        if d > dl_max:
-            d = dl_max
-        elif d < -dl_max:
-            d = -dl_max
+        v_roll = rw if rw > a else a  # the speed at which the patch meets fresh soil
+        d = relax_lateral(d_l[i], dt, v_lat, v_roll, L, dl_max)
         d_l[i] = d
-        # Eq. 6 (corrected).
-        if d > 0.0:
-            F_l[i] = fmax * math.expm1(-d * inv_dls)
-        elif d < 0.0:
-            F_l[i] = -fmax * math.expm1(d * inv_dls)
-        else:
-            F_l[i] = 0.0
-        r = vxi / ss
-        if r >= 1.0:
-            s = 1.0
-        elif r <= -1.0:
-            s = -1.0
-        else:  # near rest: blend in the static resistance's side
-            q = dp_prev[i] * inv_band
-            q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
-            s = r + (1.0 - abs(r)) * q
+        F_l[i] = lateral_force(d, mu_fn, d_ls)
+        s = travel_sign(vxi, dp_prev[i], ss, inv_band)
         sigma[i] = s
         lower[i] = -cap - s * Rr
         upper[i] = cap - s * Rr
@@ -185,52 +256,31 @@ def slip_pi(
 ) -> None:
     """One sample of the four slip PIs, in place.
 
-    ``prm``: ``(R [m], K_p [N m], K_i dt [N m], torque limit [N m], slip floor [m/s],
-    implicit (1.0) or forward (0.0), g0 = dt R / J [s/(kg m)], F_m [N] and l/K of the
-    estimated patch (F_m = 0: no traction term))``. Writes the integrators [N m], the
+    ``prm``: :class:`SlipPIPrm`. The measured slip is Eq. 1 (corrected,
+    :func:`~qprover.physics.slip_partials`); the implicit PI linearises the wheel's spin
+    through ``|ds/d(R omega)|`` and the estimated patch's traction (Eq. 5,
+    :func:`~qprover.physics.janosi_traction`). Writes the integrators [N m], the
     measured slips, the torques [N m] and the saturation flags (1.0 / 0.0).
     """
-    R = prm[0]
-    kp = prm[1]
-    kidt = prm[2]
-    lim = prm[3]
-    floor = prm[4]
-    implicit = prm[5] != 0.0
-    g0 = prm[6]
-    fm = prm[7]
-    lk = prm[8]
+    R = prm[SlipPIPrm.R]
+    kp = prm[SlipPIPrm.KP]
+    kidt = prm[SlipPIPrm.KI_DT]
+    lim = prm[SlipPIPrm.TORQUE_LIMIT]
+    floor = prm[SlipPIPrm.FLOOR]
+    implicit = prm[SlipPIPrm.IMPLICIT] != 0.0
+    g0 = prm[SlipPIPrm.G0]
+    fm = prm[SlipPIPrm.F_M]
+    lk = prm[SlipPIPrm.L_OVER_K]
     for i in range(4):
-        v = v_x[i]
-        rw = R * wheel_speeds[i]
-        arw = abs(rw)
-        av = abs(v)
-        den = arw if arw > av else av
-        if den < floor:
-            den = floor
-        raw = (rw - v) / den  # Eq. 1 (corrected), as slip_scalar
-        if raw > 1.0:
-            s = 1.0
-        elif raw < -1.0:
-            s = -1.0
-        else:
-            s = raw
+        s, dsd, _ = slip_partials(v_x[i], R * wheel_speeds[i], floor)
         s_meas[i] = s
         e = s_ref[i] - s
         integ = integral[i]
         if implicit:
-            # ds/d(R omega) of the slip formula at this point (0 where clipped).
-            if s != raw:
-                dsd = 0.0
-            elif arw < floor and av < floor:
-                dsd = 1.0 / floor
-            elif arw >= av:
-                dsd = av / (arw * arw)
-            else:
-                dsd = 1.0 / av
-            kg = kp * g0 * dsd  # K_p g with g = dt (ds/domega) / J
-            # Eq. 5 (odd), ContactPatch.traction: F_m (1 - (1 - e^-x) / x), x = |s| l/K.
-            gx, _ = shear_fraction_pair((s if s >= 0.0 else -s) * lk)
-            ft = fm * gx if s >= 0.0 else -(fm * gx)
+            # K_p g with g = dt |ds/domega| / J (0 where the slip is clipped): the
+            # magnitude keeps the implicit denominator 1 + K_p g positive.
+            kg = kp * g0 * abs(dsd)
+            ft = janosi_traction(s, fm, lk)[0]
             u = (kp * e + kg * R * ft + integ) / (1.0 + kg)
         else:
             u = kp * e + integ
@@ -250,6 +300,79 @@ def slip_pi(
             integ += kidt * e
         integral[i] = lim if integ > lim else (-lim if integ < -lim else integ)
         torque[i] = out
+
+
+@jit
+def tracking_law(
+    mpsi: float,
+    mvx: float,
+    mvy: float,
+    myaw: float,
+    hold: bool,
+    v_ref: float,
+    r_psi: float,
+    r_k: float,
+    p_psi: float,
+    p_k: float,
+    d: float,
+    s_arc: float,
+    gains: Array,
+    out: Array,
+) -> None:
+    """Eqs. 8-12: the desired wrench from the measured heading and velocities.
+
+    The reference point gives the speed ``v_ref`` [m/s], heading ``r_psi`` [rad] and
+    curvature ``r_k`` [1/m]; the projection of the measured position gives the path
+    heading ``p_psi`` [rad] and curvature ``p_k`` [1/m] at the foot point, the signed
+    distance ``d`` [m] and the arc position ``s_arc`` [m]. ``gains``:
+    :class:`TrackingPrm`; ``out``: :class:`TrackingOut` (the integrators on entry).
+    The one implementation of the law: the compiled step and the interpreted
+    :meth:`TrajectoryController.step <qprover.control.tracking.TrajectoryController.step>`
+    both call it.
+    """
+    c = math.cos(mpsi)
+    s_ = math.sin(mpsi)
+    vwx = mvx * c - mvy * s_  # world velocity of G [m/s]
+    vwy = mvx * s_ + mvy * c
+    cp = math.cos(p_psi)
+    sp = math.sin(p_psi)
+    d_dot = -vwx * sp + vwy * cp  # v_w . N
+    if gains[TrackingPrm.PATH_HEADING] != 0.0:
+        psi_ref = p_psi
+        den = 1.0 - p_k * d
+        if den < 0.1:
+            den = 0.1  # beyond the centre of curvature: keep the rate finite
+        psi_ref_dot = p_k * (vwx * cp + vwy * sp) / den
+    else:
+        psi_ref = r_psi
+        psi_ref_dot = r_k * v_ref
+    k_f = gains[TrackingPrm.K_F]
+    kd = k_f * d
+    psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
+    psi_tilde_dot = psi_ref_dot - k_f * d_dot / (1.0 + kd * kd)
+    e_psi = math.pi - (math.pi - (psi_tilde - mpsi)) % (2.0 * math.pi)  # Eq. 9, wrapped
+    e_psi_dot = psi_tilde_dot - myaw
+    e_v = v_ref - mvx  # Eq. 8
+    dt = 0.0 if hold else gains[TrackingPrm.DT]
+    iv = out[TrackingOut.INT_E_V] + e_v * dt
+    lim = gains[TrackingPrm.INT_E_V_MAX]
+    iv = lim if iv > lim else (-lim if iv < -lim else iv)
+    ip = out[TrackingOut.INT_E_PSI] + e_psi * dt
+    lim = gains[TrackingPrm.INT_E_PSI_MAX]
+    ip = lim if ip > lim else (-lim if ip < -lim else ip)
+    out[TrackingOut.INT_E_V] = iv
+    out[TrackingOut.INT_E_PSI] = ip
+    out[TrackingOut.F_X] = gains[TrackingPrm.K_PX] * e_v + gains[TrackingPrm.K_IX] * iv  # Eq. 11
+    out[TrackingOut.M_PSI] = (gains[TrackingPrm.K_PPSI] * e_psi  # Eq. 12
+                              + gains[TrackingPrm.K_IPSI] * ip
+                              + gains[TrackingPrm.K_DPSI] * e_psi_dot)
+    out[TrackingOut.E_V] = e_v
+    out[TrackingOut.E_PSI] = e_psi
+    out[TrackingOut.E_PSI_DOT] = e_psi_dot
+    out[TrackingOut.D] = d
+    out[TrackingOut.PSI_TILDE] = psi_tilde
+    out[TrackingOut.V_REF] = v_ref
+    out[TrackingOut.S_ARC] = s_arc
 
 
 @jit
@@ -275,63 +398,18 @@ def tracking_step(
     on a compiled :class:`~qprover.trajectory.reference.PathReference`.
 
     The reference point (speed profile and path pose), the local projection of the
-    measured position from arc position ``s_proj`` and Eqs. 8-12. ``gains``:
-    ``(k_pX, k_iX, k_ppsi, k_ipsi, k_dpsi, k_f, int_e_v max [m], int_e_psi max
-    [rad s], dt [s], path heading (1.0) or time heading (0.0))``; ``profile``:
-    :class:`~qprover.trajectory.reference.CompiledReference`. ``out`` holds the
-    integrators ``(int_e_v, int_e_psi)`` on entry and returns ``(int_e_v, int_e_psi,
-    F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc)``. Returns the new
-    arc position and whether the projection needed its grid scan.
+    measured position from arc position ``s_proj``, then :func:`tracking_law`
+    (``gains``: :class:`TrackingPrm`; ``out``: :class:`TrackingOut`; ``profile``:
+    :class:`~qprover.trajectory.reference.CompiledReference`). Returns the new arc
+    position and whether the projection needed its grid scan.
     """
-    # PathReference.sample
-    v_ref, s_ref, _ = speed_law(profile, t)
+    v_ref, s_ref, _ = speed_law(profile, t)  # PathReference.sample
     _, _, r_psi, r_k = path_pose(segs, knots, ends, gl, s_ref)
-    # PathReference.project
-    s_arc, d, _, _, p_psi, p_k, scanned = project_local(
+    s_arc, d, _, _, p_psi, p_k, scanned = project_local(  # PathReference.project
         segs, knots, ends, gl, mx, my, s_proj, s_proj - profile[4], s_proj + profile[5]
     )
-    # Eqs. 8-12, as TrajectoryController.step
-    c = math.cos(mpsi)
-    s_ = math.sin(mpsi)
-    vwx = mvx * c - mvy * s_  # world velocity of G [m/s]
-    vwy = mvx * s_ + mvy * c
-    cp = math.cos(p_psi)
-    sp = math.sin(p_psi)
-    d_dot = -vwx * sp + vwy * cp  # v_w . N
-    if gains[9] != 0.0:
-        psi_ref = p_psi
-        den = 1.0 - p_k * d
-        if den < 0.1:
-            den = 0.1  # beyond the centre of curvature: keep the rate finite
-        psi_ref_dot = p_k * (vwx * cp + vwy * sp) / den
-    else:
-        psi_ref = r_psi
-        psi_ref_dot = r_k * v_ref
-    k_f = gains[5]
-    kd = k_f * d
-    psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
-    psi_tilde_dot = psi_ref_dot - k_f * d_dot / (1.0 + kd * kd)
-    e_psi = math.pi - (math.pi - (psi_tilde - mpsi)) % (2.0 * math.pi)  # Eq. 9, wrapped
-    e_psi_dot = psi_tilde_dot - myaw
-    e_v = v_ref - mvx  # Eq. 8
-    dt = 0.0 if hold else gains[8]
-    iv = out[0] + e_v * dt
-    lim = gains[6]
-    iv = lim if iv > lim else (-lim if iv < -lim else iv)
-    ip = out[1] + e_psi * dt
-    lim = gains[7]
-    ip = lim if ip > lim else (-lim if ip < -lim else ip)
-    out[0] = iv
-    out[1] = ip
-    out[2] = gains[0] * e_v + gains[1] * iv  # Eq. 11
-    out[3] = gains[2] * e_psi + gains[3] * ip + gains[4] * e_psi_dot  # Eq. 12
-    out[4] = e_v
-    out[5] = e_psi
-    out[6] = e_psi_dot
-    out[7] = d
-    out[8] = psi_tilde
-    out[9] = v_ref
-    out[10] = s_arc
+    tracking_law(mpsi, mvx, mvy, myaw, hold, v_ref, r_psi, r_k, p_psi, p_k, d, s_arc,
+                 gains, out)
     return s_arc, scanned
 
 

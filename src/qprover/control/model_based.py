@@ -26,11 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import allocation
-from ..validation import check_range
+from ..allocation.pseudo_inverse import clipped_pseudo_inverse
 from ..errors import ParameterError
 from ..measurement import Measurement
+from ..physics import lateral_moment
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
+from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
 from .slip_servo import SlipPI
@@ -39,6 +41,9 @@ from .tracking import TrackingGains
 from .traction import DEFAULT_SLIP_CAP, TractionControl
 
 __all__ = ["ModelBasedStack"]
+
+_F_X = int(kernels.TrackingOut.F_X)
+_M_PSI = int(kernels.TrackingOut.M_PSI)
 
 
 class ModelBasedStack(StackBase):
@@ -158,12 +163,14 @@ class ModelBasedStack(StackBase):
                 f"slip_schedule = {slip_schedule!r}: expected an object with gains_at(v)"
             )
         self.slip_schedule = slip_schedule
-        tc, tab = self.traction, self.traction.slip_table
-        # The constants of kernels.wheel_torques (fixed at construction).
-        self._wheel_consts = (tc.patch.R_r, tc.s_max, tab._f_max, tab._inv_h, tab.knots_s,
-                              tab.knots_ds)
+        tc = self.traction
+        # The arguments of the fused kernels that are fixed at construction (arrays are
+        # updated in place by their owners): kernels.stack_front and wheel_torques.
+        self._tracking_args = self.tracking.kernel_args()
+        self._traction_args = tc.kernel_args()
+        self._wheel_consts = (tc.patch.R_r, tc.s_max, *tc.slip_table.kernel_args())
         self._a = v.a
-        self._inv4b = 1.0 / (4.0 * v.b)
+        self._b = v.b
         self._dp_a = np.zeros(4)  # DP* [N], refreshed in place
         self._dp = self._dp_a
         self._reset_layer()
@@ -194,19 +201,14 @@ class ModelBasedStack(StackBase):
 
     def _clipped_pinv(self, F_X: float, M: float) -> None:
         """The fallback: Eq. 19 clipped to the bounds, into ``self._dp``."""
-        fl = self._F_l
-        a = self._a
-        Mt = M - a * (-fl[0] + fl[1] + fl[2] - fl[3])  # M* - (A_l F_l)_psi
-        right = 0.25 * F_X + Mt * self._inv4b  # Eq. 20
-        left = 0.25 * F_X - Mt * self._inv4b
-        lo, hi, dp = self._lower, self._upper, self._dp
-        for i, x in enumerate((right, right, left, left)):
-            dp[i] = lo[i] if x < lo[i] else (hi[i] if x > hi[i] else x)
+        f1, f2, f3, f4 = self._F_l.tolist()
+        t_psi = M - lateral_moment(self._a, f1, f2, f3, f4)  # Eq. 19: M* - (A_l F_l)_psi
+        self._dp[:] = clipped_pseudo_inverse(self._b, F_X, t_psi, self._lower, self._upper)
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
-        w = kernels.four(m.wheel_speeds, "wheel_speeds")
+        w = four(m.wheel_speeds, "wheel_speeds")
         hold = self.integrator_hold and self._saturated  # the previous period's
         tc = self.traction
         tr = self.tracking
@@ -214,16 +216,17 @@ class ModelBasedStack(StackBase):
         c = getattr(ref, "compiled", None) if tr.compiled else None
         if c is not None:  # tr.step then tc.update, in one compiled call
             proj = ref.projector  # type: ignore[attr-defined]
-            out = tr._kout
+            gains, out = self._tracking_args
+            geo, prm, state = self._traction_args
             s_arc, scanned = kernels.stack_front(
-                t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, tr._kgains,
-                c.profile, c.segs, c.knots, c.ends, c.gl, out, w, tc._geo, tc._prm, tc.state,
+                t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj.arc_position,
+                gains, c.profile, c.segs, c.knots, c.ends, c.gl, out, w, geo, prm, state,
             )
-            proj._s = s_arc
+            proj.arc_position = s_arc
             if scanned:
                 proj.fallbacks += 1
-            F_X = float(out[2])
-            M = float(out[3])
+            F_X = float(out[_F_X])
+            M = float(out[_M_PSI])
         else:
             F_X, M = tr.step(t, m, ref, hold)
             tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x

@@ -55,6 +55,10 @@ __all__ = ["SlipPI"]
 DISCRETISATIONS = ("forward", "implicit")
 
 
+_KP = int(kernels.SlipPIPrm.KP)
+_KI_DT = int(kernels.SlipPIPrm.KI_DT)
+
+
 class SlipPI:
     """Four PI slip controllers with clamping anti-windup and torque saturation.
 
@@ -137,12 +141,12 @@ class SlipPI:
         self._g0 = self._dt * self.radius / self.inertia
         # The constants of kernels.slip_pi, in its order (K_p and K_i dt are refreshed
         # from kp and ki at every step).
-        self._prm = np.array([
-            self.radius, self.kp, self.ki * self._dt, self.torque_limit, self.floor,
-            1.0 if self._implicit else 0.0, self._g0,
-            patch.F_m if patch is not None else 0.0,
-            patch.l_over_K if patch is not None else 0.0,
-        ])
+        self._prm = kernels.SlipPIPrm.pack(
+            r=self.radius, kp=self.kp, ki_dt=self.ki * self._dt,
+            torque_limit=self.torque_limit, floor=self.floor,
+            implicit=1.0 if self._implicit else 0.0, g0=self._g0,
+            f_m=patch.F_m if patch is not None else 0.0,
+            l_over_k=patch.l_over_K if patch is not None else 0.0)
         # Rows of one (4, 4) block (kernels.SERVO_ROWS), one array for the fused kernels.
         self.state = np.zeros((len(kernels.SERVO_ROWS), 4))
         self._integral, self.s, self.torque, self._sat = self.state
@@ -152,8 +156,8 @@ class SlipPI:
         """The constants of :func:`~qprover.control.kernels.slip_pi`, with the current
         ``kp`` and ``ki`` (gain scheduling may change them between steps)."""
         prm = self._prm
-        prm[1] = self.kp
-        prm[2] = self.ki * self._dt
+        prm[_KP] = self.kp
+        prm[_KI_DT] = self.ki * self._dt
         return prm
 
     @property

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 from ..validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
+from ..physics import slip
 from ..terramechanics import SLIP_SPEED_FLOOR
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -155,10 +156,7 @@ class StackBase:
         for i in range(4):
             v = vx - yaw_rate * ys[i]
             vxs[i] = v
-            rw = R * w[i]
-            den = max(abs(rw), abs(v), SLIP_SPEED_FLOOR)
-            s = (rw - v) / den  # Eq. 1 corrected (slip_scalar)
-            ss[i] = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+            ss[i] = slip(v, R * w[i], SLIP_SPEED_FLOOR)  # Eq. 1 corrected
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period."""

@@ -48,11 +48,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
+from ..validation import check_range
 from ..measurement import Measurement
 from ..trajectory.base import Reference
 from . import kernels
+from .kernels import TrackingOut, TrackingPrm
 
 __all__ = ["TrackingGains", "TrajectoryController", "wrap_angle"]
 
@@ -192,10 +193,11 @@ class TrajectoryController:
         self._ipsi_max = g.i_limit_psi / g.k_ipsi if g.k_ipsi > 0.0 else 0.0
         self.compiled = bool(compiled)
         # The kernel's gains and its in/out block (see kernels.tracking_step).
-        self._kgains = np.array([g.k_pX, g.k_iX, g.k_ppsi, g.k_ipsi, g.k_dpsi, g.k_f,
-                                 self._iX_max, self._ipsi_max, self._dt,
-                                 1.0 if self._path_heading else 0.0])
-        self._kout = np.zeros(11)
+        self._kgains = TrackingPrm.pack(
+            k_px=g.k_pX, k_ix=g.k_iX, k_ppsi=g.k_ppsi, k_ipsi=g.k_ipsi, k_dpsi=g.k_dpsi,
+            k_f=g.k_f, int_e_v_max=self._iX_max, int_e_psi_max=self._ipsi_max, dt=self._dt,
+            path_heading=1.0 if self._path_heading else 0.0)
+        self._kout = np.zeros(len(TrackingOut))
         self.reset()
 
     def reset(self) -> None:
@@ -204,17 +206,17 @@ class TrajectoryController:
 
     # The state and the last step's values live in one array (``values``), which the
     # compiled step updates in place; the attributes read it.
-    int_e_v = _value(0, "int e_v dt [m] (speed integrator state)")
-    int_e_psi = _value(1, "int e_psi dt [rad s] (heading integrator state)")
-    F_X = _value(2, "desired forward force F_X* [N] (Eq. 11)")
-    M_psi = _value(3, "desired yaw moment M_psi* [N m] (Eq. 12)")
-    e_v = _value(4, "speed error [m/s] (Eq. 8)")
-    e_psi = _value(5, "heading error [rad] (Eq. 9)")
-    e_psi_dot = _value(6, "heading error rate [rad/s]")
-    d = _value(7, "signed distance to the path [m]")
-    psi_tilde = _value(8, "modified heading psi~ [rad] (Eq. 10)")
-    v_ref = _value(9, "reference speed [m/s]")
-    s_arc = _value(10, "arc position of the foot point [m]")
+    int_e_v = _value(TrackingOut.INT_E_V, "int e_v dt [m] (speed integrator state)")
+    int_e_psi = _value(TrackingOut.INT_E_PSI, "int e_psi dt [rad s] (heading integrator state)")
+    F_X = _value(TrackingOut.F_X, "desired forward force F_X* [N] (Eq. 11)")
+    M_psi = _value(TrackingOut.M_PSI, "desired yaw moment M_psi* [N m] (Eq. 12)")
+    e_v = _value(TrackingOut.E_V, "speed error [m/s] (Eq. 8)")
+    e_psi = _value(TrackingOut.E_PSI, "heading error [rad] (Eq. 9)")
+    e_psi_dot = _value(TrackingOut.E_PSI_DOT, "heading error rate [rad/s]")
+    d = _value(TrackingOut.D, "signed distance to the path [m]")
+    psi_tilde = _value(TrackingOut.PSI_TILDE, "modified heading psi~ [rad] (Eq. 10)")
+    v_ref = _value(TrackingOut.V_REF, "reference speed [m/s]")
+    s_arc = _value(TrackingOut.S_ARC, "arc position of the foot point [m]")
 
     def step(
         self, t: float, m: Measurement, ref: Reference, hold: bool = False
@@ -236,54 +238,26 @@ class TrajectoryController:
         c = getattr(ref, "compiled", None) if self.compiled else None
         if c is not None:
             return self._step_compiled(t, m, ref, c, hold)
-        g = self.gains
         rp = ref.sample(t)
         pr = ref.project(m.x, m.y)
-        psi = m.psi
-        c = math.cos(psi)
-        s_ = math.sin(psi)
-        vwx = m.vx * c - m.vy * s_  # world velocity of G [m/s]
-        vwy = m.vx * s_ + m.vy * c
-        cp = math.cos(pr.psi)
-        sp = math.sin(pr.psi)
-        d = pr.d
-        d_dot = -vwx * sp + vwy * cp  # v_w . N
-        if self._path_heading:
-            psi_ref = pr.psi
-            den = 1.0 - pr.curvature * d
-            if den < 0.1:
-                den = 0.1  # beyond the centre of curvature: keep the rate finite
-            psi_ref_dot = pr.curvature * (vwx * cp + vwy * sp) / den
-        else:
-            psi_ref = rp.psi
-            psi_ref_dot = rp.curvature * rp.v
-        kd = g.k_f * d
-        psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
-        psi_tilde_dot = psi_ref_dot - g.k_f * d_dot / (1.0 + kd * kd)
-        e_psi = wrap_angle(psi_tilde - psi)  # Eq. 9
-        e_psi_dot = psi_tilde_dot - m.yaw_rate
-        e_v = rp.v - m.vx  # Eq. 8
-
-        dt = 0.0 if hold else self._dt
-        iv = self.int_e_v + e_v * dt
-        lim = self._iX_max
-        iv = lim if iv > lim else (-lim if iv < -lim else iv)
-        ip = self.int_e_psi + e_psi * dt
-        lim = self._ipsi_max
-        ip = lim if ip > lim else (-lim if ip < -lim else ip)
-
-        F_X = g.k_pX * e_v + g.k_iX * iv  # Eq. 11
-        M_psi = g.k_ppsi * e_psi + g.k_ipsi * ip + g.k_dpsi * e_psi_dot  # Eq. 12
-
-        self._kout[:] = (iv, ip, F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, rp.v,
-                         pr.s_arc)
-        return F_X, M_psi
+        out = self._kout
+        kernels.tracking_law(m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), rp.v, rp.psi,
+                             rp.curvature, pr.psi, pr.curvature, pr.d, pr.s_arc,
+                             self._kgains, out)
+        return float(out[TrackingOut.F_X]), float(out[TrackingOut.M_PSI])
 
     @property
     def values(self) -> NDArray[np.float64]:
-        """The last step's values as one (11,) array, refreshed in place: ``(int_e_v,
-        int_e_psi, F_X, M_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc)``."""
+        """The last step's values as one array, refreshed in place, in the rows of
+        :class:`~qprover.control.kernels.TrackingOut` (``int_e_v, int_e_psi, F_X, M_psi,
+        e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc``)."""
         return self._kout
+
+    def kernel_args(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(gains, out)`` of :func:`~qprover.control.kernels.tracking_step`: the gains
+        (:class:`~qprover.control.kernels.TrackingPrm`) and the in/out block
+        (:attr:`values`), both owned by this controller and updated in place."""
+        return self._kgains, self._kout
 
     def _step_compiled(
         self, t: float, m: Measurement, ref: Any, c: Any, hold: bool
@@ -293,10 +267,10 @@ class TrajectoryController:
         out = self._kout  # holds the integrators on entry
         # (ints in a Measurement are fine: numba compiles a variant for them)
         s_arc, scanned = kernels.tracking_step(
-            t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj._s, self._kgains,
-            c.profile, c.segs, c.knots, c.ends, c.gl, out,
+            t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj.arc_position,
+            self._kgains, c.profile, c.segs, c.knots, c.ends, c.gl, out,
         )
-        proj._s = s_arc
+        proj.arc_position = s_arc
         if scanned:
             proj.fallbacks += 1
-        return float(out[2]), float(out[3])
+        return float(out[TrackingOut.F_X]), float(out[TrackingOut.M_PSI])

@@ -91,6 +91,12 @@ class SlipTable:
         self.knots_s = np.array(s)  # slips at the knots
         self.knots_ds = np.array([h / patch.traction_slope(x) for x in s])  # ds/dF_t * h
 
+    def kernel_args(self) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]]:
+        """``(F_tmax [N], 1 / knot spacing [1/N], knots_s, knots_ds)``: the table as
+        :func:`~qprover.control.kernels.hermite_slip` and
+        :func:`~qprover.control.kernels.slip_targets` take it."""
+        return self._f_max, self._inv_h, self.knots_s, self.knots_ds
+
     def __call__(self, Ft: float) -> float:
         """Slip s in [-1, 1] with F_t(s) = Ft [N]; +-1 beyond +-F_tmax."""
         a = -Ft if Ft < 0.0 else Ft
@@ -186,14 +192,11 @@ class TractionControl:
         p = self.patch
         self.force_cap = min(p.F_tmax, vehicle.torque_limit / vehicle.radius)
         self._geo = np.array(vehicle.wheel_positions, dtype=float).T.copy()  # (2, 4) [m]
-        # The constants of kernels.traction_update, in its order: dt [s], R [m], 1/l
-        # [1/m], force cap [N], R_r [N], sign speed [m/s], Eq. 6 saturation mu_ls F_n [N],
-        # the plastic limit of d_l [m] (inf when disabled), 1/d_ls [1/m], 1/static band.
-        self._prm = np.array([
-            1.0 / self.rate_hz, vehicle.radius, 1.0 / p.l if p.l > 0.0 else 0.0,
-            self.force_cap, p.R_r, self.sign_speed, p.mu_ls * p.Fn,
-            self.lateral_cap * p.d_ls, 1.0 / p.d_ls, 1.0 / self.static_band,
-        ])
+        self._prm = kernels.TractionPrm.pack(
+            dt=1.0 / self.rate_hz, r=vehicle.radius, l=p.l if p.l > 0.0 else math.inf,
+            force_cap=self.force_cap, r_r=p.R_r, sign_speed=self.sign_speed,
+            mu_fn=p.mu_ls * p.Fn, dl_max=self.lateral_cap * p.d_ls, d_ls=p.d_ls,
+            inv_band=1.0 / self.static_band)
         # The estimates and outputs: rows of one (8, 4) block (kernels.TRACTION_ROWS), so
         # that the fused kernels of the model-based stack take one array for all eight.
         self.state = np.zeros((len(kernels.TRACTION_ROWS), 4))
@@ -217,11 +220,15 @@ class TractionControl:
     def travel_sign(self, v_x: float, dp_prev: float = 0.0) -> float:
         """The side sigma in [-1, 1] on which R_r acts (module docstring), for a wheel
         at forward speed v_x [m/s] whose last commanded drawbar pull was dp_prev [N]."""
-        r = v_x / self.sign_speed
-        r = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
-        q = dp_prev / self.static_band
-        q = 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
-        return r + (1.0 - abs(r)) * q
+        return kernels.travel_sign(v_x, dp_prev, self.sign_speed, 1.0 / self.static_band)
+
+    def kernel_args(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]:
+        """``(geo, prm, state)`` of :func:`~qprover.control.kernels.traction_update`:
+        the wheel positions (2, 4) [m], the constants
+        (:class:`~qprover.control.kernels.TractionPrm`) and the state block
+        (:data:`~qprover.control.kernels.TRACTION_ROWS`), updated in place."""
+        return self._geo, self._prm, self.state
 
     def update(
         self, vx: float, vy: float, yaw_rate: float, wheel_speeds: ArrayLike
@@ -250,10 +257,10 @@ class TractionControl:
         ``+-s_max``. Uses the sides sigma of the last :meth:`update`, and remembers DP*
         for the next one. Returns :attr:`s_ref` (refreshed in place).
         """
-        tab = self.slip_table
+        f_max, inv_h, knots_s, knots_ds = self.slip_table.kernel_args()
         self.capped = kernels.slip_targets(
-            kernels.four(dp, "dp"), self.sigma, self.patch.R_r, self.s_max, tab._f_max,
-            tab._inv_h, tab.knots_s, tab.knots_ds, self.dp_prev, self.s_ref,
+            kernels.four(dp, "dp"), self.sigma, self.patch.R_r, self.s_max, f_max,
+            inv_h, knots_s, knots_ds, self.dp_prev, self.s_ref,
         )
         return self.s_ref
 

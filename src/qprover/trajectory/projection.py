@@ -57,7 +57,7 @@ class LocalProjector:
         Use the compiled projection when the path's segments allow it (default True).
     """
 
-    __slots__ = ("_s", "_table", "fallbacks", "path", "window_ahead", "window_back")
+    __slots__ = ("_table", "arc_position", "fallbacks", "path", "window_ahead", "window_back")
 
     def __init__(self, path: Path, window_back: float = 0.5, window_ahead: float = 1.5,
                  compiled: bool = True):
@@ -67,18 +67,15 @@ class LocalProjector:
                                        unit="m")
         self.window_ahead = check_range("LocalProjector", "window_ahead", window_ahead,
                                         gt=0.0, unit="m")
-        self._s = 0.0
+        #: The arc position of the last projection [m]: the next search starts there (a
+        #: compiled caller that projects by itself writes its answer back here).
+        self.arc_position = 0.0
         #: How many calls needed the fallback scan (for diagnostics and tests).
         self.fallbacks = 0
 
-    @property
-    def arc_position(self) -> float:
-        """The arc position of the last projection [m] (the next search starts there)."""
-        return self._s
-
     def reset(self, s_arc: float = 0.0) -> None:
         """Restart the tracking at arc position ``s_arc`` [m]."""
-        self._s = float(s_arc)
+        self.arc_position = float(s_arc)
         self.fallbacks = 0
 
     def _newton(
@@ -167,7 +164,7 @@ class LocalProjector:
 
     def project(self, x: float, y: float) -> Projection:
         """Project (x, y) [m] on the path near the last arc position; see the module doc."""
-        s0 = self._s
+        s0 = self.arc_position
         lo = s0 - self.window_back
         hi = s0 + self.window_ahead
         tab = self._table
@@ -177,7 +174,7 @@ class LocalProjector:
             )
             if scanned:
                 self.fallbacks += 1
-            self._s = s
+            self.arc_position = s
             return _tuple_new(Projection, (s, d, px, py, psi, k))  # type: ignore[no-any-return]
         found = self._newton(x, y, s0, lo, hi)
         if found is None:
@@ -186,6 +183,6 @@ class LocalProjector:
             px, py, psi, k = self.path.pose(s)
         else:
             s, px, py, psi, k = found
-        self._s = s
+        self.arc_position = s
         d = (y - py) * math.cos(psi) - (x - px) * math.sin(psi)
         return Projection(s, d, px, py, psi, k)

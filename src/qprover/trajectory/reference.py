@@ -164,10 +164,10 @@ class PathReference:
         proj = self.projector
         if c is not None and xs.size:
             proj.fallbacks += project_track(
-                c.segs, c.knots, c.ends, c.gl, xs, ys, proj._s, proj.window_back,
+                c.segs, c.knots, c.ends, c.gl, xs, ys, proj.arc_position, proj.window_back,
                 proj.window_ahead, out,
             )
-            proj._s = float(out[-1, 0])
+            proj.arc_position = float(out[-1, 0])
         else:
             for i, (x, y) in enumerate(zip(xs.tolist(), ys.tolist(), strict=True)):
                 out[i] = self.project(x, y)
