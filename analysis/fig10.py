@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -42,6 +43,7 @@ from planar_sim import OneWheelSimulator
 from planar_sim.runner import write_atomic
 from qprover.control import SlipPI
 from qprover.errors import ParameterError
+from qprover.physics import slip
 from qprover.slip_loop import PIGains, SampleHold, operating_point
 from qprover.slip_loop.loop import pi_controller, sampled_plant
 from qprover.terramechanics import SLIP_SPEED_FLOOR, Soil, get_preset
@@ -135,12 +137,16 @@ class StepResponse:
         })
 
 
+_NO_FLOOR = 5e-324  # the smallest positive float [m/s]
+
+
 def _exact_slip(v: NDArray[np.float64], rw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Corrected Eq. 1 without a floor, ``(R w - v) / max(|R w|, |v|)``; NaN at rest."""
-    den = np.maximum(np.abs(rw), np.abs(v))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(den > 0.0, (rw - v) / np.where(den > 0.0, den, 1.0), np.nan)
-    return np.asarray(np.clip(s, -1.0, 1.0))
+    """Corrected Eq. 1 without a floor, ``(R w - v) / max(|R w|, |v|)``; NaN at rest.
+
+    The kernel :func:`qprover.physics.slip` with the smallest positive float as its
+    floor: exact wherever a speed is non-zero."""
+    s = np.array([slip(a, b, _NO_FLOOR) for a, b in zip(v.tolist(), rw.tolist(), strict=True)])
+    return np.where((v == 0.0) & (rw == 0.0), np.nan, s)
 
 
 def _check_common(vehicle: VehicleParams, soil: Soil, gains: PIGains) -> None:
@@ -566,6 +572,7 @@ def fig10_study(
     linear_speeds: tuple[float, ...] = (0.1, 0.5, 2.0),
     tail_window: tuple[float, float] = (0.5, 2.5),
     figures: bool = True,
+    progress: Any = None,
 ) -> Fig10Study:
     """Run the Fig. 10 study and, with ``out``, write its files.
 
@@ -587,6 +594,8 @@ def fig10_study(
         Window of the tail-rate fit [s].
     figures : bool
         Write ``fig10.png`` too.
+    progress : callable, optional
+        ``progress(step, done, total)``, called before each simulation and prediction.
     """
     vehicle = VehicleParams.paper() if vehicle is None else vehicle
     soil_ = get_preset(soil) if isinstance(soil, str) else soil
@@ -594,13 +603,25 @@ def fig10_study(
     if not discretisations:
         raise ParameterError("discretisations: expected at least one of "
                              f"{_DISCRETISATIONS}")
-    responses = [simulate_step(vehicle, soil_, s_ref=s_ref, gains=gains,
-                               duration_s=duration_s, rate_hz=rate_hz, discretisation=d)
-                 for d in discretisations]
+    total = len(discretisations) + len(linear_speeds) + (1 if out is not None else 0)
+
+    def step(what: str, done: int) -> None:
+        if progress is not None:
+            progress(what, done, total)
+
+    responses = []
+    for i, d in enumerate(discretisations):
+        step(f"nonlinear step response ({d} PI)", i)
+        responses.append(simulate_step(vehicle, soil_, s_ref=s_ref, gains=gains,
+                                       duration_s=duration_s, rate_hz=rate_hz,
+                                       discretisation=d))
     hold = SampleHold.at_rate(rate_hz, method="c2d", discretisation=discretisations[0])
-    predictions = [linear_prediction(vehicle, soil_, v0, s_ref=s_ref, gains=gains,
-                                     sampling=hold, duration_s=duration_s)
-                   for v0 in linear_speeds]
+    predictions = []
+    for i, v0 in enumerate(linear_speeds):
+        step(f"linear prediction at v0 = {v0:g} m/s", len(discretisations) + i)
+        predictions.append(linear_prediction(vehicle, soil_, v0, s_ref=s_ref, gains=gains,
+                                             sampling=hold, duration_s=duration_s))
+    step("writing files", total - 1)
     study = Fig10Study(responses=responses, predictions=predictions,
                        starts=[start_analysis(r) for r in responses],
                        tail_window=(float(tail_window[0]), float(tail_window[1])))
@@ -630,10 +651,12 @@ def fig10_study(
         fig = fig10_plot(study)
         study.files.append(write_atomic(outp / "fig10.png",
                                         lambda p: fig.savefig(p, dpi=130, format="png")))
+    step("done", total)
     return study
 
 
-def main(out: str | Path, *, soil: str = "paper-dry-sand", figures: bool = True) -> int:
+def main(out: str | Path, *, soil: str = "paper-dry-sand", figures: bool = True,
+         progress: Any = None) -> int:
     """The ``qprover analyze fig10`` command: run :func:`fig10_study`, print a summary.
 
     Returns
@@ -643,9 +666,9 @@ def main(out: str | Path, *, soil: str = "paper-dry-sand", figures: bool = True)
     """
     t0 = time.perf_counter()
     try:
-        study = fig10_study(out, soil=soil, figures=figures)
+        study = fig10_study(out, soil=soil, figures=figures, progress=progress)
     except (ParameterError, KeyError) as exc:
-        print(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print(study.summary())
     print(f"wrote {len(study.files)} files to {out} in {time.perf_counter() - t0:.1f} s")

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover.compiled import jit
-from qprover.control.base import Controller
+from qprover.control.base import Controller, as_logged
 from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.terramechanics import Soil, get_preset
@@ -410,15 +410,12 @@ class ClosedLoop:
 
         columns: list[str] | None = None
         buf: NDArray[np.float64] | None = None
-        diag_keys: list[tuple[str, bool]] = []
         error: str | None = None
         k = 0
         written = 0  # rows of the log filled so far
-        # A stack with log_values()/LOG_FIELDS is logged without its diagnostics dict;
-        # with log_into() too, the plant and the stack write their fields straight into
-        # the log's row (compiled), and no row list is built.
-        fast_log = callable(getattr(ctrl, "log_values", None)) and hasattr(ctrl, "LOG_FIELDS")
-        direct = fast_log and callable(getattr(ctrl, "log_into", None))
+        # One logging path: the plant and the stack write their fields straight into the
+        # log's row (a stack with only diagnostics is adapted by as_logged).
+        ctrl = as_logged(ctrl, tuple(_DIAG_SKIP))
         nsim = len(Simulator.LOG_FIELDS)
         report_every = max(1, n_ctrl // 200)
         # The time and the reference columns (ref_*, the foot point of the true position)
@@ -431,45 +428,26 @@ class ClosedLoop:
                 m = sim.measure()
                 tau = ctrl.step(t, m)
                 if columns is None:
-                    columns, diag_keys = _columns(
-                        ctrl.diagnostics, getattr(ctrl, "LOG_FIELDS", None) if fast_log else None)
+                    columns = _columns(ctrl.LOG_FIELDS)
                     buf = np.full((n_ctrl, len(columns)), np.nan)
                 assert buf is not None
-                tau_l = tau.tolist() if type(tau) is np.ndarray else list(tau)
-                if direct:  # the plant and the stack write their fields into the row
-                    r = buf[k]
-                    # 1-D arrays go to the kernel, which checks their length; anything
-                    # else is checked and converted (four raises a named error)
-                    ws = m.wheel_speeds
-                    if type(ws) is not np.ndarray or ws.ndim != 1:
-                        ws = four(ws, "measurement.wheel_speeds")
-                    tau_a = tau
-                    if type(tau_a) is not np.ndarray or tau_a.ndim != 1:
-                        tau_a = four(tau, f"{self.stack} torques")
-                    if not _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, ws,
-                                   tau_a, first + 6 + nsim):
-                        four(ws, "measurement.wheel_speeds")  # raise, named
-                        four(tau, f"{self.stack} torques")
-                    sim.log_into(r, first + 6)
-                    ctrl.log_into(r, first + 14 + nsim)  # type: ignore[attr-defined]
-                else:
-                    row: list[float] = [m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate]
-                    row += sim.log_values()  # x, y, psi, vx, vy, yaw_rate, wheel blocks
-                    row += m.wheel_speeds.tolist()
-                    row += tau_l
-                    if fast_log:
-                        row += ctrl.log_values()  # type: ignore[attr-defined]
-                    else:
-                        diag = ctrl.diagnostics
-                        for key, is_vec in diag_keys:
-                            v = diag[key]
-                            if is_vec:
-                                row += v.tolist()
-                            else:
-                                row.append(v)
-                    buf[k, first:] = row
+                r = buf[k]
+                # 1-D arrays go to the kernel, which checks their length; anything else
+                # is checked and converted (four raises a named error)
+                ws = m.wheel_speeds
+                if type(ws) is not np.ndarray or ws.ndim != 1:
+                    ws = four(ws, "measurement.wheel_speeds")
+                tau_a = tau
+                if type(tau_a) is not np.ndarray or tau_a.ndim != 1:
+                    tau_a = four(tau, f"{self.stack} torques")
+                if not _log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, ws,
+                               tau_a, first + 6 + nsim):
+                    four(ws, "measurement.wheel_speeds")  # raise, named
+                    four(tau, f"{self.stack} torques")
+                sim.log_into(r, first + 6)
+                ctrl.log_into(r, first + 14 + nsim)
                 written = k + 1
-                tau_t = tuple(tau_l)  # four floats: the plant's validation fast path
+                tau_t = tuple(tau_a.tolist())  # four floats: the plant's validation fast path
                 for _ in range(nsub):
                     sim.step(tau_t)
                 if progress is not None and k % report_every == 0:
@@ -575,27 +553,15 @@ def _reference_columns(
     data[:, 1:1 + _N_REF_COLUMNS] = block
 
 
-def _columns(
-    diag: dict[str, Any], fields: Sequence[str] | None = None
-) -> tuple[list[str], list[tuple[str, bool]]]:
+def _columns(fields: Sequence[str]) -> list[str]:
+    """The log's columns: time, reference, measurement, plant, torques, then the stack's
+    ``fields`` (prefixed ``ctrl_``)."""
     cols = ["t", *_REF_COLUMNS]
     cols += ["meas_x", "meas_y", "meas_psi", "meas_vx", "meas_vy", "meas_yaw_rate"]
     cols += list(Simulator.LOG_FIELDS)
     cols += [f"meas_omega_{i}" for i in _W]
     cols += [f"torque_{i}" for i in _W]
-    keys: list[tuple[str, bool]] = []
-    if fields is not None:
-        return cols + [f"ctrl_{f}" for f in fields], keys
-    for key, v in diag.items():
-        if key in _DIAG_SKIP or key == "torques":
-            continue
-        if isinstance(v, np.ndarray) and v.shape == (4,):
-            keys.append((key, True))
-            cols += [f"ctrl_{key}_{i}" for i in _W]
-        elif isinstance(v, bool | int | float | np.floating | np.integer):
-            keys.append((key, False))
-            cols.append(f"ctrl_{key}")
-    return cols, keys
+    return cols + [f"ctrl_{f}" for f in fields]
 
 
 def _result(

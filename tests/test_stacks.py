@@ -12,7 +12,7 @@ import pytest
 from qprover import allocation, control, trajectory
 from qprover.allocation import AllocationResult
 from qprover.control import BaselineStack, Controller, ModelBasedStack, TrackingGains
-from qprover.errors import ParameterError, SolverError
+from qprover.errors import ParameterError
 from qprover.measurement import Measurement
 from qprover.terramechanics import Soil, slip_scalar
 from qprover.vehicle import VehicleParams
@@ -163,7 +163,7 @@ class RaisingAllocator:
         pass
 
     def allocate(self, wrench, lateral, lower, upper):
-        raise SolverError("injected failure")
+        raise RuntimeError("injected failure")
 
 
 class FailedStatusAllocator(RaisingAllocator):

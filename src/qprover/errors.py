@@ -4,6 +4,12 @@ Every error raised on purpose by the library derives from :class:`QproverError`,
 caller can catch the whole family at once, in the manner of qpsolvers' ``QPError``.
 Errors about bad input also derive from :class:`ValueError`, so that code written
 against the standard exception keeps working.
+
+A QP back end's failure is not an exception of this tree: a back end returns a status
+that names the failure (or raises whatever it raises), and one layer,
+:class:`~qprover.allocation.qp.SaturatedQP`, turns either into a fallback that is
+flagged and counted; the model-based stack does the same for any allocator. So a solver
+failure inside a control loop degrades and never stops the run.
 """
 
 from __future__ import annotations
@@ -18,14 +24,6 @@ class ParameterError(QproverError, ValueError):
 
     The message names the field, the value received and what was expected.
     """
-
-
-class AllocationError(QproverError):
-    """A force allocation could not be computed."""
-
-
-class SolverError(AllocationError):
-    """A QP back end failed, or returned a status other than solved."""
 
 
 class SolverNotFoundError(QproverError, ImportError):

@@ -8,8 +8,8 @@ and one line in :data:`REGISTRY` (see ``qprover/allocation/__init__.py``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from collections.abc import Sequence
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -92,6 +92,3 @@ def is_saturated(x: Sequence[float], lo: Sequence[float], hi: Sequence[float]) -
         or x[3] >= hi[3] - SAT_TOL
     )
 
-
-#: A registry entry: ``factory(vehicle, **options) -> Allocator``.
-AllocatorFactory = Callable[..., Any]

@@ -27,9 +27,10 @@ from functools import lru_cache
 import control
 import numpy as np
 
-from ..validation import check_range
 from ..errors import ParameterError
+from ..physics import slip_partials
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil, Wheel
+from ..validation import check_range
 from ..vehicle import VehicleParams
 
 __all__ = [
@@ -137,14 +138,11 @@ def _rim_speed(v0: float, s0: float, floor: float) -> tuple[float, bool]:
     return v0 + s0 * floor, True  # both speeds below the floor: s = (R w - v) / floor
 
 
-def _slip_partials(v0: float, rw: float, R: float, floor: float, floored: bool
-                   ) -> tuple[float, float]:
-    """(ds/domega [s/rad], ds/dv [s/m]) of the corrected Eq. 1 at (v0, R omega = rw)."""
-    if floored:
-        return R / floor, -1.0 / floor
-    if rw >= v0:  # denominator R omega: s = 1 - v / (R omega)
-        return R * v0 / (rw * rw), -1.0 / rw
-    return R / v0, -rw / (v0 * v0)  # denominator v: s = R omega / v - 1
+def _slip_partials(v0: float, rw: float, R: float, floor: float) -> tuple[float, float]:
+    """(ds/domega [s/rad], ds/dv [s/m]) of the corrected Eq. 1 at (v0, R omega = rw):
+    :func:`qprover.physics.slip_partials`, with ds/domega = R ds/d(R omega)."""
+    _, ds_drw, ds_dv = slip_partials(v0, rw, floor)
+    return R * ds_drw, ds_dv
 
 
 def _check_inputs(vehicle: VehicleParams, soil: Soil, v0: float, s0: float, floor: float
@@ -200,7 +198,7 @@ def operating_point(
     Fn = vehicle.normal_load  # Eq. 21
     patch = _patch(soil, vehicle.wheel, Fn)
     rw, floored = _rim_speed(v0, s0, floor)
-    c_w, c_v = _slip_partials(v0, rw, R, floor, floored)
+    c_w, c_v = _slip_partials(v0, rw, R, floor)
     k = patch.traction_slope(s0)  # dF_t/ds (Eq. 5)
     Ft = patch.traction(s0)
     R_r = patch.R_r  # Eq. 4, opposes the travel (v0 > 0)
