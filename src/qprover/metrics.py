@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .validation import check_range
 from .errors import ParameterError
+from .validation import check_range
 
 __all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]
 

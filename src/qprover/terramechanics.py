@@ -31,7 +31,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from .validation import as_finite_array, check_range
 from .errors import ParameterError
 from .physics import (
     bekker_normal_force,
@@ -43,6 +42,7 @@ from .physics import (
     max_shear_force,
     slip,
 )
+from .validation import as_finite_array, check_range
 
 __all__ = [
     "SLIP_SPEED_FLOOR",

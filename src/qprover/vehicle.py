@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .validation import check_range
 from .errors import ParameterError
 from .terramechanics import Wheel
+from .validation import check_range
 
 __all__ = ["GRAVITY", "VehicleParams"]
 

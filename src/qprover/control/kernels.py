@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 
 from ..compiled import Layout, jit
 from ..physics import janosi_traction, lateral_force, relax_lateral, slip_partials
-from ..validation import four
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
+from ..validation import four
 
 __all__ = [
     "SERVO_ROWS",

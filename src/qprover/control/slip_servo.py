@@ -45,9 +45,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
+from ..validation import check_range
 from . import kernels
 
 __all__ = ["SlipPI"]

@@ -43,12 +43,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..physics import slip
 from ..terramechanics import SLIP_SPEED_FLOOR
 from ..trajectory.base import Reference
+from ..validation import check_range
 from ..vehicle import VehicleParams
 from .tracking import TrackingGains, TrajectoryController
 

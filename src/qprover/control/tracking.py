@@ -49,9 +49,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
-from ..validation import check_range
 from ..measurement import Measurement
 from ..trajectory.base import Reference
+from ..validation import check_range
 from . import kernels
 from .kernels import TrackingOut, TrackingPrm
 

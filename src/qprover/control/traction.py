@@ -53,9 +53,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
+from ..validation import check_range
 from ..vehicle import VehicleParams
 from . import kernels
 

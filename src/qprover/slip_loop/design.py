@@ -41,9 +41,9 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import as_finite_array, check_range
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
+from ..validation import as_finite_array, check_range
 from ..vehicle import VehicleParams
 from .loop import PIGains, SampleHold, sampling_label
 from .margins import MarginRow, analyze

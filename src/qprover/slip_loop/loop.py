@@ -31,8 +31,8 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import check_range
 from ..errors import ParameterError
+from ..validation import check_range
 from .plant import OperatingPoint
 
 __all__ = [

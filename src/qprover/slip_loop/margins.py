@@ -28,9 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq, minimize_scalar
 
-from ..validation import as_finite_array
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
+from ..validation import as_finite_array
 from ..vehicle import VehicleParams
 from ._freq import Rational, frequency_grid
 from .loop import PIGains, SampleHold, loop_transfer, sampling_label

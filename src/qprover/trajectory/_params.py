@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any, TypeVar
 
-from ..validation import check_range
 from ..errors import ParameterError
+from ..validation import check_range
 
 T = TypeVar("T")
 

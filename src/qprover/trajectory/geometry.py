@@ -23,8 +23,8 @@ from typing import Protocol
 
 import numpy as np
 
-from ..validation import check_finite, check_range
 from ..errors import ParameterError
+from ..validation import check_finite, check_range
 
 __all__ = ["CLOTHOID_KNOT_SPACING", "Arc", "Clothoid", "Segment", "Straight"]
 

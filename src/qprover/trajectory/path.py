@@ -19,8 +19,8 @@ from bisect import bisect_right
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import check_finite, check_range
 from ..errors import ParameterError
+from ..validation import check_finite, check_range
 from .geometry import Arc, Clothoid, Pose, Segment, Straight
 
 __all__ = ["Path", "PathBuilder"]
