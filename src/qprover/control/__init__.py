@@ -17,7 +17,7 @@ Adding a stack is one module with a class satisfying
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
@@ -40,6 +40,7 @@ __all__ = [
     "ModelBasedStack",
     "SlipPI",
     "StackBase",
+    "StackFamily",
     "TrackingGains",
     "TractionControl",
     "TrajectoryController",
@@ -72,16 +73,32 @@ def _model_based(
     return ModelBasedStack(vehicle, soil, reference, allocator=allocator, **options)
 
 
-#: family -> factory(vehicle, soil, reference, allocator, **options).
-REGISTRY: dict[str, Callable[..., StackBase]] = {
-    "baseline": _baseline,
-    "model-based": _model_based,
+class StackFamily(NamedTuple):
+    """A registry entry: how to build the stacks of one family."""
+
+    #: ``factory(vehicle, soil, reference, allocator, **options)``.
+    factory: Callable[..., StackBase]
+    #: True: the family's stacks are ``family/<allocator>`` for every allocator of
+    #: :func:`qprover.allocation.available`; False: one stack named ``family``.
+    per_allocator: bool
+
+
+#: family -> its entry. Adding a stack family is one module and one line here.
+REGISTRY: dict[str, StackFamily] = {
+    "baseline": StackFamily(_baseline, per_allocator=False),
+    "model-based": StackFamily(_model_based, per_allocator=True),
 }
 
 
 def available() -> list[str]:
-    """Names of the stacks: ``baseline`` and ``model-based/<a>`` for every allocator."""
-    return ["baseline"] + [f"model-based/{a}" for a in allocation.available()]
+    """Names of the stacks: each family's name, or ``family/<a>`` for every allocator."""
+    out: list[str] = []
+    for family, entry in REGISTRY.items():
+        if entry.per_allocator:
+            out += [f"{family}/{a}" for a in allocation.available()]
+        else:
+            out.append(family)
+    return out
 
 
 def get(
@@ -114,10 +131,10 @@ def get(
         For an unknown name or option; the message lists the valid names.
     """
     family, _, allocator = name.partition("/")
-    factory = REGISTRY.get(family)
-    if factory is None or (family == "model-based" and not allocator):
+    entry = REGISTRY.get(family)
+    if entry is None or (entry.per_allocator and not allocator):
         raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
     try:
-        return factory(vehicle, soil, reference, allocator, **options)
+        return entry.factory(vehicle, soil, reference, allocator, **options)
     except TypeError as exc:
         raise ParameterError(f"stack {name!r}: bad option(s) {sorted(options)}: {exc}") from exc
