@@ -51,7 +51,7 @@ from qprover.vehicle import VehicleParams
 
 from .body import BodyAccess, open_body
 from .errors import SimulationError
-from .layout import body_array
+from .layout import BodyPrm
 from .options import (
     SanityLimits,
     check_body_access,
@@ -362,8 +362,8 @@ class Simulator:
         self._space.add(self._body)
         self._log_buf = np.zeros(len(self.LOG_FIELDS))  # log_values' block
         # plant_substep's body constants (planar_sim.layout).
-        self._body_prm = body_array(
-            h=self._h, M=self._M, I_z=self._Iz, v2_max=self._v2_max, r_max=self._r_max
+        self._body_prm = BodyPrm.pack(
+            h=self._h, m=self._M, i_z=self._Iz, v2_max=self._v2_max, r_max=self._r_max
         )
         self._cp = open_body(self._space, self._body, self.body_access)
 

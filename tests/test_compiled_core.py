@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planar_sim import Simulator
-from planar_sim.layout import body_array
+from planar_sim.layout import BodyPrm
 from planar_sim.terrain import Rectangle, SoilPatch, Terrain
 from planar_sim.wheel_kernel import advance_wheels
 from qprover.errors import ParameterError
@@ -291,7 +291,7 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
 
     consts, geo, prm, st_ = _wheel_inputs(u, 3.0 * u, 0.001, 0.0)
     # tight bounds: the checks fire too
-    body = body_array(h=1e-3, M=18.0, I_z=1.52, v2_max=2.0**2, r_max=3.0)
+    body = BodyPrm.pack(h=1e-3, m=18.0, i_z=1.52, v2_max=2.0**2, r_max=3.0)
     gam = (torque, 0.3 * torque, -torque, 1.0)
     c, s = math.cos(psi), math.sin(psi)
     a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((5, 4)))
