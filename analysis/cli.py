@@ -15,31 +15,57 @@ app = typer.Typer(
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from qprover import __version__
+
+        typer.echo(f"qprover {__version__}")
+        raise typer.Exit(0)
+
+
 @app.callback()
 def _root(
-    version: bool = typer.Option(False, "--version", help="Print the version and exit."),
+    version: bool = typer.Option(False, "--version", help="Print the version and exit.",
+                                 callback=_print_version, is_eager=True),
 ) -> None:
     """qprover: model-based trajectory and traction control of skid-steering rovers."""
-    if version:
-        from importlib.metadata import version as _v
 
-        typer.echo(f"qprover {_v('qprover')}")
-        raise typer.Exit(0)
+
+def _out(out: str | None, command: str) -> Path:
+    """Check ``--out`` before any work (exit 2 with a message); warn on others' files."""
+    from .outdir import OutDirError, check_out_dir, foreign_files
+
+    try:
+        path = check_out_dir(out)
+    except OutDirError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    for other, names in foreign_files(path, command).items():
+        typer.echo(f"warning: --out {str(path)!r} holds files of `qprover {other}` "
+                   f"({', '.join(names)}); they are kept, and this command's files are "
+                   "written beside them", err=True)
+    return path
+
+
+_OUT_HELP = "Output folder."
+_QUIET_HELP = "No progress display."
 
 
 @app.command()
 def soil(
     preset: str = typer.Option("paper-dry-sand", help="Soil preset name (see --list)."),
-    out: Path | None = typer.Option(None, help="Write the soil figures (PNG) to this folder."),
+    out: str | None = typer.Option(None, help="Write the soil figures (PNG) to this folder."),
     list_: bool = typer.Option(False, "--list", help="List the soil presets and exit."),
     normal_load: float | None = typer.Option(
         None, "--fn", help="Normal load per wheel [N]; default Eq. 21 for the paper's rover."
     ),
 ) -> None:
     """Print the derived contact quantities of a soil and draw its figures."""
+    outp = _out(out, "soil") if out is not None and not list_ else None
     from . import soil_report
 
-    raise typer.Exit(soil_report.main(preset=preset, out=out, list_presets=list_, fn=normal_load))
+    raise typer.Exit(soil_report.main(preset=preset, out=outp, list_presets=list_,
+                                      fn=normal_load))
 
 
 def main() -> None:  # pragma: no cover - console entry point
@@ -57,12 +83,13 @@ def run(
         help="Stack: baseline, model-based/pinv, model-based/closed-form, model-based/qp, "
              "model-based/qp-exact (default: the scenario's)."),
     set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
     csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run one controller stack on a scenario: log, metrics and figures."""
+    out = _out(out, "run")  # type: ignore[assignment]
     from planar_sim.jobs import run_job
 
     raise typer.Exit(run_job(scenario, controller, set_, out, csv=csv,
@@ -75,12 +102,13 @@ def compare(
     controllers: str | None = typer.Option(
         None, "--controllers", help="Comma-separated stacks (default: every stack)."),
     set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
     csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run several stacks on one scenario: a metrics table, comparison.json, overlays."""
+    out = _out(out, "compare")  # type: ignore[assignment]
     from planar_sim.jobs import compare_job
 
     stacks = [s.strip() for s in controllers.split(",") if s.strip()] if controllers else None
@@ -117,17 +145,24 @@ app.add_typer(analyze_app, name="analyze")
 def analyze_slip_loop(
     soil: str = typer.Option("paper-dry-sand", help="Soil preset of the linearised loop."),
     rate_hz: float = typer.Option(1000.0, help="Control rate of the sample-and-hold [Hz]."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
     no_figures: bool = typer.Option(False, "--no-figures", help="Only margins.json."),
+    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
+                                     help=_QUIET_HELP),
 ) -> None:
     """Margins of the slip PI (Table I and Fig. 10 gains), loop-shaped gains, figures."""
+    outp = _out(out, "analyze slip-loop")
     from qprover.errors import ParameterError
+    from qprover.terramechanics import get_preset
 
+    from .progress import progress_steps
     from .slip_loop_study import write_slip_loop_study
 
     try:
-        study, files = write_slip_loop_study(out, soil=soil, rate_hz=rate_hz,
-                                             figures=not no_figures)
+        get_preset(soil)  # a bad soil fails before the progress display
+        with progress_steps("slip-loop study", enabled=not no_progress) as step:
+            study, files = write_slip_loop_study(outp, soil=soil, rate_hz=rate_hz,
+                                                 figures=not no_figures, progress=step)
     except ParameterError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
@@ -150,28 +185,40 @@ def regress(
 @analyze_app.command("stability-map")
 def analyze_stability_map(
     spec: Path = typer.Argument(..., help="SPEC.toml: grid, soils, stacks, base scenario."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
+    out: str = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
     scheduler: str | None = typer.Option(
         None, help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
                    "(default: a LocalCluster sized to the machine's cores)."),
+    connect_timeout: float = typer.Option(
+        10.0, "--connect-timeout", min=0.1, max=3600.0,
+        help="Seconds to wait for --scheduler before giving up."),
     workers: int | None = typer.Option(None, help="Workers of the LocalCluster."),
-    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
+                                     help="No progress bar."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the heat maps."),
 ) -> None:
     """Closed-loop stability over (cruise speed, minimum radius) per soil and stack, on dask."""
+    outp = _out(out, "analyze stability-map")
     from . import stability_map
 
-    raise typer.Exit(stability_map.main(spec, out, scheduler=scheduler, workers=workers,
-                                        progress=not no_progress, figures=not no_figures))
+    raise typer.Exit(stability_map.main(spec, outp, scheduler=scheduler, workers=workers,
+                                        progress=not no_progress, figures=not no_figures,
+                                        connect_timeout=connect_timeout))
 
 
 @analyze_app.command("fig10")
 def analyze_fig10(
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
     soil: str = typer.Option("paper-dry-sand", help="Soil preset."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figure."),
+    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
+                                     help=_QUIET_HELP),
 ) -> None:
     """Fig. 10: one-wheel slip step response from rest (s* = 0.8, Kp = Ki = 100)."""
+    outp = _out(out, "analyze fig10")
     from . import fig10
+    from .progress import progress_steps
 
-    raise typer.Exit(fig10.main(out, soil=soil, figures=not no_figures))
+    with progress_steps("Fig. 10 study", enabled=not no_progress) as step:
+        code = fig10.main(outp, soil=soil, figures=not no_figures, progress=step)
+    raise typer.Exit(code)

@@ -63,6 +63,7 @@ from qprover.trajectory.right_bend import RightBendParams
 
 __all__ = [
     "ROW_VERSION",
+    "ClusterConnectionError",
     "DurationRule",
     "GridSpec",
     "LinspaceSpec",
@@ -76,6 +77,7 @@ __all__ = [
     "main",
     "run_stability_map",
     "run_task",
+    "validate_tasks",
 ]
 
 #: Version of the row format; part of every key (a new format re-runs the map).
@@ -336,6 +338,37 @@ def build_tasks(spec: MapSpec, base: dict[str, Any], source: str = "<base>") -> 
     return tasks
 
 
+def validate_tasks(tasks: Sequence[MapTask]) -> None:
+    """Build (not run) the closed loop of every grid point with its first stack, and of the
+    first grid point with every stack, so that a bad override or grid point fails before
+    any run.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the grid point (soil, speed, radius, stack) and the key.
+    """
+    from planar_sim.runner import build_closed_loop
+
+    seen_points: set[tuple[str, float, float]] = set()
+    seen_stacks: set[str] = set()
+    for t in tasks:
+        point = (t.soil, t.cruise_speed, t.radius)
+        if point in seen_points and t.stack in seen_stacks:
+            continue
+        seen_points.add(point)
+        seen_stacks.add(t.stack)
+        where = (f"grid point soil = {t.soil}, cruise_speed = {t.cruise_speed:g} m/s, "
+                 f"radius = {t.radius:g} m, stack = {t.stack}")
+        try:
+            sc = parse_scenario(t.scenario, where)
+            build_closed_loop(sc, t.stack)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+        except QproverError as exc:
+            raise ScenarioError(f"{where}: {type(exc).__name__}: {exc}") from None
+
+
 def run_task(task: MapTask) -> dict[str, Any]:
     """Run one task (on a worker) and return its row (:data:`COLUMNS`).
 
@@ -491,23 +524,103 @@ def _check_cluster_options(scheduler: str | None, workers: int | None) -> None:
         raise ParameterError(f"workers = {workers!r}: expected an int >= 1")
 
 
+class ClusterConnectionError(QproverError, ConnectionError):
+    """The dask scheduler given by ``scheduler`` could not be reached (nothing was run)."""
+
+
+def _connect(scheduler: str, timeout: float) -> Any:
+    """A Client of ``scheduler``, or :class:`ClusterConnectionError` after ``timeout`` s."""
+    import logging
+
+    from distributed import Client
+
+    quiet = [logging.getLogger(n) for n in ("distributed", "distributed.comm",
+                                              "distributed.client")]
+    levels = [lg.level for lg in quiet]
+    for lg in quiet:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ClusterConnectionError(
+            f"scheduler = {scheduler!r}: no dask scheduler answered within {timeout:g} s "
+            f"({reason}); start one (`dask scheduler`) or omit --scheduler for a local "
+            "cluster") from None
+    finally:
+        for lg, lvl in zip(quiet, levels, strict=True):
+            lg.setLevel(lvl)
+
+
 @contextmanager
-def _client(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, int]]:
+def _client(scheduler: str | None, workers: int | None,
+            connect_timeout: float = 10.0) -> Iterator[tuple[Any, int]]:
     import logging
 
     from distributed import Client, LocalCluster
 
     _check_cluster_options(scheduler, workers)
     if scheduler is not None:
-        with Client(scheduler, timeout=30) as client:
+        with _connect(scheduler, connect_timeout) as client:
             n = len(client.scheduler_info().get("workers", {}))
             yield client, n
         return
     n = (os.cpu_count() or 1) if workers is None else workers
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, host="127.0.0.1",
-                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+    with _workers_ignore_sigint():  # only while the worker processes start
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, host="127.0.0.1",
+                               silence_logs=logging.CRITICAL)
+    with cluster, Client(cluster) as client:
         yield client, n
+
+
+@contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """Start worker processes with SIGINT ignored (Python keeps an inherited SIG_IGN), so
+    that a Ctrl-C reaches the client alone, which stops them quietly. (A Ctrl-C in the
+    second or so while they start is ignored; the next one stops the map.)"""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class _Interrupt:
+    """A SIGINT handler that records the Ctrl-C instead of raising in the middle of I/O;
+    a second Ctrl-C raises KeyboardInterrupt as usual."""
+
+    def __init__(self) -> None:
+        self.hit = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _Interrupt:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        import signal
+
+        if self.hit:
+            raise KeyboardInterrupt
+        self.hit = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    def __exit__(self, *exc: Any) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
 
 
 @contextmanager
@@ -543,6 +656,7 @@ def run_stability_map(
     workers: int | None = None,
     progress: bool = True,
     figures: bool = True,
+    connect_timeout: float = 10.0,
 ) -> MapRun:
     """Run (or complete) the stability map of a SPEC; see the module docstring.
 
@@ -560,67 +674,92 @@ def run_stability_map(
         Show a progress bar.
     figures : bool
         Write the heat maps.
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` [s].
+
+    A Ctrl-C (SIGINT) stops the map between results: the runs in flight are cancelled,
+    the workers stop quietly, and what finished is written (``map.parquet``,
+    ``summary.json`` with ``interrupted: true``); a re-run completes it.
 
     Raises
     ------
     ScenarioError
-        For an invalid SPEC (nothing is run).
+        For an invalid SPEC or a grid point whose closed loop cannot be built (nothing
+        is run, nothing is written).
     ParameterError
         For invalid ``scheduler`` / ``workers`` (nothing is run).
+    ClusterConnectionError
+        When ``scheduler`` does not answer (nothing is run, nothing is written).
+    MissingExtraError
+        Without dask and distributed (``qprover[sweep]``).
     """
+    from qprover.extras import require_all
+
     t_start = time.perf_counter()
     _check_cluster_options(scheduler, workers)
+    require_all("sweep", "the stability map")
     spec, base, source = load_spec(spec_path)
     tasks = build_tasks(spec, base, source)
     outp = Path(out)
-    _runs_dir(outp).mkdir(parents=True, exist_ok=True)
-    for stale in _runs_dir(outp).glob(".*.tmp"):  # left by a kill in mid-write
-        stale.unlink(missing_ok=True)
-    write_atomic(outp / "spec.toml", lambda p: _copy_text(Path(spec_path), p))
     done = _done_keys(outp, {t.key for t in tasks})
     todo = [t for t in tasks if t.key not in done]
+    validate_tasks(todo)
     n_run = n_failed = 0
-    interrupted = False
     cluster_s = loop_s = 0.0
     n_workers = 0
-    if todo:
-        t_cluster = time.perf_counter()
-        with _client(scheduler, workers) as (client, n_workers), \
-                _progress_bar(progress, len(tasks), len(done)) as bar:
-            cluster_s = time.perf_counter() - t_cluster
-            from distributed import as_completed
 
-            t_loop = time.perf_counter()
-            futures = client.map(run_task, todo, key=[f"map-{t.key}" for t in todo],
-                                 pure=False)
-            try:
-                for fut in as_completed(futures):
-                    try:
-                        row = fut.result()
-                    except Exception as exc:  # a worker died, a dask-level failure
-                        n_failed += 1
-                        print(f"warning: a run failed on the cluster: {exc!r}",
-                              file=sys.stderr)
+    def prepare() -> None:  # only once the cluster is there: an error leaves nothing
+        _runs_dir(outp).mkdir(parents=True, exist_ok=True)
+        for stale in _runs_dir(outp).glob(".*.tmp"):  # left by a kill in mid-write
+            stale.unlink(missing_ok=True)
+        write_atomic(outp / "spec.toml", lambda p: _copy_text(Path(spec_path), p))
+
+    with _Interrupt() as stop:
+        if todo:
+            t_cluster = time.perf_counter()
+            with _client(scheduler, workers, connect_timeout) as (client, n_workers), \
+                    _progress_bar(progress, len(tasks), len(done)) as bar:
+                prepare()
+                cluster_s = time.perf_counter() - t_cluster
+                from distributed import as_completed
+
+                t_loop = time.perf_counter()
+                futures = [] if stop.hit else client.map(
+                    run_task, todo, key=[f"map-{t.key}" for t in todo], pure=False)
+                results = as_completed(futures)
+                while not stop.hit and not results.is_empty():
+                    if not results.has_ready():
+                        time.sleep(0.05)
                         continue
-                    _write_row(outp, row)
-                    n_run += 1
-                    if bar is not None:
-                        verdict = "error" if row["status"] != "ok" else (
-                            "stable" if row["stable"] else "unstable")
-                        bar(len(done) + n_run, f"{row['stack']} {row['soil']} "
-                            f"v={row['cruise_speed_mps']:g} R={row['radius_m']:g}: {verdict}")
-            except KeyboardInterrupt:
-                interrupted = True
-                client.cancel(futures)
-            t_close = time.perf_counter()
-            loop_s = t_close - t_loop
-        cluster_s += time.perf_counter() - t_close
-    table = collect_rows(outp, tasks)
-    run = MapRun(out=outp, n_tasks=len(tasks), n_skipped=len(done), n_run=n_run,
-                 n_failed=n_failed, elapsed_s=0.0, cluster_s=cluster_s, loop_s=loop_s,
-                 workers=n_workers,
-                 table=table, interrupted=interrupted)
-    run.files = _write_outputs(run, spec, figures, t_start)
+                    for fut in results.next_batch(block=False):
+                        try:
+                            row = fut.result()
+                        except Exception as exc:  # a worker died, a dask-level failure
+                            n_failed += 1
+                            print(f"warning: a run failed on the cluster: {exc!r}",
+                                  file=sys.stderr)
+                            continue
+                        _write_row(outp, row)
+                        n_run += 1
+                        if bar is not None:
+                            verdict = "error" if row["status"] != "ok" else (
+                                "stable" if row["stable"] else "unstable")
+                            bar(len(done) + n_run, f"{row['stack']} {row['soil']} "
+                                f"v={row['cruise_speed_mps']:g} R={row['radius_m']:g}: "
+                                f"{verdict}")
+                if stop.hit:
+                    client.cancel(futures)
+                t_close = time.perf_counter()
+                loop_s = t_close - t_loop
+            cluster_s += time.perf_counter() - t_close
+        else:
+            prepare()
+        interrupted = stop.hit
+        table = collect_rows(outp, tasks)
+        run = MapRun(out=outp, n_tasks=len(tasks), n_skipped=len(done), n_run=n_run,
+                     n_failed=n_failed, elapsed_s=0.0, cluster_s=cluster_s, loop_s=loop_s,
+                     workers=n_workers, table=table, interrupted=interrupted)
+        run.files = _write_outputs(run, spec, figures and not interrupted, t_start)
     return run
 
 
@@ -694,6 +833,7 @@ def main(
     workers: int | None = None,
     progress: bool = True,
     figures: bool = True,
+    connect_timeout: float = 10.0,
 ) -> int:
     """The ``qprover analyze stability-map SPEC.toml --out DIR`` command.
 
@@ -701,15 +841,23 @@ def main(
     -------
     int
         0 when every run of the grid has a row; 1 when some are missing (a run failed on
-        the cluster or the map was interrupted: run it again to complete it); 2 for an
-        invalid SPEC or option (nothing run).
+        the cluster: run it again to complete it); 2 for an invalid SPEC, grid point or
+        option, or an unreachable scheduler (nothing run, nothing written); 130 when a
+        Ctrl-C stopped it (what finished is written; run it again to resume).
     """
+    from qprover.extras import MissingExtraError
+
     try:
         run = run_stability_map(spec_path, out, scheduler=scheduler, workers=workers,
-                                progress=progress, figures=figures)
-    except (ScenarioError, ParameterError) as exc:
+                                progress=progress, figures=figures,
+                                connect_timeout=connect_timeout)
+    except (ScenarioError, ParameterError, ClusterConnectionError, MissingExtraError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if run.interrupted:
+        print(f"interrupted: {len(run.table)} of {run.n_tasks} runs done, rerun the same "
+              "command to resume", file=sys.stderr)
+        return 130
     where = f"{run.workers} workers" if run.workers else "nothing to run"
     print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
           f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
@@ -730,11 +878,15 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a dask scheduler")
     ap.add_argument("--workers", type=int, default=None,
                     help="workers of the local cluster (default: the cores)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--connect-timeout", type=float, default=10.0,
+                    help="seconds to wait for --scheduler")
+    ap.add_argument("--no-progress", "-q", "--quiet", action="store_true",
+                    help="no progress bar")
     ap.add_argument("--no-figures", action="store_true", help="no heat maps")
     a = ap.parse_args(argv)
     return main(a.spec, a.out, scheduler=a.scheduler, workers=a.workers,
-                progress=not a.no_progress, figures=not a.no_figures)
+                progress=not a.no_progress, figures=not a.no_figures,
+                connect_timeout=a.connect_timeout)
 
 
 if __name__ == "__main__":

@@ -56,6 +56,7 @@ STEP = textwrap.dedent("""
 
 
 def _copy_project(dst: Path) -> Path:
+    dst.mkdir(parents=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".venv", "build", "dist")
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / name, dst / name)
