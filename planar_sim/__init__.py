@@ -6,6 +6,11 @@ shape) and its sensors (:class:`SensorModel`, :class:`Noise`). See
 ``docs/simulator.md``.
 """
 
+from qprover.extras import require_all as _require_all
+
+_require_all("sim", "planar_sim (the simulator)",
+             ("pymunk", "pandas", "pyarrow", "matplotlib", "rich", "pydantic"))
+
 from .errors import SimulationError
 from .one_wheel import OneWheelSimulator, OneWheelState
 from .sensors import Noise, SensorModel
