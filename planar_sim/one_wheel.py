@@ -199,7 +199,7 @@ class OneWheelSimulator:
     def state(self) -> OneWheelState:
         """Snapshot of the current state."""
         R = self.vehicle.radius
-        (omega,), _, (ft,), (fx,), _ = self._wheels.st.tolist()  # layout: wheel_kernel.WHEEL_ST
+        (omega,), _, (ft,), (fx,), _ = self._wheels.st.tolist()  # the rows of layout.WheelState
         return OneWheelState(
             t=self.t,
             x=self._x,

@@ -51,7 +51,7 @@ from qprover.vehicle import VehicleParams
 
 from .body import BodyAccess, open_body
 from .errors import SimulationError
-from .layout import BodyPrm
+from .layout import BodyPrm, WheelConst
 from .options import (
     SanityLimits,
     check_body_access,
@@ -617,7 +617,7 @@ class Simulator:
         if snap is not None:
             return snap
         X, Y, psi, u, w, r = self._bs
-        omega, dl, ft, fx, fy = self._wheels.st.tolist()  # layout: wheel_kernel.WHEEL_ST
+        omega, dl, ft, fx, fy = self._wheels.st.tolist()  # the rows of layout.WheelState
         cs = self._consts
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
         block = np.array(
@@ -628,8 +628,8 @@ class Simulator:
                 *fx,
                 *fy,
                 *ft,
-                *[c[8] for c in cs],  # layout: wheel_kernel.WHEEL_CONSTS (z)
-                *[c[9] for c in cs],  # layout: wheel_kernel.WHEEL_CONSTS (F_n)
+                *[c[WheelConst.Z] for c in cs],
+                *[c[WheelConst.FN] for c in cs],
             ],
             dtype=float,
         ).reshape(8, 4)

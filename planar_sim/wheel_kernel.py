@@ -7,16 +7,19 @@ it (:mod:`qprover.compiled`); every model equation in it is a kernel of
 ``st_new``; the caller commits them by swapping the two arrays once it has checked the
 step.
 
-Array layouts (n wheels), each row named once here and used by the builders:
+Array layouts (n wheels), each row named once in :mod:`planar_sim.layout` and used by
+the kernels and the builders alike:
 
-``consts`` (n, len(:class:`WheelConst`))
+``consts`` (n, len(``WheelConst``))
     per wheel, the constants of its (soil, load) contact;
 ``geo`` (2, n)
     wheel positions x_i, y_i in the body frame [m];
-``prm`` (len(:class:`WheelPrm`),)
+``prm`` (len(``WheelPrm``),)
     the wheel set's constants;
-``st``, ``st_new`` (len(:class:`WheelState`), n)
-    the wheel states and last forces.
+``st``, ``st_new`` (len(``WheelState``), n)
+    the wheel states and last forces;
+``body`` (len(``BodyPrm``),)
+    the rigid body's constants and bounds (:func:`plant_substep`).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qprover.compiled import Layout, jit
+from qprover.compiled import jit
 from qprover.physics import (
     janosi_traction,
     lateral_force,
@@ -34,45 +37,9 @@ from qprover.physics import (
     slip_partials,
 )
 
-__all__ = ["WheelConst", "WheelPrm", "WheelState", "advance_wheels", "plant_log",
-           "plant_substep"]
+from .layout import BodyPrm, WheelConst, WheelPrm, WheelState
 
-
-class WheelConst(Layout):
-    """One wheel's row of ``consts``: its contact at the current soil and load."""
-
-    L_OVER_K = 0  # l / K [-]
-    F_M = 1  # maximum shear force F_m [N] (Eq. 5)
-    F_TMAX = 2  # F_t(1) [N]
-    R_R = 3  # compaction resistance R_r [N] (Eq. 4)
-    L = 4  # relaxation length [m] (the contact length l unless fixed)
-    DL_MAX = 5  # plastic limit of d_l [m]
-    MU_FN = 6  # Eq. 6 saturation mu_ls F_n [N]
-    D_LS = 7  # lateral shear modulus d_ls [m]
-    Z = 8  # sinkage [m]
-    FN = 9  # normal load [N]
-
-
-class WheelPrm(Layout):
-    """``prm``: the wheel set's constants."""
-
-    H = 0  # physics sub-step [s]
-    R = 1  # wheel radius [m]
-    J = 2  # wheel spin inertia [kg m^2]
-    FLOOR = 3  # slip speed floor [m/s]
-    C_STICK = 4  # stick damping m_s / h [kg/s] of the static rolling resistance
-    RELAX_LAW = 5  # qprover.physics.ROLL_MAX, ROLL_RIM or ROLL_GROUND
-    RIM_LIMIT = 6  # rim-speed bound [m/s]
-
-
-class WheelState(Layout):
-    """The rows of ``st``: the states (omega, d_l) and the last sub-step's forces."""
-
-    OMEGA = 0  # spin rate [rad/s]
-    D_L = 1  # lateral patch displacement [m]
-    F_T = 2  # raw traction [N]
-    DP = 3  # drawbar pull [N]
-    F_L = 4  # lateral force [N]
+__all__ = ["advance_wheels", "plant_log", "plant_substep"]
 
 
 @jit
@@ -183,16 +150,16 @@ def plant_substep(
     ``bad`` -1 (good), a wheel index (its rim speed), n (body speed) or n + 1 (yaw rate).
     """
     FX, FY, MZ, bad = advance_wheels(consts, geo, prm, u, w, r, gam, st, st_new)
-    h = body[0]
-    ax = FX / body[1]
-    ay = FY / body[1]
+    h = body[BodyPrm.H]
+    ax = FX / body[BodyPrm.M]
+    ay = FY / body[BodyPrm.M]
     if bad < 0:
         un = u + h * ax
         wn = w + h * ay
-        rn = r + h * MZ / body[2]
-        if not un * un + wn * wn < body[3]:
+        rn = r + h * MZ / body[BodyPrm.I_Z]
+        if not un * un + wn * wn < body[BodyPrm.V2_MAX]:
             bad = consts.shape[0]
-        elif not abs(rn) < body[4]:
+        elif not abs(rn) < body[BodyPrm.R_MAX]:
             bad = consts.shape[0] + 1
     return c * FX - sn * FY, sn * FX + c * FY, MZ, ax, ay, bad
 

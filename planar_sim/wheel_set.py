@@ -15,8 +15,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from qprover.physics import ROLL_GROUND, ROLL_MAX, ROLL_RIM
 from qprover.terramechanics import ContactPatch
 
+from .layout import WheelConst, WheelPrm, WheelState
 from .wheel_kernel import advance_wheels
 
 __all__ = ["RELAXATION_CODES", "STICK_FACTOR", "RelaxationLaw", "WheelSet"]
@@ -28,7 +30,7 @@ STICK_FACTOR = 0.5
 #: Rolling speed of the lateral relaxation law (the ``lateral_relaxation`` option).
 RelaxationLaw = Literal["max", "rim", "ground"]
 #: The kernel's code of each law (``prm``'s relaxation law entry).
-RELAXATION_CODES = {"max": 0, "rim": 1, "ground": 2}
+RELAXATION_CODES = {"max": ROLL_MAX, "rim": ROLL_RIM, "ground": ROLL_GROUND}
 
 
 class WheelSet:
@@ -83,47 +85,44 @@ class WheelSet:
     ) -> None:
         n = len(px)
         self.geo = np.array([px, py], dtype=float)  # wheel positions, body frame [m]
-        # h [s], R [m], J [kg m^2], floor [m/s], m_s / h [kg/s], V_roll law (0 max(|R
-        # omega|, |v_x|), 1 |R omega|, 2 max(|R omega|, |v|)), rim-speed bound [m/s].
-        self.prm = np.array(  # layout: wheel_kernel.WHEEL_PRM
-            [h, R, J, floor, m_stick / h, float(relax_law), rim_limit]
-        )
+        self.prm = WheelPrm.pack(h=h, r=R, j=J, floor=floor, c_stick=m_stick / h,
+                                 relax_law=float(relax_law), rim_limit=rim_limit)
         self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
         self.cap = cap  # |d_l| <= cap * d_ls
-        self.consts = np.zeros((n, 10))  # layout: wheel_kernel.WHEEL_CONSTS
-        self.st = np.zeros((5, n))  # layout: wheel_kernel.WHEEL_ST
-        self.st_n = np.zeros((5, n))  # scratch
+        self.consts = np.zeros((n, len(WheelConst)))
+        self.st = np.zeros((len(WheelState), n))
+        self.st_n = np.zeros((len(WheelState), n))  # scratch
 
     @property
     def omega(self) -> NDArray[np.float64]:
         """Spin rates [rad/s] (a view of ``st``)."""
-        return self.st[0]
+        return self.st[WheelState.OMEGA]
 
     @property
     def dl(self) -> NDArray[np.float64]:
         """Lateral patch displacements [m]."""
-        return self.st[1]
+        return self.st[WheelState.D_L]
 
     @property
     def ft(self) -> NDArray[np.float64]:
         """Traction applied over the last sub-step [N]."""
-        return self.st[2]
+        return self.st[WheelState.F_T]
 
     @property
     def fx(self) -> NDArray[np.float64]:
         """Drawbar pull applied over the last sub-step [N]."""
-        return self.st[3]
+        return self.st[WheelState.DP]
 
     @property
     def fy(self) -> NDArray[np.float64]:
         """Lateral force applied over the last sub-step [N]."""
-        return self.st[4]
+        return self.st[WheelState.F_L]
 
     def reset(self, omega: Sequence[float], dl: Sequence[float]) -> None:
         self.st[:] = 0.0
         self.st_n[:] = 0.0
-        self.st[0] = omega
-        self.st[1] = dl
+        self.st[WheelState.OMEGA] = omega
+        self.st[WheelState.D_L] = dl
 
     def set_constants(self, i: int, c: tuple[float, ...]) -> None:
         """Give wheel i the constants ``c`` (a :meth:`constants` tuple)."""
@@ -136,18 +135,10 @@ class WheelSet:
         length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
         """
         L = p.l if self.L_fixed is None else self.L_fixed
-        return (  # layout: wheel_kernel.WHEEL_CONSTS
-            p.l_over_K,
-            p.F_m,
-            p.F_tmax,
-            p.R_r,
-            L,
-            self.cap * p.d_ls,
-            p.mu_ls * p.Fn,
-            p.d_ls,
-            p.z,
-            p.Fn,
-        )
+        return tuple(WheelConst.pack(
+            l_over_k=p.l_over_K, f_m=p.F_m, f_tmax=p.F_tmax, r_r=p.R_r, l=L,
+            dl_max=self.cap * p.d_ls, mu_fn=p.mu_ls * p.Fn, d_ls=p.d_ls, z=p.z, fn=p.Fn,
+        ).tolist())
 
     def advance(
         self, u: float, w: float, r: float, gam: tuple[float, ...]
@@ -165,7 +156,7 @@ class WheelSet:
         )
         if bad < 0:
             return FX, FY, MZ, ""
-        rim = abs(self.prm[1] * self.st_n[0, bad])  # layout: wheel_kernel.WHEEL_PRM (R)
+        rim = abs(self.prm[WheelPrm.R] * self.st_n[WheelState.OMEGA, bad])
         return FX, FY, MZ, f"wheel {bad + 1} rim speed |R omega| = {rim:.6g} m/s"
 
     def commit(self) -> None:
