@@ -16,10 +16,7 @@ from numpy.typing import NDArray
 
 from ..measurement import Measurement
 from ..physics import eq20_split
-from ..trajectory.base import Reference
-from ..vehicle import VehicleParams
 from .stack import StackBase
-from .tracking import TrackingGains
 
 __all__ = ["BaselineStack"]
 
@@ -45,24 +42,8 @@ class BaselineStack(StackBase):
 
     name = "baseline"
 
-    def __init__(
-        self,
-        vehicle: VehicleParams | None = None,
-        reference: Reference | None = None,
-        *,
-        gains: TrackingGains | None = None,
-        heading: str = "path",
-        rate_hz: float = 1000.0,
-        integrator_hold: bool = False,
-    ) -> None:
-        super().__init__(
-            vehicle,
-            reference,
-            gains=gains,
-            heading=heading,
-            rate_hz=rate_hz,
-            integrator_hold=integrator_hold,
-        )
+    def _setup_layer(self) -> None:
+        """The constants of Eqs. 22-23 (called by :class:`StackBase`'s constructor)."""
         v = self.vehicle
         self._b = v.b
         self._tmax = v.torque_limit

@@ -304,20 +304,9 @@ def slip_pi(
 
 @jit
 def tracking_law(
-    mpsi: float,
-    mvx: float,
-    mvy: float,
-    myaw: float,
-    hold: bool,
-    v_ref: float,
-    r_psi: float,
-    r_k: float,
-    p_psi: float,
-    p_k: float,
-    d: float,
-    s_arc: float,
-    gains: Array,
-    out: Array,
+    mpsi: float, mvx: float, mvy: float, myaw: float, hold: bool, v_ref: float,
+    r_psi: float, r_k: float, p_psi: float, p_k: float, d: float, s_arc: float,
+    gains: Array, out: Array,
 ) -> None:
     """Eqs. 8-12: the desired wrench from the measured heading and velocities.
 
@@ -377,22 +366,9 @@ def tracking_law(
 
 @jit
 def tracking_step(
-    t: float,
-    mx: float,
-    my: float,
-    mpsi: float,
-    mvx: float,
-    mvy: float,
-    myaw: float,
-    hold: bool,
-    s_proj: float,
-    gains: Array,
-    profile: Array,
-    segs: Array,
-    knots: Array,
-    ends: Array,
-    gl: Array,
-    out: Array,
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, gains: Array, profile: Array, segs: Array, knots: Array,
+    ends: Array, gl: Array, out: Array,
 ) -> tuple[float, bool]:
     """:meth:`TrajectoryController.step <qprover.control.tracking.TrajectoryController.step>`
     on a compiled :class:`~qprover.trajectory.reference.PathReference`.
@@ -415,25 +391,9 @@ def tracking_step(
 
 @jit
 def stack_front(
-    t: float,
-    mx: float,
-    my: float,
-    mpsi: float,
-    mvx: float,
-    mvy: float,
-    myaw: float,
-    hold: bool,
-    s_proj: float,
-    gains: Array,
-    profile: Array,
-    segs: Array,
-    knots: Array,
-    ends: Array,
-    gl: Array,
-    out: Array,
-    wheel_speeds: Array,
-    geo: Array,
-    prm: Array,
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, gains: Array, profile: Array, segs: Array, knots: Array,
+    ends: Array, gl: Array, out: Array, wheel_speeds: Array, geo: Array, prm: Array,
     traction: Array,
 ) -> tuple[float, bool]:
     """:func:`tracking_step` then :func:`traction_update` on the rows of the traction

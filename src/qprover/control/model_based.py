@@ -120,14 +120,8 @@ class ModelBasedStack(StackBase):
         low_speed: float = 0.15,
         static_band: float = 1.0,
     ) -> None:
-        super().__init__(
-            vehicle,
-            reference,
-            gains=gains,
-            heading=heading,
-            rate_hz=rate_hz,
-            integrator_hold=integrator_hold,
-        )
+        super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz,
+                         integrator_hold=integrator_hold)
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
         self.allocator = allocation.get(allocator, v, **(allocator_options or {}))

@@ -127,6 +127,11 @@ class StackBase:
         self._fallback = False
         self._status = ""
         self._alloc_time = 0.0
+        self._setup_layer()
+
+    def _setup_layer(self) -> None:
+        """Build what a stack adds below the trajectory controller (constructor hook;
+        stacks with options of their own build it in their own ``__init__`` instead)."""
 
     @property
     def gains(self) -> TrackingGains:

@@ -12,43 +12,8 @@ allocators, the baseline and the studies. See ``docs/theory.md`` for the equatio
 implemented.
 """
 
-from .bekker_janosi import (
-    ROLL_GROUND,
-    ROLL_MAX,
-    ROLL_RIM,
-    SERIES_X,
-    bekker_normal_force,
-    compaction_resistance,
-    contact_length,
-    invert_shear_fraction,
-    janosi_traction,
-    lateral_force,
-    max_shear_force,
-    relax_lateral,
-    rolling_speed,
-    shear_fraction,
-    slip,
-    slip_partials,
-)
-from .wrench import eq20_split, lateral_moment
+from . import bekker_janosi, wrench
+from .bekker_janosi import *  # noqa: F403 - the kernels, listed in bekker_janosi.__all__
+from .wrench import *  # noqa: F403 - listed in wrench.__all__
 
-__all__ = [
-    "ROLL_GROUND",
-    "ROLL_MAX",
-    "ROLL_RIM",
-    "SERIES_X",
-    "bekker_normal_force",
-    "compaction_resistance",
-    "contact_length",
-    "eq20_split",
-    "invert_shear_fraction",
-    "janosi_traction",
-    "lateral_force",
-    "lateral_moment",
-    "max_shear_force",
-    "relax_lateral",
-    "rolling_speed",
-    "shear_fraction",
-    "slip",
-    "slip_partials",
-]
+__all__ = [*bekker_janosi.__all__, *wrench.__all__]
