@@ -54,17 +54,16 @@ from numpy.typing import ArrayLike
 
 from ..vehicle import VehicleParams
 from .base import AllocationResult
+from .cell_allocator import CellAllocator
 from .cells import (
     MAX_WALK,
     NEEDS_SOLVER,
     NO_CELL,
     allocate_on_cells,
     as_floats,
-    qp_constants,
     walk_cells,
 )
-from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
-from .pseudo_inverse import clipped_pseudo_inverse
+from .problem import DEFAULT_REGULARIZATION
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
 
@@ -110,7 +109,7 @@ def solve_levels(
     return x.tolist(), it, sat
 
 
-class SaturatedQPExact:
+class SaturatedQPExact(CellAllocator):
     """``qp-exact``: the saturated QP of ``qp``, solved exactly (to rounding).
 
     Parameters
@@ -152,17 +151,8 @@ class SaturatedQPExact:
         weights: Sequence[float] | None = None,
         regularization: float = DEFAULT_REGULARIZATION,
     ) -> None:
-        self.vehicle = vehicle if vehicle is not None else VehicleParams.paper()
-        self.problem = AllocationQP.for_vehicle(self.vehicle, weights, regularization)
-        self.weights: tuple[float, float] = self.problem.weights
-        self.regularization: float = self.problem.regularization
-        p = self.problem
-        self._a = p.a
-        self._kc = qp_constants(p)
-        self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the walk's end (unused after)
-        self._x = np.empty(4)
+        super().__init__(vehicle, weights, regularization)
         self.exhaustive_calls = 0
-        self.fallbacks = 0
 
     def reset(self) -> None:
         """Zero :attr:`exhaustive_calls` and :attr:`fallbacks`."""
@@ -180,14 +170,9 @@ class SaturatedQPExact:
         if code <= NEEDS_SOLVER:
             # A valid request whose numbers overflow in floating point (near 1e308): no
             # cell solve is finite. The clipped pseudo-inverse, flagged, as qp does.
-            t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
-            xs = clipped_pseudo_inverse(self.problem.b, t_x, t_psi, lo, hi)
-            self.fallbacks += 1
-            return _tuple_new(  # type: ignore[no-any-return]
-                AllocationResult,
-                (np.array(xs, dtype=float), True, "qp-exact: the cell solve overflowed",
-                 True, _perf_counter() - t0),
-            )
+            res = self._fallback(wrench, lateral, lower, upper,
+                                 "qp-exact: the cell solve overflowed", t0)
+            return res._replace(saturated=True)
         if it < 0:
             self.exhaustive_calls += 1
         return _tuple_new(  # type: ignore[no-any-return]

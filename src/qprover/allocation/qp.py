@@ -48,15 +48,14 @@ from ..errors import ParameterError
 from ..vehicle import VehicleParams
 from .backends import SOLVED, QPBackend, make_backend
 from .base import AllocationResult, is_saturated, make_result
+from .cell_allocator import CellAllocator
 from .cells import (
     HOT_CELL_ANSWERED,
     NEEDS_SOLVER,
     NO_CELL,
     allocate_on_cells,
-    qp_constants,
 )
-from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
-from .pseudo_inverse import clipped_pseudo_inverse
+from .problem import DEFAULT_REGULARIZATION, unpack_request
 
 __all__ = ["SaturatedQP"]
 
@@ -78,7 +77,7 @@ def _cell_of(x: Sequence[float], lo: Sequence[float], hi: Sequence[float],
             cell[i] = 0
 
 
-class SaturatedQP:
+class SaturatedQP(CellAllocator):
     """``qp``: the saturated QP, solved by a back end built once for this geometry.
 
     Parameters
@@ -137,10 +136,7 @@ class SaturatedQP:
         interior_shortcut: bool = True,
         hot_start: bool = True,
     ) -> None:
-        self.vehicle = vehicle if vehicle is not None else VehicleParams.paper()
-        self.problem = AllocationQP.for_vehicle(self.vehicle, weights, regularization)
-        self.weights: tuple[float, float] = self.problem.weights
-        self.regularization: float = self.problem.regularization
+        super().__init__(vehicle, weights, regularization)
         if backend_options is not None and not isinstance(backend_options, dict):
             raise ParameterError(f"backend_options = {backend_options!r}: expected a dict")
         self.backend: QPBackend = make_backend(backend, self.problem, **(backend_options or {}))
@@ -152,12 +148,6 @@ class SaturatedQP:
         if not isinstance(hot_start, bool):
             raise ParameterError(f"SaturatedQP.hot_start = {hot_start!r}: expected a bool")
         self.hot_start = hot_start
-        self._a = self.problem.a
-        self._b = self.problem.b
-        p = self.problem
-        self._kc = qp_constants(p)
-        self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
-        self._x = np.empty(4)  # the compiled front's answer [N]
         self.reset()
 
     def reset(self) -> None:
@@ -207,9 +197,5 @@ class SaturatedQP:
                 np.array(x, dtype=float), is_saturated(x, lo, hi), status, False,
                 _perf_counter() - t0
             )
-        cell[0] = NO_CELL
-        x = clipped_pseudo_inverse(self._b, t_x, t_psi, lo, hi)
-        self.fallbacks += 1
         self.last_failure = status
-        return make_result(np.array(x, dtype=float), is_saturated(x, lo, hi), status, True,
-                           _perf_counter() - t0)
+        return self._fallback(wrench, lateral, lower, upper, status, t0)

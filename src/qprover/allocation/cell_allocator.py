@@ -1,0 +1,61 @@
+"""What ``qp`` and ``qp-exact`` share: the allocation QP, its compiled cells' workspace
+and the fallback of both, the clipped pseudo-inverse (Eq. 19), flagged."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..vehicle import VehicleParams
+from .base import AllocationResult, is_saturated, make_result
+from .cells import NO_CELL, qp_constants
+from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
+from .pseudo_inverse import clipped_pseudo_inverse
+
+__all__ = ["CellAllocator"]
+
+
+class CellAllocator:
+    """Base of the saturated QP allocators: the QP of one vehicle and the workspace of
+    its compiled cell core (:mod:`qprover.allocation.cells`).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The geometry (default :meth:`VehicleParams.paper`).
+    weights : (float, float), optional
+        ``(w_X, w_psi)`` [1/N, 1/(N m)], the force / moment priority (default neutral).
+    regularization : float
+        The ``eps`` of the objective.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        weights: Sequence[float] | None = None,
+        regularization: float = DEFAULT_REGULARIZATION,
+    ) -> None:
+        self.vehicle = vehicle if vehicle is not None else VehicleParams.paper()
+        self.problem = AllocationQP.for_vehicle(self.vehicle, weights, regularization)
+        self.weights: tuple[float, float] = self.problem.weights
+        self.regularization: float = self.problem.regularization
+        self._a = self.problem.a
+        self._b = self.problem.b
+        self._kc = qp_constants(self.problem)
+        self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
+        self._x = np.empty(4)  # the compiled front's answer [N]
+        self.fallbacks = 0
+
+    def _fallback(self, wrench: Any, lateral: Any, lower: Any, upper: Any, status: str,
+                  t0: float) -> AllocationResult:
+        """The clipped pseudo-inverse of the request, flagged and counted, with ``status``
+        naming the failure; ``t0`` is the call's start (``time.perf_counter``)."""
+        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
+        x = clipped_pseudo_inverse(self._b, t_x, t_psi, lo, hi)
+        self._cell[0] = NO_CELL
+        self.fallbacks += 1
+        return make_result(np.array(x, dtype=float), is_saturated(x, lo, hi), status, True,
+                           time.perf_counter() - t0)
