@@ -11,13 +11,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, slip_ratio
-from qprover.validation import check_finite, check_range
+from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import GRAVITY, VehicleParams
 
 from .errors import SimulationError
 from .options import (
     SanityLimits,
-    check_instance,
     check_int,
     check_torque,
     reject_unknown,

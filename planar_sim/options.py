@@ -27,7 +27,7 @@ __all__ = [
     "SanityLimits",
     "check_body_access",
     "check_cap",
-    "check_instance",
+
     "check_int",
     "check_relaxation",
     "check_torque",
@@ -69,12 +69,6 @@ def reject_unknown(owner: str, unknown: dict[str, Any], known: Sequence[str]) ->
         raise ParameterError(
             f"{owner} got unknown keyword(s) {sorted(unknown)}: expected one of {list(known)}"
         )
-
-
-def check_instance(owner: str, name: str, value: Any, cls: type, expected: str) -> None:
-    """Raise unless ``value`` is a ``cls`` (``expected`` names it in the message)."""
-    if not isinstance(value, cls):
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected {expected}")
 
 
 def check_int(owner: str, name: str, value: Any, lo: int) -> int:

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from qprover.measurement import Measurement
 from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, slip_scalar
-from qprover.validation import check_finite, check_range
+from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import VehicleParams
 
 from .body import BodyAccess, open_body
@@ -56,7 +56,6 @@ from .options import (
     SanityLimits,
     check_body_access,
     check_cap,
-    check_instance,
     check_int,
     check_relaxation,
     check_torques,

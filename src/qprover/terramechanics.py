@@ -42,7 +42,7 @@ from .physics import (
     max_shear_force,
     slip,
 )
-from .validation import as_finite_array, check_range
+from .validation import as_finite_array, check_instance, check_range
 
 __all__ = [
     "SLIP_SPEED_FLOOR",
@@ -461,10 +461,8 @@ class ContactModel:
     __slots__ = ("_cache", "soil", "wheel")
 
     def __init__(self, soil: Soil, wheel: Wheel) -> None:
-        if not isinstance(soil, Soil):
-            raise ParameterError(f"soil = {soil!r}: expected a qprover.terramechanics.Soil")
-        if not isinstance(wheel, Wheel):
-            raise ParameterError(f"wheel = {wheel!r}: expected a qprover.terramechanics.Wheel")
+        check_instance("ContactModel", "soil", soil, Soil, "a qprover.terramechanics.Soil")
+        check_instance("ContactModel", "wheel", wheel, Wheel, "a qprover.terramechanics.Wheel")
         self.soil = soil
         self.wheel = wheel
         self._cache: dict[float, ContactPatch] = {}

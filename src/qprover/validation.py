@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError
 
-__all__ = ["as_finite_array", "check_finite", "check_range", "four"]
+__all__ = ["as_finite_array", "check_finite", "check_instance", "check_range", "four"]
 
 
 def check_finite(owner: str, name: str, value: Any) -> float:
@@ -29,6 +29,12 @@ def check_finite(owner: str, name: str, value: Any) -> float:
     if not math.isfinite(x):
         raise ParameterError(f"{owner}.{name} = {value!r} is not finite: expected a finite float")
     return x
+
+
+def check_instance(owner: str, name: str, value: Any, cls: type, expected: str) -> None:
+    """Raise unless ``value`` is a ``cls`` (``expected`` names it in the message)."""
+    if not isinstance(value, cls):
+        raise ParameterError(f"{owner}.{name} = {value!r}: expected {expected}")
 
 
 def check_range(

@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
-from ..validation import check_range
+from ..validation import check_instance, check_range
 from ..vehicle import VehicleParams
 from . import kernels
 
@@ -169,10 +169,8 @@ class TractionControl:
         lateral_cap: float = 5.0,
         static_band: float = 1.0,
     ) -> None:
-        if not isinstance(vehicle, VehicleParams):
-            raise ParameterError(f"vehicle = {vehicle!r}: expected a VehicleParams")
-        if not isinstance(soil, Soil):
-            raise ParameterError(f"soil = {soil!r}: expected a qprover.terramechanics.Soil")
+        check_instance("TractionControl", "vehicle", vehicle, VehicleParams, "a VehicleParams")
+        check_instance("TractionControl", "soil", soil, Soil, "a qprover.terramechanics.Soil")
         self.vehicle = vehicle
         self.soil = soil
         self.s_max = check_range("TractionControl", "s_max", s_max, gt=0.0, le=1.0, unit="-")
