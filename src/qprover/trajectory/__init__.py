@@ -10,8 +10,8 @@ local projector (robust on self-crossing paths). Build one by name::
     p = ref.sample(2.0)                            # x*, y*, psi*, v*, curvature, s_arc
     proj = ref.project(x, y)                       # s_arc, d (> 0 left of the path)
 
-Adding a path family is one module with a :class:`PathReference` subclass and one line
-in :data:`REGISTRY`.
+Adding a path family is one module with a :class:`ParametricReference` subclass (its
+parameter dataclass, its name and its path) and one line in :data:`REGISTRY`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from .figure_eight import FigureEight, FigureEightParams
 from .lane_change import LaneChange, LaneChangeParams
 from .path import Path, PathBuilder
 from .projection import LocalProjector
-from .reference import PathReference
+from .reference import ParametricReference, PathReference
 from .right_bend import RightBend, RightBendParams
 from .s_curve import SCurve, SCurveParams
 from .speed_profile import SpeedProfile
@@ -41,6 +41,7 @@ __all__ = [
     "LaneChange",
     "LaneChangeParams",
     "LocalProjector",
+    "ParametricReference",
     "Path",
     "PathBuilder",
     "PathReference",

@@ -10,27 +10,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
 from ..errors import ParameterError
-from ._params import SPEED_FIELDS, check_fields, make_params
-from .path import PathBuilder
-from .reference import PathReference
-from .speed_profile import SpeedProfile
+from ._params import FieldSpec, SpeedLawParams
+from .path import Path, PathBuilder
+from .reference import ParametricReference
 
 __all__ = ["Circle", "CircleParams"]
 
 
 @dataclass(frozen=True)
-class CircleParams:
+class CircleParams(SpeedLawParams):
     """A circle.
 
     Parameters
     ----------
-    cruise_speed : float
-        Cruise speed [m/s].
-    accel : float
-        Acceleration from rest [m/s^2].
+    cruise_speed, accel : float
+        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius [m]; at least 0.5 m so that one lap is much longer than the projector's
         1.5 m look-ahead window.
@@ -40,36 +37,30 @@ class CircleParams:
         ``"left"`` (counter-clockwise) or ``"right"``.
     """
 
-    cruise_speed: float = 1.0
-    accel: float = 1.0
     radius: float = 2.0
     laps: float = 2.0
     direction: str = "left"
 
-    def __post_init__(self) -> None:
-        check_fields(
-            self,
-            {**SPEED_FIELDS, "radius": dict(ge=0.5, unit="m"),
-             "laps": dict(gt=0.0, le=1000.0, unit="-")},
-        )
+    FIELDS: ClassVar[FieldSpec] = {
+        "radius": dict(ge=0.5, unit="m"),
+        "laps": dict(gt=0.0, le=1000.0, unit="-"),
+    }
+
+    def check(self) -> None:
+        """Check ``direction``."""
         if self.direction not in ("left", "right"):
             raise ParameterError(
                 f"CircleParams.direction = {self.direction!r}: expected 'left' or 'right'"
             )
 
 
-class Circle(PathReference):
-    """A circular reference.
+class Circle(ParametricReference[CircleParams]):
+    """A circular reference (keywords: the fields of :class:`CircleParams`)."""
 
-    Parameters
-    ----------
-    **params
-        Fields of :class:`CircleParams`.
-    """
+    PARAMS = CircleParams
+    NAME = "circle"
 
-    def __init__(self, **params: Any) -> None:
-        self.params = make_params(CircleParams, params)
-        p = self.params
+    def build_path(self, p: CircleParams) -> Path:
+        """One arc of ``laps`` turns."""
         sign = 1.0 if p.direction == "left" else -1.0
-        path = PathBuilder().arc(2.0 * math.pi * p.radius * p.laps, sign / p.radius).build()
-        super().__init__(path, SpeedProfile(p.cruise_speed, p.accel), "circle")
+        return PathBuilder().arc(2.0 * math.pi * p.radius * p.laps, sign / p.radius).build()

@@ -17,27 +17,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
 from ..errors import ParameterError
-from ._params import SPEED_FIELDS, check_fields, make_params
-from .path import PathBuilder
-from .reference import PathReference
-from .speed_profile import SpeedProfile
+from ._params import FieldSpec, SpeedLawParams
+from .path import Path, PathBuilder
+from .reference import ParametricReference
 
 __all__ = ["FigureEight", "FigureEightParams"]
 
 
 @dataclass(frozen=True)
-class FigureEightParams:
+class FigureEightParams(SpeedLawParams):
     """A figure-eight.
 
     Parameters
     ----------
-    cruise_speed : float
-        Cruise speed [m/s].
-    accel : float
-        Acceleration from rest [m/s^2].
+    cruise_speed, accel : float
+        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius r of both circles [m], ``r >= 0.5``.
     centre_distance : float
@@ -46,18 +43,17 @@ class FigureEightParams:
         Number of full figure-eights, 1 to 100.
     """
 
-    cruise_speed: float = 1.0
-    accel: float = 1.0
     radius: float = 1.5
     centre_distance: float = 3.0
     laps: int = 1
 
-    def __post_init__(self) -> None:
-        check_fields(
-            self,
-            {**SPEED_FIELDS, "radius": dict(ge=0.5, unit="m"),
-             "centre_distance": dict(gt=0.0, unit="m")},
-        )
+    FIELDS: ClassVar[FieldSpec] = {
+        "radius": dict(ge=0.5, unit="m"),
+        "centre_distance": dict(gt=0.0, unit="m"),
+    }
+
+    def check(self) -> None:
+        """Check ``centre_distance > radius`` and ``laps``."""
         if self.centre_distance <= self.radius * (1.0 + 1e-6):
             raise ParameterError(
                 f"FigureEightParams.centre_distance = {self.centre_distance!r} m: expected "
@@ -86,22 +82,18 @@ class FigureEightParams:
         return 4.0 * self.straight_length + 2.0 * (math.pi + 2.0 * self.alpha) * self.radius
 
 
-class FigureEight(PathReference):
-    """A figure-eight reference.
+class FigureEight(ParametricReference[FigureEightParams]):
+    """A figure-eight reference (keywords: the fields of :class:`FigureEightParams`)."""
 
-    Parameters
-    ----------
-    **params
-        Fields of :class:`FigureEightParams`.
-    """
+    PARAMS = FigureEightParams
+    NAME = "figure-eight"
 
-    def __init__(self, **params: Any) -> None:
-        self.params = make_params(FigureEightParams, params)
-        p = self.params
+    def build_path(self, p: FigureEightParams) -> Path:
+        """The straights and circles of ``laps`` figure-eights (module doc)."""
         L = p.straight_length
         turn = math.pi + 2.0 * p.alpha
         b = PathBuilder(psi0=p.alpha).straight(L)
         for lap in range(p.laps):
             b.arc_angle(-turn, p.radius).straight(2.0 * L).arc_angle(turn, p.radius)
             b.straight(2.0 * L if lap < p.laps - 1 else L)
-        super().__init__(b.build(), SpeedProfile(p.cruise_speed, p.accel), "figure-eight")
+        return b.build()

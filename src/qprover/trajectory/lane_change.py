@@ -12,16 +12,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import brentq
 
 from ..errors import ParameterError
-from ._params import SPEED_FIELDS, check_fields, make_params
-from .path import PathBuilder
-from .reference import PathReference
-from .speed_profile import SpeedProfile
+from ._params import FieldSpec, SpeedLawParams
+from .path import Path, PathBuilder
+from .reference import ParametricReference
 
 __all__ = ["LaneChange", "LaneChangeParams"]
 
@@ -40,15 +39,13 @@ def _lateral_offset(k: float, L4: float) -> float:
 
 
 @dataclass(frozen=True)
-class LaneChangeParams:
+class LaneChangeParams(SpeedLawParams):
     """A lane change.
 
     Parameters
     ----------
-    cruise_speed : float
-        Cruise speed [m/s].
-    accel : float
-        Acceleration from rest [m/s^2].
+    cruise_speed, accel : float
+        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     offset : float
         Lateral offset [m], > 0 to the left; ``0 < |offset| < 0.6 transition``.
     lead_in : float
@@ -59,24 +56,20 @@ class LaneChangeParams:
         Straight after it [m].
     """
 
-    cruise_speed: float = 1.0
-    accel: float = 1.0
     offset: float = 1.0
     lead_in: float = 3.0
     transition: float = 5.0
     run_out: float = 5.0
 
-    def __post_init__(self) -> None:
-        check_fields(
-            self,
-            {
-                **SPEED_FIELDS,
-                "offset": dict(gt=-1e3, lt=1e3, unit="m"),
-                "lead_in": dict(gt=0.0, unit="m"),
-                "transition": dict(gt=0.0, unit="m"),
-                "run_out": dict(gt=0.0, unit="m"),
-            },
-        )
+    FIELDS: ClassVar[FieldSpec] = {
+        "offset": dict(gt=-1e3, lt=1e3, unit="m"),
+        "lead_in": dict(gt=0.0, unit="m"),
+        "transition": dict(gt=0.0, unit="m"),
+        "run_out": dict(gt=0.0, unit="m"),
+    }
+
+    def check(self) -> None:
+        """Check ``0 < |offset| < 0.6 transition``."""
         if not 0.0 < abs(self.offset) < 0.6 * self.transition:
             raise ParameterError(
                 f"LaneChangeParams.offset = {self.offset!r} m: expected 0 < |offset| < "
@@ -94,21 +87,17 @@ class LaneChangeParams:
         return math.copysign(float(k), self.offset)
 
 
-class LaneChange(PathReference):
-    """A lane-change reference.
+class LaneChange(ParametricReference[LaneChangeParams]):
+    """A lane-change reference (keywords: the fields of :class:`LaneChangeParams`)."""
 
-    Parameters
-    ----------
-    **params
-        Fields of :class:`LaneChangeParams`.
-    """
+    PARAMS = LaneChangeParams
+    NAME = "lane-change"
 
-    def __init__(self, **params: Any) -> None:
-        self.params = make_params(LaneChangeParams, params)
-        p = self.params
+    def build_path(self, p: LaneChangeParams) -> Path:
+        """Lead-in, the four clothoids and the run-out."""
         k = p.peak_curvature
         L4 = p.transition / 4.0
-        path = (
+        return (
             PathBuilder()
             .straight(p.lead_in)
             .clothoid(L4, k)
@@ -118,4 +107,3 @@ class LaneChange(PathReference):
             .straight(p.run_out)
             .build()
         )
-        super().__init__(path, SpeedProfile(p.cruise_speed, p.accel), "lane-change")

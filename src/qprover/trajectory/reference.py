@@ -5,27 +5,30 @@ arc length ``s*(t) = int_0^t v*`` (:meth:`SpeedProfile.distance`). Past the end 
 path it continues on the end tangent at the cruise speed (see :class:`Path`); the
 :attr:`PathReference.duration` is the time it reaches the end.
 
-Every path family (``right_bend``, ``straight``, ``circle``, ...) is a subclass that
-builds its path from a frozen parameter dataclass.
+Every path family (``right_bend``, ``straight``, ``circle``, ...) is a
+:class:`ParametricReference`: it names its frozen parameter dataclass and builds its path
+from it.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, ClassVar, Generic, NamedTuple, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
+from ._params import SpeedLawParams, make_params
 from .base import Projection, ReferencePoint
 from .path import Path
 from .path_kernel import path_pose, project_track, sample_track
 from .projection import LocalProjector
 from .speed_profile import SpeedProfile
 
-__all__ = ["CompiledReference", "PathReference"]
+__all__ = ["CompiledReference", "ParametricReference", "PathReference"]
 
 _tuple_new = tuple.__new__
+P = TypeVar("P", bound=SpeedLawParams)
 
 
 class CompiledReference(NamedTuple):
@@ -172,3 +175,33 @@ class PathReference:
             for i, (x, y) in enumerate(zip(xs.tolist(), ys.tolist(), strict=True)):
                 out[i] = self.project(x, y)
         return out
+
+
+class ParametricReference(PathReference, Generic[P]):
+    """A path family's reference, built from keywords of its parameter dataclass.
+
+    A family sets :attr:`PARAMS` (a :class:`~qprover.trajectory._params.SpeedLawParams`
+    subclass) and :attr:`NAME`, and builds its geometry in :meth:`build_path`; the
+    speed law is ``SpeedProfile(cruise_speed, accel)`` of the parameters.
+
+    Parameters
+    ----------
+    **params
+        Fields of the family's :attr:`PARAMS`; an unknown name raises
+        :class:`~qprover.errors.ParameterError`.
+    """
+
+    #: The family's frozen parameter dataclass.
+    PARAMS: ClassVar[type[SpeedLawParams]] = SpeedLawParams
+    #: The reference's name in logs and plots (the registry key).
+    NAME: ClassVar[str] = "path"
+
+    def __init__(self, **params: Any) -> None:
+        #: The validated parameters (an instance of :attr:`PARAMS`).
+        self.params: P = cast(P, make_params(self.PARAMS, params))
+        p = self.params
+        super().__init__(self.build_path(p), SpeedProfile(p.cruise_speed, p.accel), self.NAME)
+
+    def build_path(self, p: P) -> Path:
+        """The family's path for the parameters ``p`` (an instance of :attr:`PARAMS`)."""
+        raise NotImplementedError(f"{type(self).__name__}.build_path")

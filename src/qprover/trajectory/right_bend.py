@@ -20,27 +20,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
-from ..errors import ParameterError
-from ._params import SPEED_FIELDS, check_fields, make_params
+from ._params import FieldSpec, SpeedLawParams, check_clothoid_turn
 from .path import Path, PathBuilder
-from .reference import PathReference
-from .speed_profile import SpeedProfile
+from .reference import ParametricReference
 
 __all__ = ["RightBend", "RightBendParams"]
 
 
 @dataclass(frozen=True)
-class RightBendParams:
+class RightBendParams(SpeedLawParams):
     """Geometry and speed law of the right bend (defaults: the paper's manoeuvre).
 
     Parameters
     ----------
-    cruise_speed : float
-        Cruise speed [m/s].
-    accel : float
-        Acceleration from rest [m/s^2].
+    cruise_speed, accel : float
+        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`);
+        here cruising at 1.7 m/s.
     lead_in : float
         Straight before the bend [m].
     clothoid_length : float
@@ -54,31 +51,23 @@ class RightBendParams:
     """
 
     cruise_speed: float = 1.7
-    accel: float = 1.0
     lead_in: float = 2.0
     clothoid_length: float = 0.3
     radius: float = 0.54
     angle: float = math.pi / 2
     run_out: float = 8.0
 
-    def __post_init__(self) -> None:
-        check_fields(
-            self,
-            {
-                **SPEED_FIELDS,
-                "lead_in": dict(gt=0.0, unit="m"),
-                "clothoid_length": dict(ge=0.0, unit="m"),
-                "radius": dict(gt=0.0, unit="m"),
-                "angle": dict(gt=0.0, lt=2.0 * math.pi, unit="rad"),
-                "run_out": dict(gt=0.0, unit="m"),
-            },
-        )
-        if self.clothoid_length / self.radius >= self.angle:
-            raise ParameterError(
-                f"RightBendParams.angle = {self.angle!r} rad is too small for the clothoids: "
-                f"expected angle > clothoid_length / radius = "
-                f"{self.clothoid_length / self.radius:.6g} rad"
-            )
+    FIELDS: ClassVar[FieldSpec] = {
+        "lead_in": dict(gt=0.0, unit="m"),
+        "clothoid_length": dict(ge=0.0, unit="m"),
+        "radius": dict(gt=0.0, unit="m"),
+        "angle": dict(gt=0.0, lt=2.0 * math.pi, unit="rad"),
+        "run_out": dict(gt=0.0, unit="m"),
+    }
+
+    def check(self) -> None:
+        """Check that the bend turns by more than its clothoids."""
+        check_clothoid_turn(self)
 
 
 def right_bend_path(p: RightBendParams) -> Path:
@@ -94,19 +83,16 @@ def right_bend_path(p: RightBendParams) -> Path:
     return b.straight(p.run_out).build()
 
 
-class RightBend(PathReference):
-    """The right-bend reference; :meth:`paper` is the paper's manoeuvre.
+class RightBend(ParametricReference[RightBendParams]):
+    """The right-bend reference (keywords: the fields of :class:`RightBendParams`);
+    :meth:`paper` is the paper's manoeuvre."""
 
-    Parameters
-    ----------
-    **params
-        Fields of :class:`RightBendParams`.
-    """
+    PARAMS = RightBendParams
+    NAME = "right-bend"
 
-    def __init__(self, **params: Any) -> None:
-        self.params = make_params(RightBendParams, params)
-        p = self.params
-        super().__init__(right_bend_path(p), SpeedProfile(p.cruise_speed, p.accel), "right-bend")
+    def build_path(self, p: RightBendParams) -> Path:
+        """:func:`right_bend_path`."""
+        return right_bend_path(p)
 
     @classmethod
     def paper(cls) -> RightBend:

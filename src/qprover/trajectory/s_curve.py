@@ -9,27 +9,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
-from ..errors import ParameterError
-from ._params import SPEED_FIELDS, check_fields, make_params
-from .path import PathBuilder
-from .reference import PathReference
-from .speed_profile import SpeedProfile
+from ._params import FieldSpec, SpeedLawParams, check_clothoid_turn
+from .path import Path, PathBuilder
+from .reference import ParametricReference
 
 __all__ = ["SCurve", "SCurveParams"]
 
 
 @dataclass(frozen=True)
-class SCurveParams:
+class SCurveParams(SpeedLawParams):
     """An S-curve.
 
     Parameters
     ----------
-    cruise_speed : float
-        Cruise speed [m/s].
-    accel : float
-        Acceleration from rest [m/s^2].
+    cruise_speed, accel : float
+        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius of both arcs [m].
     angle : float
@@ -40,8 +36,6 @@ class SCurveParams:
         Straights before, between and after the bends [m] (``middle`` may be 0).
     """
 
-    cruise_speed: float = 1.0
-    accel: float = 1.0
     radius: float = 1.5
     angle: float = math.pi / 2
     clothoid_length: float = 0.5
@@ -49,39 +43,28 @@ class SCurveParams:
     middle: float = 0.0
     run_out: float = 5.0
 
-    def __post_init__(self) -> None:
-        check_fields(
-            self,
-            {
-                **SPEED_FIELDS,
-                "radius": dict(gt=0.0, unit="m"),
-                "angle": dict(gt=0.0, le=math.pi, unit="rad"),
-                "clothoid_length": dict(gt=0.0, unit="m"),
-                "lead_in": dict(gt=0.0, unit="m"),
-                "middle": dict(ge=0.0, unit="m"),
-                "run_out": dict(gt=0.0, unit="m"),
-            },
-        )
-        if self.clothoid_length / self.radius >= self.angle:
-            raise ParameterError(
-                f"SCurveParams.angle = {self.angle!r} rad is too small for the clothoids: "
-                f"expected angle > clothoid_length / radius = "
-                f"{self.clothoid_length / self.radius:.6g} rad"
-            )
+    FIELDS: ClassVar[FieldSpec] = {
+        "radius": dict(gt=0.0, unit="m"),
+        "angle": dict(gt=0.0, le=math.pi, unit="rad"),
+        "clothoid_length": dict(gt=0.0, unit="m"),
+        "lead_in": dict(gt=0.0, unit="m"),
+        "middle": dict(ge=0.0, unit="m"),
+        "run_out": dict(gt=0.0, unit="m"),
+    }
+
+    def check(self) -> None:
+        """Check that each bend turns by more than its clothoids."""
+        check_clothoid_turn(self)
 
 
-class SCurve(PathReference):
-    """An S-curve reference (left bend first).
+class SCurve(ParametricReference[SCurveParams]):
+    """An S-curve reference (left bend first) (keywords: the fields of :class:`SCurveParams`)."""
 
-    Parameters
-    ----------
-    **params
-        Fields of :class:`SCurveParams`.
-    """
+    PARAMS = SCurveParams
+    NAME = "s-curve"
 
-    def __init__(self, **params: Any) -> None:
-        self.params = make_params(SCurveParams, params)
-        p = self.params
+    def build_path(self, p: SCurveParams) -> Path:
+        """Lead-in, the left bend, the middle straight, the right bend and the run-out."""
         k = 1.0 / p.radius
         arc_len = (p.angle - p.clothoid_length / p.radius) * p.radius
         b = PathBuilder().straight(p.lead_in)
@@ -89,5 +72,4 @@ class SCurve(PathReference):
         if p.middle > 0.0:
             b.straight(p.middle)
         b.clothoid(p.clothoid_length, -k).arc(arc_len, -k).clothoid(p.clothoid_length, 0.0)
-        path = b.straight(p.run_out).build()
-        super().__init__(path, SpeedProfile(p.cruise_speed, p.accel), "s-curve")
+        return b.straight(p.run_out).build()
