@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -26,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
 from .physics import wong_reece as _k
-from .validation import as_finite_array, check_range
+from .validation import check_range
 
 if TYPE_CHECKING:  # the runtime import is lazy: terramechanics imports this module
     from .terramechanics import Soil, Wheel
@@ -89,17 +90,42 @@ class WongReeceSolution:
     iterations: int
 
 
+def _first(arr: NDArray[np.float64], bad: NDArray[np.bool_]) -> str:
+    """The first offending element, and where it is when the input is an array."""
+    v = float(arr[bad].flat[0])
+    if arr.ndim == 0:
+        return repr(v)
+    return f"{v!r} (at index {tuple(int(i) for i in np.argwhere(bad)[0])})"
+
+
+def _finite(name: str, x: Any) -> NDArray[np.float64]:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {x!r} is not a real number: expected floats") from None
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise ParameterError(f"{name} = {_first(arr, bad)} is not finite: expected finite values")
+    return arr
+
+
 def _check_slip(s: Any) -> NDArray[np.float64]:
-    arr = as_finite_array("s", s)
-    if np.any(np.abs(arr) > 1.0):
-        raise ParameterError(f"s = {s!r} is out of range: expected a slip -1 <= s <= 1 [-]")
+    arr = _finite("s", s)
+    bad = np.abs(arr) > 1.0
+    if bad.any():
+        raise ParameterError(
+            f"s = {_first(arr, bad)} is out of range: expected a slip -1 <= s <= 1 [-]"
+        )
     return arr
 
 
 def _check_load(Fn: Any) -> NDArray[np.float64]:
-    arr = as_finite_array("Fn", Fn)
-    if np.any(arr < 0.0):
-        raise ParameterError(f"Fn = {Fn!r} is negative: expected a normal load Fn >= 0 [N]")
+    arr = _finite("Fn", Fn)
+    bad = arr < 0.0
+    if bad.any():
+        raise ParameterError(
+            f"Fn = {_first(arr, bad)} is negative: expected a normal load Fn >= 0 [N]"
+        )
     return arr
 
 
@@ -256,7 +282,7 @@ class WongReece:
 
         ``F_y = -sign(d_l) Fy_max(s, Fn) (1 - exp(-|d_l| / K_y))``.
         """
-        dd = as_finite_array("d_l", d_l)
+        dd = _finite("d_l", d_l)
         cap = np.asarray(self.lateral_capacity(s, Fn))
         dd, cap = np.broadcast_arrays(dd, cap)
         out = np.empty(dd.shape)
@@ -306,11 +332,23 @@ class WongReece:
                 j = R * ((th1 - th) - rho * (math.sin(th1) - math.sin(th)))
                 return math.copysign(1.0, j) * cap * (-math.expm1(-abs(j) / so.K))
 
+            # In skid j may change sign inside the contact, where tau has a kink in its
+            # second derivative: split the quadrature there (root of j by brentq).
+            cuts = [th2, thm, th1]
+            if -1.0 < s < 0.0:
+                rho = 1.0 / (1.0 + s)
+
+                def jfun(th: float) -> float:
+                    return (th1 - th) - rho * (math.sin(th1) - math.sin(th))
+
+                if rho * math.cos(th1) < 1.0:
+                    top = math.acos(1.0 / rho)  # j is largest there
+                    if top > th2 and jfun(th2) < 0.0:
+                        cuts.append(brentq(jfun, th2, top, xtol=1e-15))
+            cuts = sorted(set(cuts))
+
             def integ(f: Any) -> float:
-                tot = quad(f, thm, th1, **kw)[0] if th1 > thm else 0.0
-                if thm > th2:
-                    tot += quad(f, th2, thm, **kw)[0]
-                return tot
+                return sum(quad(f, a, b_, **kw)[0] for a, b_ in itertools.pairwise(cuts))
 
             W = R * b * integ(lambda th: sig(th) * math.cos(th) + tau(th) * math.sin(th))
             H = R * b * integ(lambda th: tau(th) * math.cos(th))

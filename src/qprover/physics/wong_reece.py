@@ -44,6 +44,7 @@ __all__ = [
     "WR_A1",
     "WR_B",
     "WR_C",
+    "WR_FN_FLOOR",
     "WR_K",
     "WR_KEQ",
     "WR_KRN",
@@ -87,9 +88,13 @@ WR_MAXIT = 14  #: iteration cap of the sinkage solve [-]
 WR_SIZE = 15  #: length of the array
 
 #: Gauss-Legendre nodes per interval (chosen by the convergence test, docs/wong-reece.md).
-WR_NODES = 10
+WR_NODES = 8
 #: Default exponent of the power map u -> u^q.
-WR_MAP_POWER = 2.0
+WR_MAP_POWER = 3.0
+
+#: Loads at or below this [N] are out of contact (everything 0): a sinkage of about
+#: 1e-15 m or less, below which the quadrature's angles underflow.
+WR_FN_FLOOR = 1e-9
 
 #: Solve status: converged to tolerance.
 WR_STATUS_OK = 0
@@ -213,6 +218,95 @@ def _shear(
 
 
 @jit
+def _shear_reversal(th1: float, th2: float, rho: float, s1: float, c1: float) -> float:
+    """The angle theta0 in (theta2, theta1) where j changes sign (skid, rho cos theta1 < 1).
+
+    With ``d = theta1 - theta``, ``f(d) = d - rho (sin theta1 - sin(theta1 - d))`` rises
+    from 0 (slope ``1 - rho cos theta1 > 0``) to its maximum at
+    ``d* = theta1 - arccos(1/rho)`` and then falls; its root beyond ``d*`` is found by
+    Newton's method kept inside a shrinking bracket. Returns ``th2`` - 1 when j does
+    not change sign inside the contact.
+    """
+    lo = th1 - math.acos(1.0 / rho)
+    hi = th1 - th2
+    if hi - (rho * (s1 - math.sin(th1 - hi))) >= 0.0:
+        return th2 - 1.0
+    d = hi
+    for _ in range(60):
+        f = d - rho * (s1 - math.sin(th1 - d))
+        if f > 0.0:
+            lo = d
+        else:
+            hi = d
+        fp = 1.0 - rho * math.cos(th1 - d)
+        nd = d - f / fp if fp < 0.0 else 0.5 * (lo + hi)
+        if not (lo < nd < hi):
+            nd = 0.5 * (lo + hi)
+        if abs(nd - d) <= 1e-15 * th1 or hi - lo <= 1e-15 * th1:
+            d = nd
+            break
+        d = nd
+    return th1 - d
+
+
+@jit
+def _node(
+    u: float, wt: float, do_front: bool, do_rear: bool, th1: float, s1: float, c1: float,
+    fk: float, rk: float, lam: float, q: float, n: float, krn: float, c: float, t: float,
+    K: float, R: float, rho: float, locked: bool,
+) -> tuple[float, float, float, float, float, float]:
+    """Contributions of the quadrature node u (weight wt) to the six sums (W, dW, H, R_s,
+    T, Fy) of the front interval, the rear interval or both (which share sigma)."""
+    v = u**q
+    dv = wt * q * v / u  # weight times dv/du
+    # front angle theta_f = theta1 - 2B, A = theta1 - B (half-angle identities)
+    B = 0.5 * th1 * fk * v
+    sB = math.sin(B)
+    cB = math.cos(B)
+    sA = s1 * cB - c1 * sB
+    cA = c1 * cB + s1 * sB
+    sf = sA * cB - cA * sB
+    cf = cA * cB + sA * sB
+    D = 2.0 * sA * sB  # cos(theta_f) - cos(theta1) >= 0
+    gf = 1.0 - fk * v
+    if D > 0.0 and th1 * sA > 0.0:
+        sig = krn * math.exp(n * math.log(D))
+        bsb = B / sB if B > 1e-8 else 1.0
+        ratio = cA / sA + bsb * sf / (th1 * sA)  # (sin th1 - g sin th_f) / D
+        dsig = n * sig * ratio
+    else:
+        sig = 0.0
+        dsig = 0.0
+    cap = c + sig * t
+    W = dW = H = Rs = T = Fy = 0.0
+    hf = fk * dv
+    if do_front and hf > 0.0:
+        thf = th1 * gf
+        tau, dtau = _shear(sig, dsig, gf, th1, s1, c1, thf, sf, cf, rho, locked, R, c, t, K)
+        W += hf * (sig * cf + tau * sf)
+        dW += hf * (dsig * cf - sig * sf * gf + dtau * sf + tau * cf * gf)
+        H += hf * tau * cf
+        Rs += hf * sig * sf
+        T += hf * tau
+        Fy += hf * cap
+    # rear interval: the same sigma as the front node (linear map of the issue's law)
+    hr = rk * dv
+    if do_rear and hr > 0.0:
+        gr = -lam + rk * v
+        thr = th1 * gr
+        sr = math.sin(thr)
+        cr = math.cos(thr)
+        tau, dtau = _shear(sig, dsig, gr, th1, s1, c1, thr, sr, cr, rho, locked, R, c, t, K)
+        W += hr * (sig * cr + tau * sr)
+        dW += hr * (dsig * cr - sig * sr * gr + dtau * sr + tau * cr * gr)
+        H += hr * tau * cr
+        Rs += hr * sig * sr
+        T += hr * tau
+        Fy += hr * cap
+    return W, dW, H, Rs, T, Fy
+
+
+@jit
 def wr_integrals(
     s: float, th1: float, p: NDArray[np.float64], us: NDArray[np.float64],
     ws: NDArray[np.float64],
@@ -270,54 +364,47 @@ def wr_integrals(
     Rs = 0.0
     T = 0.0
     Fy = 0.0
-    for i in range(us.shape[0]):
-        u = us[i]
-        v = u**q
-        dv = ws[i] * q * v / u  # weight times dv/du
-        # front angle theta_f = theta1 - 2B, A = theta1 - B (half-angle identities)
-        B = 0.5 * th1 * fk * v
-        sB = math.sin(B)
-        cB = math.cos(B)
-        sA = s1 * cB - c1 * sB
-        cA = c1 * cB + s1 * sB
-        sf = sA * cB - cA * sB
-        cf = cA * cB + sA * sB
-        D = 2.0 * sA * sB  # cos(theta_f) - cos(theta1) >= 0
-        gf = 1.0 - fk * v
-        if D > 0.0:
-            sig = krn * math.exp(n * math.log(D))
-            bsb = B / sB if B > 1e-8 else 1.0
-            ratio = cA / sA + bsb * sf / (th1 * sA)  # (sin th1 - g sin th_f) / D
-            dsig = n * sig * ratio
-        else:
-            sig = 0.0
-            dsig = 0.0
-        cap = c + sig * t
-        # front interval
-        hf = fk * dv
-        if hf > 0.0:
-            thf = th1 * gf
-            tau, dtau = _shear(sig, dsig, gf, th1, s1, c1, thf, sf, cf, rho, locked, R, c, t, K)
-            W += hf * (sig * cf + tau * sf)
-            dW += hf * (dsig * cf - sig * sf * gf + dtau * sf + tau * cf * gf)
-            H += hf * tau * cf
-            Rs += hf * sig * sf
-            T += hf * tau
-            Fy += hf * cap
-        # rear interval: same sigma as the front node (linear map of the issue's law)
-        hr = rk * dv
-        if hr > 0.0:
-            gr = -lam + rk * v
-            thr = th1 * gr
-            sr = math.sin(thr)
-            cr = math.cos(thr)
-            tau, dtau = _shear(sig, dsig, gr, th1, s1, c1, thr, sr, cr, rho, locked, R, c, t, K)
-            W += hr * (sig * cr + tau * sr)
-            dW += hr * (dsig * cr - sig * sr * gr + dtau * sr + tau * cr * gr)
-            H += hr * tau * cr
-            Rs += hr * sig * sr
-            T += hr * tau
-            Fy += hr * cap
+    # Skid with rho cos(theta1) < 1: j changes sign at theta0 inside the contact and
+    # tau (C1 there, not C2) is integrated on both sides of it (u0 splits the interval).
+    u0f = 2.0
+    u0r = 2.0
+    if not locked and rho * c1 < 1.0 and rho > 1.0:
+        th0 = _shear_reversal(th1, -lam * th1, rho, s1, c1)
+        if th0 > -lam * th1:
+            if th0 >= kappa * th1:
+                u0f = ((1.0 - th0 / th1) / fk) ** (1.0 / q)
+            else:
+                u0r = ((th0 / th1 + lam) / rk) ** (1.0 / q)
+    m = us.shape[0]
+    if u0f > 1.0 and u0r > 1.0:
+        for i in range(m):  # one sigma per node for both intervals
+            a = _node(us[i], ws[i], True, True, th1, s1, c1, fk, rk, lam, q, n, krn, c, t, K,
+                      R, rho, locked)
+            W += a[0]
+            dW += a[1]
+            H += a[2]
+            Rs += a[3]
+            T += a[4]
+            Fy += a[5]
+    else:
+        for part in range(4):
+            front = part < 2
+            u0 = u0f if front else u0r
+            if u0 > 1.0:
+                if part % 2 == 1:
+                    continue
+                lo, hi = 0.0, 1.0
+            else:
+                lo, hi = (0.0, u0) if part % 2 == 0 else (u0, 1.0)
+            for i in range(m):
+                a = _node(lo + (hi - lo) * us[i], (hi - lo) * ws[i], front, not front, th1,
+                          s1, c1, fk, rk, lam, q, n, krn, c, t, K, R, rho, locked)
+                W += a[0]
+                dW += a[1]
+                H += a[2]
+                Rs += a[3]
+                T += a[4]
+                Fy += a[5]
     Rb = R * p[WR_B] * th1
     W *= Rb
     H *= Rb
@@ -361,7 +448,7 @@ def wr_solve(
     s : float
         Slip [-] in [-1, 1].
     Fn : float
-        Normal load [N], >= 0 (0 gives a wheel out of contact: everything 0).
+        Normal load [N], >= 0 (``<= WR_FN_FLOOR``: out of contact, everything 0).
     th_guess : float
         Warm start theta1 [rad]; <= 0 or NaN for a cold start.
     p, us, ws : ndarray
@@ -373,7 +460,7 @@ def wr_solve(
         ``(theta1 [rad], W [N], DP [N], T [N m], H [N], R_s [N], Fy_max [N],
         theta_m [rad], dW/dtheta1 [N/rad], iterations, status)``.
     """
-    if not Fn > 0.0:
+    if not Fn > WR_FN_FLOOR:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, WR_STATUS_OK
     tol = p[WR_TOL] * Fn
     maxit = int(p[WR_MAXIT])
