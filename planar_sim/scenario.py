@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -292,8 +293,9 @@ def _is_tag(part: object) -> bool:
 
 
 def _all_specs(cls: type) -> list[type]:
-    out = []
-    for sub in cls.__subclasses__():
+    out: list[type] = []
+    subs: list[type] = cls.__subclasses__()
+    for sub in subs:
         out += [sub, *_all_specs(sub)]
     return out
 
@@ -342,8 +344,8 @@ def _format_errors(source: str, exc: ValidationError) -> str:
     errors = exc.errors()
     # A union (slip_gains: a table or "loopshaped"): keep the branch that matches the
     # kind of value given (a table: the table's errors), without the branch tags.
-    tagged: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
-    plain: list[dict[str, Any]] = []
+    tagged: dict[tuple[Any, ...], list[Any]] = {}
+    plain: list[Any] = []
     for e in errors:
         loc = tuple(e["loc"])
         tags = [i for i, p in enumerate(loc) if _is_tag(p)]
@@ -371,7 +373,7 @@ def _format_errors(source: str, exc: ValidationError) -> str:
         plain += keep
     # Tuples of fixed length: "rectangle.2 Field required" -> "rectangle: expected 4 values".
     short: dict[tuple[Any, ...], int] = {}
-    rest: list[dict[str, Any]] = []
+    rest: list[Any] = []
     for e in plain:
         loc = tuple(e["loc"])
         if e["type"] == "missing" and loc and isinstance(loc[-1], int):
@@ -415,7 +417,7 @@ def _model_of(info: Any) -> Any:
                  if isinstance(a, type) and issubclass(a, BaseModel)), None)
 
 
-def _value_at(errors: list[dict[str, Any]], base: tuple[Any, ...]) -> Any:
+def _value_at(errors: Sequence[Any], base: tuple[Any, ...]) -> Any:
     for e in errors:
         if tuple(e["loc"]) == (*base, e["loc"][len(base)]) and "[" in str(e["loc"][len(base)]):
             return e.get("input")

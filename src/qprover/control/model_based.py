@@ -195,9 +195,10 @@ class ModelBasedStack(StackBase):
 
     def _clipped_pinv(self, F_X: float, M: float) -> None:
         """The fallback: Eq. 19 clipped to the bounds, into ``self._dp``."""
-        f1, f2, f3, f4 = self._F_l.tolist()
+        f1, f2, f3, f4 = self.traction.F_l.tolist()
         t_psi = M - lateral_moment(self._a, f1, f2, f3, f4)  # Eq. 19: M* - (A_l F_l)_psi
-        self._dp[:] = clipped_pseudo_inverse(self._b, F_X, t_psi, self._lower, self._upper)
+        self._dp_a[:] = clipped_pseudo_inverse(self._b, F_X, t_psi, self.traction.lower.tolist(),
+                                               self.traction.upper.tolist())
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
