@@ -32,6 +32,7 @@ nav:
   - Home: index.md
   - User guide: user-guide.md
   - Theory: theory.md
+  - Wong-Reece model: wong-reece.md
   - Simulator: simulator.md
   - Control: control.md
   - Allocation: allocation.md
