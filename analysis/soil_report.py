@@ -7,6 +7,7 @@ object of arrays, and the ``plot_*`` functions take it and return a matplotlib f
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,12 +16,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
-from planar_sim.plots import save_figure
+from planar_sim.plots import finish_axes, save_figure
 from qprover.errors import ParameterError
 from qprover.terramechanics import (
     ContactModel,
@@ -96,47 +98,49 @@ def soil_curves(model: ContactModel, fn: float, name: str = "custom") -> SoilCur
     )
 
 
+def _curve_figure(
+    x: NDArray[np.float64], y: NDArray[np.float64], color: str, label: str
+) -> tuple[Figure, Axes]:
+    """A 6 in x 4 in figure with one curve y(x) of a :class:`SoilCurves`."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(x, y, lw=2, color=color, label=label)
+    return fig, ax
+
+
+def _plus_minus(line: Callable[..., object], value: float) -> None:
+    """Draw the dashed grey limits ``+-value`` with ``line`` (``ax.axhline`` or ``axvline``)."""
+    for sign in (1, -1):
+        line(sign * value, color="0.5", ls="--", lw=1)
+
+
 def plot_traction(c: SoilCurves) -> Figure:
     """Fig. 4: traction force F_t against slip s."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(c.slip, c.traction, lw=2, label="$F_t(s)$ (Eq. 5, odd extension)")
-    for sign in (1, -1):
-        ax.axhline(sign * c.patch.F_tmax, color="0.5", ls="--", lw=1)
+    fig, ax = _curve_figure(c.slip, c.traction, "C0", "$F_t(s)$ (Eq. 5, odd extension)")
+    _plus_minus(ax.axhline, c.patch.F_tmax)
     ax.text(-0.95, c.patch.F_tmax * 0.9, f"$F_{{tmax}}$ = {c.patch.F_tmax:.1f} N", va="top")
-    ax.set(xlabel="slip rate s [-]", ylabel="traction force $F_t$ [N]",
-           title=f"Traction force vs. slip ({c.preset}, $F_n$ = {c.patch.Fn:.1f} N)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    return fig
+    return finish_axes(
+        fig, ax, legend="lower right", xlabel="slip rate s [-]",
+        ylabel="traction force $F_t$ [N]",
+        title=f"Traction force vs. slip ({c.preset}, $F_n$ = {c.patch.Fn:.1f} N)")
 
 
 def plot_drawbar_pull(c: SoilCurves) -> Figure:
     """Drawbar pull DP = F_t - R_r against slip, forward travel (Eq. 3)."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(c.slip, c.drawbar_pull, lw=2, color="C1", label="DP(s) = $F_t(s) - R_r$")
+    fig, ax = _curve_figure(c.slip, c.drawbar_pull, "C1", "DP(s) = $F_t(s) - R_r$")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.axhline(-c.patch.R_r, color="0.5", ls=":", lw=1, label=f"$-R_r$ = {-c.patch.R_r:.2f} N")
-    ax.set(xlabel="slip rate s [-]", ylabel="drawbar pull DP [N]",
-           title=f"Drawbar pull vs. slip ({c.preset})")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, legend="lower right", xlabel="slip rate s [-]",
+                       ylabel="drawbar pull DP [N]", title=f"Drawbar pull vs. slip ({c.preset})")
 
 
 def plot_inversion(c: SoilCurves) -> Figure:
     """The force-to-slip inversion s*(F_t*) used by the traction controller."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(c.force_grid, c.slip_of_force, lw=2, color="C2", label="$s^* = F_t^{-1}(F_t^*)$")
-    for sign in (1, -1):
-        ax.axvline(sign * c.patch.F_tmax, color="0.5", ls="--", lw=1)
-    ax.set(xlabel="requested traction $F_t^*$ [N]", ylabel="desired slip $s^*$ [-]",
-           title=f"Force-to-slip inversion ({c.preset}); saturates at $\\pm F_{{tmax}}$")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    return fig
+    fig, ax = _curve_figure(c.force_grid, c.slip_of_force, "C2", "$s^* = F_t^{-1}(F_t^*)$")
+    _plus_minus(ax.axvline, c.patch.F_tmax)
+    return finish_axes(
+        fig, ax, legend="lower right", xlabel="requested traction $F_t^*$ [N]",
+        ylabel="desired slip $s^*$ [-]",
+        title=f"Force-to-slip inversion ({c.preset}); saturates at $\\pm F_{{tmax}}$")
 
 
 def plot_slip_map(c: SoilCurves) -> Figure:

@@ -43,6 +43,42 @@ def save_figure(fig: Figure, path: Path) -> Path:
         plt.close(fig)
 
 
+def finish_axes(fig: Figure, ax: Axes, *, legend: str = "best", fontsize: float | None = None,
+                **props: object) -> Figure:
+    """Finish a one-axes figure: ``ax.set(**props)``, a light grid, the legend, the layout.
+
+    Parameters
+    ----------
+    fig, ax : Figure, Axes
+        The figure and its axes.
+    legend : str
+        Location of the legend (matplotlib ``loc``).
+    fontsize : float, optional
+        Font size of the legend [pt] (matplotlib's default if None).
+    **props
+        Axes properties (``xlabel``, ``ylabel``, ``title``, ``aspect``, ...).
+
+    Returns
+    -------
+    Figure
+        ``fig``.
+    """
+    ax.set(**props)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc=legend, fontsize=fontsize)
+    fig.tight_layout()
+    return fig
+
+
+def _finish_wheel_panels(fig: Figure, axes: Sequence[Axes], title: str) -> Figure:
+    """Finish a four-panel figure of the wheels: legend and title on top, time below."""
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    return fig
+
+
 _WHEEL_NAMES = ("1 rear right", "2 front right", "3 front left", "4 rear left")
 
 
@@ -66,12 +102,8 @@ def plot_trace(results: Sequence[RunResult], title: str | None = None) -> Figure
     for i, r in enumerate(results):
         ax.plot(r["x"], r["y"], color=f"C{i}", lw=1.6, label=_label(r))
         ax.plot(r["x"][-1], r["y"][-1], "o", color=f"C{i}", ms=4)
-    ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
-           title=title or f"Trace of the rover: {r0.scenario.name}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, fontsize=8, xlabel="x [m]", ylabel="y [m]", aspect="equal",
+                       title=title or f"Trace of the rover: {r0.scenario.name}")
 
 
 def plot_heading(results: Sequence[RunResult]) -> Figure:
@@ -85,11 +117,8 @@ def plot_heading(results: Sequence[RunResult]) -> Figure:
             ax.plot(r["t"], np.degrees(np.unwrap(r["ctrl_psi_tilde"])), color=f"C{i}",
                     ls=":", lw=1, label=r"desired $\tilde\psi$ (Eq. 10)")
         _mark_failure(ax, r, f"C{i}")
-    ax.set(xlabel="t [s]", ylabel="heading [deg]", title="Rover direction and desired heading")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, fontsize=8, xlabel="t [s]", ylabel="heading [deg]",
+                       title="Rover direction and desired heading")
 
 
 def plot_speed(results: Sequence[RunResult]) -> Figure:
@@ -101,11 +130,8 @@ def plot_speed(results: Sequence[RunResult]) -> Figure:
         ax.plot(r["t"], r["vx"], color=f"C{i}", lw=1.5, label=_label(r))
         _mark_failure(ax, r, f"C{i}")
     ax.axhline(0.0, color="k", lw=0.6)
-    ax.set(xlabel="t [s]", ylabel="forward speed $v_x$ [m/s]", title="Rover velocity")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, fontsize=8, xlabel="t [s]", ylabel="forward speed $v_x$ [m/s]",
+                       title="Rover velocity")
 
 
 def plot_cross_track(results: Sequence[RunResult]) -> Figure:
@@ -116,12 +142,8 @@ def plot_cross_track(results: Sequence[RunResult]) -> Figure:
         _mark_failure(ax, r, f"C{i}")
     lim = StabilityCriterion().max_cross_track_m
     ax.axhspan(-lim, lim, color="0.9", zorder=0)
-    ax.set(xlabel="t [s]", ylabel="cross-track error d [m] (> 0 left)",
-           title="Distance to the path")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, fontsize=8, xlabel="t [s]",
+                       ylabel="cross-track error d [m] (> 0 left)", title="Distance to the path")
 
 
 def plot_slips(r: RunResult) -> Figure:
@@ -136,11 +158,7 @@ def plot_slips(r: RunResult) -> Figure:
         ax.set_ylabel(f"wheel {_WHEEL_NAMES[i]}", fontsize=8)
         ax.grid(True, alpha=0.3)
         _mark_failure(ax, r)
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(f"Slip rates: {r.stack}")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return fig
+    return _finish_wheel_panels(fig, axes, f"Slip rates: {r.stack}")
 
 
 def plot_torques(r: RunResult) -> Figure:
@@ -151,11 +169,8 @@ def plot_torques(r: RunResult) -> Figure:
     lim = build_vehicle(r.scenario).torque_limit
     for sgn in (1, -1):
         ax.axhline(sgn * lim, color="0.5", ls="--", lw=1)
-    ax.set(xlabel="t [s]", ylabel="torque [N m]", title=f"Wheel torques: {r.stack}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish_axes(fig, ax, fontsize=8, xlabel="t [s]", ylabel="torque [N m]",
+                       title=f"Wheel torques: {r.stack}")
 
 
 def plot_allocation(r: RunResult) -> Figure:
@@ -171,11 +186,7 @@ def plot_allocation(r: RunResult) -> Figure:
         ax.plot(r["t"], r[f"force_x_{w}"], color="C2", lw=0.8, alpha=0.8, label="DP actual")
         ax.set_ylabel(f"wheel {w} [N]", fontsize=8)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(f"Allocation against its bounds: {r.stack}")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return fig
+    return _finish_wheel_panels(fig, axes, f"Allocation against its bounds: {r.stack}")
 
 
 def _slug(stack: str) -> str:
