@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from ..measurement import Measurement
 from ..physics import eq20_split
+from ..validation import four
 from .stack import StackBase
 
 __all__ = ["BaselineStack"]
@@ -57,7 +58,7 @@ class BaselineStack(StackBase):
         m = measurement
         hold = self.integrator_hold and self._saturated  # the previous period's
         F_X, M = self.tracking.step(t, m, self.reference, hold)
-        self._wheel_kinematics(m.vx, m.yaw_rate, m.wheel_speeds.tolist())
+        self._wheel_kinematics(m.vx, m.yaw_rate, four(m.wheel_speeds, "wheel_speeds"))
         t1 = time.perf_counter()
         right, left = eq20_split(F_X, M, self._b)  # Eq. 22 with Eq. 20: wheels 1-2, 3-4
         dp = self._dp

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import Layout, jit
-from ..physics import janosi_traction, lateral_force, relax_lateral, slip_partials
+from ..physics import janosi_traction, lateral_force, relax_lateral, slip, slip_partials
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
 from ..validation import four
 
@@ -48,6 +48,7 @@ __all__ = [
     "tracking_step",
     "traction_update",
     "travel_sign",
+    "wheel_slips",
     "wheel_torques",
 ]
 
@@ -124,6 +125,17 @@ class TrackingOut(Layout):
     PSI_TILDE = 8  # [rad] (Eq. 10)
     V_REF = 9  # [m/s]
     S_ARC = 10  # [m]
+
+
+@jit
+def wheel_slips(vx: float, yaw_rate: float, wheel_speeds: Array, R: float, ys: Array,
+                floor: float, v_x: Array, s: Array) -> None:
+    """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` [m/s] and the measured slips
+    (Eq. 1 corrected, :func:`~qprover.physics.slip`), into ``v_x`` and ``s``."""
+    for i in range(4):
+        v = vx - yaw_rate * ys[i]
+        v_x[i] = v
+        s[i] = slip(v, R * wheel_speeds[i], floor)
 
 
 @jit

@@ -45,11 +45,11 @@ from numpy.typing import NDArray
 
 from ..errors import ParameterError
 from ..measurement import Measurement
-from ..physics import slip
 from ..terramechanics import SLIP_SPEED_FLOOR
 from ..trajectory.base import Reference
 from ..validation import check_range
 from ..vehicle import VehicleParams
+from .kernels import wheel_slips
 from .tracking import TrackingGains, TrajectoryController
 
 __all__ = ["StackBase"]
@@ -115,8 +115,9 @@ class StackBase:
         self.fallback_count = 0
         self._t = 0.0
         # Per-wheel blocks: lists, or (4,) arrays owned by a compiled layer.
-        self._v_x: _Wheels = [0.0, 0.0, 0.0, 0.0]  # wheel-centre forward speeds [m/s]
-        self._s: _Wheels = [0.0, 0.0, 0.0, 0.0]  # measured slips
+        self._y_a = np.array(self._y)  # wheel y_i [m]
+        self._v_x: _Wheels = np.zeros(4)  # wheel-centre forward speeds [m/s]
+        self._s: _Wheels = np.zeros(4)  # measured slips
         self._dp: _Wheels = [0.0, 0.0, 0.0, 0.0]
         self._F_l: _Wheels = [0.0, 0.0, 0.0, 0.0]
         self._lower: _Wheels = [0.0, 0.0, 0.0, 0.0]
@@ -152,16 +153,11 @@ class StackBase:
     def _reset_layer(self) -> None:
         """Reset the layer below F* (subclasses)."""
 
-    def _wheel_kinematics(self, vx: float, yaw_rate: float, w: list[float]) -> None:
-        """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` and measured slips."""
-        R = self._R
-        ys = self._y
-        vxs = self._v_x
-        ss = self._s
-        for i in range(4):
-            v = vx - yaw_rate * ys[i]
-            vxs[i] = v
-            ss[i] = slip(v, R * w[i], SLIP_SPEED_FLOOR)  # Eq. 1 corrected
+    def _wheel_kinematics(self, vx: float, yaw_rate: float, w: NDArray[np.float64]) -> None:
+        """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` and measured slips (one
+        compiled call, :func:`~qprover.control.kernels.wheel_slips`)."""
+        wheel_slips(vx, yaw_rate, w, self._R, self._y_a, SLIP_SPEED_FLOOR, self._v_x,
+                    self._s)
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period."""
