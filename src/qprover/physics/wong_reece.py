@@ -27,7 +27,8 @@ of the sinkage).
 Parameter array
 ---------------
 :func:`wr_params` builds the flat float64 array that every kernel takes; its layout is
-given by the ``WR_*`` index constants below, used by the builder and the kernels alike.
+given by :class:`WRPrm` (a :class:`~qprover.compiled.Layout`; the ``WR_*`` names are
+the same rows), used by the builder and the kernels alike.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled import jit
+from ..compiled import Layout, jit
 
 __all__ = [
     "WR_A0",
@@ -61,6 +62,7 @@ __all__ = [
     "WR_STATUS_SUNK",
     "WR_TANPHI",
     "WR_TOL",
+    "WRPrm",
     "gauss_nodes",
     "wr_integrals",
     "wr_lateral_force",
@@ -70,22 +72,45 @@ __all__ = [
 ]
 
 # -- layout of the parameter array ---------------------------------------------------
-WR_R = 0  #: wheel radius R [m]
-WR_B = 1  #: wheel width b [m]
-WR_N = 2  #: sinkage exponent n [-]
-WR_KEQ = 3  #: k_eq = k_c / b + k_phi [N/m^(n+2)]
-WR_KRN = 4  #: k_eq R^n [N/m^2]: the stress scale
-WR_C = 5  #: cohesion c [Pa]
-WR_TANPHI = 6  #: tan(phi) [-]
-WR_K = 7  #: longitudinal shear modulus K [m]
-WR_A0 = 8  #: a0 of theta_m = (a0 + a1 s) theta1 [-]
-WR_A1 = 9  #: a1 [-]
-WR_LAMBDA = 10  #: rear ratio lambda, theta2 = -lambda theta1 [-]
-WR_KY = 11  #: lateral shear modulus K_y [m]
-WR_Q = 12  #: exponent q of the quadrature's power map [-]
-WR_TOL = 13  #: relative tolerance of the sinkage solve |W - Fn| <= tol Fn [-]
-WR_MAXIT = 14  #: iteration cap of the sinkage solve [-]
-WR_SIZE = 15  #: length of the array
+
+
+class WRPrm(Layout):
+    """The rows of the Wong-Reece parameter array (:func:`wr_params` fills them)."""
+
+    R = 0  # wheel radius R [m]
+    B = 1  # wheel width b [m]
+    N = 2  # sinkage exponent n [-]
+    KEQ = 3  # k_eq = k_c / b + k_phi [N/m^(n+2)]
+    KRN = 4  # k_eq R^n [N/m^2]: the stress scale
+    C = 5  # cohesion c [Pa]
+    TANPHI = 6  # tan(phi) [-]
+    K = 7  # longitudinal shear modulus K [m]
+    A0 = 8  # a0 of theta_m = (a0 + a1 s) theta1 [-]
+    A1 = 9  # a1 [-]
+    LAMBDA = 10  # rear ratio lambda, theta2 = -lambda theta1 [-]
+    KY = 11  # lateral shear modulus K_y [m]
+    Q = 12  # exponent q of the quadrature's power map [-]
+    TOL = 13  # relative tolerance of the sinkage solve |W - Fn| <= tol Fn [-]
+    MAXIT = 14  # iteration cap of the sinkage solve [-]
+
+
+# Flat names of the rows (the same integers), for callers that index by constant.
+WR_R = WRPrm.R
+WR_B = WRPrm.B
+WR_N = WRPrm.N
+WR_KEQ = WRPrm.KEQ
+WR_KRN = WRPrm.KRN
+WR_C = WRPrm.C
+WR_TANPHI = WRPrm.TANPHI
+WR_K = WRPrm.K
+WR_A0 = WRPrm.A0
+WR_A1 = WRPrm.A1
+WR_LAMBDA = WRPrm.LAMBDA
+WR_KY = WRPrm.KY
+WR_Q = WRPrm.Q
+WR_TOL = WRPrm.TOL
+WR_MAXIT = WRPrm.MAXIT
+WR_SIZE = len(WRPrm)  #: length of the array
 
 #: Gauss-Legendre nodes per interval (chosen by the convergence test, docs/wong-reece.md).
 WR_NODES = 8
@@ -172,24 +197,12 @@ def wr_params(
     ndarray
         ``(WR_SIZE,)`` float64, laid out by the ``WR_*`` constants.
     """
-    p = np.zeros(WR_SIZE)
     k_eq = k_c / b + k_phi
-    p[WR_R] = R
-    p[WR_B] = b
-    p[WR_N] = n
-    p[WR_KEQ] = k_eq
-    p[WR_KRN] = k_eq * R**n
-    p[WR_C] = c
-    p[WR_TANPHI] = math.tan(phi)
-    p[WR_K] = K
-    p[WR_A0] = a0
-    p[WR_A1] = a1
-    p[WR_LAMBDA] = rear_ratio
-    p[WR_KY] = K if K_y is None else K_y
-    p[WR_Q] = q
-    p[WR_TOL] = tol
-    p[WR_MAXIT] = maxit
-    return p
+    return WRPrm.pack(
+        r=R, b=b, n=n, keq=k_eq, krn=k_eq * R**n, c=c, tanphi=math.tan(phi), k=K, a0=a0,
+        a1=a1, **{"lambda": rear_ratio}, ky=K if K_y is None else K_y, q=q, tol=tol,
+        maxit=maxit,
+    )
 
 
 @jit
