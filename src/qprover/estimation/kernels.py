@@ -1,0 +1,456 @@
+"""The estimator's compiled kernels: the windowed wheel-spin and body equations, the
+moving-horizon fit and the slip table of a new contact.
+
+Every wheel-soil equation is a kernel of :mod:`qprover.physics` (Eq. 1 :func:`slip`,
+Eq. 5 :func:`janosi_traction` / :func:`shear_fraction`, its inverse
+:func:`invert_shear_fraction`); this module only integrates the measurements over
+windows and fits (``docs/estimation.md``).
+
+Array layouts (each row named once, :class:`~qprover.compiled.Layout`):
+
+``prm`` (:class:`EstPrm`)
+    the estimator's constants: rates, vehicle, noise levels, prior, bounds;
+``acc`` (:class:`EstAcc`)
+    the open window's sums and the current estimate with its covariance;
+``ring`` (horizon, :data:`RING_COLS`)
+    the closed windows of the horizon, one row each (:class:`RingCol`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..compiled import Layout, jit
+from ..physics import invert_shear_fraction, janosi_traction, shear_fraction, slip
+
+__all__ = ["EstAcc", "EstPrm", "RingCol", "accumulate", "slip_table_knots", "solve"]
+
+Array = NDArray[np.float64]
+
+
+class EstPrm(Layout):
+    """Constants of :func:`accumulate` and :func:`solve`."""
+
+    TC = 0  # control period [s]
+    WIN_N = 1  # samples per window [-]
+    R = 2  # wheel radius [m]
+    J = 3  # wheel spin inertia [kg m^2]
+    M = 4  # total mass [kg]
+    FLOOR = 5  # slip speed floor [m/s]
+    Y1 = 6  # wheel lateral positions y_i [m]
+    Y2 = 7
+    Y3 = 8
+    Y4 = 9
+    SIGN_SPEED = 10  # speed over which R_r changes side [m/s]
+    V_MIN = 11  # least wheel speed for a traction sample [m/s]
+    S_MIN = 12  # least |mean slip| for a traction sample [-]
+    SIGMA_W = 13  # encoder noise [rad/s]
+    SIGMA_V = 14  # Doppler noise [m/s]
+    SIGMA_MODEL = 15  # model noise of a window's mean traction [N]
+    FN = 16  # static normal load [N]
+    LNFM_LO = 17  # bounds of ln F_m [ln N]
+    LNFM_HI = 18
+    LNLAM_LO = 19  # bounds of ln(l/K)
+    LNLAM_HI = 20
+    RR_LO = 21  # bounds of R_r [N]
+    RR_HI = 22
+    LNFM0 = 23  # prior means
+    LNLAM0 = 24
+    RR0 = 25
+    SIG_LNFM0 = 26  # prior standard deviations (ln F_m, ln l/K, R_r [N])
+    SIG_LNLAM0 = 27
+    SIG_RR0 = 28
+    LM_ITERS = 29  # Levenberg-Marquardt iterations per solve
+    FROZEN = 30  # 1.0: never update the estimate
+    ARRIVAL = 31  # inflation of the previous estimate's covariance in the arrival cost
+
+
+class EstAcc(Layout):
+    """The open window and the estimate (:func:`accumulate` updates it in place)."""
+
+    T_PREV = 0  # time of the last sample [s] (NaN: none)
+    N = 1  # samples in the open window
+    U0 = 2  # forward speed at the window's start [m/s]
+    W0_1 = 3  # wheel speeds at the window's start [rad/s]
+    W0_2 = 4
+    W0_3 = 5
+    W0_4 = 6
+    TAU_1 = 7  # sums of the commanded torques [N m]
+    TAU_2 = 8
+    TAU_3 = 9
+    TAU_4 = 10
+    S_1 = 11  # sums of the measured slips [-]
+    S_2 = 12
+    S_3 = 13
+    S_4 = 14
+    SPD_1 = 15  # sums of max(|v_x,i|, |R omega_i|) [m/s]
+    SPD_2 = 16
+    SPD_3 = 17
+    SPD_4 = 18
+    RW = 19  # sum of r * vy [m/s^2]
+    SIG = 20  # sum of the mean travel sign of the four wheels [-]
+    LNFM = 21  # the estimate: ln F_m, ln(l/K), R_r [N]
+    LNLAM = 22
+    RR = 23
+    P11 = 24  # covariance of (ln F_m, ln l/K)
+    P12 = 25
+    P22 = 26
+    VRR = 27  # variance of R_r [N^2]
+    HEAD = 28  # next ring row
+    COUNT = 29  # rows filled
+    SOLVES = 30  # solves so far
+    NEW = 31  # 1.0 when the estimate moved since the flag was cleared
+    NDATA = 32  # traction samples in the last solve
+
+
+class RingCol(Layout):
+    """Columns of a ring row: one closed window."""
+
+    Y1 = 0  # mean traction of wheel i from the spin equation [N]
+    Y2 = 1
+    Y3 = 2
+    Y4 = 3
+    S1 = 4  # mean measured slip [-]
+    S2 = 5
+    S3 = 6
+    S4 = 7
+    V1 = 8  # mean wheel speed max(|v_x,i|, |R omega_i|) [m/s]
+    V2 = 9
+    V3 = 10
+    V4 = 11
+    T = 12  # window length [s]
+    YB = 13  # body equation: sum of F_t minus M du, integrated [N s]
+    SB = 14  # integral of the mean travel sign [s]
+
+
+RING_COLS = len(RingCol)
+
+
+@jit
+def _travel(v: float, sign_speed: float) -> float:
+    q = v / sign_speed
+    return 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+
+
+@jit
+def _start(acc: Array, vx: float, w: Array) -> None:
+    acc[EstAcc.N] = 0.0
+    acc[EstAcc.U0] = vx
+    for i in range(4):
+        acc[EstAcc.W0_1 + i] = w[i]
+        acc[EstAcc.TAU_1 + i] = 0.0
+        acc[EstAcc.S_1 + i] = 0.0
+        acc[EstAcc.SPD_1 + i] = 0.0
+    acc[EstAcc.RW] = 0.0
+    acc[EstAcc.SIG] = 0.0
+
+
+@jit
+def _close(prm: Array, acc: Array, ring: Array, vx: float, w: Array) -> bool:
+    """Close the open window at the sample (vx, w); store it if it carries excitation."""
+    n = acc[EstAcc.N]
+    if n < 1.0:
+        return False
+    Tc = prm[EstPrm.TC]
+    T = n * Tc
+    R = prm[EstPrm.R]
+    J = prm[EstPrm.J]
+    M = prm[EstPrm.M]
+    row = int(acc[EstAcc.HEAD])
+    useful = False
+    ysum = 0.0
+    for i in range(4):
+        # Wheel spin, integrated: int F_t dt = (int Gamma dt - J (w_end - w_start)) / R.
+        y = (acc[EstAcc.TAU_1 + i] * Tc - J * (w[i] - acc[EstAcc.W0_1 + i])) / R
+        ysum += y
+        sm = acc[EstAcc.S_1 + i] / n
+        vm = acc[EstAcc.SPD_1 + i] / n
+        ring[row, RingCol.Y1 + i] = y / T
+        ring[row, RingCol.S1 + i] = sm
+        ring[row, RingCol.V1 + i] = vm
+        if vm >= prm[EstPrm.V_MIN] and abs(sm) >= prm[EstPrm.S_MIN]:
+            useful = True
+    sb = acc[EstAcc.SIG] * Tc
+    # Body, integrated: M (du - int r vy dt) = int sum DP dt = int sum F_t dt - 4 R_r int sigma.
+    yb = ysum - M * (vx - acc[EstAcc.U0]) + M * acc[EstAcc.RW] * Tc
+    ring[row, RingCol.T] = T
+    ring[row, RingCol.YB] = yb
+    ring[row, RingCol.SB] = sb
+    if abs(sb) > 0.5 * T:
+        useful = True
+    if not useful:
+        return False  # no excitation: the window is not stored, the estimate holds
+    rows = ring.shape[0]
+    acc[EstAcc.HEAD] = float((row + 1) % rows)
+    if acc[EstAcc.COUNT] < rows:
+        acc[EstAcc.COUNT] += 1.0
+    return True
+
+
+@jit
+def solve(prm: Array, acc: Array, ring: Array) -> bool:
+    """Fit (ln F_m, ln l/K) by damped Gauss-Newton and R_r by linear least squares over
+    the stored windows, each with the prior as a regulariser; clip to the bounds.
+    Return True when the estimate was updated."""
+    count = int(acc[EstAcc.COUNT])
+    if count == 0:
+        return False
+    R = prm[EstPrm.R]
+    J = prm[EstPrm.J]
+    M = prm[EstPrm.M]
+    Tc = prm[EstPrm.TC]
+    sw = prm[EstPrm.SIGMA_W]
+    sv = prm[EstPrm.SIGMA_V]
+    sm2 = prm[EstPrm.SIGMA_MODEL] ** 2
+    floor = prm[EstPrm.FLOOR]
+    # -- R_r: linear, the Doppler noise telescopes over consecutive windows ---------------
+    num = 0.0
+    den = 0.0
+    tsum2 = 0.0
+    for k in range(count):
+        sb = ring[k, RingCol.SB]
+        T = ring[k, RingCol.T]
+        if abs(sb) > 0.5 * T:
+            num += ring[k, RingCol.YB] * sb / T
+            den += sb * sb / T
+            tsum2 += T * T
+    rr = acc[EstAcc.RR]
+    vrr = acc[EstAcc.VRR]
+    updated = False
+    if den > 0.0:
+        # var of sum YB: the end-point speeds (2 M^2 sv^2), the encoders, the model
+        var_yb = 2.0 * (M * sv) ** 2 + 8.0 * (J * sw / R) ** 2 + 4.0 * sm2 * tsum2
+        var_d = var_yb / (16.0 * den * den)
+        rd = num / (4.0 * den)
+        s0 = prm[EstPrm.SIG_RR0]
+        w0 = 1.0 / (s0 * s0)
+        wd = 1.0 / var_d
+        r_new = (rd * wd + prm[EstPrm.RR0] * w0) / (wd + w0)
+        v_new = 1.0 / (wd + w0)
+        if math.isfinite(r_new) and math.isfinite(v_new):
+            rr = min(max(r_new, prm[EstPrm.RR_LO]), prm[EstPrm.RR_HI])
+            vrr = v_new
+            updated = True
+    # -- traction: ln F_m, ln l/K by Levenberg-Marquardt, warm-started ------------------
+    # Arrival cost: the previous estimate with its covariance inflated by ARRIVAL, its
+    # information never below the prior's (so a direction the data stop exciting is
+    # held where it was, not pulled back to the prior, and its band widens at most to
+    # the prior's).
+    a = acc[EstAcc.LNFM]
+    b = acc[EstAcc.LNLAM]
+    a0 = a
+    b0 = b
+    q11, q12, q22 = _arrival(acc[EstAcc.P11], acc[EstAcc.P12], acc[EstAcc.P22],
+                             prm[EstPrm.ARRIVAL], 1.0 / prm[EstPrm.SIG_LNFM0] ** 2,
+                             1.0 / prm[EstPrm.SIG_LNLAM0] ** 2)
+    nmax = 4 * count
+    yv = np.empty(nmax)
+    sv_ = np.empty(nmax)
+    wv = np.empty(nmax)
+    nd = 0
+    fm = math.exp(a)
+    lam = math.exp(b)
+    for k in range(count):
+        T = ring[k, RingCol.T]
+        nk = T / Tc
+        var_y = 2.0 * (J * sw / (R * T)) ** 2 + sm2
+        for i in range(4):
+            s = ring[k, RingCol.S1 + i]
+            v = ring[k, RingCol.V1 + i]
+            if v >= prm[EstPrm.V_MIN] and abs(s) >= prm[EstPrm.S_MIN]:
+                slope = janosi_traction(s, fm, lam)[1]
+                ss = math.sqrt(sv * sv + (R * sw) ** 2) / max(v, floor) / math.sqrt(nk)
+                yv[nd] = ring[k, RingCol.Y1 + i]
+                sv_[nd] = s
+                wv[nd] = 1.0 / (var_y + (slope * ss) ** 2)
+                nd += 1
+    acc[EstAcc.NDATA] = float(nd)
+    if nd >= 3:
+        mu = -1.0
+        cost = _cost(a, b, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
+        h11 = 0.0
+        h12 = 0.0
+        h22 = 0.0
+        for _ in range(int(prm[EstPrm.LM_ITERS])):
+            fm = math.exp(a)
+            lam = math.exp(b)
+            g1 = q11 * (a - a0) + q12 * (b - b0)
+            g2 = q12 * (a - a0) + q22 * (b - b0)
+            h11 = q11
+            h12 = q12
+            h22 = q22
+            for j in range(nd):
+                s = sv_[j]
+                sg = 1.0 if s >= 0.0 else -1.0
+                x = abs(s) * lam
+                g, gd = shear_fraction(x)
+                r = yv[j] - sg * fm * g
+                ja = -sg * fm * g
+                jb = -sg * fm * gd * x
+                wj = wv[j]
+                g1 += wj * ja * r
+                g2 += wj * jb * r
+                h11 += wj * ja * ja
+                h12 += wj * ja * jb
+                h22 += wj * jb * jb
+            if mu < 0.0:
+                mu = 1e-3 * (h11 + h22)
+            accepted = False
+            for _try in range(8):
+                d11 = h11 + mu
+                d22 = h22 + mu
+                det = d11 * d22 - h12 * h12
+                if not det > 0.0:
+                    mu *= 10.0
+                    continue
+                da = -(d22 * g1 - h12 * g2) / det
+                db = -(d11 * g2 - h12 * g1) / det
+                an = min(max(a + da, prm[EstPrm.LNFM_LO]), prm[EstPrm.LNFM_HI])
+                bn = min(max(b + db, prm[EstPrm.LNLAM_LO]), prm[EstPrm.LNLAM_HI])
+                cn = _cost(an, bn, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
+                if cn <= cost:
+                    a, b, cost = an, bn, cn
+                    mu = max(mu * 0.3, 1e-12)
+                    accepted = True
+                    break
+                mu *= 10.0
+            if not accepted:
+                break
+        det = h11 * h22 - h12 * h12
+        if det > 0.0 and math.isfinite(a) and math.isfinite(b):
+            # chi^2 of the data per degree of freedom scales the covariance (>= 1)
+            da = a - a0
+            db = b - b0
+            chi = cost - (q11 * da * da + 2.0 * q12 * da * db + q22 * db * db)
+            scale = max(1.0, chi / max(nd - 2, 1))
+            acc[EstAcc.LNFM] = a
+            acc[EstAcc.LNLAM] = b
+            acc[EstAcc.P11] = scale * h22 / det
+            acc[EstAcc.P12] = -scale * h12 / det
+            acc[EstAcc.P22] = scale * h11 / det
+            updated = True
+    if updated:
+        acc[EstAcc.RR] = rr
+        acc[EstAcc.VRR] = vrr
+        acc[EstAcc.SOLVES] += 1.0
+        acc[EstAcc.NEW] = 1.0
+    return updated
+
+
+@jit
+def _arrival(p11: float, p12: float, p22: float, kappa: float, i1: float,
+             i2: float) -> tuple[float, float, float]:
+    """Information matrix of the arrival cost: inv(kappa P), each eigenvalue at least
+    min(i1, i2) (the prior's information)."""
+    det = p11 * p22 - p12 * p12
+    if not det > 0.0:
+        return i1, 0.0, i2
+    h11 = p22 / (det * kappa)
+    h12 = -p12 / (det * kappa)
+    h22 = p11 / (det * kappa)
+    lo = i1 if i1 < i2 else i2
+    m = 0.5 * (h11 + h22)
+    d = math.sqrt(0.25 * (h11 - h22) ** 2 + h12 * h12)
+    l1 = m + d
+    l2 = m - d
+    if l2 >= lo:
+        return h11, h12, h22
+    if d == 0.0:
+        return lo if h11 < lo else h11, 0.0, lo if h22 < lo else h22
+    # clamp the eigenvalues from below; v = (e1, e2) the eigenvector of l2
+    e1 = h12
+    e2 = l2 - h11
+    if abs(e1) + abs(e2) < 1e-300 or abs(e2) < 1e-12 * abs(l2):
+        e1 = l2 - h22
+        e2 = h12
+    nrm = math.sqrt(e1 * e1 + e2 * e2)
+    if nrm > 0.0:
+        e1 /= nrm
+        e2 /= nrm
+    else:
+        e1, e2 = 1.0, 0.0
+    l1 = l1 if l1 > lo else lo
+    l2 = lo
+    # H = l1 u u^T + l2 v v^T with v = (e1, e2), u = (e2, -e1)
+    return (l1 * e2 * e2 + l2 * e1 * e1, -l1 * e2 * e1 + l2 * e1 * e2,
+            l1 * e1 * e1 + l2 * e2 * e2)
+
+
+@jit
+def _cost(a: float, b: float, yv: Array, sv: Array, wv: Array, nd: int, a0: float,
+          b0: float, q11: float, q12: float, q22: float) -> float:
+    fm = math.exp(a)
+    lam = math.exp(b)
+    da = a - a0
+    db = b - b0
+    c = q11 * da * da + 2.0 * q12 * da * db + q22 * db * db
+    for j in range(nd):
+        s = sv[j]
+        r = yv[j] - janosi_traction(s, fm, lam)[0]
+        c += wv[j] * r * r
+    return c
+
+
+@jit
+def accumulate(prm: Array, acc: Array, ring: Array, t: float, vx: float, vy: float,
+               r: float, w: Array, tau: Array) -> int:
+    """One control sample: the measurement (t, vx, vy, r, w) and the torques ``tau``
+    commanded for the coming period. Return -1 for a non-finite input (nothing
+    changed), 1 when a window closed and the estimate was updated, else 0."""
+    ok = math.isfinite(t) and math.isfinite(vx) and math.isfinite(vy) and math.isfinite(r)
+    for i in range(4):
+        ok = ok and math.isfinite(w[i]) and math.isfinite(tau[i])
+    if not ok:
+        return -1
+    Tc = prm[EstPrm.TC]
+    tp = acc[EstAcc.T_PREV]
+    code = 0
+    if not (tp == tp and abs(t - tp - Tc) <= 0.5 * Tc):
+        _start(acc, vx, w)  # first sample, or a gap in time: a fresh window
+    elif acc[EstAcc.N] >= prm[EstPrm.WIN_N]:
+        if _close(prm, acc, ring, vx, w) and prm[EstPrm.FROZEN] == 0.0:
+            if solve(prm, acc, ring):
+                code = 1
+        _start(acc, vx, w)
+    R = prm[EstPrm.R]
+    floor = prm[EstPrm.FLOOR]
+    ss = prm[EstPrm.SIGN_SPEED]
+    sig = 0.0
+    for i in range(4):
+        v = vx - r * prm[EstPrm.Y1 + i]  # wheel-centre forward speed [m/s]
+        rw = R * w[i]
+        acc[EstAcc.TAU_1 + i] += tau[i]
+        acc[EstAcc.S_1 + i] += slip(v, rw, floor)  # Eq. 1 corrected
+        av = abs(v)
+        arw = abs(rw)
+        acc[EstAcc.SPD_1 + i] += av if av > arw else arw
+        sig += _travel(v, ss)
+    acc[EstAcc.SIG] += 0.25 * sig
+    acc[EstAcc.RW] += r * vy
+    acc[EstAcc.N] += 1.0
+    acc[EstAcc.T_PREV] = t
+    return code
+
+
+@jit
+def slip_table_knots(F_m: float, l_over_K: float, knots_s: Array, knots_ds: Array) -> float:
+    """Fill the knots of :class:`~qprover.control.traction.SlipTable` for the contact
+    (F_m [N], l/K) in place, as its constructor does; return F_tmax [N]."""
+    f_max = janosi_traction(1.0, F_m, l_over_K)[0]
+    pieces = knots_s.shape[0] - 1
+    h = f_max / pieces
+    for i in range(pieces + 1):
+        if i == pieces:
+            s = 1.0
+        else:
+            a = i * h
+            if a >= f_max:
+                s = 1.0
+            else:
+                s = invert_shear_fraction(a / F_m, l_over_K) / l_over_K
+        knots_s[i] = s
+        knots_ds[i] = h / janosi_traction(s, F_m, l_over_K)[1]
+    return f_max

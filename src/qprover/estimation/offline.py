@@ -1,0 +1,179 @@
+"""Offline batch fit of a whole log: the estimator's oracle, and a tool for logs.
+
+:func:`fit_log` integrates the log into the same windows as the online
+:class:`~qprover.estimation.SoilEstimator` (one horizon covering the whole log), then
+fits (ln F_m, ln l/K) with :func:`scipy.optimize.least_squares` (trust-region
+reflective, bounded, no prior unless ``prior_weight`` > 0) and R_r by linear least squares
+on the body equation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from ..errors import ParameterError
+from ..measurement import Measurement
+from ..physics import janosi_traction
+from ..terramechanics import Soil
+from ..vehicle import VehicleParams
+from .estimator import SoilEstimator
+from .kernels import RingCol
+from .mapping import Contact, soil_from_contact
+
+__all__ = ["FitResult", "fit_log"]
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The batch fit of a log.
+
+    Attributes
+    ----------
+    contact : Contact
+        F_m [N], l/K and R_r [N] at the static load.
+    soil : Soil
+        The soil that has that contact, the rest held at the prior.
+    covariance : ndarray (2, 2)
+        Covariance of (ln F_m, ln l/K).
+    R_r_std : float
+        Standard deviation of R_r [N].
+    samples : int
+        Traction samples (wheel-windows) fitted.
+    cost : float
+        Final weighted cost (half the sum of squares).
+    """
+
+    contact: Contact
+    soil: Soil
+    covariance: NDArray[np.float64]
+    R_r_std: float
+    samples: int
+    cost: float
+
+
+def _column(log: Any, name: str) -> NDArray[np.float64]:
+    try:
+        return np.asarray(log[name], dtype=float)
+    except (KeyError, IndexError):
+        raise ParameterError(f"fit_log: the log has no column {name!r}") from None
+
+
+def fit_log(
+    log: Any,
+    vehicle: VehicleParams,
+    prior: Soil,
+    *,
+    prior_weight: float = 0.0,
+    **options: Any,
+) -> FitResult:
+    """Fit the contact to a whole closed-loop log.
+
+    Parameters
+    ----------
+    log : RunResult, pandas.DataFrame or mapping of columns
+        With the columns ``t``, ``meas_vx``, ``meas_vy``, ``meas_yaw_rate``,
+        ``meas_omega_1..4`` and ``torque_1..4`` (a ``planar_sim`` log).
+    vehicle : VehicleParams
+        The rover.
+    prior : Soil
+        The starting point and what is held (n, ratios).
+    prior_weight : float
+        Weight of the prior's regulariser relative to the online estimator's (0: none).
+    **options
+        Options of :class:`SoilEstimator` for the windowing and the weights
+        (``window_s``, ``v_min``, ``s_min``, noise levels).
+
+    Returns
+    -------
+    FitResult
+    """
+    t = _column(log, "t")
+    n = t.size
+    if n < 2 or not isinstance(log, Mapping | object):
+        raise ParameterError("fit_log: the log has fewer than two rows")
+    vx, vy, r = (_column(log, c) for c in ("meas_vx", "meas_vy", "meas_yaw_rate"))
+    w = np.column_stack([_column(log, f"meas_omega_{i}") for i in range(1, 5)])
+    tq = np.column_stack([_column(log, f"torque_{i}") for i in range(1, 5)])
+    rate = 1.0 / float(np.median(np.diff(t)))
+    window = float(options.get("window_s", 0.05))
+    horizon = (t[-1] - t[0]) + 2.0 * window
+    est = SoilEstimator(vehicle, prior, rate_hz=rate, horizon_s=max(horizon, window),
+                        frozen=True, **options)
+    for k in range(n):
+        m = Measurement(t=float(t[k]), x=0.0, y=0.0, psi=0.0, vx=float(vx[k]),
+                        vy=float(vy[k]), yaw_rate=float(r[k]), wheel_speeds=w[k])
+        est.update(float(t[k]), m, np.ascontiguousarray(tq[k]))
+    rows = est._ring[: est.windows]
+    prm = est._prm
+    c0 = est.prior_contact
+    Tc = 1.0 / rate
+    R, J = vehicle.radius, vehicle.J
+    # R_r: linear least squares on the body equation
+    sb = rows[:, RingCol.SB]
+    T = rows[:, RingCol.T]
+    move = np.abs(sb) > 0.5 * T
+    if np.any(move):
+        num = float(np.sum(rows[move, RingCol.YB] * sb[move] / T[move]))
+        den = float(np.sum(sb[move] ** 2 / T[move]))
+        R_r = num / (4.0 * den)
+        var_yb = 2.0 * (vehicle.total_mass * est.doppler_sigma) ** 2
+        R_r_std = math.sqrt(var_yb) / (4.0 * den)
+    else:
+        R_r, R_r_std = c0.R_r, est.prior_sigma * c0.R_r
+    lo, hi = est.bounds["R_r"]
+    R_r = min(max(R_r, lo), hi)
+    # traction: every (window, wheel) with excitation
+    s = rows[:, RingCol.S1:RingCol.S1 + 4].ravel()
+    v = rows[:, RingCol.V1:RingCol.V1 + 4].ravel()
+    y = rows[:, RingCol.Y1:RingCol.Y1 + 4].ravel()
+    Tw = np.repeat(T, 4)
+    ok = (v >= est.v_min) & (np.abs(s) >= est.s_min)
+    s, v, y, Tw = s[ok], v[ok], y[ok], Tw[ok]
+    if s.size < 3:
+        soil = soil_from_contact(prior, vehicle, Contact(c0.F_m, c0.l_over_K, R_r))
+        return FitResult(Contact(c0.F_m, c0.l_over_K, R_r), soil,
+                         np.diag([est.prior_sigma ** 2] * 2), R_r_std, int(s.size), math.nan)
+    sig_s = math.hypot(est.doppler_sigma, R * est.encoder_sigma) / np.maximum(
+        v, prm[1] * 0 + 0.05) / np.sqrt(Tw / Tc)
+    var_y = 2.0 * (J * est.encoder_sigma / (R * Tw)) ** 2 + est.model_sigma ** 2
+    p0 = np.array([math.log(c0.F_m), math.log(c0.l_over_K)])
+    pw = math.sqrt(prior_weight) / est.prior_sigma
+
+    def model(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        fm, lam = math.exp(p[0]), math.exp(p[1])
+        f = np.array([janosi_traction(float(si), fm, lam)[0] for si in s])
+        d = np.array([janosi_traction(float(si), fm, lam)[1] for si in s])
+        return f, d
+
+    _, slope = model(p0)
+    sw = 1.0 / np.sqrt(var_y + (slope * sig_s) ** 2)
+
+    def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        f, _ = model(p)
+        out = (y - f) * sw
+        if pw > 0.0:
+            out = np.concatenate([out, pw * (p - p0)])
+        return out
+
+    lb = [math.log(est.bounds["F_m"][0]), math.log(est.bounds["l_over_K"][0])]
+    ub = [math.log(est.bounds["F_m"][1]), math.log(est.bounds["l_over_K"][1])]
+    sol = least_squares(resid, np.clip(p0, lb, ub), bounds=(lb, ub), method="trf",
+                        x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    Jm = sol.jac
+    dof = max(s.size - 2, 1)
+    scale = max(1.0, 2.0 * sol.cost / dof)
+    try:
+        cov = np.linalg.inv(Jm.T @ Jm) * scale
+    except np.linalg.LinAlgError:
+        cov = np.full((2, 2), math.inf)
+    contact = Contact(F_m=math.exp(sol.x[0]), l_over_K=math.exp(sol.x[1]), R_r=R_r)
+    return FitResult(contact=contact, soil=soil_from_contact(prior, vehicle, contact),
+                     covariance=cov, R_r_std=R_r_std, samples=int(s.size),
+                     cost=float(sol.cost))
