@@ -52,7 +52,7 @@ def test_slip_partials_match_a_finite_difference(v: float, rw: float, f: float) 
     margin = 10 * h
     a, b = abs(rw), abs(v)
     if (abs(a - b) < margin or abs(max(a, b) - f) < margin or abs(abs(s) - 1.0) < 1e-6
-            or min(a, b) < margin and max(a, b) < f + margin):
+            or (min(a, b) < margin and max(a, b) < f + margin)):
         return
     d_rw = (physics.slip(v, rw + h, f) - physics.slip(v, rw - h, f)) / (2 * h)
     d_v = (physics.slip(v + h, rw, f) - physics.slip(v - h, rw, f)) / (2 * h)
