@@ -49,6 +49,7 @@ def _out(out: str | None, command: str) -> Path:
 
 _OUT_HELP = "Output folder."
 _QUIET_HELP = "No progress display."
+_NO_PROGRESS = typer.Option(False, "--no-progress", "--quiet", "-q", help=_QUIET_HELP)
 
 
 @app.command()
@@ -74,19 +75,27 @@ def main() -> None:  # pragma: no cover - console entry point
 
 _SET_HELP = "Override a scenario key: key.path=value (TOML value). Repeatable."
 
+# The parameters that several commands share (one typer declaration each).
+_SCENARIO = typer.Argument(..., help="Built-in scenario name or path to a TOML file.")
+_SET = typer.Option([], "--set", help=_SET_HELP)
+_OUT = typer.Option(..., "--out", "-o", help=_OUT_HELP)
+_CSV = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet.")
+_NO_FIGURES = typer.Option(False, "--no-figures", help="Skip the figures.")
+_QUIET = typer.Option(False, "--quiet", "-q", help="No progress bar.")
+
 
 @app.command()
 def run(
-    scenario: str = typer.Argument(..., help="Built-in scenario name or path to a TOML file."),
+    scenario: str = _SCENARIO,
     controller: str | None = typer.Option(
         None, "--controller", "-c",
         help="Stack: baseline, model-based/pinv, model-based/closed-form, model-based/qp, "
              "model-based/qp-exact (default: the scenario's)."),
-    set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
-    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
-    csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
-    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    set_: list[str] = _SET,
+    out: str = _OUT,
+    csv: bool = _CSV,
+    no_figures: bool = _NO_FIGURES,
+    quiet: bool = _QUIET,
 ) -> None:
     """Run one controller stack on a scenario: log, metrics and figures."""
     out = _out(out, "run")  # type: ignore[assignment]
@@ -98,14 +107,14 @@ def run(
 
 @app.command()
 def compare(
-    scenario: str = typer.Argument(..., help="Built-in scenario name or path to a TOML file."),
+    scenario: str = _SCENARIO,
     controllers: str | None = typer.Option(
         None, "--controllers", help="Comma-separated stacks (default: every stack)."),
-    set_: list[str] = typer.Option([], "--set", help=_SET_HELP),
-    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
-    csv: bool = typer.Option(False, "--csv", help="Write log.csv instead of log.parquet."),
-    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    set_: list[str] = _SET,
+    out: str = _OUT,
+    csv: bool = _CSV,
+    no_figures: bool = _NO_FIGURES,
+    quiet: bool = _QUIET,
 ) -> None:
     """Run several stacks on one scenario: a metrics table, comparison.json, overlays."""
     out = _out(out, "compare")  # type: ignore[assignment]
@@ -145,10 +154,9 @@ app.add_typer(analyze_app, name="analyze")
 def analyze_slip_loop(
     soil: str = typer.Option("paper-dry-sand", help="Soil preset of the linearised loop."),
     rate_hz: float = typer.Option(1000.0, help="Control rate of the sample-and-hold [Hz]."),
-    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
+    out: str = _OUT,
     no_figures: bool = typer.Option(False, "--no-figures", help="Only margins.json."),
-    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
-                                     help=_QUIET_HELP),
+    no_progress: bool = _NO_PROGRESS,
 ) -> None:
     """Margins of the slip PI (Table I and Fig. 10 gains), loop-shaped gains, figures."""
     outp = _out(out, "analyze slip-loop")
@@ -208,11 +216,10 @@ def analyze_stability_map(
 
 @analyze_app.command("fig10")
 def analyze_fig10(
-    out: str = typer.Option(..., "--out", "-o", help=_OUT_HELP),
+    out: str = _OUT,
     soil: str = typer.Option("paper-dry-sand", help="Soil preset."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figure."),
-    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
-                                     help=_QUIET_HELP),
+    no_progress: bool = _NO_PROGRESS,
 ) -> None:
     """Fig. 10: one-wheel slip step response from rest (s* = 0.8, Kp = Ki = 100)."""
     outp = _out(out, "analyze fig10")

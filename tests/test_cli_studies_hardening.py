@@ -8,12 +8,12 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from stability_specs import write_spec
 from typer.testing import CliRunner
 
 import qprover
@@ -21,29 +21,6 @@ from analysis import stability_map as sm
 from analysis.cli import app
 
 runner = CliRunner()
-
-CHEAP = textwrap.dedent("""\
-    name = "cheap"
-    base = "paper-right-bend"
-    overrides = ["reference.clothoid_length=0.1", "reference.angle=0.6",
-                 "reference.accel=2.0"{extra}]
-    stacks = ["model-based/pinv"]
-    soils = ["paper-dry-sand"]
-
-    [grid]
-    cruise_speed = [1.0, 1.5, 2.0]
-    radius = [0.5, 1.0, 1.5]
-
-    [duration]
-    after_bend_s = 1.5
-    """)
-
-
-def _spec(tmp_path: Path, extra: str = "") -> Path:
-    p = tmp_path / "spec.toml"
-    p.write_text(CHEAP.format(extra=extra))
-    return p
-
 
 def _text(res) -> str:
     out = res.output
@@ -74,7 +51,7 @@ def test_version_prints_and_exits_0() -> None:
 
 
 def _commands(tmp_path: Path) -> dict[str, list[str]]:
-    spec = _spec(tmp_path)
+    spec = write_spec(tmp_path)
     return {
         "run": ["run", "circle"],
         "compare": ["compare", "circle", "--controllers", "baseline"],
@@ -121,7 +98,7 @@ def test_new_nested_out_is_created(tmp_path: Path) -> None:
 
 
 def test_bad_override_fails_before_any_run(tmp_path: Path) -> None:
-    spec = _spec(tmp_path, extra=', "controller.gains.k_f=-1"')
+    spec = write_spec(tmp_path, extra=', "controller.gains.k_f=-1"')
     out = tmp_path / "out"
     res = runner.invoke(app, ["analyze", "stability-map", str(spec), "--out", str(out),
                               "--workers", "1", "--no-progress"])
@@ -135,7 +112,7 @@ def test_bad_override_fails_before_any_run(tmp_path: Path) -> None:
 
 
 def test_unreachable_scheduler_exit_2_and_nothing_left(tmp_path: Path) -> None:
-    spec = _spec(tmp_path)
+    spec = write_spec(tmp_path)
     out = tmp_path / "out"
     t0 = time.perf_counter()
     res = runner.invoke(app, ["analyze", "stability-map", str(spec), "--out", str(out),
@@ -153,7 +130,7 @@ def test_unreachable_scheduler_exit_2_and_nothing_left(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path: Path) -> None:
-    spec = _spec(tmp_path)
+    spec = write_spec(tmp_path)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "analysis.stability_map", str(spec), "--out", str(out),
            "--workers", "2", "--no-progress", "--no-figures"]
@@ -187,24 +164,21 @@ def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path: Path) -> None:
 # --- item 14: progress ---------------------------------------------------------------------
 
 
-def test_fig10_shows_progress_unless_quiet(tmp_path: Path) -> None:
-    res = runner.invoke(app, ["analyze", "fig10", "--out", str(tmp_path / "a"),
+@pytest.mark.parametrize(
+    ("command", "banner", "quiet"),
+    [
+        ("fig10", "Fig. 10 study", "-q"),
+        pytest.param("slip-loop", "slip-loop study", "--no-progress", marks=pytest.mark.slow),
+    ],
+)
+def test_study_shows_progress_unless_quiet(
+    tmp_path: Path, command: str, banner: str, quiet: str
+) -> None:
+    res = runner.invoke(app, ["analyze", command, "--out", str(tmp_path / "a"),
                               "--no-figures"])
     assert res.exit_code == 0, _text(res)
-    assert "Fig. 10 study" in _text(res)
-    res = runner.invoke(app, ["analyze", "fig10", "--out", str(tmp_path / "b"),
-                              "--no-figures", "-q"])
+    assert banner in _text(res)
+    res = runner.invoke(app, ["analyze", command, "--out", str(tmp_path / "b"),
+                              "--no-figures", quiet])
     assert res.exit_code == 0, _text(res)
-    assert "Fig. 10 study" not in _text(res)
-
-
-@pytest.mark.slow
-def test_slip_loop_shows_progress_unless_quiet(tmp_path: Path) -> None:
-    res = runner.invoke(app, ["analyze", "slip-loop", "--out", str(tmp_path / "a"),
-                              "--no-figures"])
-    assert res.exit_code == 0, _text(res)
-    assert "slip-loop study" in _text(res)
-    res = runner.invoke(app, ["analyze", "slip-loop", "--out", str(tmp_path / "b"),
-                              "--no-figures", "--no-progress"])
-    assert res.exit_code == 0, _text(res)
-    assert "slip-loop study" not in _text(res)
+    assert banner not in _text(res)

@@ -8,43 +8,19 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from stability_specs import cheap_spec, write_spec
 
 from analysis import stability_map as sm
 from planar_sim.runner import run_scenario
 from planar_sim.scenario import ScenarioError, parse_scenario
 from qprover.errors import ParameterError
 from qprover.trajectory import RightBend
-
-# A cheap bend: 0.1 m clothoids, a 0.6 rad turn, 2 m/s^2 ramp, 1.5 s after the bend.
-CHEAP = textwrap.dedent("""\
-    name = "cheap"
-    base = "paper-right-bend"
-    overrides = ["reference.clothoid_length=0.1", "reference.angle=0.6",
-                 "reference.accel=2.0"]
-    stacks = ["model-based/pinv"]
-    soils = ["paper-dry-sand"]
-
-    [grid]
-    cruise_speed = [1.0, 1.5, 2.0]
-    radius = [0.5, 1.0, 1.5]
-
-    [duration]
-    after_bend_s = {after}
-    """)
-
-
-def _spec(tmp_path: Path, text: str | None = None, after: float = 1.5) -> Path:
-    p = tmp_path / "spec.toml"
-    p.write_text(text if text is not None else CHEAP.format(after=after))
-    return p
-
 
 # --- SPEC ------------------------------------------------------------------------------
 
@@ -61,9 +37,9 @@ def test_example_spec_loads_and_spans_the_issue_grid():
 
 
 def test_linspace_axis(tmp_path):
-    text = CHEAP.format(after=1.0).replace(
+    text = cheap_spec(after=1.0).replace(
         "cruise_speed = [1.0, 1.5, 2.0]", "cruise_speed = {start = 0.5, stop = 3.0, num = 6}")
-    spec, _, _ = sm.load_spec(_spec(tmp_path, text))
+    spec, _, _ = sm.load_spec(write_spec(tmp_path, text))
     assert spec.grid.axis("cruise_speed") == [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 
 
@@ -83,17 +59,17 @@ def test_linspace_axis(tmp_path):
     ],
 )
 def test_bad_spec_is_rejected_with_the_key(tmp_path, old, new, match):
-    text = CHEAP.format(after=1.0)
+    text = cheap_spec(after=1.0)
     assert old in text
     with pytest.raises(ScenarioError, match=match):
-        sm.load_spec(_spec(tmp_path, text.replace(old, new)))
+        sm.load_spec(write_spec(tmp_path, text.replace(old, new)))
 
 
 def test_bad_grid_point_names_the_point(tmp_path):
     # clothoid 0.3 m on a 0.1 m radius needs more than the 0.6 rad turn
-    text = CHEAP.format(after=1.0).replace("reference.clothoid_length=0.1",
+    text = cheap_spec(after=1.0).replace("reference.clothoid_length=0.1",
                                            "reference.clothoid_length=0.3")
-    spec, base, src = sm.load_spec(_spec(tmp_path, text.replace("[0.5, 1.0, 1.5]",
+    spec, base, src = sm.load_spec(write_spec(tmp_path, text.replace("[0.5, 1.0, 1.5]",
                                                                   "[0.1, 1.0]")))
     with pytest.raises(ScenarioError, match=r"radius = 0\.1 m.*angle"):
         sm.build_tasks(spec, base, src)
@@ -105,7 +81,7 @@ def test_relative_base_path_is_read_next_to_the_spec(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "mybase.toml").write_text(
         builtin_text("paper-right-bend").replace("seed = 0", "seed = 7"))
-    text = CHEAP.format(after=1.0).replace('base = "paper-right-bend"', 'base = "mybase.toml"')
+    text = cheap_spec(after=1.0).replace('base = "paper-right-bend"', 'base = "mybase.toml"')
     p = tmp_path / "sub" / "spec.toml"
     p.write_text(text)
     _, base, src = sm.load_spec(p)
@@ -117,7 +93,7 @@ def test_relative_base_path_is_read_next_to_the_spec(tmp_path):
 
 @pytest.fixture(scope="module")
 def cheap_tasks(tmp_path_factory):
-    p = _spec(tmp_path_factory.mktemp("spec"), after=1.5)
+    p = write_spec(tmp_path_factory.mktemp("spec"), after=1.5)
     spec, base, src = sm.load_spec(p)
     return spec, base, sm.build_tasks(spec, base, src)
 
@@ -238,7 +214,7 @@ def test_heatmap_draws_stable_unstable_and_error_cells(cheap_tasks):
 
 def test_main_rejects_bad_input_before_running(tmp_path, capsys):
     assert sm.main(tmp_path / "none.toml", tmp_path / "out") == 2
-    p = _spec(tmp_path)
+    p = write_spec(tmp_path)
     assert sm.main(p, tmp_path / "out", workers=0, progress=False) == 2
     assert sm.main(p, tmp_path / "out", scheduler="tcp://127.0.0.1:1", workers=2,
                    progress=False) == 2
@@ -263,7 +239,7 @@ def test_killed_map_completes_on_rerun_without_missing_or_duplicate_rows(tmp_pat
     the first results are on disk, then re-run on a cluster given by --scheduler."""
     from distributed import LocalCluster
 
-    spec = _spec(tmp_path, after=1.5)
+    spec = write_spec(tmp_path, after=1.5)
     out = tmp_path / "out"
     runs = out / "runs"
     cmd = [sys.executable, "-m", "analysis.stability_map", str(spec), "--out",
