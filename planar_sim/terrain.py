@@ -26,13 +26,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from qprover.errors import ParameterError
 from qprover.terramechanics import Soil
 from qprover.validation import check_finite
 
 __all__ = ["Polygon", "Rectangle", "Shape", "SoilPatch", "Terrain"]
+
+
+def _items(owner: str, name: str, value: Any, expected: str) -> tuple[Any, ...]:
+    """``tuple(value)``; a :class:`ParameterError` naming ``owner.name`` and ``expected``
+    when ``value`` is not iterable."""
+    try:
+        return tuple(value)
+    except TypeError:
+        raise ParameterError(f"{owner}.{name} = {value!r}: expected {expected}") from None
 
 
 @runtime_checkable
@@ -115,12 +124,7 @@ class Polygon:
 
     def __post_init__(self) -> None:
         pts: list[tuple[float, float]] = []
-        try:
-            raw = list(self.vertices)
-        except TypeError:
-            raise ParameterError(
-                f"Polygon.vertices = {self.vertices!r}: expected a sequence of (x, y) pairs [m]"
-            ) from None
+        raw = _items("Polygon", "vertices", self.vertices, "a sequence of (x, y) pairs [m]")
         for k, v in enumerate(raw):
             try:
                 vx, vy = v
@@ -221,12 +225,7 @@ class Terrain:
             raise ParameterError(
                 f"Terrain.default = {self.default!r}: expected a qprover.terramechanics.Soil"
             )
-        try:
-            pts = tuple(self.patches)
-        except TypeError:
-            raise ParameterError(
-                f"Terrain.patches = {self.patches!r}: expected a sequence of SoilPatch"
-            ) from None
+        pts = _items("Terrain", "patches", self.patches, "a sequence of SoilPatch")
         for k, p in enumerate(pts):
             if not isinstance(p, SoilPatch):
                 raise ParameterError(f"Terrain.patches[{k}] = {p!r}: expected a SoilPatch")
