@@ -22,12 +22,10 @@ __all__ = ["Circle", "CircleParams"]
 
 @dataclass(frozen=True)
 class CircleParams(SpeedLawParams):
-    """A circle.
+    """A circle (speed fields: :class:`SpeedLawParams`).
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius [m]; at least 0.5 m so that one lap is much longer than the projector's
         1.5 m look-ahead window.

@@ -29,12 +29,10 @@ __all__ = ["FigureEight", "FigureEightParams"]
 
 @dataclass(frozen=True)
 class FigureEightParams(SpeedLawParams):
-    """A figure-eight.
+    """A figure-eight (speed fields: :class:`SpeedLawParams`).
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius r of both circles [m], ``r >= 0.5``.
     centre_distance : float

@@ -40,12 +40,10 @@ def _lateral_offset(k: float, L4: float) -> float:
 
 @dataclass(frozen=True)
 class LaneChangeParams(SpeedLawParams):
-    """A lane change.
+    """A lane change (speed fields: :class:`SpeedLawParams`).
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     offset : float
         Lateral offset [m], > 0 to the left; ``0 < |offset| < 0.6 transition``.
     lead_in : float

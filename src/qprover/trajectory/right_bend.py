@@ -35,9 +35,8 @@ class RightBendParams(SpeedLawParams):
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`);
-        here cruising at 1.7 m/s.
+    cruise_speed : float
+        Cruise speed [m/s]: the paper's 1.7 m/s (``accel`` as in :class:`SpeedLawParams`).
     lead_in : float
         Straight before the bend [m].
     clothoid_length : float

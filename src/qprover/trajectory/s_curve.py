@@ -20,12 +20,10 @@ __all__ = ["SCurve", "SCurveParams"]
 
 @dataclass(frozen=True)
 class SCurveParams(SpeedLawParams):
-    """An S-curve.
+    """An S-curve (speed fields: :class:`SpeedLawParams`).
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     radius : float
         Radius of both arcs [m].
     angle : float

@@ -14,12 +14,10 @@ __all__ = ["StraightLine", "StraightLineParams"]
 
 @dataclass(frozen=True)
 class StraightLineParams(SpeedLawParams):
-    """A straight line from the origin.
+    """A straight line from the origin (speed fields: :class:`SpeedLawParams`).
 
     Parameters
     ----------
-    cruise_speed, accel : float
-        The speed law [m/s], [m/s^2] (:class:`~qprover.trajectory._params.SpeedLawParams`).
     length : float
         Length of the line [m].
     heading : float
