@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
@@ -65,7 +66,7 @@ def finish_axes(fig: Figure, ax: Axes, *, legend: str = "best", fontsize: float 
     """
     ax.set(**props)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc=legend, fontsize=fontsize)
+    ax.legend(loc=cast(Any, legend), fontsize=fontsize)  # matplotlib types loc as a Literal
     fig.tight_layout()
     return fig
 
