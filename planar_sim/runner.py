@@ -192,7 +192,10 @@ def build_controller(
     if stack != "baseline":
         opts.update(s_max=c.s_max, allocator_options=dict(c.allocator))
         opts.update(slip_gains_for(sc, vehicle, estimate))
+    if stack.startswith("adaptive/"):
+        opts["estimator_options"] = dict(c.estimator)
     where = {**{k: "controller.allocator" for k in c.allocator},
+             **{k: "controller.estimator" for k in c.estimator},
              **{k: "controller.options" for k in c.options}}
     try:
         return _at("controller", lambda: control.get(stack, vehicle, estimate, reference, **opts),
@@ -263,6 +266,8 @@ class RunResult:
     metrics: RunMetrics
     error: str | None = None
     compile_time_s: float = 0.0
+    #: ``soil_estimate`` and ``soil_estimate_error`` of an adaptive stack (else None).
+    estimation: dict[str, Any] | None = None
     _index: dict[str, int] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -310,7 +315,7 @@ class RunResult:
         out = Path(out)
         meta = {"stack": self.stack, "scenario": self.scenario.name, "status": self.status,
                 "error": self.error, **self.metrics.to_dict(),
-                "compile_time_s": self.compile_time_s}
+                **(self.estimation or {}), "compile_time_s": self.compile_time_s}
         written = [
             write_atomic(out / "metrics.json",
                          lambda p: p.write_text(json.dumps(meta, indent=2) + "\n")),
@@ -473,6 +478,14 @@ class ClosedLoop:
         columns = [*columns, *(f"rim_speed_{i}" for i in _W)]
         res = _result(self, columns, data, wall, error)
         res.compile_time_s = compile_s
+        est = getattr(self.controller, "estimator", None)
+        if est is not None:  # an adaptive stack: its estimate against the soil under it
+            from qprover.estimation import estimate_metrics
+
+            end = data[-1]
+            under = self.simulator.terrain.soil_at(float(end[columns.index("x")]),
+                                                   float(end[columns.index("y")]))
+            res.estimation = estimate_metrics(est, under, self.vehicle)
         return res
 
 
@@ -649,7 +662,8 @@ def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:
                                 f"not a Simulator option: expected one of {options}")
     sim = _at("simulation", lambda: Simulator(
         vehicle, terrain, sc.simulation.dt, sensors=build_sensors(sc), seed=sc.seed,
-        **sc.simulation.options), {k: "simulation.options" for k in sc.simulation.options})
+        wheel_model=sc.terrain.model, **sc.simulation.options),
+        {k: "simulation.options" for k in sc.simulation.options})
     ctrl = build_controller(sc, stack, vehicle, estimate, build_reference(sc))
     return ClosedLoop(scenario=sc, stack=stack, vehicle=vehicle, simulator=sim,
                       controller=ctrl, reference=build_reference(sc), steps_per_control=nsub)

@@ -130,6 +130,10 @@ class TerrainSpec(_Strict):
 
     soil: SoilSpec = SoilSpec()
     patches: list[PatchSpec] = []
+    model: Literal["bekker-janosi", "wong-reece"] = Field(
+        "bekker-janosi",
+        description="the plant's wheel-soil model: the paper's (Eqs. 2-6) or the Wong-Reece "
+                    "stress integration (docs/wong-reece.md); the controller keeps the paper's")
 
 
 class ReferenceSpec(_Strict):
@@ -168,6 +172,9 @@ class ControllerSpec(_Strict):
     gains: dict[str, float] = Field(default_factory=dict, description="TrackingGains fields")
     allocator: dict[str, Any] = Field(default_factory=dict, description="allocator options")
     options: dict[str, Any] = Field(default_factory=dict, description="other stack options")
+    estimator: dict[str, Any] = Field(
+        default_factory=dict,
+        description="SoilEstimator options of the adaptive stacks (ignored by the others)")
 
 
 class SimulationSpec(_Strict):

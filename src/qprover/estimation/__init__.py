@@ -17,13 +17,16 @@ from .estimator import SoilEstimator, SoilUncertainty
 from .identifiability import rank_report, sensitivity
 from .mapping import Contact, contact_of, patch_from_contact, soil_from_contact
 from .offline import FitResult, fit_log
+from .report import contact_errors, estimate_metrics
 
 __all__ = [
     "Contact",
     "FitResult",
     "SoilEstimator",
     "SoilUncertainty",
+    "contact_errors",
     "contact_of",
+    "estimate_metrics",
     "fit_log",
     "patch_from_contact",
     "rank_report",

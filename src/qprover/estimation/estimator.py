@@ -106,15 +106,18 @@ class SoilEstimator:
     model_sigma : float
         Model noise of a window's mean traction [N] (default 0.2).
     prior_sigma : float
-        Relative standard deviation of the prior's F_m, l/K and R_r (default 0.5).
+        Standard deviation of the prior's ln F_m and ln l/K (default 2: a weak
+        regulariser; a tighter prior pulls the unexcited direction back to it).
+    rr_prior_sigma : float
+        Relative standard deviation of the prior's R_r (default 0.5).
     held_sigma : float
         Relative standard deviation reported for what is held at the prior (default 0.5).
     iterations : int
         Gauss-Newton iterations per fit (default 6).
-    arrival : float
-        Inflation (> 1) of the previous estimate's covariance in the arrival cost of the
-        moving horizon (default 4): the previous fit weighs 1 / (arrival - 1) of the
-        horizon's data at steady state.
+    forget_s : float
+        Time constant [s] of the directional forgetting of the arrival cost (the
+        windows that left the horizon), default 2: information is forgotten only along
+        the direction the current data excite.
     frozen : bool
         Never update: the estimate stays at the prior (default False).
 
@@ -138,10 +141,11 @@ class SoilEstimator:
         encoder_sigma: float = 0.05,
         doppler_sigma: float = 0.02,
         model_sigma: float = 0.2,
-        prior_sigma: float = 0.5,
+        prior_sigma: float = 2.0,
+        rr_prior_sigma: float = 0.5,
         held_sigma: float = 0.5,
         iterations: int = 6,
-        arrival: float = 4.0,
+        forget_s: float = 2.0,
         frozen: bool = False,
     ) -> None:
         o = "SoilEstimator"
@@ -163,8 +167,9 @@ class SoilEstimator:
         self.doppler_sigma = check_range(o, "doppler_sigma", doppler_sigma, ge=0.0, unit="m/s")
         self.model_sigma = check_range(o, "model_sigma", model_sigma, gt=0.0, unit="N")
         self.prior_sigma = check_range(o, "prior_sigma", prior_sigma, gt=0.0, unit="-")
+        self.rr_prior_sigma = check_range(o, "rr_prior_sigma", rr_prior_sigma, gt=0.0, unit="-")
         self.held_sigma = check_range(o, "held_sigma", held_sigma, ge=0.0, unit="-")
-        self.arrival = check_range(o, "arrival", arrival, gt=1.0, unit="-")
+        self.forget_s = check_range(o, "forget_s", forget_s, gt=0.0, unit="s")
         if not isinstance(iterations, int) or isinstance(iterations, bool) or iterations < 1:
             raise ParameterError(f"{o}.iterations = {iterations!r}: expected an integer >= 1")
         self.iterations = iterations
@@ -187,8 +192,8 @@ class SoilEstimator:
             lnlam_lo=math.log(0.05), lnlam_hi=math.log(200.0), rr_lo=lo, rr_hi=hi,
             lnfm0=math.log(c0.F_m), lnlam0=math.log(c0.l_over_K), rr0=min(max(c0.R_r, lo), hi),
             sig_lnfm0=self.prior_sigma, sig_lnlam0=self.prior_sigma,
-            sig_rr0=max(self.prior_sigma * c0.R_r, 1e-6), lm_iters=float(iterations),
-            arrival=self.arrival, frozen=1.0 if frozen else 0.0)
+            sig_rr0=max(self.rr_prior_sigma * c0.R_r, 1e-6), lm_iters=float(iterations),
+            forget=math.exp(-self.window_s / self.forget_s), frozen=1.0 if frozen else 0.0)
         rows = max(1, round(self.horizon_s / self.window_s))
         self._ring = np.zeros((rows, kernels.RING_COLS))
         self._acc = np.zeros(len(EstAcc))

@@ -65,7 +65,7 @@ class EstPrm(Layout):
     SIG_RR0 = 28
     LM_ITERS = 29  # Levenberg-Marquardt iterations per solve
     FROZEN = 30  # 1.0: never update the estimate
-    ARRIVAL = 31  # inflation of the previous estimate's covariance in the arrival cost
+    FORGET = 31  # directional forgetting factor of the arrival cost per dropped window
 
 
 class EstAcc(Layout):
@@ -104,6 +104,14 @@ class EstAcc(Layout):
     SOLVES = 30  # solves so far
     NEW = 31  # 1.0 when the estimate moved since the flag was cleared
     NDATA = 32  # traction samples in the last solve
+    HA11 = 33  # arrival cost: information of the windows that left the horizon
+    HA12 = 34
+    HA22 = 35
+    CA_A = 36  # arrival cost: its centre (ln F_m, ln l/K)
+    CA_B = 37
+    HD11 = 38  # information of the horizon's data at the last solve
+    HD12 = 39
+    HD22 = 40
 
 
 class RingCol(Layout):
@@ -150,7 +158,8 @@ def _start(acc: Array, vx: float, w: Array) -> None:
 
 @jit
 def _close(prm: Array, acc: Array, ring: Array, vx: float, w: Array) -> bool:
-    """Close the open window at the sample (vx, w); store it if it carries excitation."""
+    """Close the open window at the sample (vx, w); store it if it carries excitation
+    (the window it replaces, when the horizon is full, goes to the arrival cost)."""
     n = acc[EstAcc.N]
     if n < 1.0:
         return False
@@ -159,31 +168,34 @@ def _close(prm: Array, acc: Array, ring: Array, vx: float, w: Array) -> bool:
     R = prm[EstPrm.R]
     J = prm[EstPrm.J]
     M = prm[EstPrm.M]
-    row = int(acc[EstAcc.HEAD])
     useful = False
     ysum = 0.0
+    ys = np.empty(4)
     for i in range(4):
         # Wheel spin, integrated: int F_t dt = (int Gamma dt - J (w_end - w_start)) / R.
         y = (acc[EstAcc.TAU_1 + i] * Tc - J * (w[i] - acc[EstAcc.W0_1 + i])) / R
+        ys[i] = y
         ysum += y
-        sm = acc[EstAcc.S_1 + i] / n
-        vm = acc[EstAcc.SPD_1 + i] / n
-        ring[row, RingCol.Y1 + i] = y / T
-        ring[row, RingCol.S1 + i] = sm
-        ring[row, RingCol.V1 + i] = vm
-        if vm >= prm[EstPrm.V_MIN] and abs(sm) >= prm[EstPrm.S_MIN]:
+        if (acc[EstAcc.SPD_1 + i] / n >= prm[EstPrm.V_MIN]
+                and abs(acc[EstAcc.S_1 + i] / n) >= prm[EstPrm.S_MIN]):
             useful = True
     sb = acc[EstAcc.SIG] * Tc
-    # Body, integrated: M (du - int r vy dt) = int sum DP dt = int sum F_t dt - 4 R_r int sigma.
-    yb = ysum - M * (vx - acc[EstAcc.U0]) + M * acc[EstAcc.RW] * Tc
-    ring[row, RingCol.T] = T
-    ring[row, RingCol.YB] = yb
-    ring[row, RingCol.SB] = sb
     if abs(sb) > 0.5 * T:
         useful = True
     if not useful:
         return False  # no excitation: the window is not stored, the estimate holds
+    row = int(acc[EstAcc.HEAD])
     rows = ring.shape[0]
+    if acc[EstAcc.COUNT] >= rows:
+        _drop(prm, acc, ring, row)
+    for i in range(4):
+        ring[row, RingCol.Y1 + i] = ys[i] / T
+        ring[row, RingCol.S1 + i] = acc[EstAcc.S_1 + i] / n
+        ring[row, RingCol.V1 + i] = acc[EstAcc.SPD_1 + i] / n
+    # Body, integrated: M (du - int r vy dt) = int sum DP dt = int sum F_t dt - 4 R_r int sigma.
+    ring[row, RingCol.T] = T
+    ring[row, RingCol.YB] = ysum - M * (vx - acc[EstAcc.U0]) + M * acc[EstAcc.RW] * Tc
+    ring[row, RingCol.SB] = sb
     acc[EstAcc.HEAD] = float((row + 1) % rows)
     if acc[EstAcc.COUNT] < rows:
         acc[EstAcc.COUNT] += 1.0
@@ -201,11 +213,9 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
     R = prm[EstPrm.R]
     J = prm[EstPrm.J]
     M = prm[EstPrm.M]
-    Tc = prm[EstPrm.TC]
     sw = prm[EstPrm.SIGMA_W]
     sv = prm[EstPrm.SIGMA_V]
     sm2 = prm[EstPrm.SIGMA_MODEL] ** 2
-    floor = prm[EstPrm.FLOOR]
     # -- R_r: linear, the Doppler noise telescopes over consecutive windows ---------------
     num = 0.0
     den = 0.0
@@ -235,17 +245,23 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
             vrr = v_new
             updated = True
     # -- traction: ln F_m, ln l/K by Levenberg-Marquardt, warm-started ------------------
-    # Arrival cost: the previous estimate with its covariance inflated by ARRIVAL, its
-    # information never below the prior's (so a direction the data stop exciting is
-    # held where it was, not pulled back to the prior, and its band widens at most to
-    # the prior's).
+    # The prior (fixed, weak) plus the arrival cost (the windows that left the horizon,
+    # linearised, with directional forgetting): one quadratic (q, centre a0, b0).
     a = acc[EstAcc.LNFM]
     b = acc[EstAcc.LNLAM]
-    a0 = a
-    b0 = b
-    q11, q12, q22 = _arrival(acc[EstAcc.P11], acc[EstAcc.P12], acc[EstAcc.P22],
-                             prm[EstPrm.ARRIVAL], 1.0 / prm[EstPrm.SIG_LNFM0] ** 2,
-                             1.0 / prm[EstPrm.SIG_LNLAM0] ** 2)
+    i1 = 1.0 / prm[EstPrm.SIG_LNFM0] ** 2
+    i2 = 1.0 / prm[EstPrm.SIG_LNLAM0] ** 2
+    ha11 = acc[EstAcc.HA11]
+    ha12 = acc[EstAcc.HA12]
+    ha22 = acc[EstAcc.HA22]
+    q11 = i1 + ha11
+    q12 = ha12
+    q22 = i2 + ha22
+    r1 = i1 * prm[EstPrm.LNFM0] + ha11 * acc[EstAcc.CA_A] + ha12 * acc[EstAcc.CA_B]
+    r2 = i2 * prm[EstPrm.LNLAM0] + ha12 * acc[EstAcc.CA_A] + ha22 * acc[EstAcc.CA_B]
+    qdet = q11 * q22 - q12 * q12
+    a0 = (q22 * r1 - q12 * r2) / qdet
+    b0 = (q11 * r2 - q12 * r1) / qdet
     nmax = 4 * count
     yv = np.empty(nmax)
     sv_ = np.empty(nmax)
@@ -254,18 +270,12 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
     fm = math.exp(a)
     lam = math.exp(b)
     for k in range(count):
-        T = ring[k, RingCol.T]
-        nk = T / Tc
-        var_y = 2.0 * (J * sw / (R * T)) ** 2 + sm2
         for i in range(4):
-            s = ring[k, RingCol.S1 + i]
-            v = ring[k, RingCol.V1 + i]
-            if v >= prm[EstPrm.V_MIN] and abs(s) >= prm[EstPrm.S_MIN]:
-                slope = janosi_traction(s, fm, lam)[1]
-                ss = math.sqrt(sv * sv + (R * sw) ** 2) / max(v, floor) / math.sqrt(nk)
-                yv[nd] = ring[k, RingCol.Y1 + i]
+            ok, y, s, w = _sample(prm, ring, k, i, fm, lam)
+            if ok:
+                yv[nd] = y
                 sv_[nd] = s
-                wv[nd] = 1.0 / (var_y + (slope * ss) ** 2)
+                wv[nd] = w
                 nd += 1
     acc[EstAcc.NDATA] = float(nd)
     if nd >= 3:
@@ -331,6 +341,9 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
             acc[EstAcc.P11] = scale * h22 / det
             acc[EstAcc.P12] = -scale * h12 / det
             acc[EstAcc.P22] = scale * h11 / det
+            acc[EstAcc.HD11] = h11 - q11
+            acc[EstAcc.HD12] = h12 - q12
+            acc[EstAcc.HD22] = h22 - q22
             updated = True
     if updated:
         acc[EstAcc.RR] = rr
@@ -341,42 +354,78 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
 
 
 @jit
-def _arrival(p11: float, p12: float, p22: float, kappa: float, i1: float,
-             i2: float) -> tuple[float, float, float]:
-    """Information matrix of the arrival cost: inv(kappa P), each eigenvalue at least
-    min(i1, i2) (the prior's information)."""
-    det = p11 * p22 - p12 * p12
-    if not det > 0.0:
-        return i1, 0.0, i2
-    h11 = p22 / (det * kappa)
-    h12 = -p12 / (det * kappa)
-    h22 = p11 / (det * kappa)
-    lo = i1 if i1 < i2 else i2
-    m = 0.5 * (h11 + h22)
-    d = math.sqrt(0.25 * (h11 - h22) ** 2 + h12 * h12)
-    l1 = m + d
-    l2 = m - d
-    if l2 >= lo:
-        return h11, h12, h22
-    if d == 0.0:
-        return lo if h11 < lo else h11, 0.0, lo if h22 < lo else h22
-    # clamp the eigenvalues from below; v = (e1, e2) the eigenvector of l2
-    e1 = h12
-    e2 = l2 - h11
-    if abs(e1) + abs(e2) < 1e-300 or abs(e2) < 1e-12 * abs(l2):
-        e1 = l2 - h22
-        e2 = h12
-    nrm = math.sqrt(e1 * e1 + e2 * e2)
-    if nrm > 0.0:
-        e1 /= nrm
-        e2 /= nrm
-    else:
-        e1, e2 = 1.0, 0.0
-    l1 = l1 if l1 > lo else lo
-    l2 = lo
-    # H = l1 u u^T + l2 v v^T with v = (e1, e2), u = (e2, -e1)
-    return (l1 * e2 * e2 + l2 * e1 * e1, -l1 * e2 * e1 + l2 * e1 * e2,
-            l1 * e1 * e1 + l2 * e2 * e2)
+def _drop(prm: Array, acc: Array, ring: Array, row: int) -> None:
+    """Move the window ``row`` (about to leave the horizon) into the arrival cost: its
+    Gauss-Newton information at the current estimate, after forgetting the arrival's
+    information along the direction the horizon's data excite (Kulhavy's directional
+    forgetting), so that a direction the data no longer excite is not forgotten."""
+    a = acc[EstAcc.LNFM]
+    b = acc[EstAcc.LNLAM]
+    h11 = acc[EstAcc.HA11]
+    h12 = acc[EstAcc.HA12]
+    h22 = acc[EstAcc.HA22]
+    # the dominant eigenvector u of the data information
+    d11 = acc[EstAcc.HD11]
+    d12 = acc[EstAcc.HD12]
+    d22 = acc[EstAcc.HD22]
+    m = 0.5 * (d11 + d22)
+    dd = math.sqrt(0.25 * (d11 - d22) ** 2 + d12 * d12)
+    l1 = m + dd
+    u1 = d12
+    u2 = l1 - d11
+    if abs(u1) + abs(u2) < 1e-12 * (abs(l1) + 1e-300):
+        u1 = l1 - d22
+        u2 = d12
+    nu = math.sqrt(u1 * u1 + u2 * u2)
+    if nu > 0.0 and l1 > 0.0:
+        u1 /= nu
+        u2 /= nu
+        hu1 = h11 * u1 + h12 * u2
+        hu2 = h12 * u1 + h22 * u2
+        uhu = u1 * hu1 + u2 * hu2
+        if uhu > 0.0:
+            f = (1.0 - prm[EstPrm.FORGET]) / uhu
+            h11 -= f * hu1 * hu1
+            h12 -= f * hu1 * hu2
+            h22 -= f * hu2 * hu2
+    fm = math.exp(a)
+    lam = math.exp(b)
+    for i in range(4):
+        ok, _y, s, w = _sample(prm, ring, row, i, fm, lam)
+        if ok:
+            sg = 1.0 if s >= 0.0 else -1.0
+            x = abs(s) * lam
+            g, gd = shear_fraction(x)
+            ja = sg * fm * g
+            jb = sg * fm * gd * x
+            h11 += w * ja * ja
+            h12 += w * ja * jb
+            h22 += w * jb * jb
+    acc[EstAcc.HA11] = h11
+    acc[EstAcc.HA12] = h12
+    acc[EstAcc.HA22] = h22
+    acc[EstAcc.CA_A] = a
+    acc[EstAcc.CA_B] = b
+
+
+@jit
+def _sample(prm: Array, ring: Array, k: int, i: int, fm: float,
+            lam: float) -> tuple[bool, float, float, float]:
+    """Wheel i of window k as a traction sample: (usable, mean traction [N], mean slip,
+    weight [1/N^2]) with the slip noise propagated through the slope at (fm, lam)."""
+    s = ring[k, RingCol.S1 + i]
+    v = ring[k, RingCol.V1 + i]
+    if not (v >= prm[EstPrm.V_MIN] and abs(s) >= prm[EstPrm.S_MIN]):
+        return False, 0.0, 0.0, 0.0
+    R = prm[EstPrm.R]
+    sw = prm[EstPrm.SIGMA_W]
+    sv = prm[EstPrm.SIGMA_V]
+    T = ring[k, RingCol.T]
+    var_y = 2.0 * (prm[EstPrm.J] * sw / (R * T)) ** 2 + prm[EstPrm.SIGMA_MODEL] ** 2
+    slope = janosi_traction(s, fm, lam)[1]
+    ss = math.sqrt(sv * sv + (R * sw) ** 2) / max(v, prm[EstPrm.FLOOR]) / math.sqrt(
+        T / prm[EstPrm.TC])
+    return True, ring[k, RingCol.Y1 + i], s, 1.0 / (var_y + (slope * ss) ** 2)
 
 
 @jit
