@@ -9,8 +9,18 @@ The wheel arrays (``consts``, ``prm``, ``st``) and the body array are all named 
 from __future__ import annotations
 
 from qprover.compiled import Layout
+from qprover.physics.wong_reece import WRPrm
 
-__all__ = ["BodyPrm", "WheelConst", "WheelPrm", "WheelState"]
+__all__ = [
+    "MODEL_BEKKER_JANOSI",
+    "MODEL_WONG_REECE",
+    "WHEEL_CONST_COLUMNS",
+    "WHEEL_MODELS",
+    "BodyPrm",
+    "WheelConst",
+    "WheelPrm",
+    "WheelState",
+]
 
 
 class BodyPrm(Layout):
@@ -37,6 +47,12 @@ class WheelConst(Layout):
     D_LS = 7  # lateral shear modulus d_ls [m]
     Z = 8  # sinkage [m]
     FN = 9  # normal load [N]
+    WR0 = 10  # first of the Wong-Reece parameters (qprover.physics.wong_reece.WRPrm)
+
+
+#: Columns of one wheel's ``consts`` row: the Bekker-Janosi constants, then the
+#: Wong-Reece parameters of its soil (zeros on the Bekker-Janosi plant).
+WHEEL_CONST_COLUMNS = int(WheelConst.WR0) + len(WRPrm)
 
 
 class WheelPrm(Layout):
@@ -49,6 +65,7 @@ class WheelPrm(Layout):
     C_STICK = 4  # stick damping m_s / h [kg/s] of the static rolling resistance
     RELAX_LAW = 5  # qprover.physics.ROLL_MAX, ROLL_RIM or ROLL_GROUND
     RIM_LIMIT = 6  # rim-speed bound [m/s]
+    MODEL = 7  # the wheel-soil model: MODEL_BEKKER_JANOSI or MODEL_WONG_REECE
 
 
 class WheelState(Layout):
@@ -59,3 +76,10 @@ class WheelState(Layout):
     F_T = 2  # raw traction [N]
     DP = 3  # drawbar pull [N]
     F_L = 4  # lateral force [N]
+    Z = 5  # Wong-Reece sinkage [m] (the warm start of the next solve; 0 otherwise)
+
+
+#: ``WheelPrm.MODEL`` codes, and the scenario names of the models.
+MODEL_BEKKER_JANOSI = 0
+MODEL_WONG_REECE = 1
+WHEEL_MODELS = {"bekker-janosi": MODEL_BEKKER_JANOSI, "wong-reece": MODEL_WONG_REECE}

@@ -15,6 +15,7 @@ from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import GRAVITY, VehicleParams
 
 from .errors import SimulationError
+from .layout import WheelState
 from .options import (
     SanityLimits,
     check_int,
@@ -198,7 +199,9 @@ class OneWheelSimulator:
     def state(self) -> OneWheelState:
         """Snapshot of the current state."""
         R = self.vehicle.radius
-        (omega,), _, (ft,), (fx,), _ = self._wheels.st.tolist()  # the rows of layout.WheelState
+        st = self._wheels.st
+        omega, ft, fx = (float(st[WheelState.OMEGA, 0]), float(st[WheelState.F_T, 0]),
+                         float(st[WheelState.DP, 0]))
         return OneWheelState(
             t=self.t,
             x=self._x,

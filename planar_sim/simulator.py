@@ -44,14 +44,15 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
+from qprover.errors import ParameterError
 from qprover.measurement import Measurement
-from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, slip_scalar
+from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, WongReece, slip_scalar
 from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import VehicleParams
 
 from .body import BodyAccess, open_body
 from .errors import SimulationError
-from .layout import BodyPrm, WheelConst
+from .layout import WHEEL_MODELS, BodyPrm, WheelConst, WheelState
 from .options import (
     SanityLimits,
     check_body_access,
@@ -66,7 +67,7 @@ from .options import (
 from .sensors import SensorModel
 from .terrain import Terrain
 from .wheel_kernel import plant_log, plant_substep
-from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet
+from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet, wong_reece_row
 
 __all__ = [
     "LOAD_QUANTUM",
@@ -121,7 +122,8 @@ class SimState:
         Raw traction F_t,i [N] applied over the last sub-step (its moment ``R F_t``
         is what brakes the wheel's spin).
     sinkage : ndarray (4,)
-        Static sinkage z_i [m] of each wheel under its current load and soil (Eq. 2).
+        Sinkage z_i [m] of each wheel: the static one of Eq. 2 under its current load and
+        soil, or on the Wong-Reece plant the one solved at its slip and load.
     normal_loads : ndarray (4,)
         Normal loads F_n,i [N] (Eq. 21, or with load transfer).
     """
@@ -256,6 +258,7 @@ class Simulator:
         "slip_floor",
         "limits",
         "body_access",
+        "wheel_model",
     )
 
     def __init__(
@@ -275,6 +278,7 @@ class Simulator:
         slip_floor: float = SLIP_SPEED_FLOOR,
         limits: SanityLimits | None = None,
         body_access: BodyAccess = "memory",
+        wheel_model: str = "bekker-janosi",
         **unknown: Any,
     ) -> None:
         o = "Simulator"
@@ -304,6 +308,10 @@ class Simulator:
         check_instance(o, "limits", limits, SanityLimits, "a SanityLimits")
         self.limits = limits
         self.body_access = check_body_access(o, body_access)
+        if wheel_model not in WHEEL_MODELS:
+            raise ParameterError(
+                f"{o}.wheel_model = {wheel_model!r}: expected one of {sorted(WHEEL_MODELS)}")
+        self.wheel_model = wheel_model
         self._v2_max = limits.body_speed**2  # [m^2/s^2]
         self._r_max = limits.yaw_rate  # [rad/s]
 
@@ -334,6 +342,7 @@ class Simulator:
             L_fixed=self.relaxation_length,
             cap=self.lateral_cap,
             rim_limit=limits.rim_speed,
+            model=WHEEL_MODELS[wheel_model],
         )
         # Load transfer of each wheel per unit body acceleration [N / (m/s^2)].
         mh = self._M * self.cg_height
@@ -344,9 +353,17 @@ class Simulator:
         # static load (Eq. 21) and, under load transfer, per quantised load.
         self._soils = self.terrain.soils  # index 0: the default soil
         self._models = [ContactModel(soil, v.wheel) for soil in self._soils]
+        # The Wong-Reece plant: each soil's stress-integration parameters, checked to carry
+        # the heaviest load the wheels can see (ParameterError naming it otherwise).
+        self._wr_rows: list[NDArray[np.float64] | None] = [None] * len(self._soils)
+        if wheel_model == "wong-reece":
+            heaviest = 4.0 * self._Fn0 if load_transfer else self._Fn0
+            for j, soil in enumerate(self._soils):
+                WongReece(soil, v.wheel).solve(1.0, heaviest)  # raises if it sinks
+                self._wr_rows[j] = wong_reece_row(soil, v.wheel)
         self._static_consts = [
-            self._wheels.constants(cm.patch(self._Fn0))  # raises if a soil cannot carry it
-            for cm in self._models
+            self._wheels.constants(cm.patch(self._Fn0), self._wr_rows[j])
+            for j, cm in enumerate(self._models)  # raises if a soil cannot carry it
         ]
         self._load_consts: list[dict[int, tuple[float, ...]]] = [{} for _ in self._soils]
         if load_transfer:
@@ -490,7 +507,7 @@ class Simulator:
             key = round(fn / q)
             c = self._load_consts[j].get(key)
             if c is None:
-                c = self._wheels.constants(self._models[j].patch(q * key))
+                c = self._wheels.constants(self._models[j].patch(q * key), self._wr_rows[j])
                 self._load_consts[j][key] = c
             if c is not consts[i]:
                 consts[i] = c
@@ -616,8 +633,12 @@ class Simulator:
         if snap is not None:
             return snap
         X, Y, psi, u, w, r = self._bs
-        omega, dl, ft, fx, fy = self._wheels.st.tolist()  # the rows of layout.WheelState
+        st = self._wheels.st.tolist()
+        omega, dl, ft, fx, fy = (st[WheelState.OMEGA], st[WheelState.D_L], st[WheelState.F_T],
+                                 st[WheelState.DP], st[WheelState.F_L])
         cs = self._consts
+        sinkage = (st[WheelState.Z] if self.wheel_model == "wong-reece"
+                   else [c[WheelConst.Z] for c in cs])
         # One read-only (8, 4) block; the snapshot's arrays are views of its rows.
         block = np.array(
             [
@@ -627,7 +648,7 @@ class Simulator:
                 *fx,
                 *fy,
                 *ft,
-                *[c[WheelConst.Z] for c in cs],
+                *sinkage,
                 *[c[WheelConst.FN] for c in cs],
             ],
             dtype=float,

@@ -36,10 +36,34 @@ from qprover.physics import (
     slip,
     slip_partials,
 )
+from qprover.physics.wong_reece import wr_wheel_slopes
 
-from .layout import BodyPrm, WheelConst, WheelPrm, WheelState
+from .layout import MODEL_WONG_REECE, BodyPrm, WheelConst, WheelPrm, WheelState
 
 __all__ = ["advance_wheels", "plant_log", "plant_substep"]
+
+
+@jit
+def wr_wheel(s: float, vx: float, fn: float, z0: float, wrp: NDArray[np.float64],
+             band: float) -> tuple[float, float, float, float, float, float, float]:
+    """The Wong-Reece wheel in the direction of travel (``docs/simulator.md``).
+
+    Travelling forward (``v_x >= band`` [m/s]) the wheel is the model's; backward it
+    is the mirrored wheel, ``F(s) -> -F(-s)`` (the slip formula is odd); within the
+    band the two are blended linearly in v_x, so the forces stay continuous through
+    rest. Returns :func:`_wr_forward`'s tuple with H and T signed in the body frame
+    (R_s and Fy_max are magnitudes; the stick law applies R_s against travel).
+    """
+    w = 0.5 + 0.5 * vx / band
+    if w >= 1.0:
+        return wr_wheel_slopes(s, fn, z0, wrp)
+    zb, hb, rsb, tb, dtb, dhb, fyb = wr_wheel_slopes(-s, fn, z0, wrp)
+    if w <= 0.0:
+        return zb, -hb, rsb, -tb, dtb, dhb, fyb
+    zf, hf, rsf, tf, dtf, dhf, fyf = wr_wheel_slopes(s, fn, z0, wrp)
+    u = 1.0 - w
+    return (w * zf + u * zb, w * hf - u * hb, w * rsf + u * rsb, w * tf - u * tb,
+            w * dtf + u * dtb, w * dhf + u * dhb, w * fyf + u * fyb)
 
 
 @jit
@@ -68,13 +92,13 @@ def advance_wheels(
     c_stick = prm[WheelPrm.C_STICK]
     relax_law = int(prm[WheelPrm.RELAX_LAW])
     rim_limit = prm[WheelPrm.RIM_LIMIT]
+    wong_reece = prm[WheelPrm.MODEL] == MODEL_WONG_REECE
     FX = 0.0
     FY = 0.0
     MZ = 0.0
     bad = -1
     for i in range(consts.shape[0]):
         fmax = consts[i, WheelConst.F_TMAX]
-        rr = consts[i, WheelConst.R_R]
         L = consts[i, WheelConst.L]
         xi = geo[0, i]
         yi = geo[1, i]
@@ -82,27 +106,49 @@ def advance_wheels(
         vx = u - r * yi  # contact-point velocity, body frame [m/s]
         vy = w + r * xi
         om = st[WheelState.OMEGA, i]
-        # Eq. 1 (corrected) and ds/d(R omega); Eq. 5 (odd) and dF_t/ds.
+        # Eq. 1 (corrected) and ds/d(R omega).
         s, dsd, _ = slip_partials(vx, R * om, floor)
-        ft, dft = janosi_traction(s, consts[i, WheelConst.F_M], consts[i, WheelConst.L_OVER_K])
-        k = dft * dsd * R  # dF_t/domega [N s], >= 0
+        if wong_reece:
+            # The stresses integrated over the contact (qprover.physics.wong_reece): the
+            # spin resists T = R F_t, the body gets the thrust H less R_s.
+            z, thrust, rr, T, dT, dH, mu_fn = wr_wheel(
+                s, vx, consts[i, WheelConst.FN], st[WheelState.Z, i],
+                consts[i, WheelConst.WR0:], floor)
+            ft = T / R
+            k = dT * dsd if dT > 0.0 else 0.0  # d(T/R)/domega [N s] = dT/ds ds/d(R omega)
+            kh = dH * dsd * R if dH > 0.0 else 0.0  # dH/domega [N s]
+        else:
+            # Eq. 5 (odd) and dF_t/ds: the thrust is the traction itself.
+            ft, dft = janosi_traction(s, consts[i, WheelConst.F_M],
+                                      consts[i, WheelConst.L_OVER_K])
+            z = 0.0
+            rr = consts[i, WheelConst.R_R]
+            mu_fn = consts[i, WheelConst.MU_FN]
+            k = dft * dsd * R  # dF_t/domega [N s], >= 0
+            kh = k
+            thrust = ft
         # Spin, linearly implicit: J domega/dt = Gamma - R F_t.
         d_om = h * (g - R * ft) / (J + h * R * k)
         om1 = om + d_om
-        ft += k * d_om
-        if ft > fmax:
-            ft = fmax
-        elif ft < -fmax:
-            ft = -fmax
-        # Eqs. 3-4: DP = F_t - R_r, R_r by the stick law.
-        q = ft + c_stick * vx
+        thrust += kh * d_om
+        if not wong_reece:
+            if thrust > fmax:
+                thrust = fmax
+            elif thrust < -fmax:
+                thrust = -fmax
+            ft = thrust
+        else:
+            ft += k * d_om
+        # Eqs. 3-4: DP = thrust - R_r, R_r against travel by the stick law.
+        q = thrust + c_stick * vx
         if q > rr:
-            fx = ft - rr
+            fx = thrust - rr
         elif q < -rr:
-            fx = ft + rr
+            fx = thrust + rr
         else:
             fx = -c_stick * vx
-        # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected).
+        # Lateral patch displacement (implicit relaxation), then Eq. 6 (corrected),
+        # saturating at mu_ls F_n (Bekker-Janosi) or the Wong-Reece lateral capacity.
         rw1 = R * om1
         if L > 0.0:
             v_roll = rolling_speed(relax_law, rw1, vx, vy)
@@ -110,7 +156,7 @@ def advance_wheels(
                               consts[i, WheelConst.DL_MAX])
         else:
             d = 0.0  # no contact (zero load): nothing to shear
-        fy = lateral_force(d, consts[i, WheelConst.MU_FN], consts[i, WheelConst.D_LS])
+        fy = lateral_force(d, mu_fn, consts[i, WheelConst.D_LS])
         if not abs(rw1) < rim_limit and bad < 0:
             bad = i
         st_new[WheelState.OMEGA, i] = om1
@@ -118,6 +164,7 @@ def advance_wheels(
         st_new[WheelState.F_T, i] = ft
         st_new[WheelState.DP, i] = fx
         st_new[WheelState.F_L, i] = fy
+        st_new[WheelState.Z, i] = z
         FX += fx
         FY += fy
         MZ += xi * fy - yi * fx  # moment about G

@@ -16,12 +16,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qprover.physics import ROLL_GROUND, ROLL_MAX, ROLL_RIM
-from qprover.terramechanics import ContactPatch
+from qprover.physics.wong_reece import WRPrm, wr_params
+from qprover.terramechanics import ContactPatch, Soil, Wheel
 
-from .layout import WheelConst, WheelPrm, WheelState
+from .layout import (
+    MODEL_BEKKER_JANOSI,
+    WHEEL_CONST_COLUMNS,
+    WheelConst,
+    WheelPrm,
+    WheelState,
+)
 from .wheel_kernel import advance_wheels
 
-__all__ = ["RELAXATION_CODES", "STICK_FACTOR", "RelaxationLaw", "WheelSet"]
+__all__ = [
+    "RELAXATION_CODES",
+    "STICK_FACTOR",
+    "WONG_REECE_TOL",
+    "RelaxationLaw",
+    "WheelSet",
+    "wong_reece_row",
+]
 
 #: Safety factor of the rolling-resistance stick law: in the stuck regime the
 #: wheel-centre velocity shrinks by at least this factor per sub-step, never reverses.
@@ -82,14 +96,16 @@ class WheelSet:
         L_fixed: float | None,
         cap: float,
         rim_limit: float,
+        model: int = MODEL_BEKKER_JANOSI,
     ) -> None:
         n = len(px)
         self.geo = np.array([px, py], dtype=float)  # wheel positions, body frame [m]
         self.prm = WheelPrm.pack(h=h, r=R, j=J, floor=floor, c_stick=m_stick / h,
-                                 relax_law=float(relax_law), rim_limit=rim_limit)
+                                 relax_law=float(relax_law), rim_limit=rim_limit,
+                                 model=float(model))
         self.L_fixed = L_fixed  # relaxation length [m], None: the contact length l
         self.cap = cap  # |d_l| <= cap * d_ls
-        self.consts = np.zeros((n, len(WheelConst)))
+        self.consts = np.zeros((n, WHEEL_CONST_COLUMNS))
         self.st = np.zeros((len(WheelState), n))
         self.st_n = np.zeros((len(WheelState), n))  # scratch
 
@@ -128,17 +144,27 @@ class WheelSet:
         """Give wheel i the constants ``c`` (a :meth:`constants` tuple)."""
         self.consts[i] = c
 
-    def constants(self, p: ContactPatch) -> tuple[float, ...]:
+    @property
+    def model(self) -> int:
+        """The wheel-soil model code (``planar_sim.layout.MODEL_*``)."""
+        return int(self.prm[WheelPrm.MODEL])
+
+    def constants(self, p: ContactPatch, wong_reece: NDArray[np.float64] | None = None
+                  ) -> tuple[float, ...]:
         """The per-(soil, load) constants :meth:`advance` unpacks for one wheel.
 
-        The row of :class:`~planar_sim.wheel_kernel.WheelConst`, with L the relaxation
-        length (the contact length l unless fixed) and ``d_l max = cap d_ls``.
+        The row of :class:`~planar_sim.layout.WheelConst`, with L the relaxation length
+        (the contact length l unless fixed) and ``d_l max = cap d_ls``, then the soil's
+        Wong-Reece parameters ``wong_reece`` (:func:`wong_reece_row`; zeros when None).
         """
         L = p.l if self.L_fixed is None else self.L_fixed
-        return tuple(WheelConst.pack(
+        head = WheelConst.pack(
             l_over_k=p.l_over_K, f_m=p.F_m, f_tmax=p.F_tmax, r_r=p.R_r, l=L,
             dl_max=self.cap * p.d_ls, mu_fn=p.mu_ls * p.Fn, d_ls=p.d_ls, z=p.z, fn=p.Fn,
-        ).tolist())
+            wr0=0.0,
+        )[:WheelConst.WR0]
+        tail = np.zeros(len(WRPrm)) if wong_reece is None else wong_reece
+        return tuple(np.concatenate([head, tail]).tolist())
 
     def advance(
         self, u: float, w: float, r: float, gam: tuple[float, ...]
@@ -162,3 +188,17 @@ class WheelSet:
     def commit(self) -> None:
         """Swap the last :meth:`advance` results in as the current state."""
         self.st, self.st_n = self.st_n, self.st
+
+
+#: Relative tolerance of the plant's Wong-Reece sinkage solve (warm-started each
+#: sub-step; ``docs/simulator.md``).
+WONG_REECE_TOL = 1e-8
+
+
+def wong_reece_row(soil: Soil, wheel: Wheel) -> NDArray[np.float64]:
+    """The Wong-Reece parameters of ``soil`` under ``wheel`` for a wheel's ``consts``
+    row (the defaults of :class:`qprover.terramechanics.WongReece`: a0 = 0.4,
+    a1 = 0.15, no rear angle, K_y = d_ls; sinkage tolerance :data:`WONG_REECE_TOL`)."""
+    return wr_params(R=wheel.radius, b=wheel.width, n=soil.n, k_c=soil.k_c,
+                     k_phi=soil.k_phi, c=soil.c, phi=soil.phi, K=soil.K, K_y=soil.d_ls,
+                     tol=WONG_REECE_TOL)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planar_sim import Simulator
-from planar_sim.layout import BodyPrm
+from planar_sim.layout import BodyPrm, WheelState
 from planar_sim.terrain import Rectangle, SoilPatch, Terrain
 from planar_sim.wheel_kernel import advance_wheels
 from qprover.errors import ParameterError
@@ -40,7 +40,7 @@ def _wheel_inputs(vx: float, spin: float, dl: float, law: float) -> tuple:
         ws.set_constants(i, ws.constants(cm.patch(VEH.normal_load * (0.5 + 0.25 * i))))
     prm = ws.prm.copy()
     prm[5] = law
-    st_ = np.zeros((5, 4))
+    st_ = np.zeros((len(WheelState), 4))
     st_[0] = [spin, -spin, 0.5 * spin, 2.0 * spin]
     st_[1] = [dl, -dl, 0.0, 0.5 * dl]
     return ws.consts.copy(), ws.geo.copy(), prm, st_
@@ -54,7 +54,7 @@ def test_wheel_kernel_equals_its_interpreted_form(
 ) -> None:
     consts, geo, prm, st_ = _wheel_inputs(vx, spin, dl, law)
     gam = (torque, -torque, 0.5 * torque, 0.0)
-    out_c, out_p = np.zeros((5, 4)), np.zeros((5, 4))
+    out_c, out_p = np.zeros((len(WheelState), 4)), np.zeros((len(WheelState), 4))
     res_c = advance_wheels(consts, geo, prm, vx, vy, r, gam, st_, out_c)
     res_p = interpreted(advance_wheels)(consts, geo, prm, vx, vy, r, gam, st_, out_p)
     assert res_c[3] == res_p[3]
@@ -66,7 +66,7 @@ def test_wheel_kernel_flags_the_first_runaway_wheel() -> None:
     consts, geo, prm, st_ = _wheel_inputs(0.0, 0.0, 0.0, 0.0)
     st_[0] = [0.0, 2e3, math.nan, 0.0]  # rim speed 200 m/s on wheel 2, NaN on wheel 3
     _, _, _, bad = advance_wheels(consts, geo, prm, 0.0, 0.0, 0.0, (0.0,) * 4, st_,
-                                  np.zeros((5, 4)))
+                                  np.zeros((len(WheelState), 4)))
     assert bad == 1
 
 
@@ -294,9 +294,9 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
     body = BodyPrm.pack(h=1e-3, m=18.0, i_z=1.52, v2_max=2.0**2, r_max=3.0)
     gam = (torque, 0.3 * torque, -torque, 1.0)
     c, s = math.cos(psi), math.sin(psi)
-    a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((5, 4)))
+    a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((len(WheelState), 4)))
     b = interpreted(plant_substep)(consts, geo, prm, body, u, w, r, c, s, gam, st_,
-                              np.zeros((5, 4)))
+                              np.zeros((len(WheelState), 4)))
     assert a[5] == b[5]
     np.testing.assert_allclose(a[:5], b[:5], rtol=1e-13, atol=1e-12)
 

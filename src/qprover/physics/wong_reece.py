@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import Layout, jit
+from .bekker_janosi import lateral_force
 
 __all__ = [
     "WR_A0",
@@ -57,6 +58,7 @@ __all__ = [
     "WR_Q",
     "WR_R",
     "WR_SIZE",
+    "WR_SLIP_STEP",
     "WR_STATUS_NOT_CONVERGED",
     "WR_STATUS_OK",
     "WR_STATUS_SUNK",
@@ -69,6 +71,7 @@ __all__ = [
     "wr_params",
     "wr_solve",
     "wr_wheel_forces",
+    "wr_wheel_slopes",
 ]
 
 # -- layout of the parameter array ---------------------------------------------------
@@ -552,6 +555,37 @@ def wr_wheel_forces(
     return z, DP, T, W, Rs, Fy, status
 
 
+#: Slip step [-] of :func:`wr_wheel_slopes`' one-sided differences.
+WR_SLIP_STEP = 1e-4
+
+
+@jit
+def wr_wheel_slopes(
+    s: float, Fn: float, z_guess: float, p: NDArray[np.float64]
+) -> tuple[float, float, float, float, float, float, float]:
+    """The plant's wheel: :func:`wr_wheel_forces` and the slopes its implicit step needs.
+
+    Returns ``(z [m], H [N], R_s [N], T [N m], dT/ds [N m], dH/ds [N], Fy_max [N])``:
+    the sinkage, the thrust ``H = DP + R_s``, the soil resistance, the torque, the
+    partial slopes of T and H in s at the solved sinkage (one more quadrature pass at
+    ``s +- WR_SLIP_STEP``, one-sided) and the lateral capacity. The slopes hold the
+    sinkage fixed: they serve as the Jacobian of a linearly implicit step, where an
+    approximate Jacobian keeps the step consistent.
+    """
+    R = p[WR_R]
+    th0 = -1.0
+    if z_guess > 0.0:
+        x = 1.0 - z_guess / R
+        th0 = math.acos(x) if x > 0.0 else _HALF_PI
+    th, _W, _DP, T, H, Rs, Fy, _thm, _dW, _it, _st = wr_solve(s, Fn, th0, p, _GL_U, _GL_W)
+    z = R * (1.0 - math.cos(th))
+    if not Fn > WR_FN_FLOOR:
+        return z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    ds = WR_SLIP_STEP if s <= 1.0 - WR_SLIP_STEP else -WR_SLIP_STEP
+    _W2, _dW2, _DP2, T2, H2, _Rs2, _Fy2, _thm2 = wr_integrals(s + ds, th, p, _GL_U, _GL_W)
+    return z, H, Rs, T, (T2 - T) / ds, (H2 - H) / ds, Fy
+
+
 @jit
 def wr_lateral_force(d_l: float, fy_max: float, K_y: float) -> float:
     """Lateral force [N] of a contact with lateral patch displacement d_l [m].
@@ -561,9 +595,4 @@ def wr_lateral_force(d_l: float, fy_max: float, K_y: float) -> float:
     state the plant already carries (Ishigami et al. 2007's lateral shear law with the
     residence-time displacement replaced by a relaxing state, ``docs/wong-reece.md``).
     """
-    mag = -fy_max * math.expm1(-abs(d_l) / K_y)
-    if d_l > 0.0:
-        return -mag
-    if d_l < 0.0:
-        return mag
-    return 0.0
+    return lateral_force(d_l, fy_max, K_y)  # Eq. 6's law with the Wong-Reece capacity
