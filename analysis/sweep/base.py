@@ -1,0 +1,60 @@
+"""The base scenario of a study SPEC: a built-in name or a TOML path, with overrides."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+__all__ = ["load_base"]
+
+
+def load_base(base: str, spec_path: str | Path,
+              overrides: list[str] | None = None) -> tuple[dict[str, Any], str, Any]:
+    """Read a SPEC's base scenario and apply its overrides.
+
+    A ``base`` ending in ``.toml`` is a file, relative to the SPEC's folder unless
+    absolute; anything else is a built-in scenario.
+
+    Parameters
+    ----------
+    base : str
+        The SPEC's ``base``.
+    spec_path : path
+        The SPEC file (for relative paths and messages).
+    overrides : list of str, optional
+        ``key.path=value`` overrides (``--set`` syntax).
+
+    Returns
+    -------
+    tuple
+        The scenario mapping, its source (for messages) and the parsed
+        :class:`~planar_sim.scenario.Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the SPEC, the base and what is wrong.
+    """
+    from planar_sim.scenario import ScenarioError, apply_overrides, builtin_text, parse_scenario
+
+    p = Path(spec_path)
+    base_path = Path(base)
+    if base.endswith(".toml") or base_path.suffix == ".toml":
+        bp = base_path if base_path.is_absolute() else p.parent / base_path
+        if not bp.is_file():
+            raise ScenarioError(f"{p}: base = {base!r}: no such scenario file ({bp})")
+        text, source = bp.read_text(encoding="utf-8"), str(bp)
+    else:
+        try:
+            text, source = builtin_text(base), f"<builtin {base}>"
+        except ScenarioError as exc:
+            raise ScenarioError(f"{p}: base = {base!r}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, list(overrides), f"{p}: overrides")
+    sc = parse_scenario(data, source)  # the base itself must be a valid scenario
+    return data, source, sc
