@@ -136,6 +136,10 @@ class RingCol(Layout):
 
 RING_COLS = len(RingCol)
 
+#: A window enters the body equation (R_r) when its mean travel sign is beyond this:
+#: every wheel clearly moving, so that R_r acts in full (not the static stick law).
+BODY_MOVING = 0.95
+
 
 @jit
 def _travel(v: float, sign_speed: float) -> float:
@@ -180,7 +184,7 @@ def _close(prm: Array, acc: Array, ring: Array, vx: float, w: Array) -> bool:
                 and abs(acc[EstAcc.S_1 + i] / n) >= prm[EstPrm.S_MIN]):
             useful = True
     sb = acc[EstAcc.SIG] * Tc
-    if abs(sb) > 0.5 * T:
+    if abs(sb) > BODY_MOVING * T:
         useful = True
     if not useful:
         return False  # no excitation: the window is not stored, the estimate holds
@@ -223,7 +227,7 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
     for k in range(count):
         sb = ring[k, RingCol.SB]
         T = ring[k, RingCol.T]
-        if abs(sb) > 0.5 * T:
+        if abs(sb) > BODY_MOVING * T:
             num += ring[k, RingCol.YB] * sb / T
             den += sb * sb / T
             tsum2 += T * T

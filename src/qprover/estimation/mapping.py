@@ -36,7 +36,7 @@ __all__ = ["Contact", "contact_of", "patch_from_contact", "rr_bounds", "soil_fro
 #: Largest static sinkage of an estimated soil, as a fraction of the wheel radius.
 Z_MAX_FRACTION = 0.9
 #: Smallest static sinkage, as a fraction of the wheel radius.
-Z_MIN_FRACTION = 1e-4
+Z_MIN_FRACTION = 1e-12
 
 
 @dataclass(frozen=True)

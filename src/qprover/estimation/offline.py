@@ -24,7 +24,7 @@ from ..physics import janosi_traction
 from ..terramechanics import Soil
 from ..vehicle import VehicleParams
 from .estimator import SoilEstimator
-from .kernels import RingCol
+from .kernels import BODY_MOVING, RingCol
 from .mapping import Contact, soil_from_contact
 
 __all__ = ["FitResult", "fit_log"]
@@ -118,7 +118,7 @@ def fit_log(
     # R_r: linear least squares on the body equation
     sb = rows[:, RingCol.SB]
     T = rows[:, RingCol.T]
-    move = np.abs(sb) > 0.5 * T
+    move = np.abs(sb) > BODY_MOVING * T
     if np.any(move):
         num = float(np.sum(rows[move, RingCol.YB] * sb[move] / T[move]))
         den = float(np.sum(sb[move] ** 2 / T[move]))

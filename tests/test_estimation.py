@@ -1,0 +1,213 @@
+"""qprover.estimation: the contact mapping, the online estimator and the offline oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from planar_sim.runner import run_scenario
+from planar_sim.scenario import load_scenario
+from qprover.control.traction import SlipTable
+from qprover.errors import ParameterError
+from qprover.estimation import (
+    Contact,
+    SoilEstimator,
+    contact_errors,
+    contact_of,
+    fit_log,
+    patch_from_contact,
+    rank_report,
+    sensitivity,
+    soil_from_contact,
+)
+from qprover.estimation.kernels import slip_table_knots
+from qprover.measurement import Measurement
+from qprover.terramechanics import ContactModel, Soil, get_preset, preset_names
+from qprover.vehicle import VehicleParams
+
+V = VehicleParams.paper()
+PRIOR = Soil.paper_dry_sand()
+TRUTH = "rubicon-sandy-loam"  # the tuning soil (the benchmark uses others)
+NOISE = ["sensors.encoders.sigma=0.05", "sensors.encoders.quantum=0.01",
+         "sensors.ground_velocity.sigma=0.02", "sensors.yaw_rate.sigma=0.005"]
+CARRYING = [n for n in preset_names() if not n.startswith("snow")]
+
+
+def meas(vx=1.0, vy=0.0, r=0.0, w=(10.5, 10.5, 10.5, 10.5), t=0.0):
+    return Measurement(t=t, x=0.0, y=0.0, psi=0.0, vx=vx, vy=vy, yaw_rate=r,
+                       wheel_speeds=np.array(w, dtype=float))
+
+
+# ---------------------------------------------------------------------------------------
+# The contact and the soil it stands for
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", CARRYING)
+def test_soil_from_contact_reproduces_the_contact_exactly(name):
+    truth = contact_of(get_preset(name), V)
+    soil = soil_from_contact(PRIOR, V, truth)
+    back = contact_of(soil, V)
+    for f in ("F_m", "l_over_K", "R_r"):
+        assert getattr(back, f) == pytest.approx(getattr(truth, f), rel=1e-10)
+    assert soil.n == PRIOR.n
+    assert soil.k_c / soil.k_phi == pytest.approx(PRIOR.k_c / PRIOR.k_phi, rel=1e-12)
+    assert soil.c / math.tan(soil.phi) == pytest.approx(PRIOR.c / math.tan(PRIOR.phi), rel=1e-9)
+    p = patch_from_contact(soil, V, back)
+    q = ContactModel(soil, V.wheel).patch(V.normal_load)
+    for f in ("z", "l", "r", "R_r", "F_m", "F_tmax", "l_over_K", "mu_ls", "d_ls"):
+        assert getattr(p, f) == pytest.approx(getattr(q, f), rel=1e-10), f
+
+
+def test_the_slip_table_kernel_equals_slip_table():
+    p = ContactModel(get_preset(TRUTH), V.wheel).patch(V.normal_load)
+    ref = SlipTable(p)
+    ks, kds = np.empty_like(ref.knots_s), np.empty_like(ref.knots_ds)
+    f_max = slip_table_knots(p.F_m, p.l_over_K, ks, kds)
+    assert f_max == p.F_tmax
+    assert np.allclose(ks, ref.knots_s, rtol=0, atol=1e-14)
+    assert np.allclose(kds, ref.knots_ds, rtol=1e-12, atol=1e-16)
+
+
+def test_contact_errors_are_zero_at_the_truth():
+    c = contact_of(get_preset(TRUTH), V)
+    assert all(abs(v) < 1e-15 for v in contact_errors(c, c).values())
+    assert set(contact_errors(c, c)) == {"F_tmax", "R_r", "F_t_s0.2", "F_t_s0.6"}
+
+
+def test_identifiability_one_load_rank_three_small_slips_rank_two():
+    wide = sensitivity(PRIOR, V.wheel, np.linspace(0.05, 0.9, 12), [V.normal_load])
+    assert rank_report(wide)[1] == 3  # F_m, l/K and R_r: the three the estimator fits
+    tiny = sensitivity(PRIOR, V.wheel, np.linspace(0.002, 0.01, 6), [V.normal_load])
+    sv, _ = rank_report(tiny)
+    assert sv[2] / sv[0] < 1e-3  # linear regime: only F_m l/K (and R_r) remain
+    loads = V.normal_load * np.array([0.6, 0.8, 1.0, 1.2, 1.4])
+    assert rank_report(sensitivity(PRIOR, V.wheel, np.linspace(0.05, 0.9, 12), loads))[1] > 3
+
+
+# ---------------------------------------------------------------------------------------
+# The online estimator
+# ---------------------------------------------------------------------------------------
+
+
+def test_bad_input_raises_a_parameter_error_and_changes_nothing():
+    e = SoilEstimator(V, PRIOR)
+    tq = np.ones(4)
+    for k in range(120):
+        e.update(k * 1e-3, meas(t=k * 1e-3), tq)
+    before = e._acc.copy()
+    with pytest.raises(ParameterError, match="non-finite"):
+        e.update(0.12, meas(vx=math.nan), tq)
+    with pytest.raises(ParameterError, match="non-finite"):
+        e.update(0.12, meas(w=(1.0, math.inf, 1.0, 1.0)), tq)
+    with pytest.raises(ParameterError, match="non-finite"):
+        e.update(0.12, meas(), np.array([1.0, 1.0, math.nan, 1.0]))
+    with pytest.raises(ParameterError, match="non-finite"):
+        e.update(math.nan, meas(), tq)
+    with pytest.raises(ParameterError, match="shape"):
+        e.update(0.12, meas(), np.ones(3))
+    with pytest.raises(ParameterError, match="shape"):
+        e.update(0.12, meas(), np.ones((4, 1)))
+    with pytest.raises(ParameterError, match="four numbers"):
+        e.update(0.12, meas(), "abcd")
+    with pytest.raises(ParameterError, match="shape"):
+        e.update(0.12, meas(w=(1.0, 2.0)), tq)
+    assert np.array_equal(e._acc, before, equal_nan=True)
+    with pytest.raises(ParameterError, match="window_s"):
+        SoilEstimator(V, PRIOR, window_s=-1.0)
+    with pytest.raises(ParameterError, match="prior"):
+        SoilEstimator(V, "sand")  # type: ignore[arg-type]
+
+
+def test_no_excitation_freezes_the_estimate():
+    e = SoilEstimator(V, PRIOR, window_s=0.01)
+    for k in range(3000):  # at rest, torques below breakaway
+        e.update(k * 1e-3, meas(vx=0.0, w=(0, 0, 0, 0), t=k * 1e-3), np.full(4, 0.3))
+    assert e.solves == 0 and e.windows == 0
+    assert e.soil == soil_from_contact(PRIOR, V, e.contact)
+    c = e.contact
+    assert c.F_m == pytest.approx(e.prior_contact.F_m)
+    assert c.R_r == pytest.approx(e.prior_contact.R_r)
+
+
+def test_reset_returns_to_the_prior():
+    e = SoilEstimator(V, PRIOR, window_s=0.01)
+    for k in range(500):
+        e.update(k * 1e-3, meas(w=(12.0, 12.0, 12.0, 12.0), t=k * 1e-3), np.full(4, 2.0))
+    assert e.solves > 0
+    e.reset()
+    assert e.solves == 0 and e.windows == 0
+    assert e.contact.F_m == pytest.approx(e.prior_contact.F_m, rel=1e-12)
+
+
+_finite = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(_finite, _finite, _finite, st.lists(_finite, min_size=8, max_size=8)),
+                min_size=20, max_size=80),
+       st.integers(1, 4))
+def test_never_an_invalid_soil_under_bad_measurements(samples, window_steps):
+    e = SoilEstimator(V, PRIOR, window_s=window_steps * 1e-3, horizon_s=0.02)
+    for k, (vx, vy, r, wt) in enumerate(samples):
+        e.update(k * 1e-3, meas(vx=vx, vy=vy, r=r, w=wt[:4], t=k * 1e-3), np.array(wt[4:]))
+        c = e.contact
+        lo, hi = e.bounds["F_m"]
+        assert lo * (1 - 1e-12) <= c.F_m <= hi * (1 + 1e-12)
+        assert e.bounds["R_r"][0] * (1 - 1e-12) <= c.R_r <= e.bounds["R_r"][1] * (1 + 1e-12)
+    soil = e.soil
+    assert isinstance(soil, Soil)
+    p = ContactModel(soil, V.wheel).patch(V.normal_load)  # the soil carries the wheel
+    assert 0.0 < p.z < V.radius and p.F_tmax > 0.0 and math.isfinite(p.R_r)
+    u = e.uncertainty
+    assert all(math.isfinite(x) and x >= 0.0 for x in (u.F_m_rel, u.l_over_K_rel, u.R_r,
+                                                       u.F_tmax))
+
+
+# ---------------------------------------------------------------------------------------
+# Recovery in closed loop: without noise (tight), with noise (over seeds), the oracle
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def clean_run():
+    sc = load_scenario("straight-soil-mismatch", ["duration_s=4.0"])
+    return run_scenario(sc, "adaptive/qp")
+
+
+def test_recovers_the_contact_without_noise(clean_run):
+    truth = contact_of(get_preset(TRUTH), V)
+    err = clean_run.estimation["soil_estimate_error"]
+    assert max(abs(v) for v in err.values()) < 0.01, err
+    est = Contact(clean_run["ctrl_est_F_m"][-1], clean_run["ctrl_est_l_over_K"][-1],
+                  clean_run["ctrl_est_R_r"][-1])
+    assert est.F_m == pytest.approx(truth.F_m, rel=0.02)
+    assert est.l_over_K == pytest.approx(truth.l_over_K, rel=0.02)
+    assert est.R_r == pytest.approx(truth.R_r, rel=0.005)
+
+
+def test_the_offline_fit_is_an_oracle_without_noise(clean_run):
+    truth = contact_of(get_preset(TRUTH), V)
+    fit = fit_log(clean_run, V, PRIOR)
+    assert fit.samples > 100
+    assert fit.contact.R_r == pytest.approx(truth.R_r, rel=0.005)
+    for s in (0.1, 0.2, 0.4, 0.6, 0.8):
+        assert fit.contact.traction(s) == pytest.approx(truth.traction(s), rel=0.01)
+    assert np.all(np.isfinite(fit.covariance))
+    assert fit.soil == soil_from_contact(PRIOR, V, fit.contact)
+
+
+def test_recovers_the_contact_with_noise_over_seeds():
+    errs = []
+    for seed in (11, 12, 13):
+        sc = load_scenario("straight-soil-mismatch",
+                           ["duration_s=4.0", f"seed={seed}", *NOISE])
+        r = run_scenario(sc, "adaptive/qp")
+        errs.append([abs(v) for v in r.estimation["soil_estimate_error"].values()])
+    errs = np.array(errs)
+    assert np.all(errs < 0.10), errs
+    assert errs.mean() < 0.04, errs
