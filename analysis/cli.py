@@ -214,6 +214,30 @@ def analyze_stability_map(
                                         connect_timeout=connect_timeout))
 
 
+@analyze_app.command("robustness")
+def analyze_robustness(
+    spec: Path = typer.Argument(..., help="SPEC.toml: base, stacks, samples, sampler, "
+                                          "[parameters] (docs/robustness.md)."),
+    out: str = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
+    scheduler: str | None = typer.Option(
+        None, help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
+                   "(default: a LocalCluster sized to the machine's cores)."),
+    connect_timeout: float = typer.Option(
+        10.0, "--connect-timeout", min=0.1, max=3600.0,
+        help="Seconds to wait for --scheduler before giving up."),
+    workers: int | None = typer.Option(None, help="Workers of the LocalCluster."),
+    no_progress: bool = _NO_PROGRESS,
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
+) -> None:
+    """Monte Carlo robustness of the stacks to uncertain soil/vehicle keys, on dask."""
+    outp = _out(out, "analyze robustness")
+    from . import robustness
+
+    raise typer.Exit(robustness.main(spec, outp, scheduler=scheduler, workers=workers,
+                                     progress=not no_progress, figures_=not no_figures,
+                                     connect_timeout=connect_timeout))
+
+
 @analyze_app.command("fig10")
 def analyze_fig10(
     out: str = _OUT,
