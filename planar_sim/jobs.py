@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
+from rich.console import Console, Group
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -77,33 +77,63 @@ def _progress(console: Console, label: str, enabled: bool) -> Iterator[Callable[
         yield update
 
 
-def _short_names(stacks: Sequence[str]) -> list[str]:
-    """Column heads: ``model-based/qp`` -> ``qp`` when that stays unambiguous."""
-    short = [s.removeprefix("model-based/") for s in stacks]
-    return short if len(set(short)) == len(short) else list(stacks)
+#: Short forms of the stack families in table heads (said in the caption).
+FAMILY_ABBREVIATIONS = {"model-based": "mb", "adaptive": "ad", "predictive": "pr"}
+#: Width budget of one table [characters]: an 80-column terminal.
+TABLE_WIDTH = 80
 
 
-def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Table:
-    """A rich table of :data:`METRIC_COLUMNS`: one row per metric, one column per stack.
+def _short_names(stacks: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Column heads, ``model-based/qp`` -> ``mb/qp`` (unambiguous), and the legend of the
+    abbreviations used."""
+    out, used = [], []
+    for s in stacks:
+        family, sep, rest = s.partition("/")
+        abbr = FAMILY_ABBREVIATIONS.get(family)
+        if sep and abbr is not None:
+            out.append(f"{abbr}/{rest}")
+            if f"{abbr} = {family}" not in used:
+                used.append(f"{abbr} = {family}")
+        else:
+            out.append(s)
+    if len(set(out)) != len(out):  # an abbreviation would collide: keep the names
+        return list(stacks), []
+    return out, used
 
-    Stack names are shortened to their allocator (``model-based/qp`` -> ``qp``), and
-    said so in the caption, so that five stacks fit an 80-column terminal unclipped.
+
+def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
+    """Rich tables of :data:`METRIC_COLUMNS`: one row per metric, one column per stack.
+
+    Stack families are abbreviated (``model-based/qp`` -> ``mb/qp``, said in the
+    caption), and the stacks are split over as many tables as it takes for each to fit
+    an 80-column terminal unclipped (:data:`TABLE_WIDTH`).
     """
-    names = _short_names(list(rows))
-    caption = "qp, pinv, ...: model-based/<allocator>" if names != list(rows) else None
-    table = Table(title=title, caption=caption)
-    table.add_column("metric", style="bold", no_wrap=True)
-    for name in names:
-        table.add_column(name, justify="right", no_wrap=True, min_width=len(name))
-    for key, head, fmt in METRIC_COLUMNS:
-        if key == "status" and not any("status" in m for m in rows.values()):
-            continue
-        cells = []
-        for m in rows.values():
-            v = m.get(key)
-            cells.append("-" if v is None else fmt.format(v))
-        table.add_row(_escape(head), *cells)
-    return table
+    names, legend = _short_names(list(rows))
+    records = list(rows.values())
+    shown = [(key, head, fmt) for key, head, fmt in METRIC_COLUMNS
+             if key != "status" or any("status" in m for m in records)]
+    label_width = max(len(head) for _, head, _ in shown) + 4
+    cell_width = max(max(len(n) for n in names),
+                     *(len(fmt.format(m[key])) for m in records for key, _, fmt in shown
+                       if m.get(key) is not None)) + 3
+    per_table = max(1, (TABLE_WIDTH - label_width) // cell_width)
+    caption = ", ".join(legend) if legend else None
+    tables = []
+    for start in range(0, len(names), per_table):
+        part = range(start, min(start + per_table, len(names)))
+        last = part.stop == len(names)
+        table = Table(title=title if start == 0 else None, caption=caption if last else None)
+        table.add_column("metric", style="bold", no_wrap=True)
+        for j in part:
+            table.add_column(names[j], justify="right", no_wrap=True, min_width=len(names[j]))
+        for key, head, fmt in shown:
+            cells = []
+            for j in part:
+                v = records[j].get(key)
+                cells.append("-" if v is None else fmt.format(v))
+            table.add_row(_escape(head), *cells)
+        tables.append(table)
+    return Group(*tables)
 
 
 def _row(res: RunResult) -> dict[str, Any]:

@@ -286,10 +286,12 @@ def test_compare_table_fits_80_columns() -> None:
     console.print(metrics_table("paper-right-bend: comparison", rows))
     text = console.export_text()
     assert "…" not in text
-    head = next(line for line in text.splitlines() if "metric" in line)
-    for name in ("baseline", "pinv", "closed-form", "qp", "qp-exact"):
-        assert f" {name} " in head, head
-    assert "model-based/<allocator>" in text
+    heads = " ".join(line for line in text.splitlines() if "metric" in line)
+    for name in stacks:  # every stack has a column, under its abbreviated name
+        short = name.replace("model-based/", "mb/").replace("adaptive/", "ad/")
+        short = short.replace("predictive/", "pr/")
+        assert f" {short} " in heads, heads
+    assert "mb = model-based" in text
     assert all(len(line) <= 80 for line in text.splitlines())
 
 
