@@ -64,7 +64,7 @@ CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("lane-change", ("baseline", "model-based/qp")),
     ("s-curve", ("baseline", "model-based/qp")),
     ("figure-eight", ("baseline", "model-based/qp-exact")),
-    ("straight-soil-mismatch", ("model-based/qp",)),
+    ("straight-soil-mismatch", ("model-based/qp", "adaptive/qp")),
     ("paper-right-bend-stiff-heading", ("model-based/qp-exact",)),
     ("paper-right-bend-stall-recovery", ("model-based/qp", "model-based/qp-exact")),
 )
