@@ -28,6 +28,7 @@ from .adaptive import AdaptiveStack, adaptive_factory
 from .base import Controller
 from .baseline import BaselineStack
 from .model_based import ModelBasedStack
+from .predictive import PredictiveStack
 from .slip_servo import SlipPI
 from .stack import StackBase
 from .tracking import TrackingGains, TrajectoryController, wrap_angle
@@ -40,6 +41,7 @@ __all__ = [
     "BaselineStack",
     "Controller",
     "ModelBasedStack",
+    "PredictiveStack",
     "SlipPI",
     "StackBase",
     "StackFamily",
@@ -75,6 +77,18 @@ def _model_based(
     return ModelBasedStack(vehicle, soil, reference, allocator=allocator, **options)
 
 
+def _predictive(
+    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
+    allocator: str, **options: Any,
+) -> StackBase:
+    if allocator not in allocation.available():
+        raise ParameterError(
+            f"stack 'predictive/{allocator}': allocator {allocator!r} is unknown: expected "
+            f"one of {allocation.available()}"
+        )
+    return PredictiveStack(vehicle, soil, reference, allocator=allocator, **options)
+
+
 class StackFamily(NamedTuple):
     """A registry entry: how to build the stacks of one family."""
 
@@ -90,6 +104,7 @@ REGISTRY: dict[str, StackFamily] = {
     "baseline": StackFamily(_baseline, per_allocator=False),
     "model-based": StackFamily(_model_based, per_allocator=True),
     "adaptive": StackFamily(adaptive_factory, per_allocator=True),
+    "predictive": StackFamily(_predictive, per_allocator=True),
 }
 
 
