@@ -22,6 +22,7 @@ scenario over such grids:
 sensitivity studies use it. Usage::
 
     .venv/bin/python -m analysis.sensitivity --out results/sensitivity [--jobs 2]
+        [--studies claim,...] [--set terrain.model='wong-reece']
 
 Writes ``runs.parquet`` (one row per run) and ``summary.json``, and prints the tables
 that ``docs/results.md`` quotes.
@@ -131,9 +132,13 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
 STUDIES = ("claim", "slip-cap", "relaxation", "weights", "low-speed-priority")
 
 
-def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES) -> None:
+def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,
+         overrides: tuple[str, ...] = ()) -> None:
     todo = [t for t in tasks() if t["study"] in studies]
-    print(f"{len(todo)} runs of paper-right-bend on {jobs} processes")
+    for t in todo:  # the common overrides first: a study's own keys win
+        t["overrides"] = [*overrides, *t["overrides"]]
+    print(f"{len(todo)} runs of paper-right-bend on {jobs} processes"
+          + (f" with {list(overrides)}" if overrides else ""))
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with Pool(jobs) as pool:
@@ -161,5 +166,9 @@ if __name__ == "__main__":
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--studies", default=",".join(STUDIES),
                     help=f"comma-separated subset of {', '.join(STUDIES)}")
+    ap.add_argument("--set", dest="overrides", action="append", default=[],
+                    help="a scenario override for every run, key.path=value (repeatable), "
+                         "e.g. terrain.model='wong-reece'")
     a = ap.parse_args()
-    main(a.out, a.jobs, tuple(x.strip() for x in a.studies.split(",") if x.strip()))
+    main(a.out, a.jobs, tuple(x.strip() for x in a.studies.split(",") if x.strip()),
+         tuple(a.overrides))
