@@ -68,13 +68,13 @@ _M_PSI = int(kernels.TrackingOut.M_PSI)
 
 #: Default cost weights of the MPC (see the module docstring for their units).
 DEFAULT_WEIGHTS: dict[str, float] = {
-    "cross_track": 400.0,
-    "heading": 20.0,
-    "speed": 20.0,
-    "along_track": 2.0,
+    "cross_track": 800.0,
+    "heading": 50.0,
+    "speed": 40.0,
+    "along_track": 5.0,
     "force": 1e-4,
-    "rate": 2e-3,
-    "terminal": 5.0,
+    "rate": 0.03,
+    "terminal": 20.0,
 }
 
 _SOLVED = (1, 2)  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
@@ -109,6 +109,9 @@ class PredictiveStack(ModelBasedStack):
         ``"condensed"`` (default) or ``"sparse"`` (:mod:`qprover.predictive.mpc`).
     servo_tau : float
         Time constant [s] of the model's ideal slip servo (below the torque limit).
+    iterations : int
+        Linearisations per solve (1: LTV-MPC about the shifted plan; more: SQP
+        iterations, each about the previous iterate).
     osqp_settings : dict, optional
         OSQP settings merged into :data:`~qprover.predictive.mpc.DEFAULT_OSQP`.
     **options
@@ -131,6 +134,7 @@ class PredictiveStack(ModelBasedStack):
         merge_allocation: bool = False,
         formulation: str = "condensed",
         servo_tau: float = 0.005,
+        iterations: int = 1,
         osqp_settings: dict[str, Any] | None = None,
         **options: Any,
     ) -> None:
@@ -193,6 +197,11 @@ class PredictiveStack(ModelBasedStack):
             raise ParameterError(f"{owner}.formulation = {formulation!r}: expected one of "
                                  f"{FORMULATIONS}")
         self.formulation = formulation
+        if isinstance(iterations, bool) or not isinstance(iterations, int) or not (
+                1 <= iterations <= 10):
+            raise ParameterError(f"{owner}.iterations = {iterations!r}: expected an int in "
+                                 "[1, 10]")
+        self.iterations = iterations
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
         c = getattr(self.reference, "compiled", None)
         if c is None:
@@ -280,6 +289,47 @@ class PredictiveStack(ModelBasedStack):
         solver.setup(P, self._q, A, self._lo, self._hi, **self.osqp_settings)
         self._solver = solver
 
+    def _solve_once(self, t: float, x0: NDArray[np.float64], ubar: NDArray[np.float64],
+                    sig: NDArray[np.float64], lo2: NDArray[np.float64],
+                    hi2: NDArray[np.float64]) -> tuple[bool, NDArray[np.float64] | None]:
+        """Linearise about ``ubar`` (N, 2), fill the QP, solve it: ``(ok, plan)``."""
+        c = self._ref
+        linearise(self.prm, self.geo, self.model_dt, self.substeps, x0, ubar, sig, self._w, t,
+                  self.reference.projector.arc_position,  # type: ignore[attr-defined]
+                  c.segs, c.knots, c.ends, c.gl, c.profile, self._xs, self._As, self._Bs,
+                  self.nodes)
+        st = self.structure
+        if isinstance(st, SparseStructure):
+            fill_sparse(self._As, self._Bs, self.nodes, ubar, lo2, hi2, self._dp_applied,
+                        self._w, st.pi, st.pj, self._Pv, self._q, self._Av, self._lo,
+                        self._hi)
+        else:
+            fill_condensed(self._As, self._Bs, self.nodes, ubar, lo2, hi2, self._dp_applied,
+                           self._w, self._S, self._G, self._H, self._Pv, self._q, self._lo,
+                           self._hi)
+        if self._solver is None:
+            self._setup()
+        else:
+            self._solver.update(q=self._q, l=self._lo, u=self._hi,
+                                Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
+        self._solver.warm_start(x=np.zeros(st.n))
+        res = self._solver.solve(raise_error=False)
+        info = res.info
+        self._mpc_status = str(info.status)
+        self._mpc_iter = int(info.iter)
+        self.solve_times.append(float(info.solve_time) + float(info.update_time))
+        self.mpc_solves += 1
+        ok = int(info.status_val) in _SOLVED and res.x is not None
+        plan = None
+        if ok:
+            du = np.asarray(res.x[st.off_u:]).reshape(self.N, NU)
+            plan = ubar + du
+            if not np.all(np.isfinite(plan)):
+                ok = False
+                plan = None
+                self._mpc_status = f"non-finite plan ({self._mpc_status})"
+        return ok, plan
+
     def solve_mpc(self, t: float, m: Measurement,
                   fallback_dp: NDArray[np.float64]) -> tuple[bool, NDArray[np.float64] | None]:
         """One MPC solve at time t from the measurement: ``(ok, plan (N, 2) [N])``, the
@@ -312,41 +362,13 @@ class PredictiveStack(ModelBasedStack):
         R = self.vehicle.radius
         x0[IX_WR] = 0.5 * R * (ws[0] + ws[1])
         x0[IX_WL] = 0.5 * R * (ws[2] + ws[3])
-        c = self._ref
-        linearise(self.prm, self.geo, self.model_dt, self.substeps, x0, ubar, sig, self._w, t,
-                  self.reference.projector.arc_position,  # type: ignore[attr-defined]
-                  c.segs, c.knots, c.ends, c.gl, c.profile, self._xs, self._As, self._Bs,
-                  self.nodes)
-        st = self.structure
-        if isinstance(st, SparseStructure):
-            fill_sparse(self._As, self._Bs, self.nodes, ubar, lo2, hi2, self._dp_applied,
-                        self._w, st.pi, st.pj, self._Pv, self._q, self._Av, self._lo,
-                        self._hi)
-        else:
-            fill_condensed(self._As, self._Bs, self.nodes, ubar, lo2, hi2, self._dp_applied,
-                           self._w, self._S, self._G, self._H, self._Pv, self._q, self._lo,
-                           self._hi)
-        if self._solver is None:
-            self._setup()
-        else:
-            self._solver.update(q=self._q, l=self._lo, u=self._hi,
-                                Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
-        self._solver.warm_start(x=np.zeros(st.n))
-        res = self._solver.solve()
-        info = res.info
-        self._mpc_status = str(info.status)
-        self._mpc_iter = int(info.iter)
-        self.solve_times.append(float(info.solve_time) + float(info.update_time))
-        self.mpc_solves += 1
-        ok = int(info.status_val) in _SOLVED and res.x is not None
+        ok = False
         plan = None
-        if ok:
-            du = np.asarray(res.x[st.off_u:]).reshape(self.N, NU)
-            plan = ubar + du
-            if not np.all(np.isfinite(plan)):
-                ok = False
-                plan = None
-                self._mpc_status = f"non-finite plan ({self._mpc_status})"
+        for _ in range(self.iterations):
+            ok, plan = self._solve_once(t, x0, ubar, sig, lo2, hi2)
+            if not ok or plan is None:
+                break
+            ubar = np.clip(plan, lo2, hi2)
         self._mpc_time = time.perf_counter() - t_start
         self.mpc_times.append(self._mpc_time)
         return ok, plan

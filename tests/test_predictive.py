@@ -1,0 +1,276 @@
+"""The predictive stacks (issue 16): the MPC's QP against cvxpy, the prediction model
+against the plant, the fallback path, determinism and input validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import osqp
+import pytest
+
+from qprover import control
+from qprover.control.predictive import PredictiveStack
+from qprover.errors import ParameterError
+from qprover.predictive.model import IX_WL, IX_WR, NU, NX, rollout
+from qprover.predictive.mpc import (
+    CondensedStructure,
+    SparseStructure,
+    fill_condensed,
+    fill_sparse,
+    state_pattern,
+)
+
+cp = pytest.importorskip("cvxpy")
+
+
+# ---------------------------------------------------------------------------------------
+# The QP against cvxpy
+# ---------------------------------------------------------------------------------------
+
+
+def _random_instance(rng: np.random.Generator, N: int) -> dict[str, np.ndarray]:
+    """Linearised dynamics, nominal errors and bounds of a plausible size."""
+    As = np.zeros((N, NX, NX))
+    Bs = np.zeros((N, NX, NU))
+    pi, pj = state_pattern()
+    for k in range(N):
+        A = np.eye(NX)
+        A[pi, pj] += 0.05 * rng.standard_normal(pi.size)
+        As[k] = A
+        Bs[k] = 0.01 * rng.standard_normal((NX, NU))
+    nodes = np.zeros((N + 1, 9))
+    nodes[:, 2] = rng.uniform(-math.pi, math.pi, N + 1)  # path headings
+    nodes[:, 5:9] = 0.3 * rng.standard_normal((N + 1, 4))  # nominal errors
+    ubar = rng.uniform(-10.0, 10.0, (N, NU))
+    lower = np.array([-20.0, -15.0])
+    upper = np.array([8.0, 12.0])
+    ubar = np.clip(ubar, lower, upper)
+    dp_prev = rng.uniform(-5.0, 5.0, NU)
+    wts = np.array([400.0, 20.0, 20.0, 5.0, 1e-3, 2e-2, 5.0, 0.0, 5.0])
+    return dict(As=As, Bs=Bs, nodes=nodes, ubar=ubar, lower=lower, upper=upper,
+                dp_prev=dp_prev, wts=wts)
+
+
+def _cvxpy_plan(inst: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
+    """The same QP written out in states and inputs with cvxpy (an independent
+    transcription of the cost of ``docs/control.md``)."""
+    As, Bs, nodes, ubar = inst["As"], inst["Bs"], inst["nodes"], inst["ubar"]
+    q_d, q_psi, q_v, q_s, r_f, r_du, term = inst["wts"][:7]
+    N = ubar.shape[0]
+    dx = cp.Variable((N + 1, NX))
+    du = cp.Variable((N, NU))
+    cons = [dx[0] == 0]
+    for k in range(N):
+        cons.append(dx[k + 1] == As[k] @ dx[k] + Bs[k] @ du[k])
+    cons += [du >= inst["lower"] - ubar, du <= inst["upper"] - ubar]
+    cost = 0
+    for k in range(1, N + 1):
+        f = term if k == N else 1.0
+        psi = nodes[k, 2]
+        n = np.array([-math.sin(psi), math.cos(psi)])
+        t = np.array([math.cos(psi), math.sin(psi)])
+        cost += f * (q_d * cp.square(nodes[k, 5] + n @ dx[k, :2])
+                     + q_psi * cp.square(nodes[k, 6] + dx[k, 2])
+                     + q_v * cp.square(nodes[k, 7] + dx[k, 3])
+                     + q_s * cp.square(nodes[k, 8] + t @ dx[k, :2]))
+    u = ubar + du
+    cost += r_f * cp.sum_squares(u)
+    cost += r_du * cp.sum_squares(u[0] - inst["dp_prev"])
+    cost += r_du * cp.sum_squares(u[1:] - u[:-1])
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    return np.asarray(du.value), float(prob.value)
+
+
+_STRICT = dict(eps_abs=1e-12, eps_rel=1e-12, polishing=True, max_iter=200000,
+               verbose=False, adaptive_rho_interval=25)
+
+
+def _osqp_plan(form: str, inst: dict[str, np.ndarray]) -> np.ndarray:
+    N = inst["ubar"].shape[0]
+    if form == "sparse":
+        st: SparseStructure | CondensedStructure = SparseStructure(N)
+        Pv = np.zeros(st.nP)
+        Av = np.ones(st.nA)
+        q = np.zeros(st.n)
+        lo = np.zeros(st.m)
+        hi = np.zeros(st.m)
+        fill_sparse(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
+                    inst["upper"], inst["dp_prev"], inst["wts"], st.pi, st.pj, Pv, q, Av,
+                    lo, hi)
+    else:
+        st = CondensedStructure(N)
+        Pv = np.zeros(st.nP)
+        Av = np.ones(st.nA)
+        q = np.zeros(st.n)
+        lo = np.zeros(st.m)
+        hi = np.zeros(st.m)
+        fill_condensed(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
+                       inst["upper"], inst["dp_prev"], inst["wts"], np.zeros((NX, N * NU)),
+                       np.zeros((4, N * NU)), np.zeros((N * NU, N * NU)), Pv, q, lo, hi)
+    P = st.P.copy()
+    P.data = Pv[st.P_perm]
+    A = st.A.copy()
+    A.data = Av[st.A_perm]
+    solver = osqp.OSQP()
+    solver.setup(P, q, A, lo, hi, **_STRICT)
+    res = solver.solve(raise_error=False)
+    assert res.info.status_val == 1, res.info.status
+    return np.asarray(res.x[st.off_u:]).reshape(N, NU)
+
+
+@pytest.mark.parametrize("form", ["condensed", "sparse"])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_qp_matches_cvxpy(form: str, seed: int) -> None:
+    """Both QP forms have cvxpy's optimum to 1e-6 N on random instances (some bounds
+    active)."""
+    inst = _random_instance(np.random.default_rng(seed), N=8)
+    ref, _ = _cvxpy_plan(inst)
+    plan = _osqp_plan(form, inst)
+    assert np.max(np.abs(plan - ref)) < 1e-6
+
+
+# ---------------------------------------------------------------------------------------
+# The prediction model against the plant
+# ---------------------------------------------------------------------------------------
+
+planar_sim = pytest.importorskip("planar_sim")
+
+
+@pytest.fixture(scope="module")
+def bend_run():  # type: ignore[no-untyped-def]
+    from planar_sim.runner import run_scenario
+    from planar_sim.scenario import load_scenario
+
+    return run_scenario(load_scenario("paper-right-bend", ["duration_s=4.0"]),
+                        "model-based/qp")
+
+
+def test_prediction_model_against_the_plant(bend_run) -> None:  # type: ignore[no-untyped-def]
+    """Over one horizon (1 s) from the plant's state, driven by the drawbar pulls the
+    model-based stack commanded, the model stays within 0.10 m and 0.10 rad of the plant
+    through the paper's bend (measured: 0.08 m and 0.07 rad at worst, docs/control.md)."""
+    r = bend_run
+    stack = PredictiveStack()
+    h, N = stack.model_dt, stack.N
+    per = round(h / (r["t"][1] - r["t"][0]))
+    d_ls = stack.traction.patch.d_ls
+    R = stack.vehicle.radius
+    DP = r.wheels("ctrl_DP")
+    worst_pos = worst_psi = 0.0
+    for t0 in np.arange(0.5, 2.95, 0.1):
+        i0 = round(t0 * 1000)
+        x0 = np.array([r["x"][i0], r["y"][i0], r["psi"][i0], r["vx"][i0], r["vy"][i0],
+                       r["yaw_rate"][i0], *(r[f"d_l_{j}"][i0] / d_ls for j in range(1, 5)),
+                       0.0, 0.0])
+        x0[IX_WR] = R * r["omega_1"][i0]
+        x0[IX_WL] = R * r["omega_4"][i0]
+        dps = np.array([[DP[i0 + k * per:i0 + (k + 1) * per, 0].mean(),
+                         DP[i0 + k * per:i0 + (k + 1) * per, 3].mean()] for k in range(N)])
+        xs = np.zeros((N + 1, NX))
+        rollout(stack.prm, stack.geo, h, stack.substeps, x0, dps, np.ones(2), xs)
+        idx = [i0 + k * per for k in range(N + 1)]
+        worst_pos = max(worst_pos, float(np.max(np.hypot(xs[:, 0] - r["x"][idx],
+                                                          xs[:, 1] - r["y"][idx]))))
+        worst_psi = max(worst_psi, float(np.max(np.abs(xs[:, 2] - r["psi"][idx]))))
+    assert worst_pos < 0.10
+    assert worst_psi < 0.10
+
+
+# ---------------------------------------------------------------------------------------
+# Closed loop: fallback, determinism
+# ---------------------------------------------------------------------------------------
+
+
+def _run(stack: str, duration: float = 2.5, **options):  # type: ignore[no-untyped-def]
+    from planar_sim.runner import build_closed_loop
+    from planar_sim.scenario import load_scenario, parse_scenario
+
+    d = load_scenario("paper-right-bend", [f"duration_s={duration}"]).model_dump()
+    d["controller"]["options"].update(options)
+    loop = build_closed_loop(parse_scenario(d, "test"), stack)
+    return loop, loop.run()
+
+
+def test_fallback_is_the_papers_law() -> None:
+    """An MPC that never converges (one OSQP iteration) falls back to the paper's law at
+    every solve, counts each, and the closed loop is then that of model-based/qp."""
+    loop, res = _run("predictive/qp", 1.5, osqp_settings={"max_iter": 1})
+    c = loop.controller
+    assert c.mpc_solves == 75
+    assert c.mpc_fallback_count == c.mpc_solves
+    assert res["ctrl_mpc_fallback_count"][-1] == c.mpc_solves
+    _, ref = _run("model-based/qp", 1.5)
+    np.testing.assert_allclose(res.wheels("torque"), ref.wheels("torque"), rtol=0, atol=1e-12)
+
+
+def test_fallback_on_an_exception() -> None:
+    """A solver that raises is a counted fallback, and the loop goes on."""
+    stack = control.get("predictive/qp")
+
+    def boom(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise RuntimeError("solver exploded")
+
+    stack._solve_once = boom  # type: ignore[method-assign]
+    from qprover.measurement import Measurement
+
+    m = Measurement(t=0.0, x=0.0, y=0.0, psi=0.0, vx=0.5, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.full(4, 5.0))
+    for i in range(45):
+        tq = stack.step(i * 1e-3, m)
+        assert np.all(np.isfinite(tq))
+    assert stack.mpc_fallback_count == 3
+    assert "solver exploded" in stack.diagnostics["mpc_status"]
+
+
+def test_deterministic_and_reset() -> None:
+    """Two runs, and a run after reset, give bit-identical logs."""
+    loop, a = _run("predictive/qp", 2.5)
+    _, b = _run("predictive/qp", 2.5)
+    keep = [i for i, name in enumerate(a.columns) if not name.endswith("time_s")]  # wall
+    np.testing.assert_array_equal(a.data[:, keep], b.data[:, keep])
+    c = loop.run()
+    np.testing.assert_array_equal(a.data[:, keep], c.data[:, keep])
+    assert loop.controller.mpc_fallback_count == 0
+
+
+# ---------------------------------------------------------------------------------------
+# Input validation
+# ---------------------------------------------------------------------------------------
+
+
+def test_registered() -> None:
+    names = control.available()
+    assert "predictive/qp" in names and "predictive/pinv" in names
+    s = control.get("predictive/qp")
+    assert s.name == "predictive/qp"
+    with pytest.raises(ParameterError, match="allocator"):
+        control.get("predictive/nope")
+
+
+@pytest.mark.parametrize(
+    ("options", "named"),
+    [
+        ({"horizon_s": -1.0}, "horizon_s"),
+        ({"horizon_s": 1.01}, "horizon_s"),
+        ({"horizon_s": 0.04}, "horizon_s"),
+        ({"model_dt": 0.0}, "model_dt"),
+        ({"mpc_rate_hz": 30.0}, "mpc_rate_hz"),
+        ({"mpc_rate_hz": 2000.0}, "mpc_rate_hz"),
+        ({"mpc_rate_hz": math.nan}, "mpc_rate_hz"),
+        ({"weights": {"cross_track": -1.0}}, "weights.cross_track"),
+        ({"weights": {"cross_track": 0.0}}, "weights.cross_track"),
+        ({"weights": {"heading": math.inf}}, "weights.heading"),
+        ({"weights": {"bogus": 1.0}}, "weights.bogus"),
+        ({"weights": [1.0]}, "weights"),
+        ({"formulation": "dense"}, "formulation"),
+        ({"iterations": 0}, "iterations"),
+        ({"substeps": 1.5}, "substeps"),
+        ({"speed_planning": "yes"}, "speed_planning"),
+        ({"servo_tau": 0.0}, "servo_tau"),
+    ],
+)
+def test_bad_options_name_the_option(options: dict, named: str) -> None:
+    with pytest.raises(ParameterError, match=named.replace(".", r"\.")):
+        control.get("predictive/qp", **options)
