@@ -186,7 +186,7 @@ def main() -> None:
         out["bends"] = bends(BEND_SOILS[:1] if a.quick else BEND_SOILS)
     if a.only in (None, "step"):
         print("soil step:")
-        out["step"] = [soil_step("lete-sand", "grenville-loam"),
+        out["step"] = [soil_step("dry-sand-lll", "lete-sand"),
                        soil_step("grenville-loam", "dry-sand-lll")]
     if a.only in (None, "cost"):
         print("cost:")

@@ -105,3 +105,17 @@ def test_the_adaptive_stack_fixes_the_soil_mismatch():
     mb = run_scenario(sc, "model-based/qp")
     assert ad.status == "stable"
     assert ad.metrics.final_position_error_m < 0.1 < mb.metrics.final_position_error_m
+
+
+def test_the_excitation_shifts_drawbar_pull_front_to_rear_and_keeps_the_wrench():
+    ad = AdaptiveStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp",
+                       excitation=0.2)
+    mb = ModelBasedStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp")
+    m = Measurement(t=1.0, x=0.5, y=0.0, psi=0.0, vx=0.8, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.full(4, 8.5))
+    ad.step(1.1, m)
+    mb.step(1.1, m)
+    da, db = ad.diagnostics["DP"], mb.diagnostics["DP"]
+    assert not np.allclose(da, db)
+    assert V.A_t @ da == pytest.approx(V.A_t @ db, abs=1e-9)  # the same (F_X, M_psi)
+    assert np.all(da <= ad.traction.upper + 1e-9) and np.all(da >= ad.traction.lower - 1e-9)

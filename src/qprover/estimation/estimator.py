@@ -114,6 +114,10 @@ class SoilEstimator:
         Relative standard deviation reported for what is held at the prior (default 0.5).
     iterations : int
         Gauss-Newton iterations per fit (default 6).
+    change_chi : float
+        Change detection: when the fit's chi^2 per degree of freedom exceeds this
+        (default 4), the horizon contradicts the arrival cost (a soil boundary), which is
+        then forgotten and the horizon refitted alone.
     forget_s : float
         Time constant [s] of the directional forgetting of the arrival cost (the
         windows that left the horizon), default 2: information is forgotten only along
@@ -146,6 +150,7 @@ class SoilEstimator:
         held_sigma: float = 0.5,
         iterations: int = 6,
         forget_s: float = 2.0,
+        change_chi: float = 4.0,
         frozen: bool = False,
     ) -> None:
         o = "SoilEstimator"
@@ -170,6 +175,7 @@ class SoilEstimator:
         self.rr_prior_sigma = check_range(o, "rr_prior_sigma", rr_prior_sigma, gt=0.0, unit="-")
         self.held_sigma = check_range(o, "held_sigma", held_sigma, ge=0.0, unit="-")
         self.forget_s = check_range(o, "forget_s", forget_s, gt=0.0, unit="s")
+        self.change_chi = check_range(o, "change_chi", change_chi, gt=0.0, unit="-")
         if not isinstance(iterations, int) or isinstance(iterations, bool) or iterations < 1:
             raise ParameterError(f"{o}.iterations = {iterations!r}: expected an integer >= 1")
         self.iterations = iterations
@@ -193,7 +199,8 @@ class SoilEstimator:
             lnfm0=math.log(c0.F_m), lnlam0=math.log(c0.l_over_K), rr0=min(max(c0.R_r, lo), hi),
             sig_lnfm0=self.prior_sigma, sig_lnlam0=self.prior_sigma,
             sig_rr0=max(self.rr_prior_sigma * c0.R_r, 1e-6), lm_iters=float(iterations),
-            forget=math.exp(-self.window_s / self.forget_s), frozen=1.0 if frozen else 0.0)
+            forget=math.exp(-self.window_s / self.forget_s), change_chi=self.change_chi,
+            frozen=1.0 if frozen else 0.0)
         rows = max(1, round(self.horizon_s / self.window_s))
         self._ring = np.zeros((rows, kernels.RING_COLS))
         self._acc = np.zeros(len(EstAcc))
@@ -318,6 +325,11 @@ class SoilEstimator:
     def solves(self) -> int:
         """Fits done since the last reset."""
         return int(self._acc[EstAcc.SOLVES])
+
+    @property
+    def changes(self) -> int:
+        """Soil changes detected since the last reset."""
+        return int(self._acc[EstAcc.CHANGES])
 
     @property
     def windows(self) -> int:

@@ -66,6 +66,7 @@ class EstPrm(Layout):
     LM_ITERS = 29  # Levenberg-Marquardt iterations per solve
     FROZEN = 30  # 1.0: never update the estimate
     FORGET = 31  # directional forgetting factor of the arrival cost per dropped window
+    CHANGE_CHI = 32  # chi^2 per degree of freedom beyond which the soil changed
 
 
 class EstAcc(Layout):
@@ -112,6 +113,8 @@ class EstAcc(Layout):
     HD11 = 38  # information of the horizon's data at the last solve
     HD12 = 39
     HD22 = 40
+    CHI = 41  # chi^2 per degree of freedom of the last fit
+    CHANGES = 42  # soil changes detected (arrival cost forgotten)
 
 
 class RingCol(Layout):
@@ -249,23 +252,8 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
             vrr = v_new
             updated = True
     # -- traction: ln F_m, ln l/K by Levenberg-Marquardt, warm-started ------------------
-    # The prior (fixed, weak) plus the arrival cost (the windows that left the horizon,
-    # linearised, with directional forgetting): one quadratic (q, centre a0, b0).
     a = acc[EstAcc.LNFM]
     b = acc[EstAcc.LNLAM]
-    i1 = 1.0 / prm[EstPrm.SIG_LNFM0] ** 2
-    i2 = 1.0 / prm[EstPrm.SIG_LNLAM0] ** 2
-    ha11 = acc[EstAcc.HA11]
-    ha12 = acc[EstAcc.HA12]
-    ha22 = acc[EstAcc.HA22]
-    q11 = i1 + ha11
-    q12 = ha12
-    q22 = i2 + ha22
-    r1 = i1 * prm[EstPrm.LNFM0] + ha11 * acc[EstAcc.CA_A] + ha12 * acc[EstAcc.CA_B]
-    r2 = i2 * prm[EstPrm.LNLAM0] + ha12 * acc[EstAcc.CA_A] + ha22 * acc[EstAcc.CA_B]
-    qdet = q11 * q22 - q12 * q12
-    a0 = (q22 * r1 - q12 * r2) / qdet
-    b0 = (q11 * r2 - q12 * r1) / qdet
     nmax = 4 * count
     yv = np.empty(nmax)
     sv_ = np.empty(nmax)
@@ -282,79 +270,127 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
                 wv[nd] = w
                 nd += 1
     acc[EstAcc.NDATA] = float(nd)
-    if nd >= 3:
-        mu = -1.0
-        cost = _cost(a, b, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
-        h11 = 0.0
-        h12 = 0.0
-        h22 = 0.0
-        for _ in range(int(prm[EstPrm.LM_ITERS])):
-            fm = math.exp(a)
-            lam = math.exp(b)
-            g1 = q11 * (a - a0) + q12 * (b - b0)
-            g2 = q12 * (a - a0) + q22 * (b - b0)
-            h11 = q11
-            h12 = q12
-            h22 = q22
-            for j in range(nd):
-                s = sv_[j]
-                sg = 1.0 if s >= 0.0 else -1.0
-                x = abs(s) * lam
-                g, gd = shear_fraction(x)
-                r = yv[j] - sg * fm * g
-                ja = -sg * fm * g
-                jb = -sg * fm * gd * x
-                wj = wv[j]
-                g1 += wj * ja * r
-                g2 += wj * jb * r
-                h11 += wj * ja * ja
-                h12 += wj * ja * jb
-                h22 += wj * jb * jb
-            if mu < 0.0:
-                mu = 1e-3 * (h11 + h22)
-            accepted = False
-            for _try in range(8):
-                d11 = h11 + mu
-                d22 = h22 + mu
-                det = d11 * d22 - h12 * h12
-                if not det > 0.0:
-                    mu *= 10.0
-                    continue
-                da = -(d22 * g1 - h12 * g2) / det
-                db = -(d11 * g2 - h12 * g1) / det
-                an = min(max(a + da, prm[EstPrm.LNFM_LO]), prm[EstPrm.LNFM_HI])
-                bn = min(max(b + db, prm[EstPrm.LNLAM_LO]), prm[EstPrm.LNLAM_HI])
-                cn = _cost(an, bn, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
-                if cn <= cost:
-                    a, b, cost = an, bn, cn
-                    mu = max(mu * 0.3, 1e-12)
-                    accepted = True
-                    break
-                mu *= 10.0
-            if not accepted:
-                break
+    if nd < 3:
+        return _commit(acc, updated, rr, vrr)
+    i1 = 1.0 / prm[EstPrm.SIG_LNFM0] ** 2
+    i2 = 1.0 / prm[EstPrm.SIG_LNLAM0] ** 2
+    for attempt in range(2):
+        # The prior (fixed, weak) plus the arrival cost (the windows that left the
+        # horizon, linearised, with directional forgetting): one quadratic (q, a0, b0).
+        ha11 = acc[EstAcc.HA11]
+        ha12 = acc[EstAcc.HA12]
+        ha22 = acc[EstAcc.HA22]
+        q11 = i1 + ha11
+        q12 = ha12
+        q22 = i2 + ha22
+        r1 = i1 * prm[EstPrm.LNFM0] + ha11 * acc[EstAcc.CA_A] + ha12 * acc[EstAcc.CA_B]
+        r2 = i2 * prm[EstPrm.LNLAM0] + ha12 * acc[EstAcc.CA_A] + ha22 * acc[EstAcc.CA_B]
+        qdet = q11 * q22 - q12 * q12
+        a0 = (q22 * r1 - q12 * r2) / qdet
+        b0 = (q11 * r2 - q12 * r1) / qdet
+        a, b, cost, h11, h12, h22 = _levenberg_marquardt(
+            prm, acc[EstAcc.LNFM], acc[EstAcc.LNLAM], yv, sv_, wv, nd, a0, b0, q11, q12, q22)
         det = h11 * h22 - h12 * h12
-        if det > 0.0 and math.isfinite(a) and math.isfinite(b):
-            # chi^2 of the data per degree of freedom scales the covariance (>= 1)
-            da = a - a0
-            db = b - b0
-            chi = cost - (q11 * da * da + 2.0 * q12 * da * db + q22 * db * db)
-            scale = max(1.0, chi / max(nd - 2, 1))
-            acc[EstAcc.LNFM] = a
-            acc[EstAcc.LNLAM] = b
-            acc[EstAcc.P11] = scale * h22 / det
-            acc[EstAcc.P12] = -scale * h12 / det
-            acc[EstAcc.P22] = scale * h11 / det
-            acc[EstAcc.HD11] = h11 - q11
-            acc[EstAcc.HD12] = h12 - q12
-            acc[EstAcc.HD22] = h22 - q22
-            updated = True
+        if not (det > 0.0 and math.isfinite(a) and math.isfinite(b)):
+            break
+        da = a - a0
+        db = b - b0
+        chi = cost - (q11 * da * da + 2.0 * q12 * da * db + q22 * db * db)
+        chi_dof = chi / max(nd - 2, 1)
+        if attempt == 0 and chi_dof > prm[EstPrm.CHANGE_CHI] and ha11 + ha22 > 0.0:
+            # The horizon disagrees with what left it: the soil changed. Forget the
+            # arrival cost and refit on the horizon alone.
+            acc[EstAcc.HA11] = 0.0
+            acc[EstAcc.HA12] = 0.0
+            acc[EstAcc.HA22] = 0.0
+            acc[EstAcc.CHANGES] += 1.0
+            continue
+        # chi^2 of the data per degree of freedom scales the covariance (>= 1)
+        scale = max(1.0, chi_dof)
+        acc[EstAcc.LNFM] = a
+        acc[EstAcc.LNLAM] = b
+        acc[EstAcc.P11] = scale * h22 / det
+        acc[EstAcc.P12] = -scale * h12 / det
+        acc[EstAcc.P22] = scale * h11 / det
+        acc[EstAcc.HD11] = h11 - q11
+        acc[EstAcc.HD12] = h12 - q12
+        acc[EstAcc.HD22] = h22 - q22
+        acc[EstAcc.CHI] = chi_dof
+        updated = True
+        break
+    return _commit(acc, updated, rr, vrr)
+
+
+@jit
+def _commit(acc: Array, updated: bool, rr: float, vrr: float) -> bool:
     if updated:
         acc[EstAcc.RR] = rr
         acc[EstAcc.VRR] = vrr
         acc[EstAcc.SOLVES] += 1.0
         acc[EstAcc.NEW] = 1.0
     return updated
+
+
+@jit
+def _levenberg_marquardt(
+    prm: Array, a: float, b: float, yv: Array, sv_: Array, wv: Array, nd: int, a0: float,
+    b0: float, q11: float, q12: float, q22: float,
+) -> tuple[float, float, float, float, float, float]:
+    """Damped Gauss-Newton on (ln F_m, ln l/K) from (a, b): the data (yv, sv_, wv) and
+    the quadratic (q, centre a0, b0). Return (a, b, cost, the Gauss-Newton Hessian)."""
+    mu = -1.0
+    cost = _cost(a, b, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
+    h11 = 0.0
+    h12 = 0.0
+    h22 = 0.0
+    for _ in range(int(prm[EstPrm.LM_ITERS])):
+        fm = math.exp(a)
+        lam = math.exp(b)
+        g1 = q11 * (a - a0) + q12 * (b - b0)
+        g2 = q12 * (a - a0) + q22 * (b - b0)
+        h11 = q11
+        h12 = q12
+        h22 = q22
+        for j in range(nd):
+            s = sv_[j]
+            sg = 1.0 if s >= 0.0 else -1.0
+            x = abs(s) * lam
+            g, gd = shear_fraction(x)
+            r = yv[j] - sg * fm * g
+            ja = -sg * fm * g
+            jb = -sg * fm * gd * x
+            wj = wv[j]
+            g1 += wj * ja * r
+            g2 += wj * jb * r
+            h11 += wj * ja * ja
+            h12 += wj * ja * jb
+            h22 += wj * jb * jb
+        if mu < 0.0:
+            mu = 1e-3 * (h11 + h22)
+        accepted = False
+        for _try in range(8):
+            d11 = h11 + mu
+            d22 = h22 + mu
+            det = d11 * d22 - h12 * h12
+            if not det > 0.0:
+                mu *= 10.0
+                continue
+            da = -(d22 * g1 - h12 * g2) / det
+            db = -(d11 * g2 - h12 * g1) / det
+            an = min(max(a + da, prm[EstPrm.LNFM_LO]), prm[EstPrm.LNFM_HI])
+            bn = min(max(b + db, prm[EstPrm.LNLAM_LO]), prm[EstPrm.LNLAM_HI])
+            cn = _cost(an, bn, yv, sv_, wv, nd, a0, b0, q11, q12, q22)
+            if cn <= cost:
+                a, b, cost = an, bn, cn
+                mu = max(mu * 0.3, 1e-12)
+                accepted = True
+                break
+            mu *= 10.0
+        if not accepted:
+            break
+    return a, b, cost, h11, h12, h22
+
+
 
 
 @jit
