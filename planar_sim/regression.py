@@ -67,6 +67,8 @@ CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("straight-soil-mismatch", ("model-based/qp", "adaptive/qp")),
     ("paper-right-bend-stiff-heading", ("model-based/qp-exact",)),
     ("paper-right-bend-stall-recovery", ("model-based/qp", "model-based/qp-exact")),
+    ("paper-right-bend-wong-reece", ("baseline", "model-based/qp")),
+    ("lane-change-wong-reece", ("baseline", "model-based/qp")),
 )
 
 #: metric -> (absolute, relative) tolerance on a worsening.
