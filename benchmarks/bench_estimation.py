@@ -32,7 +32,8 @@ import numpy as np
 
 from planar_sim.runner import RunResult, build_closed_loop
 from planar_sim.scenario import load_scenario
-from qprover.estimation import Contact, contact_of
+from qprover.estimation import Contact, SoilEstimator, contact_of
+from qprover.measurement import Measurement
 from qprover.terramechanics import get_preset
 from qprover.vehicle import VehicleParams
 
@@ -43,7 +44,7 @@ NOISE = [
 PRIOR = "paper-dry-sand"
 ACCURACY_SOILS = ("lete-sand", "sandy-loam-lll-15", "grenville-loam", "upland-sandy-loam",
                   "clayey-soil-thailand-38", "dry-sand-lll")
-BEND_SOILS = ("dry-sand-lll", "upland-sandy-loam")
+BEND_SOILS = ("lete-sand", "grenville-loam", "dry-sand-lll", "upland-sandy-loam")
 SLIPS = np.linspace(0.1, 0.8, 29)
 V = VehicleParams.paper()
 
@@ -146,25 +147,60 @@ def soil_step(first: str, second: str, seed: int = 1) -> dict[str, Any]:
 def cost(repeat: int) -> dict[str, Any]:
     """Target 4: the estimator's cost per control step, as a ratio in one process."""
     over = ["duration_s=9.0", f'terrain.soil.preset="{PRIOR}"', *NOISE]
+    variants = {"model-based/qp": ("model-based/qp", []),
+                "adaptive/qp": ("adaptive/qp", []),
+                "adaptive/qp frozen": ("adaptive/qp", ["controller.estimator.frozen=true"])}
     best: dict[str, float] = {}
     rt: dict[str, float] = {}
-    for _ in range(repeat):
-        for stack in ("model-based/qp", "adaptive/qp"):
-            loop = build_closed_loop(load_scenario("straight", over), stack)
+    for _ in range(repeat):  # interleaved rounds, best of N: the machine's load varies
+        for label, (stack, extra) in variants.items():
+            loop = build_closed_loop(load_scenario("straight", [*over, *extra]), stack)
             loop.warm_up()
             t0 = time.perf_counter()
             res = loop.run(warm_up=False)
             wall = time.perf_counter() - t0
-            if wall < best.get(stack, float("inf")):
-                best[stack] = wall
-                rt[stack] = res.metrics.realtime_factor
+            if wall < best.get(label, float("inf")):
+                best[label] = wall
+                rt[label] = res.metrics.realtime_factor
     steps = 9000
     extra_us = (best["adaptive/qp"] - best["model-based/qp"]) / steps * 1e6
+    # The estimator alone, replayed on the adaptive run's log: update() for every step
+    # plus the stack's rebuilds (count x the cost of one), per control step.
+    loop = build_closed_loop(load_scenario("straight", over), "adaptive/qp")
+    res = loop.run()
+    ctrl: Any = loop.controller
+    est = SoilEstimator(V, get_preset(PRIOR))
+    cols = [res[c] for c in ("t", "meas_vx", "meas_vy", "meas_yaw_rate")]
+    w = res.wheels("meas_omega")
+    tq = res.wheels("torque")
+    ms = [Measurement(t=float(cols[0][k]), x=0.0, y=0.0, psi=0.0, vx=float(cols[1][k]),
+                      vy=float(cols[2][k]), yaw_rate=float(cols[3][k]),
+                      wheel_speeds=np.ascontiguousarray(w[k])) for k in range(len(w))]
+    tqs = [np.ascontiguousarray(x) for x in tq]
+    upd = float("inf")
+    for _ in range(repeat):
+        est.reset()
+        t0 = time.perf_counter()
+        for m, q in zip(ms, tqs, strict=True):
+            est.update(m.t, m, q)
+        upd = min(upd, (time.perf_counter() - t0) / len(ms) * 1e6)
+    t0 = time.perf_counter()
+    for _ in range(50):
+        ctrl.apply_soil_estimate()
+    rebuild_us = (time.perf_counter() - t0) / 50 * 1e6
+    per_step = upd + ctrl.rebuilds * rebuild_us / len(ms)
     out = {"wall_s": best, "realtime_factor": rt, "extra_us_per_step": extra_us,
-           "ratio": best["adaptive/qp"] / best["model-based/qp"]}
+           "ratio": best["adaptive/qp"] / best["model-based/qp"],
+           "update_us": upd, "rebuilds": ctrl.rebuilds, "rebuild_us": rebuild_us,
+           "estimator_us_per_step": per_step}
+    out["frozen_extra_us_per_step"] = (best["adaptive/qp frozen"]
+                                       - best["model-based/qp"]) / steps * 1e6
     print(f"  model-based/qp {best['model-based/qp']:.3f} s ({rt['model-based/qp']:.1f}x), "
           f"adaptive/qp {best['adaptive/qp']:.3f} s ({rt['adaptive/qp']:.1f}x): "
-          f"+{extra_us:.2f} us per control step (ratio {out['ratio']:.3f})", flush=True)
+          f"+{extra_us:.2f} us per control step (ratio {out['ratio']:.3f}); frozen "
+          f"+{out['frozen_extra_us_per_step']:.2f} us", flush=True)
+    print(f"  estimator alone: update {upd:.2f} us per step, {ctrl.rebuilds} rebuilds of "
+          f"{rebuild_us:.0f} us: {per_step:.2f} us per control step", flush=True)
     return out
 
 

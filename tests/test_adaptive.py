@@ -55,9 +55,10 @@ def test_a_rebuild_at_the_truth_is_the_model_based_stack():
     ad.apply_soil_estimate()  # the estimate is the prior: the same contact, rebuilt
     a, b = ad.traction, mb.traction
     assert np.allclose(a._prm, b._prm, rtol=1e-12, atol=0)
-    assert np.allclose(a.slip_table.knots_s, b.slip_table.knots_s, rtol=0, atol=1e-14)
-    assert np.allclose(a.slip_table.knots_ds, b.slip_table.knots_ds, rtol=1e-11, atol=0)
     assert np.allclose(ad.slip_servo._prm, mb.slip_servo._prm, rtol=1e-12, atol=0)
+    assert a.slip_table.knots_s.size == ad.table_pieces + 1
+    for f in np.linspace(-1.2, 1.2, 97) * b.patch.F_tmax:
+        assert a.slip_table(f) == pytest.approx(b.slip_table(f), abs=1e-6)
     rng = np.random.default_rng(0)
     for k in range(300):
         m = Measurement(t=k * 1e-3, x=0.01 * k * 1e-3, y=0.0, psi=0.0,
@@ -65,7 +66,7 @@ def test_a_rebuild_at_the_truth_is_the_model_based_stack():
                         wheel_speeds=np.full(4, 5.5) + rng.normal(0, 0.05, 4))
         ta = ad.step(k * 1e-3, m)
         tb = mb.step(k * 1e-3, m)
-        assert ta == pytest.approx(tb, rel=1e-9, abs=1e-9)
+        assert ta == pytest.approx(tb, rel=1e-5, abs=1e-5)
 
 
 def test_reset_puts_the_prior_back():

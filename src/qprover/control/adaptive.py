@@ -40,12 +40,13 @@ from .. import allocation
 from ..allocation.base import make_result
 from ..errors import ParameterError
 from ..estimation import SoilEstimator
+from ..estimation.kernels import accumulate as _accumulate
 from ..estimation.kernels import slip_table_knots
 from ..estimation.mapping import patch_from_contact
 from ..measurement import Measurement
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
-from ..validation import check_range
+from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
@@ -55,6 +56,9 @@ __all__ = ["EST_FIELDS", "AdaptiveStack", "adaptive_factory"]
 #: The estimator's log columns (``ctrl_`` prefixed in a run's log).
 EST_FIELDS = ("est_F_m", "est_l_over_K", "est_R_r", "est_F_tmax", "est_F_tmax_std")
 
+_N_BASE = len(ModelBasedStack.LOG_FIELDS)
+_N_EST = len(EST_FIELDS)
+_F64 = np.dtype(np.float64)
 _P = kernels.TractionPrm
 _S = kernels.SlipPIPrm
 
@@ -72,7 +76,11 @@ class AdaptiveStack(ModelBasedStack):
     rebuild_hz : float
         Largest rate [Hz] at which the contact model is rebuilt (default 5).
     rebuild_tol : float
-        Least relative change of F_m, l/K or R_r that triggers a rebuild (default 0.005).
+        Least relative change of F_t at s = 0.1, 0.3 and 1, or of R_r, that triggers a
+        rebuild (default 0.01).
+    table_pieces : int
+        Hermite pieces of a rebuilt force-to-slip table (default 256: within about 1e-7
+        of the exact inversion, a quarter of the rebuild cost of the prior's 1024).
     excitation : float
         Amplitude of the front/rear drawbar-pull shift, as a fraction of the traction
         bound (default 0: none; module docstring).
@@ -92,7 +100,8 @@ class AdaptiveStack(ModelBasedStack):
         *,
         estimator_options: dict[str, Any] | None = None,
         rebuild_hz: float = 5.0,
-        rebuild_tol: float = 0.005,
+        rebuild_tol: float = 0.01,
+        table_pieces: int = 256,
         excitation: float = 0.0,
         excitation_period: float = 0.4,
         **options: Any,
@@ -114,15 +123,22 @@ class AdaptiveStack(ModelBasedStack):
             raise ParameterError("estimator_options.rate_hz: the estimator runs at the "
                                  "stack's rate_hz")
         self.estimator = SoilEstimator(self.vehicle, self.prior, rate_hz=self.rate_hz, **opts)
+        est = self.estimator
+        self._e_prm, self._e_acc, self._e_ring = est._prm, est._acc, est._ring
         self.rebuild_hz = check_range("AdaptiveStack", "rebuild_hz", rebuild_hz, gt=0.0,
                                       unit="Hz")
         self.rebuild_tol = check_range("AdaptiveStack", "rebuild_tol", rebuild_tol, ge=0.0,
                                        unit="-")
         self._rebuild_every = max(1, round(self.rate_hz / self.rebuild_hz))
+        if not isinstance(table_pieces, int) or isinstance(table_pieces, bool) or table_pieces < 8:
+            raise ParameterError(f"AdaptiveStack.table_pieces = {table_pieces!r}: expected an "
+                                 "integer >= 8")
+        self.table_pieces = table_pieces
+        self._knots = (np.zeros(table_pieces + 1), np.zeros(table_pieces + 1))
         tc = self.traction
         st = tc.slip_table
         # What the prior built, to put back on reset (bit for bit the model-based stack).
-        self._initial = (tc._prm.copy(), st.knots_s.copy(), st.knots_ds.copy(),
+        self._initial = (tc._prm.copy(), st.knots_s, st.knots_ds,
                          st._f_max, st._inv_h, tc.patch, tc.force_cap,
                          self.slip_servo._prm.copy(), self.soil)
         self.rebuilds = 0
@@ -138,9 +154,8 @@ class AdaptiveStack(ModelBasedStack):
         tc = self.traction
         st = tc.slip_table
         tc._prm[:] = prm
-        st.knots_s[:] = ks
-        st.knots_ds[:] = kds
         st._f_max, st._inv_h = f_max, inv_h
+        st.knots_s, st.knots_ds = ks, kds
         tc.patch, tc.force_cap, tc.soil = patch, cap, soil
         self.slip_servo._prm[:] = servo_prm
         self.slip_servo.patch = patch
@@ -163,8 +178,10 @@ class AdaptiveStack(ModelBasedStack):
         v = self.vehicle
         tc = self.traction
         st = tc.slip_table
-        f_max = slip_table_knots(p.F_m, p.l_over_K, st.knots_s, st.knots_ds)
-        pieces = st.knots_s.shape[0] - 1
+        ks, kds = self._knots
+        f_max = slip_table_knots(p.F_m, p.l_over_K, ks, kds)
+        st.knots_s, st.knots_ds = ks, kds
+        pieces = ks.shape[0] - 1
         st._f_max = f_max
         st._inv_h = 1.0 / (f_max / pieces) if f_max > 0.0 else 0.0
         tc.patch = p
@@ -193,15 +210,19 @@ class AdaptiveStack(ModelBasedStack):
             sw = math.sin(2.0 * math.pi * t / self.excitation_period)
             self._exc = (self.excitation * self.traction.force_cap * (1.0 if sw >= 0.0 else -1.0)
                          if on else 0.0)
-        torques = super().step(t, measurement)
-        est = self.estimator
-        if est.update(t, measurement, torques):  # a window closed: a new fit
-            self._est[:] = est.values
-            a, c = self._applied, est.contact
-            tol = self.rebuild_tol
-            if (abs(c.F_m / a.F_m - 1.0) > tol or abs(c.l_over_K / a.l_over_K - 1.0) > tol
-                    or abs(c.R_r / a.R_r - 1.0) > tol):
-                self._pending = True
+        torques = ModelBasedStack.step(self, t, measurement)
+        m = measurement
+        w = m.wheel_speeds  # checked by the step above
+        if type(w) is not np.ndarray or w.dtype is not _F64 or w.shape != (4,):
+            w = four(w, "wheel_speeds")
+        # SoilEstimator.update without its Python wrapper (torques are the servo's own
+        # (4,) float64 array); a rejected input goes through update() for its error.
+        code = _accumulate(self._e_prm, self._e_acc, self._e_ring, t, m.vx, m.vy,
+                           m.yaw_rate, w, torques)
+        if code != 0:
+            if code < 0:
+                self.estimator.update(t, m, torques)  # raises the named ParameterError
+            self._new_estimate()
         self._since += 1
         if self._pending and self._since >= self._rebuild_every:
             self.apply_soil_estimate()
@@ -209,15 +230,25 @@ class AdaptiveStack(ModelBasedStack):
             self._since = 0
         return torques
 
+    def _new_estimate(self) -> None:
+        """A window closed and the estimator refitted: log it, flag a rebuild if moved."""
+        est = self.estimator
+        self._est[:] = est.values
+        a, c = self._applied, est.contact
+        tol = self.rebuild_tol
+        if abs(c.R_r / a.R_r - 1.0) > tol or any(
+                abs(c.traction(s) / a.traction(s) - 1.0) > tol for s in (0.1, 0.3, 1.0)):
+            self._pending = True
+
     def log_values(self) -> list[float]:
         """:meth:`ModelBasedStack.log_values` and the estimate (:data:`EST_FIELDS`)."""
         return [*super().log_values(), *self._est.tolist()]
 
     def log_into(self, row: NDArray[np.float64], start: int) -> None:
         """:meth:`ModelBasedStack.log_into` and the estimate (:data:`EST_FIELDS`)."""
-        super().log_into(row, start)
-        k = start + len(ModelBasedStack.LOG_FIELDS)
-        row[k:k + len(EST_FIELDS)] = self._est
+        ModelBasedStack.log_into(self, row, start)
+        k = start + _N_BASE
+        row[k:k + _N_EST] = self._est
 
     @property
     def diagnostics(self) -> dict[str, Any]:
