@@ -35,6 +35,7 @@ nav:
   - Wong-Reece model: wong-reece.md
   - Simulator: simulator.md
   - Control: control.md
+  - Estimation: estimation.md
   - Allocation: allocation.md
   - Stability: stability.md
   - Metrics: metrics.md
