@@ -196,7 +196,7 @@ def _run(stack: str, duration: float = 2.5, **options):  # type: ignore[no-untyp
 def test_fallback_is_the_papers_law() -> None:
     """An MPC that never converges (one OSQP iteration) falls back to the paper's law at
     every solve, counts each, and the closed loop is then that of model-based/qp."""
-    loop, res = _run("predictive/qp", 1.5, osqp_settings={"max_iter": 1})
+    loop, res = _run("predictive/qp", 1.5, osqp_settings={"max_iter": 1}, stall_guard=0.0)
     c = loop.controller
     assert c.mpc_solves == 75
     assert c.mpc_fallback_count == c.mpc_solves
@@ -269,6 +269,7 @@ def test_registered() -> None:
         ({"substeps": 1.5}, "substeps"),
         ({"speed_planning": "yes"}, "speed_planning"),
         ({"servo_tau": 0.0}, "servo_tau"),
+        ({"stall_guard": 1.0}, "stall_guard"),
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:

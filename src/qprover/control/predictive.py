@@ -24,7 +24,8 @@ Options (keywords of :func:`qprover.control.get`; every bad value raises
 1.0 s), ``model_dt`` (0.04 s), ``substeps`` (2), ``mpc_rate_hz`` (50 Hz, a divisor of
 ``rate_hz``), ``weights`` (a dict of ``cross_track`` [1/m^2], ``heading`` [1/rad^2],
 ``speed`` [s^2/m^2], ``along_track`` [1/m^2], ``force`` [1/N^2], ``rate`` [1/N^2],
-``terminal`` [-]), ``speed_planning`` (False), ``lateral_accel_limit`` (m/s^2, default
+``terminal`` [-]), ``stall_guard`` (0.8: below this fraction of the reference speed
+the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit`` (m/s^2, default
 0.9 of the soil's 4 mu_ls F_n / m), ``merge_allocation`` (False), ``formulation``
 (``"condensed"``), ``servo_tau`` (0.005 s), ``osqp_settings`` (a dict merged into
 :data:`~qprover.predictive.mpc.DEFAULT_OSQP`), plus every option of
@@ -109,6 +110,11 @@ class PredictiveStack(ModelBasedStack):
         ``"condensed"`` (default) or ``"sparse"`` (:mod:`qprover.predictive.mpc`).
     servo_tau : float
         Time constant [s] of the model's ideal slip servo (below the torque limit).
+    stall_guard : float
+        Fraction [-] of the reference speed below which the paper's law acts instead of
+        the plan (default 0.8; 0: off). Steps under the guard are counted
+        (:attr:`guard_steps`). A guard against the stall at low
+        speed in tight bends, where the rover cannot pivot (``docs/control.md``).
     iterations : int
         Linearisations per solve (1: LTV-MPC about the shifted plan; more: SQP
         iterations, each about the previous iterate).
@@ -135,6 +141,7 @@ class PredictiveStack(ModelBasedStack):
         formulation: str = "condensed",
         servo_tau: float = 0.005,
         iterations: int = 1,
+        stall_guard: float = 0.8,
         osqp_settings: dict[str, Any] | None = None,
         **options: Any,
     ) -> None:
@@ -202,6 +209,8 @@ class PredictiveStack(ModelBasedStack):
             raise ParameterError(f"{owner}.iterations = {iterations!r}: expected an int in "
                                  "[1, 10]")
         self.iterations = iterations
+        self.stall_guard = check_range(owner, "stall_guard", stall_guard, ge=0.0, lt=1.0,
+                                       unit="-")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
         c = getattr(self.reference, "compiled", None)
         if c is None:
@@ -255,6 +264,8 @@ class PredictiveStack(ModelBasedStack):
         self._dp_applied = np.zeros(NU)
         self._use_plan = False
         self._count = 0
+        self._guarded = False
+        self.guard_steps = 0
         self.mpc_fallback_count = 0
         self.mpc_solves = 0
         self._mpc_status = ""
@@ -422,7 +433,12 @@ class PredictiveStack(ModelBasedStack):
         self._count += 1
 
         fallback = False
-        if self._use_plan and self._plan is not None:
+        guard = self.stall_guard
+        v_ref = tr.v_ref
+        self._guarded = guard > 0.0 and v_ref > 0.1 and abs(m.vx) < guard * v_ref
+        if self._guarded:
+            self.guard_steps += 1
+        if self._use_plan and self._plan is not None and not self._guarded:
             k = min(int((t - self._plan_t) / self.model_dt + 1e-9), self.N - 1)
             right, left = self._plan_rows[k]
             if self.merge_allocation:
@@ -442,7 +458,7 @@ class PredictiveStack(ModelBasedStack):
                 F_X = 2.0 * (right + left)
                 # -sum y_i DP_i with y = (-b, -b, +b, +b), plus the lateral moment (Eq. 19)
                 M = 2.0 * self._b * (right - left) + lateral_moment(self._a, f1, f2, f3, f4)
-        if not (self._use_plan and self.merge_allocation):
+        if not (self._use_plan and self.merge_allocation) or self._guarded:
             try:
                 forces, self._saturated, self._status, fallback, self._alloc_time = (
                     self.allocator.allocate((F_X, M), tc.F_l, tc.lower, tc.upper))
@@ -502,5 +518,6 @@ class PredictiveStack(ModelBasedStack):
         d = super().diagnostics
         d.update(mpc_active=self._use_plan, mpc_fallback_count=self.mpc_fallback_count,
                  mpc_status=self._mpc_status, mpc_iter=self._mpc_iter,
-                 mpc_time_s=self._mpc_time, mpc_solves=self.mpc_solves)
+                 mpc_time_s=self._mpc_time, mpc_solves=self.mpc_solves,
+                 mpc_guarded=self._guarded, mpc_guard_steps=self.guard_steps)
         return d
