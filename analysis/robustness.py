@@ -53,6 +53,7 @@ from qprover.errors import ParameterError
 from .sweep import (
     METRIC_DTYPES,
     ClusterConnectionError,
+    Interrupt,
     Parameter,
     ParquetStore,
     SamplerError,
@@ -756,33 +757,32 @@ def run_robustness(
         text = Path(spec_path).read_text(encoding="utf-8")
         write_atomic(outp / "spec.toml", lambda p: p.write_text(text, encoding="utf-8"))
 
-    sweep = run_sweep(tasks, store, scheduler=scheduler, workers=workers,
-                      connect_timeout=connect_timeout, progress=progress,
-                      title=f"robustness {spec.name}", describe=_describe,
-                      batch_size=batch_size, prepare=prepare)
-    if sweep.n_run == 0 and sweep.n_skipped == 0:
-        prepare()
-    df = store.consolidate([t.key for t in tasks])
-    summary = summarize(df, spec, len(tasks))
-    summary.update(interrupted=sweep.interrupted, workers=sweep.workers,
-                   run_now=sweep.n_run, skipped=sweep.n_skipped,
-                   failed_on_cluster=sweep.n_failed, batch_size=sweep.batch_size,
-                   loop_s=round(sweep.loop_s, 3), run_s=round(sweep.run_s, 3),
-                   overhead_fraction=round(sweep.overhead_fraction, 4))
-    files = [store.path]
-    sens = sensitivity(df, spec, params) if summary["complete"] else {
-        "note": "the study is incomplete: rerun the same command to complete it"}
-    summary["elapsed_s"] = round(time.perf_counter() - t0, 3)
+    with Interrupt() as stop:  # a Ctrl-C while the outputs are written waits for them
+        sweep = run_sweep(tasks, store, scheduler=scheduler, workers=workers,
+                          connect_timeout=connect_timeout, progress=progress,
+                          title=f"robustness {spec.name}", describe=_describe,
+                          batch_size=batch_size, prepare=prepare, stop=stop)
+        df = store.consolidate([t.key for t in tasks])
+        summary = summarize(df, spec, len(tasks))
+        summary.update(interrupted=sweep.interrupted, workers=sweep.workers,
+                       run_now=sweep.n_run, skipped=sweep.n_skipped,
+                       failed_on_cluster=sweep.n_failed, batch_size=sweep.batch_size,
+                       loop_s=round(sweep.loop_s, 3), run_s=round(sweep.run_s, 3),
+                       overhead_fraction=round(sweep.overhead_fraction, 4))
+        files = [store.path]
+        sens = sensitivity(df, spec, params) if summary["complete"] else {
+            "note": "the study is incomplete: rerun the same command to complete it"}
+        summary["elapsed_s"] = round(time.perf_counter() - t0, 3)
 
-    def dump(obj: dict[str, Any]) -> Any:
-        return lambda p: p.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+        def dump(obj: dict[str, Any]) -> Any:
+            return lambda p: p.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
 
-    files.append(write_atomic(outp / "summary.json", dump(summary)))
-    files.append(write_atomic(outp / "sensitivity.json", dump(sens)))
-    if figures_ and summary["complete"] and not df.empty:
-        files += figures(df, spec, params, summary, sens, outp)
-    return RobustnessRun(out=outp, sweep=sweep, table=df, summary=summary, files=files,
-                         elapsed_s=time.perf_counter() - t0)
+        files.append(write_atomic(outp / "summary.json", dump(summary)))
+        files.append(write_atomic(outp / "sensitivity.json", dump(sens)))
+        if figures_ and summary["complete"] and not df.empty:
+            files += figures(df, spec, params, summary, sens, outp)
+        return RobustnessRun(out=outp, sweep=sweep, table=df, summary=summary, files=files,
+                             elapsed_s=time.perf_counter() - t0)
 
 
 def main(

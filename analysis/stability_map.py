@@ -17,11 +17,13 @@ The geometry of each point (the *duration rule*, ``[duration]``):
   (``duration < PathReference.duration``) and sees a divergence that appears late
   (``docs/theory.md``, *Known sensitivities of the closed loop*).
 
-The runs are tasks on dask.distributed: by default a :class:`distributed.LocalCluster`
-on localhost with one single-threaded worker process per core (no dashboard); with
+The map is the grid sampler of the sweep engine (:mod:`analysis.sweep`), which runs
+the tasks on dask.distributed: by default a :class:`distributed.LocalCluster` on
+localhost with one single-threaded worker process per core (no dashboard); with
 ``scheduler="tcp://HOST:PORT"`` an existing cluster, whose workers must be able to
-import ``planar_sim``. The client writes each result as it arrives, atomically, to
-``OUT/runs/<key>.json``; the key hashes the resolved scenario and the stack. A re-run
+import ``planar_sim``. The engine writes each result as it arrives, atomically, to
+``OUT/runs/<key>.json`` (:class:`analysis.sweep.JsonRowStore`); the key hashes the
+resolved scenario and the stack (:func:`analysis.sweep.run_key`). A re-run
 with the same grid skips every key already there, so an interrupted map loses at most
 the runs in flight, and ends with no missing and no duplicate rows. At the end the runs
 of the grid are gathered into ``OUT/map.parquet`` (one row per run), with
@@ -32,22 +34,19 @@ of the grid are gathered into ``OUT/map.parquet`` (one row per run), with
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
-import os
 import sys
 import time
 import tomllib
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from planar_sim.runner import run_scenario, write_atomic
+from planar_sim.runner import write_atomic
 from planar_sim.scenario import (
     Scenario,
     ScenarioError,
@@ -60,6 +59,19 @@ from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics
 from qprover.trajectory import RightBend
 from qprover.trajectory.right_bend import RightBendParams
+
+from .sweep import (
+    METRIC_DTYPES,
+    METRIC_FIELDS,
+    ClusterConnectionError,
+    Interrupt,
+    JsonRowStore,
+    check_cluster_options,
+    closed_loop_row,
+    progress_bar,
+    run_key,
+    run_sweep,
+)
 
 __all__ = [
     "ROW_VERSION",
@@ -83,15 +95,14 @@ __all__ = [
 #: Version of the row format; part of every key (a new format re-runs the map).
 ROW_VERSION = 1
 
-_METRIC_FIELDS = tuple(RunMetrics.__dataclass_fields__)
+_METRIC_FIELDS = METRIC_FIELDS
+assert _METRIC_FIELDS == tuple(RunMetrics.__dataclass_fields__)
 
-_PANDAS_DTYPE = {"float": "float64", "float | None": "float64", "int": "Int64",
-                 "bool": "boolean", "str | None": "string"}
 _DTYPES: dict[str, str] = {
     "key": "string", "soil": "string", "stack": "string", "cruise_speed_mps": "float64",
     "radius_m": "float64", "lateral_accel_mps2": "float64", "planned_duration_s": "float64",
     "lead_in_m": "float64", "run_out_m": "float64", "status": "string", "error": "string",
-    **{f.name: _PANDAS_DTYPE[str(f.type)] for f in RunMetrics.__dataclass_fields__.values()},
+    **METRIC_DTYPES,
     "task_wall_s": "float64",
 }
 
@@ -277,11 +288,19 @@ class MapTask:
     duration: float
     scenario: dict[str, Any] = field(repr=False)
 
+    def base_row(self) -> dict[str, Any]:
+        """The row's columns known before the run (the grid point and its geometry)."""
+        return {
+            "key": self.key, "soil": self.soil, "stack": self.stack,
+            "cruise_speed_mps": self.cruise_speed, "radius_m": self.radius,
+            "lateral_accel_mps2": self.cruise_speed**2 / self.radius,
+            "planned_duration_s": self.duration, "lead_in_m": self.lead_in,
+            "run_out_m": self.run_out,
+        }
+
 
 def _key(sc: Scenario, stack: str) -> str:
-    body = sc.model_dump(mode="json", exclude={"name", "description"})
-    blob = json.dumps({"v": ROW_VERSION, "stack": stack, "scenario": body}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+    return run_key(sc, stack, ROW_VERSION)
 
 
 def build_tasks(spec: MapSpec, base: dict[str, Any], source: str = "<base>") -> list[MapTask]:
@@ -372,27 +391,13 @@ def validate_tasks(tasks: Sequence[MapTask]) -> None:
 def run_task(task: MapTask) -> dict[str, Any]:
     """Run one task (on a worker) and return its row (:data:`COLUMNS`).
 
-    A deterministic failure of the library (an invalid scenario, a run that stops before
-    two control steps) becomes a row with ``status = "error"``; a run that diverges is
-    an ordinary row (``stable = False``, ``partial = True``).
+    A failure of the run (an invalid scenario, a run that stops before two control
+    steps) becomes a row with ``status = "error"``
+    (:func:`analysis.sweep.closed_loop_row`); a run that diverges is an ordinary row
+    (``stable = False``, ``partial = True``).
     """
-    t0 = time.perf_counter()
-    row: dict[str, Any] = {
-        "key": task.key, "soil": task.soil, "stack": task.stack,
-        "cruise_speed_mps": task.cruise_speed, "radius_m": task.radius,
-        "lateral_accel_mps2": task.cruise_speed**2 / task.radius,
-        "planned_duration_s": task.duration, "lead_in_m": task.lead_in,
-        "run_out_m": task.run_out,
-    }
-    try:
-        sc = parse_scenario(task.scenario, f"<map task {task.key}>")
-        res = run_scenario(sc, task.stack)
-        row.update(status="ok", error=res.error, **res.metrics.to_dict())
-    except QproverError as exc:
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}",
-                   **dict.fromkeys(_METRIC_FIELDS))
-    row["task_wall_s"] = time.perf_counter() - t0
-    return row
+    row = closed_loop_row(task)
+    return {c: row.get(c) for c in COLUMNS}
 
 
 # ---------------------------------------------------------------------------------------
@@ -404,31 +409,20 @@ def _runs_dir(out: Path) -> Path:
     return out / "runs"
 
 
+def _store(out: Path) -> JsonRowStore:
+    return JsonRowStore(_runs_dir(out))
+
+
 def _read_row(path: Path) -> dict[str, Any] | None:
-    try:
-        row = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
-        return None
-    return row if isinstance(row, dict) and row.get("key") == path.stem else None
+    return JsonRowStore(path.parent).read(path.stem)
 
 
 def _done_keys(out: Path, keys: set[str]) -> set[str]:
-    d = _runs_dir(out)
-    if not d.is_dir():
-        return set()
-    return {p.stem for p in d.glob("*.json") if p.stem in keys and _read_row(p) is not None}
+    return _store(out).done_keys(keys)
 
 
 def _write_row(out: Path, row: dict[str, Any]) -> Path:
-    text = json.dumps(row, allow_nan=True) + "\n"
-
-    def write(p: Path) -> None:
-        with open(p, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-
-    return write_atomic(_runs_dir(out) / f"{row['key']}.json", write)
+    return _store(out).write_one(row)
 
 
 def collect_rows(out: str | Path, tasks: Sequence[MapTask]) -> Any:
@@ -439,12 +433,8 @@ def collect_rows(out: str | Path, tasks: Sequence[MapTask]) -> Any:
     """
     import pandas as pd
 
-    d = _runs_dir(Path(out))
-    rows = []
-    for t in tasks:
-        row = _read_row(d / f"{t.key}.json")
-        if row is not None:
-            rows.append({c: row.get(c) for c in COLUMNS})
+    rows = [{c: row.get(c) for c in COLUMNS}
+            for row in _store(Path(out)).rows(t.key for t in tasks)]
     df = pd.DataFrame(rows, columns=list(COLUMNS))
     order = {s: i for i, s in enumerate(dict.fromkeys(t.soil for t in tasks))}
     sorder = {s: i for i, s in enumerate(dict.fromkeys(t.stack for t in tasks))}
@@ -511,141 +501,18 @@ class MapRun:
         return len(self.table) == self.n_tasks
 
 
-def _check_cluster_options(scheduler: str | None, workers: int | None) -> None:
-    if scheduler is not None:
-        if not isinstance(scheduler, str) or "://" not in scheduler:
-            raise ParameterError(f"scheduler = {scheduler!r}: expected an address like "
-                                 "tcp://HOST:PORT")
-        if workers is not None:
-            raise ParameterError(f"workers = {workers!r}: it sizes the local cluster; with "
-                                 f"scheduler = {scheduler!r} the cluster is yours")
-    elif workers is not None and (not isinstance(workers, int) or isinstance(workers, bool)
-                                  or workers < 1):
-        raise ParameterError(f"workers = {workers!r}: expected an int >= 1")
+#: The engine's cluster option check (kept under its former name).
+_check_cluster_options = check_cluster_options
+#: The engine's Ctrl-C handler and progress bar (kept under their former names).
+_Interrupt = Interrupt
+_progress_bar = progress_bar
 
 
-class ClusterConnectionError(QproverError, ConnectionError):
-    """The dask scheduler given by ``scheduler`` could not be reached (nothing was run)."""
-
-
-def _connect(scheduler: str, timeout: float) -> Any:
-    """A Client of ``scheduler``, or :class:`ClusterConnectionError` after ``timeout`` s."""
-    import logging
-
-    from distributed import Client
-
-    quiet = [logging.getLogger(n) for n in ("distributed", "distributed.comm",
-                                              "distributed.client")]
-    levels = [lg.level for lg in quiet]
-    for lg in quiet:
-        lg.setLevel(logging.CRITICAL)
-    try:
-        return Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ClusterConnectionError(
-            f"scheduler = {scheduler!r}: no dask scheduler answered within {timeout:g} s "
-            f"({reason}); start one (`dask scheduler`) or omit --scheduler for a local "
-            "cluster") from None
-    finally:
-        for lg, lvl in zip(quiet, levels, strict=True):
-            lg.setLevel(lvl)
-
-
-@contextmanager
-def _client(scheduler: str | None, workers: int | None,
-            connect_timeout: float = 10.0) -> Iterator[tuple[Any, int]]:
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    _check_cluster_options(scheduler, workers)
-    if scheduler is not None:
-        with _connect(scheduler, connect_timeout) as client:
-            n = len(client.scheduler_info().get("workers", {}))
-            yield client, n
-        return
-    n = (os.cpu_count() or 1) if workers is None else workers
-    with _workers_ignore_sigint():  # only while the worker processes start
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1",
-                               silence_logs=logging.CRITICAL)
-    with cluster, Client(cluster) as client:
-        yield client, n
-
-
-@contextmanager
-def _workers_ignore_sigint() -> Iterator[None]:
-    """Start worker processes with SIGINT ignored (Python keeps an inherited SIG_IGN), so
-    that a Ctrl-C reaches the client alone, which stops them quietly. (A Ctrl-C in the
-    second or so while they start is ignored; the next one stops the map.)"""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-class _Interrupt:
-    """A SIGINT handler that records the Ctrl-C instead of raising in the middle of I/O;
-    a second Ctrl-C raises KeyboardInterrupt as usual."""
-
-    def __init__(self) -> None:
-        self.hit = False
-        self._previous: Any = None
-
-    def __enter__(self) -> _Interrupt:
-        import signal
-        import threading
-
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        import signal
-
-        if self.hit:
-            raise KeyboardInterrupt
-        self.hit = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-
-    def __exit__(self, *exc: Any) -> None:
-        import signal
-
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-
-
-@contextmanager
-def _progress_bar(enabled: bool, total: int, done: int) -> Iterator[Any]:
-    if not enabled:
-        yield None
-        return
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    with Progress(TextColumn("[bold]stability map"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(),
-                  TimeRemainingColumn()) as prog:
-        task = prog.add_task("map", total=total, completed=done, status="")
-
-        def update(n_done: int, status: str) -> None:
-            prog.update(task, completed=n_done, status=status)
-
-        yield update
+def _describe(row: dict[str, Any]) -> str:
+    verdict = "error" if row["status"] != "ok" else (
+        "stable" if row["stable"] else "unstable")
+    return (f"{row['stack']} {row['soil']} v={row['cruise_speed_mps']:g} "
+            f"R={row['radius_m']:g}: {verdict}")
 
 
 def run_stability_map(
@@ -696,70 +563,29 @@ def run_stability_map(
     from qprover.extras import require_all
 
     t_start = time.perf_counter()
-    _check_cluster_options(scheduler, workers)
+    check_cluster_options(scheduler, workers)
     require_all("sweep", "the stability map")
     spec, base, source = load_spec(spec_path)
     tasks = build_tasks(spec, base, source)
     outp = Path(out)
-    done = _done_keys(outp, {t.key for t in tasks})
-    todo = [t for t in tasks if t.key not in done]
-    validate_tasks(todo)
-    n_run = n_failed = 0
-    cluster_s = loop_s = 0.0
-    n_workers = 0
+    store = _store(outp)
+    done = store.done_keys({t.key for t in tasks})
+    validate_tasks([t for t in tasks if t.key not in done])
 
     def prepare() -> None:  # only once the cluster is there: an error leaves nothing
-        _runs_dir(outp).mkdir(parents=True, exist_ok=True)
-        for stale in _runs_dir(outp).glob(".*.tmp"):  # left by a kill in mid-write
-            stale.unlink(missing_ok=True)
         write_atomic(outp / "spec.toml", lambda p: _copy_text(Path(spec_path), p))
 
-    with _Interrupt() as stop:
-        if todo:
-            t_cluster = time.perf_counter()
-            with _client(scheduler, workers, connect_timeout) as (client, n_workers), \
-                    _progress_bar(progress, len(tasks), len(done)) as bar:
-                prepare()
-                cluster_s = time.perf_counter() - t_cluster
-                from distributed import as_completed
-
-                t_loop = time.perf_counter()
-                futures = [] if stop.hit else client.map(
-                    run_task, todo, key=[f"map-{t.key}" for t in todo], pure=False)
-                results = as_completed(futures)
-                while not stop.hit and not results.is_empty():
-                    if not results.has_ready():
-                        time.sleep(0.05)
-                        continue
-                    for fut in results.next_batch(block=False):
-                        try:
-                            row = fut.result()
-                        except Exception as exc:  # a worker died, a dask-level failure
-                            n_failed += 1
-                            print(f"warning: a run failed on the cluster: {exc!r}",
-                                  file=sys.stderr)
-                            continue
-                        _write_row(outp, row)
-                        n_run += 1
-                        if bar is not None:
-                            verdict = "error" if row["status"] != "ok" else (
-                                "stable" if row["stable"] else "unstable")
-                            bar(len(done) + n_run, f"{row['stack']} {row['soil']} "
-                                f"v={row['cruise_speed_mps']:g} R={row['radius_m']:g}: "
-                                f"{verdict}")
-                if stop.hit:
-                    client.cancel(futures)
-                t_close = time.perf_counter()
-                loop_s = t_close - t_loop
-            cluster_s += time.perf_counter() - t_close
-        else:
-            prepare()
-        interrupted = stop.hit
+    with Interrupt() as stop:
+        sweep = run_sweep(tasks, store, fn=run_task, scheduler=scheduler, workers=workers,
+                          connect_timeout=connect_timeout, progress=progress,
+                          title="stability map", describe=_describe, prepare=prepare,
+                          stop=stop)
         table = collect_rows(outp, tasks)
-        run = MapRun(out=outp, n_tasks=len(tasks), n_skipped=len(done), n_run=n_run,
-                     n_failed=n_failed, elapsed_s=0.0, cluster_s=cluster_s, loop_s=loop_s,
-                     workers=n_workers, table=table, interrupted=interrupted)
-        run.files = _write_outputs(run, spec, figures and not interrupted, t_start)
+        run = MapRun(out=outp, n_tasks=len(tasks), n_skipped=sweep.n_skipped,
+                     n_run=sweep.n_run, n_failed=sweep.n_failed, elapsed_s=0.0,
+                     cluster_s=sweep.cluster_s, loop_s=sweep.loop_s, workers=sweep.workers,
+                     table=table, interrupted=sweep.interrupted)
+        run.files = _write_outputs(run, spec, figures and not run.interrupted, t_start)
     return run
 
 

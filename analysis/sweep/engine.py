@@ -178,7 +178,7 @@ def run_sweep(
         Runs per dask task; default :func:`~analysis.sweep.tasks.batch_size_for`.
     prepare : callable, optional
         Called once the cluster is up, before the first write (so that an unreachable
-        scheduler leaves nothing behind).
+        scheduler leaves nothing behind); at once when nothing has to run.
     warm : callable, optional
         Run once on every worker before the first batch (compiled kernels).
     flush_s : float
@@ -207,6 +207,8 @@ def run_sweep(
     try:
         if not todo:
             store.prepare()
+            if prepare is not None:
+                prepare()
             return run
         t_cluster = time.perf_counter()
         with client(scheduler, workers, connect_timeout) as (c, n_workers), \
