@@ -101,7 +101,7 @@ def run(
     out = _out(out, "run")  # type: ignore[assignment]
     from planar_sim.jobs import run_job
 
-    raise typer.Exit(run_job(scenario, controller, set_, out, csv=csv,
+    raise typer.Exit(run_job(scenario, controller, set_, Path(out), csv=csv,
                              figures=not no_figures, show_progress=not quiet))
 
 
@@ -121,7 +121,7 @@ def compare(
     from planar_sim.jobs import compare_job
 
     stacks = [s.strip() for s in controllers.split(",") if s.strip()] if controllers else None
-    raise typer.Exit(compare_job(scenario, stacks, set_, out, csv=csv,
+    raise typer.Exit(compare_job(scenario, stacks, set_, Path(out), csv=csv,
                                  figures=not no_figures, show_progress=not quiet))
 
 

@@ -97,7 +97,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
 def summarise(df: pd.DataFrame) -> dict[str, Any]:
     """Fractions stable / recovered / stalled per (study, label, stack)."""
     out: dict[str, Any] = {}
-    for (study, label, stack), g in df.groupby(["study", "label", "stack"], sort=False):
+    for key, g in df.groupby(["study", "label", "stack"], sort=False):
+        study, label, stack = (str(k) for k in key)  # type: ignore[union-attr]
         failures = g["failure"].fillna("")
         out.setdefault(study, []).append(dict(
             label=label,

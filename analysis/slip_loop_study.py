@@ -33,15 +33,20 @@ def write_study(study: SlipLoopStudy, out: str | Path, *, figures: bool = True,
 
     def text(payload: dict[str, Any]) -> Callable[[Path], None]:
         body = json.dumps(payload, indent=1)
-        return lambda p: p.write_text(body)
+
+        def write(p: Path) -> None:
+            p.write_text(body)
+
+        return write
 
     files = [write_atomic(outp / "margins.json", text(study.margins_record())),
              write_atomic(outp / "loopshaped.json", text(study.loopshaped_record()))]
     if figures:
         for name, fig in study.figures(progress):
-            files.append(write_atomic(outp / name,
-                                      lambda p, fig=fig: fig.savefig(p, dpi=110,
-                                                                     format="png")))
+            def save(p: Path, fig: Any = fig) -> None:
+                fig.savefig(p, dpi=110, format="png")
+
+            files.append(write_atomic(outp / name, save))
     return files
 
 

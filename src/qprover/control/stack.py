@@ -156,8 +156,8 @@ class StackBase:
     def _wheel_kinematics(self, vx: float, yaw_rate: float, w: NDArray[np.float64]) -> None:
         """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` and measured slips (one
         compiled call, :func:`~qprover.control.kernels.wheel_slips`)."""
-        wheel_slips(vx, yaw_rate, w, self._R, self._y_a, SLIP_SPEED_FLOOR, self._v_x,
-                    self._s)
+        wheel_slips(vx, yaw_rate, w, self._R, self._y_a, SLIP_SPEED_FLOOR,
+                    self._v_x, self._s)  # type: ignore[arg-type]  # arrays in StackBase
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period."""
