@@ -57,11 +57,11 @@ __all__ = [
 #: each built-in with the baseline and the two QP stacks.
 CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("paper-right-bend", ("baseline", "model-based/pinv", "model-based/closed-form",
-                          "model-based/qp", "model-based/qp-exact")),
+                          "model-based/qp", "model-based/qp-exact", "predictive/qp")),
     ("paper-right-bend-lete-sand", ("baseline", "model-based/qp")),
     ("straight", ("baseline", "model-based/qp")),
     ("circle", ("baseline", "model-based/qp")),
-    ("lane-change", ("baseline", "model-based/qp")),
+    ("lane-change", ("baseline", "model-based/qp", "predictive/qp")),
     ("s-curve", ("baseline", "model-based/qp")),
     ("figure-eight", ("baseline", "model-based/qp-exact")),
     ("straight-soil-mismatch", ("model-based/qp", "adaptive/qp")),
