@@ -68,6 +68,7 @@ from .sweep import (
     JsonRowStore,
     check_cluster_options,
     closed_loop_row,
+    grid_design,
     progress_bar,
     run_key,
     run_sweep,
@@ -317,39 +318,39 @@ def build_tasks(spec: MapSpec, base: dict[str, Any], source: str = "<base>") -> 
     rule = spec.duration
     ref_base = {k: v for k, v in base.get("reference", {}).items() if k != "path"}
     tasks: list[MapTask] = []
-    for soil in spec.soils:
-        for v in speeds:
-            for r in radii:
-                params = dict(ref_base, cruise_speed=v, radius=r)
-                accel = float(params.get("accel", RightBendParams.accel))
-                if rule.cruise_before_bend_s is not None:
-                    params["lead_in"] = v * v / (2.0 * accel) + v * rule.cruise_before_bend_s
-                params["run_out"] = v * rule.after_bend_s + rule.run_out_margin_m
-                where = f"{source}: grid point cruise_speed = {v:g} m/s, radius = {r:g} m"
-                try:
-                    ref = RightBend(**params)
-                except ParameterError as exc:
-                    raise ScenarioError(f"{where}: {exc}") from None
-                t_bend_end = ref.time_at(ref.length - params["run_out"])
-                duration = round(t_bend_end + rule.after_bend_s, 6)
-                if duration > 600.0:
-                    raise ScenarioError(f"{where}: the run would last {duration:.0f} s: "
-                                        "expected at most 600 s")
-                data = copy.deepcopy(base)
-                data["name"] = f"{spec.name}: {soil}, v = {v:g} m/s, R = {r:g} m"
-                data["duration_s"] = duration
-                data["reference"] = {"path": "right-bend", **params}
-                data.setdefault("terrain", {})["soil"] = {"preset": soil}
-                data.pop("estimate", None)  # the controller's estimate: the true soil
-                sc = parse_scenario(data, where)
-                for stack in spec.stacks:
-                    sdata = copy.deepcopy(data)
-                    sdata.setdefault("controller", {})["stack"] = stack
-                    tasks.append(MapTask(
-                        key=_key(sc, stack), soil=soil, stack=stack, cruise_speed=v,
-                        radius=r, lead_in=float(params.get("lead_in", RightBendParams.lead_in)),
-                        run_out=float(params["run_out"]), duration=duration,
-                        scenario=sdata))
+    # the grid sampler of the sweep engine: soil x speed x radius, the radius fastest
+    for point in grid_design({"soil": spec.soils, "v": speeds, "r": radii}):
+        soil, v, r = point["soil"], point["v"], point["r"]
+        params = dict(ref_base, cruise_speed=v, radius=r)
+        accel = float(params.get("accel", RightBendParams.accel))
+        if rule.cruise_before_bend_s is not None:
+            params["lead_in"] = v * v / (2.0 * accel) + v * rule.cruise_before_bend_s
+        params["run_out"] = v * rule.after_bend_s + rule.run_out_margin_m
+        where = f"{source}: grid point cruise_speed = {v:g} m/s, radius = {r:g} m"
+        try:
+            ref = RightBend(**params)
+        except ParameterError as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+        t_bend_end = ref.time_at(ref.length - params["run_out"])
+        duration = round(t_bend_end + rule.after_bend_s, 6)
+        if duration > 600.0:
+            raise ScenarioError(f"{where}: the run would last {duration:.0f} s: "
+                                "expected at most 600 s")
+        data = copy.deepcopy(base)
+        data["name"] = f"{spec.name}: {soil}, v = {v:g} m/s, R = {r:g} m"
+        data["duration_s"] = duration
+        data["reference"] = {"path": "right-bend", **params}
+        data.setdefault("terrain", {})["soil"] = {"preset": soil}
+        data.pop("estimate", None)  # the controller's estimate: the true soil
+        sc = parse_scenario(data, where)
+        for stack in spec.stacks:
+            sdata = copy.deepcopy(data)
+            sdata.setdefault("controller", {})["stack"] = stack
+            tasks.append(MapTask(
+                key=_key(sc, stack), soil=soil, stack=stack, cruise_speed=v,
+                radius=r, lead_in=float(params.get("lead_in", RightBendParams.lead_in)),
+                run_out=float(params["run_out"]), duration=duration,
+                scenario=sdata))
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):  # pragma: no cover - would be a hashing bug
         raise ScenarioError(f"{source}: two grid points resolve to the same run")
