@@ -112,3 +112,46 @@ def test_checker_detects_a_violation(tmp_path: Path) -> None:
     assert not _is_private_qprover_module("qprover.terramechanics._shear_fraction")
     assert "pandas" in _imported_top_levels(f)
     assert "pandas" not in _imported_top_levels(f, top_level_only=True)
+
+
+#: Calls that write files (a method or function name): the library computes and returns
+#: data and figures, the studies and the host write them.
+_WRITERS = {"write_text", "write_bytes", "savefig", "to_parquet", "to_csv", "mkdir",
+            "write_atomic", "dump", "touch", "unlink", "rename", "replace"}
+
+
+def _file_writes(path: Path) -> list[str]:
+    """``name@line`` of every call of a writer, and of ``open`` in a write mode (except
+    ``os.devnull``, where a back end's output is silenced)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+        if name == "replace" and isinstance(f, ast.Attribute) and not node.args:
+            continue  # dataclasses' / str's replace(...) with keywords only
+        if name in _WRITERS - {"replace"} or (name == "replace" and len(node.args) == 1
+                                               and isinstance(f.value, ast.Name)
+                                               and f.value.id in {"os", "shutil"}):
+            found.append(f"{name}@{node.lineno}")
+        if name == "open" and len(node.args) >= 2:
+            mode = node.args[1]
+            first = ast.unparse(node.args[0])
+            if (isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax")
+                    and "devnull" not in first):
+                found.append(f"open@{node.lineno}")
+    return found
+
+
+@pytest.mark.parametrize("path", LIB_FILES, ids=_rel)
+def test_library_writes_no_files(path: Path) -> None:
+    assert not _file_writes(path), f"{_rel(path)} writes files: {_file_writes(path)}"
+
+
+def test_the_write_check_detects_a_writer(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f(p, fig):\n    fig.savefig(p)\n    open(p, 'w')\n"
+                   "    import os\n    open(os.devnull, 'w')\n")
+    assert _file_writes(bad) == ["savefig@2", "open@3"]
