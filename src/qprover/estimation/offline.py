@@ -10,7 +10,6 @@ on the body equation.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +20,7 @@ from scipy.optimize import least_squares
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..physics import janosi_traction
-from ..terramechanics import Soil
+from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..vehicle import VehicleParams
 from .estimator import SoilEstimator
 from .kernels import BODY_MOVING, RingCol
@@ -96,7 +95,7 @@ def fit_log(
     """
     t = _column(log, "t")
     n = t.size
-    if n < 2 or not isinstance(log, Mapping | object):
+    if n < 2:
         raise ParameterError("fit_log: the log has fewer than two rows")
     vx, vy, r = (_column(log, c) for c in ("meas_vx", "meas_vy", "meas_yaw_rate"))
     w = np.column_stack([_column(log, f"meas_omega_{i}") for i in range(1, 5)])
@@ -111,7 +110,6 @@ def fit_log(
                         vy=float(vy[k]), yaw_rate=float(r[k]), wheel_speeds=w[k])
         est.update(float(t[k]), m, np.ascontiguousarray(tq[k]))
     rows = est._ring[: est.windows]
-    prm = est._prm
     c0 = est.prior_contact
     Tc = 1.0 / rate
     R, J = vehicle.radius, vehicle.J
@@ -141,7 +139,7 @@ def fit_log(
         return FitResult(Contact(c0.F_m, c0.l_over_K, R_r), soil,
                          np.diag([est.prior_sigma ** 2] * 2), R_r_std, int(s.size), math.nan)
     sig_s = math.hypot(est.doppler_sigma, R * est.encoder_sigma) / np.maximum(
-        v, prm[1] * 0 + 0.05) / np.sqrt(Tw / Tc)
+        v, SLIP_SPEED_FLOOR) / np.sqrt(Tw / Tc)
     var_y = 2.0 * (J * est.encoder_sigma / (R * Tw)) ** 2 + est.model_sigma ** 2
     p0 = np.array([math.log(c0.F_m), math.log(c0.l_over_K)])
     pw = math.sqrt(prior_weight) / est.prior_sigma
