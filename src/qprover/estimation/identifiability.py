@@ -78,5 +78,5 @@ def sensitivity(
 def rank_report(S: NDArray[np.float64], rtol: float = 1e-6) -> tuple[NDArray[np.float64], int]:
     """Singular values of ``S`` (largest first) and its numerical rank (those above
     ``rtol`` times the largest)."""
-    sv = np.linalg.svd(S, compute_uv=False)
+    sv = np.asarray(np.linalg.svd(S, compute_uv=False), dtype=np.float64)
     return sv, int(np.sum(sv > rtol * sv[0]))
