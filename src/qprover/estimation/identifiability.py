@@ -60,7 +60,6 @@ def sensitivity(
     output's scale (the load's F_tmax) so that rows are comparable. Columns:
     :data:`PARAMETERS` (k_c is perturbed additively when it is 0).
     """
-    base = _outputs(soil, wheel, slips, loads)
     scale = np.concatenate([np.full(len(slips) + 1, ContactModel(soil, wheel).max_traction(F))
                             for F in loads])
     cols = []
@@ -71,7 +70,6 @@ def sensitivity(
         dn = _outputs(_with(soil, name, max(v - h, 0.0)), wheel, slips, loads)
         step = h + min(h, v)
         cols.append((up - dn) / step * (v if v > 0.0 else 1.0))
-    del base
     return np.column_stack(cols) / scale[:, None]
 
 
