@@ -169,6 +169,7 @@ def cost(repeat: int) -> dict[str, Any]:
     loop = build_closed_loop(load_scenario("straight", over), "adaptive/qp")
     res = loop.run()
     ctrl: Any = loop.controller
+    rebuilds = ctrl.rebuilds  # of the run (the timing below rebuilds again)
     est = SoilEstimator(V, get_preset(PRIOR))
     cols = [res[c] for c in ("t", "meas_vx", "meas_vy", "meas_yaw_rate")]
     w = res.wheels("meas_omega")
@@ -188,10 +189,10 @@ def cost(repeat: int) -> dict[str, Any]:
     for _ in range(50):
         ctrl.apply_soil_estimate()
     rebuild_us = (time.perf_counter() - t0) / 50 * 1e6
-    per_step = upd + ctrl.rebuilds * rebuild_us / len(ms)
+    per_step = upd + rebuilds * rebuild_us / len(ms)
     out = {"wall_s": best, "realtime_factor": rt, "extra_us_per_step": extra_us,
            "ratio": best["adaptive/qp"] / best["model-based/qp"],
-           "update_us": upd, "rebuilds": ctrl.rebuilds, "rebuild_us": rebuild_us,
+           "update_us": upd, "rebuilds": rebuilds, "rebuild_us": rebuild_us,
            "estimator_us_per_step": per_step}
     out["frozen_extra_us_per_step"] = (best["adaptive/qp frozen"]
                                        - best["model-based/qp"]) / steps * 1e6
@@ -199,7 +200,7 @@ def cost(repeat: int) -> dict[str, Any]:
           f"adaptive/qp {best['adaptive/qp']:.3f} s ({rt['adaptive/qp']:.1f}x): "
           f"+{extra_us:.2f} us per control step (ratio {out['ratio']:.3f}); frozen "
           f"+{out['frozen_extra_us_per_step']:.2f} us", flush=True)
-    print(f"  estimator alone: update {upd:.2f} us per step, {ctrl.rebuilds} rebuilds of "
+    print(f"  estimator alone: update {upd:.2f} us per step, {rebuilds} rebuilds of "
           f"{rebuild_us:.0f} us: {per_step:.2f} us per control step", flush=True)
     return out
 
