@@ -24,7 +24,7 @@ from ..errors import ParameterError
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
-from .adaptive import AdaptiveStack, adaptive_factory
+from .adaptive import AdaptiveStack
 from .base import Controller
 from .baseline import BaselineStack
 from .model_based import ModelBasedStack
@@ -65,28 +65,15 @@ def _baseline(
     return BaselineStack(vehicle, reference, **options)  # the soil is unknown to it
 
 
-def _model_based(
-    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
-    allocator: str, **options: Any,
-) -> StackBase:
-    if allocator not in allocation.available():
-        raise ParameterError(
-            f"stack 'model-based/{allocator}': allocator {allocator!r} is unknown: expected "
-            f"one of {allocation.available()}"
-        )
-    return ModelBasedStack(vehicle, soil, reference, allocator=allocator, **options)
+def _per_allocator(cls: Callable[..., StackBase]) -> Callable[..., StackBase]:
+    """The factory of a family built on an allocator: ``cls(vehicle, soil, reference,
+    allocator=..., **options)`` (:func:`get` has checked the allocator's name)."""
 
+    def factory(vehicle: VehicleParams | None, soil: Soil | None,
+                reference: Reference | None, allocator: str, **options: Any) -> StackBase:
+        return cls(vehicle, soil, reference, allocator=allocator, **options)
 
-def _predictive(
-    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
-    allocator: str, **options: Any,
-) -> StackBase:
-    if allocator not in allocation.available():
-        raise ParameterError(
-            f"stack 'predictive/{allocator}': allocator {allocator!r} is unknown: expected "
-            f"one of {allocation.available()}"
-        )
-    return PredictiveStack(vehicle, soil, reference, allocator=allocator, **options)
+    return factory
 
 
 class StackFamily(NamedTuple):
@@ -102,9 +89,9 @@ class StackFamily(NamedTuple):
 #: family -> its entry. Adding a stack family is one module and one line here.
 REGISTRY: dict[str, StackFamily] = {
     "baseline": StackFamily(_baseline, per_allocator=False),
-    "model-based": StackFamily(_model_based, per_allocator=True),
-    "adaptive": StackFamily(adaptive_factory, per_allocator=True),
-    "predictive": StackFamily(_predictive, per_allocator=True),
+    "model-based": StackFamily(_per_allocator(ModelBasedStack), per_allocator=True),
+    "adaptive": StackFamily(_per_allocator(AdaptiveStack), per_allocator=True),
+    "predictive": StackFamily(_per_allocator(PredictiveStack), per_allocator=True),
 }
 
 
@@ -152,6 +139,10 @@ def get(
     entry = REGISTRY.get(family)
     if entry is None or (entry.per_allocator and not allocator):
         raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
+    if entry.per_allocator and allocator not in allocation.available():
+        raise ParameterError(
+            f"stack {name!r}: allocator {allocator!r} is unknown: expected one of "
+            f"{allocation.available()}")
     try:
         return entry.factory(vehicle, soil, reference, allocator, **options)
     except TypeError as exc:

@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import allocation
 from ..allocation.base import make_result
 from ..errors import ParameterError
 from ..estimation import SoilEstimator
@@ -51,7 +50,7 @@ from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
 
-__all__ = ["EST_FIELDS", "AdaptiveStack", "adaptive_factory"]
+__all__ = ["EST_FIELDS", "AdaptiveStack"]
 
 #: The estimator's log columns (``ctrl_`` prefixed in a run's log).
 EST_FIELDS = ("est_F_m", "est_l_over_K", "est_R_r", "est_F_tmax", "est_F_tmax_std")
@@ -288,16 +287,3 @@ class _Excited:
             f[front] += dd
             f[rear] -= dd
         return make_result(f, res.saturated, res.status, res.fallback, res.solve_time_s)
-
-
-def adaptive_factory(
-    vehicle: VehicleParams | None, soil: Soil | None, reference: Reference | None,
-    allocator: str, **options: Any,
-) -> AdaptiveStack:
-    """The registry's factory of ``adaptive/<allocator>``."""
-    if allocator not in allocation.available():
-        raise ParameterError(
-            f"stack 'adaptive/{allocator}': allocator {allocator!r} is unknown: expected "
-            f"one of {allocation.available()}"
-        )
-    return AdaptiveStack(vehicle, soil, reference, allocator=allocator, **options)
