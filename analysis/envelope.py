@@ -393,8 +393,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spec", type=Path, default=Path("docs/figures/predictive/map-small.toml"))
     ap.add_argument("--out", type=Path, default=Path("docs/figures/predictive"))
     ap.add_argument("--bend-only", action="store_true")
+    ap.add_argument("--overlay-only", action="store_true",
+                    help="only the bend overlay, from OUT/bend_optimum.json")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.overlay_only:
+        overlay(json.loads((args.out / "bend_optimum.json").read_text()),
+                args.out / "bend_overlay.png")
+        return 0
     records: list[EnvelopeResult] = []
     bend = solve_bend(1.7, 0.54)
     bend["case"] = "paper-right-bend"
@@ -431,7 +437,23 @@ def main(argv: list[str] | None = None) -> int:
                   f"{sh['points']} stable in all", flush=True)
     (args.out / "envelope.json").write_text(json.dumps(summary, indent=1) + "\n")
     (args.out / "bend_optimum.json").write_text(json.dumps(bend) + "\n")
+    overlay(bend, args.out / "bend_overlay.png")
     return 0
+
+
+def overlay(bend: EnvelopeResult, path: Path,
+            stacks: tuple[str, ...] = ("model-based/qp", "predictive/qp")) -> Path:
+    """Run the stacks on the paper's bend and plot them with the optimum
+    (:func:`plot_bend_overlay`)."""
+    from planar_sim.runner import run_scenario
+    from planar_sim.scenario import load_scenario
+
+    sc = load_scenario("paper-right-bend")
+    runs = {}
+    for stack in stacks:
+        r = run_scenario(sc, stack)
+        runs[stack] = {k: r[k] for k in ("x", "y", "ref_x", "ref_y")}
+    return plot_bend_overlay(bend, runs, path)
 
 
 if __name__ == "__main__":

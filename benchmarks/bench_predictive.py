@@ -12,7 +12,8 @@ planning on.
     .venv/bin/python benchmarks/bench_predictive.py [--json docs/figures/predictive/bench.json]
         [--quick]
 
-The targets are printed next to the numbers. Wall times depend on the machine's load.
+The targets are printed next to the numbers. Wall times depend on the machine's load;
+the CPU times (this thread's for a solve, the process's for a run) do much less.
 """
 
 from __future__ import annotations
@@ -68,8 +69,10 @@ def run(case: str, stack: str, options: dict[str, Any] | None = None) -> dict[st
         map_geometry(d)
     loop = build_closed_loop(parse_scenario(d, name), stack)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     res = loop.run()
     wall = time.perf_counter() - t0
+    res_cpu = time.process_time() - c0
     m = res.metrics
     out: dict[str, Any] = {
         "case": case, "stack": stack, "options": options or {}, "stable": m.stable,
@@ -77,12 +80,20 @@ def run(case: str, stack: str, options: dict[str, Any] | None = None) -> dict[st
         "max_cross_track_m": m.max_cross_track_m,
         "final_position_error_m": m.final_position_error_m,
         "rms_heading_error_rad": m.rms_heading_error_rad, "duration_s": m.duration_s,
-        "wall_s": wall, "realtime_factor": m.duration_s / wall,
+        "wall_s": wall, "realtime_factor": m.duration_s / wall, "cpu_s": res_cpu,
+        "realtime_factor_cpu": m.duration_s / res_cpu,
     }
     c = loop.controller
     if hasattr(c, "solve_times"):
         st = np.array(c.solve_times) * 1e3
         mt = np.array(c.mpc_times) * 1e3
+        sc_ = np.array(c.solve_cpu_times) * 1e3
+        mc = np.array(c.mpc_cpu_times) * 1e3
+        out.update(solve_cpu_ms_median=float(np.median(sc_)),
+                   solve_cpu_ms_p99=float(np.percentile(sc_, 99)),
+                   mpc_step_cpu_ms_median=float(np.median(mc)),
+                   mpc_step_cpu_ms_p99=float(np.percentile(mc, 99)),
+                   cpu_s=res_cpu, realtime_factor_cpu=m.duration_s / res_cpu)
         out.update(solves=c.mpc_solves, mpc_fallbacks=c.mpc_fallback_count,
                    solve_ms_median=float(np.median(st)), solve_ms_p99=float(np.percentile(st, 99)),
                    mpc_step_ms_median=float(np.median(mt)),
@@ -94,9 +105,11 @@ def line(r: dict[str, Any]) -> str:
     """One printed row."""
     s = (f"{r['case']:18s} {r['stack']:15s} stable={r['stable']!s:5s} "
          f"max={r['max_cross_track_m']:.3f} rms={r['rms_cross_track_m']:.3f} "
-         f"final={r['final_position_error_m']:.3f} x{r['realtime_factor']:.1f}")
+         f"final={r['final_position_error_m']:.3f} x{r['realtime_factor']:.1f}"
+         f" (cpu x{r['realtime_factor_cpu']:.1f})")
     if "solve_ms_median" in r:
         s += (f" solve {r['solve_ms_median']:.2f}/{r['solve_ms_p99']:.2f} ms"
+              f" (cpu {r['solve_cpu_ms_median']:.2f}/{r['solve_cpu_ms_p99']:.2f})"
               f" step {r['mpc_step_ms_median']:.2f}/{r['mpc_step_ms_p99']:.2f} ms"
               f" fallbacks {r['mpc_fallbacks']}/{r['solves']}")
     return s

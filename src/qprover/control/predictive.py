@@ -273,6 +273,9 @@ class PredictiveStack(ModelBasedStack):
         self._mpc_time = 0.0
         self.solve_times = []
         self.mpc_times = []
+        #: CPU times of this thread [s] (immune to preemption on a loaded machine).
+        self.solve_cpu_times: list[float] = []
+        self.mpc_cpu_times: list[float] = []
 
     def _reset_layer(self) -> None:
         super()._reset_layer()
@@ -324,7 +327,9 @@ class PredictiveStack(ModelBasedStack):
             self._solver.update(q=self._q, l=self._lo, u=self._hi,
                                 Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
         self._solver.warm_start(x=np.zeros(st.n))
+        c0 = time.thread_time()
         res = self._solver.solve(raise_error=False)
+        self.solve_cpu_times.append(time.thread_time() - c0)
         info = res.info
         self._mpc_status = str(info.status)
         self._mpc_iter = int(info.iter)
@@ -349,6 +354,7 @@ class PredictiveStack(ModelBasedStack):
         ``fallback_dp`` (4,) seeds the nominal inputs when there is no previous plan.
         """
         t_start = time.perf_counter()
+        c_start = time.thread_time()
         tc = self.traction
         sig = self._sig2
         sig[0] = 0.5 * (tc.sigma[0] + tc.sigma[1])
@@ -382,6 +388,7 @@ class PredictiveStack(ModelBasedStack):
             ubar = np.clip(plan, lo2, hi2)
         self._mpc_time = time.perf_counter() - t_start
         self.mpc_times.append(self._mpc_time)
+        self.mpc_cpu_times.append(time.thread_time() - c_start)
         return ok, plan
 
     # -- one period -----------------------------------------------------------------

@@ -258,6 +258,10 @@ def step_jacobians(prm: Array, geo: Array, h: float, n_sub: int, x: Array, dp: A
     xp = x.copy()
     tmp = np.empty(NX)
     for j in range(NX):
+        if j == IX_X or j == IX_Y:  # the dynamics do not depend on the position
+            for i in range(NX):
+                A[i, j] = 1.0 if i == j else 0.0
+            continue
         e = eps_x[j]
         xp[j] = x[j] + e
         model_step(prm, geo, h, n_sub, xp, s, sigma, tmp)
