@@ -582,23 +582,22 @@ class ContactModel:
         if f is not None and isinstance(s, _SCALARS) and -1.0 <= s <= 1.0:
             p = self._cache.get(f) or self.patch(f)
             return p.traction(float(s))
-        ss = _check_slip(s)
-        ff = _check_load(Fn)
-        ss, ff = np.broadcast_arrays(ss, ff)
-        out = np.empty(ss.shape)
-        for idx in np.ndindex(ss.shape):
-            out[idx] = self.patch(float(ff[idx])).traction(float(ss[idx]))
-        return _out(out, s, Fn)
+        return self._per_patch(ContactPatch.traction, _check_slip(s), s, Fn)
 
     def traction_slope(self, s: ArrayLike, Fn: ArrayLike) -> FloatOrArray:
         """dF_t/ds [N] at slip s and load Fn."""
-        ss = _check_slip(s)
-        ff = _check_load(Fn)
-        ss, ff = np.broadcast_arrays(ss, ff)
-        out = np.empty(ss.shape)
-        for idx in np.ndindex(ss.shape):
-            out[idx] = self.patch(float(ff[idx])).traction_slope(float(ss[idx]))
-        return _out(out, s, Fn)
+        return self._per_patch(ContactPatch.traction_slope, _check_slip(s), s, Fn)
+
+    def _per_patch(self, method: Any, x: NDArray[np.float64], given: ArrayLike,
+                   Fn: ArrayLike) -> FloatOrArray:
+        """``method(patch(Fn), x)`` element by element over the broadcast of the checked
+        values ``x`` and the loads; a float for scalar input (``given`` is ``x`` as the
+        caller gave it)."""
+        xx, ff = np.broadcast_arrays(x, _check_load(Fn))
+        out = np.empty(xx.shape)
+        for idx in np.ndindex(xx.shape):
+            out[idx] = method(self.patch(float(ff[idx])), float(xx[idx]))
+        return _out(out, given, Fn)
 
     def drawbar_pull(self, s: ArrayLike, Fn: ArrayLike) -> FloatOrArray:
         """Drawbar pull DP = F_t(s) - R_r [N] in forward travel (Eq. 3)."""
@@ -627,13 +626,8 @@ class ContactModel:
         if f is not None and isinstance(Ft, _SCALARS) and math.isfinite(Ft):
             p = self._cache.get(f) or self.patch(f)
             return p.slip_for_traction(float(Ft))
-        tt = as_finite_array("Ft", Ft)
-        ff = _check_load(Fn)
-        tt, ff = np.broadcast_arrays(tt, ff)
-        out = np.empty(tt.shape)
-        for idx in np.ndindex(tt.shape):
-            out[idx] = self.patch(float(ff[idx])).slip_for_traction(float(tt[idx]))
-        return _out(out, Ft, Fn)
+        return self._per_patch(ContactPatch.slip_for_traction, as_finite_array("Ft", Ft), Ft,
+                               Fn)
 
 
 # ---------------------------------------------------------------------------------------
