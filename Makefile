@@ -14,8 +14,12 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# compare exits 1 when a stack diverged (docs/user-guide.md, exit codes): on the paper's bend
+# the baseline does, which is the paper's claim, so that code is a result here, not a failure.
 run: $(STAMP)
-	$(BIN)/qprover compare paper-right-bend --out results/paper-right-bend
+	@$(BIN)/qprover compare paper-right-bend --out results/paper-right-bend; rc=$$?; \
+	if [ $$rc -eq 1 ]; then echo "make run: a stack diverged (exit 1), as the paper's baseline does: see results/paper-right-bend/comparison.json"; exit 0; fi; \
+	exit $$rc
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
