@@ -39,6 +39,7 @@ import time
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from itertools import combinations
 from pathlib import Path
 from typing import Any, Literal
@@ -68,6 +69,7 @@ from .sweep import (
     saltelli_unit,
     to_override,
     unit_design,
+    warm_closed_loops,
 )
 
 __all__ = [
@@ -761,7 +763,8 @@ def run_robustness(
         sweep = run_sweep(tasks, store, scheduler=scheduler, workers=workers,
                           connect_timeout=connect_timeout, progress=progress,
                           title=f"robustness {spec.name}", describe=_describe,
-                          batch_size=batch_size, prepare=prepare, stop=stop)
+                          batch_size=batch_size, prepare=prepare, stop=stop,
+                          warm=partial(warm_closed_loops, tasks[0].scenario, spec.stacks))
         df = store.consolidate([t.key for t in tasks])
         summary = summarize(df, spec, len(tasks))
         summary.update(interrupted=sweep.interrupted, workers=sweep.workers,

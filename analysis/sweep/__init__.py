@@ -38,6 +38,7 @@ from .tasks import (
     closed_loop_row,
     run_batch,
     run_key,
+    warm_closed_loops,
 )
 
 __all__ = [
@@ -74,4 +75,5 @@ __all__ = [
     "to_override",
     "unit_design",
     "valid_bounds",
+    "warm_closed_loops",
 ]

@@ -35,6 +35,7 @@ __all__ = [
     "closed_loop_row",
     "run_batch",
     "run_key",
+    "warm_closed_loops",
 ]
 
 #: The :class:`RunMetrics` fields, in order: a column each.
@@ -191,3 +192,24 @@ def run_batch(batch: Batch, fn: Callable[[Any], dict[str, Any]]) -> dict[str, An
                        task_wall_s=time.perf_counter() - t1)
             rows.append(row)
     return {"rows": rows, "batch": batch.index, "wall_s": time.perf_counter() - t0}
+
+
+def warm_closed_loops(scenario: Mapping[str, Any], stacks: Sequence[str]) -> float:
+    """Load the compiled kernels of ``scenario``'s loop with each stack in this process
+    (a 0.2 s run of each: the loop, the log's reference columns, the metrics).
+
+    Meant for :func:`analysis.sweep.cluster.warm_workers` (``functools.partial`` of it):
+    the runs that follow then time the simulation, not numba's cache. Returns the
+    seconds it took; a loop that cannot be built is skipped (its runs report why).
+    """
+    from planar_sim.runner import run_scenario
+    from planar_sim.scenario import parse_scenario
+
+    t0 = time.perf_counter()
+    short = {**dict(scenario), "duration_s": 0.2}  # the loop, its log and its metrics
+    for stack in stacks:
+        try:
+            run_scenario(parse_scenario(short), stack)
+        except Exception:  # the runs themselves will say what is wrong
+            continue
+    return time.perf_counter() - t0
