@@ -38,6 +38,7 @@ nav:
   - Estimation: estimation.md
   - Allocation: allocation.md
   - Stability: stability.md
+  - Robustness: robustness.md
   - Metrics: metrics.md
   - Results: results.md
   - API: api.md
