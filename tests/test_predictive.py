@@ -269,7 +269,7 @@ def test_registered() -> None:
         ({"substeps": 1.5}, "substeps"),
         ({"speed_planning": "yes"}, "speed_planning"),
         ({"servo_tau": 0.0}, "servo_tau"),
-        ({"stall_guard": 1.0}, "stall_guard"),
+        ({"stall_guard": -0.1}, "stall_guard"),
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:

@@ -24,8 +24,8 @@ Options (keywords of :func:`qprover.control.get`; every bad value raises
 1.0 s), ``model_dt`` (0.04 s), ``substeps`` (2), ``mpc_rate_hz`` (50 Hz, a divisor of
 ``rate_hz``), ``weights`` (a dict of ``cross_track`` [1/m^2], ``heading`` [1/rad^2],
 ``speed`` [s^2/m^2], ``along_track`` [1/m^2], ``force`` [1/N^2], ``rate`` [1/N^2],
-``terminal`` [-]), ``stall_guard`` (0.8: below this fraction of the reference speed
-the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit`` (m/s^2, default
+``terminal`` [-]), ``stall_guard`` (0.4 m/s: below it, while the reference moves
+faster, the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit`` (m/s^2, default
 0.9 of the soil's 4 mu_ls F_n / m), ``merge_allocation`` (False), ``formulation``
 (``"condensed"``), ``servo_tau`` (0.005 s), ``osqp_settings`` (a dict merged into
 :data:`~qprover.predictive.mpc.DEFAULT_OSQP`), plus every option of
@@ -111,10 +111,11 @@ class PredictiveStack(ModelBasedStack):
     servo_tau : float
         Time constant [s] of the model's ideal slip servo (below the torque limit).
     stall_guard : float
-        Fraction [-] of the reference speed below which the paper's law acts instead of
-        the plan (default 0.8; 0: off). Steps under the guard are counted
-        (:attr:`guard_steps`). A guard against the stall at low
-        speed in tight bends, where the rover cannot pivot (``docs/control.md``).
+        Speed [m/s] below which, while the reference moves faster, the paper's law acts
+        instead of the plan (default 0.4 m/s; 0: off), like the model-based stack's
+        ``low_speed``: a guard against the stall at low speed in tight bends, where the
+        rover cannot pivot (``docs/control.md``). Periods under the guard are counted
+        (:attr:`guard_steps`).
     iterations : int
         Linearisations per solve (1: LTV-MPC about the shifted plan; more: SQP
         iterations, each about the previous iterate).
@@ -141,7 +142,7 @@ class PredictiveStack(ModelBasedStack):
         formulation: str = "condensed",
         servo_tau: float = 0.005,
         iterations: int = 1,
-        stall_guard: float = 0.8,
+        stall_guard: float = 0.4,
         osqp_settings: dict[str, Any] | None = None,
         **options: Any,
     ) -> None:
@@ -209,8 +210,8 @@ class PredictiveStack(ModelBasedStack):
             raise ParameterError(f"{owner}.iterations = {iterations!r}: expected an int in "
                                  "[1, 10]")
         self.iterations = iterations
-        self.stall_guard = check_range(owner, "stall_guard", stall_guard, ge=0.0, lt=1.0,
-                                       unit="-")
+        self.stall_guard = check_range(owner, "stall_guard", stall_guard, ge=0.0, le=5.0,
+                                       unit="m/s")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
         c = getattr(self.reference, "compiled", None)
         if c is None:
@@ -441,8 +442,7 @@ class PredictiveStack(ModelBasedStack):
 
         fallback = False
         guard = self.stall_guard
-        v_ref = tr.v_ref
-        self._guarded = guard > 0.0 and v_ref > 0.1 and abs(m.vx) < guard * v_ref
+        self._guarded = guard > 0.0 and abs(m.vx) < guard < tr.v_ref
         if self._guarded:
             self.guard_steps += 1
         if self._use_plan and self._plan is not None and not self._guarded:
