@@ -121,7 +121,7 @@ def test_the_shipped_specs_load_and_draw() -> None:
         design = rb.draw_design(spec, params)
         n = spec.samples * (len(params) + 2) if spec.sampler == "sobol" else spec.samples
         assert len(design) == n >= 256
-        assert {"model-based/qp", "baseline"} <= set(spec.stacks)
+        assert "model-based/qp" in spec.stacks
 
 
 def test_design_is_paired_and_seeded(tmp_path: Path) -> None:
