@@ -123,15 +123,29 @@ def _integral_error(m: int, q: float) -> float:
 
 
 def test_node_count_convergence() -> None:
-    """WR_NODES = 8 with the power map q = 3 meets 1e-6 of the force scale on the five
+    """WR_NODES = 10 with the power map q = 3 meets 1e-6 of the force scale on the five
     preset soils (n from 0.13 to 0.79) in driving, skid and locked; without the map
     (q = 1) the same node count misses it by far: the (cos - cos)^n zeros of sigma limit
-    it (docs/wong-reece.md has the whole table against scipy.quad)."""
-    assert k.WR_NODES == 8 and k.WR_MAP_POWER == 3.0
-    e = {m: _integral_error(m, 3.0) for m in (6, 8, 16)}
-    assert e[8] <= 1e-6
-    assert e[16] < e[8] < e[6]
-    assert _integral_error(8, 1.0) > 100.0 * e[8]
+    it (docs/wong-reece.md has the whole table against scipy.quad). 8 nodes met the
+    presets too, but not a deep skid on a soil with K << R (below)."""
+    assert k.WR_NODES == 10 and k.WR_MAP_POWER == 3.0
+    e = {m: _integral_error(m, 3.0) for m in (6, 10, 16)}
+    assert e[10] <= 1e-6
+    assert e[16] < e[10] < e[6]
+    assert _integral_error(10, 1.0) > 100.0 * e[10]
+
+
+@pytest.mark.parametrize("n", [0.375, 0.5])
+def test_deep_skid_on_a_fine_shear_modulus(n: float) -> None:
+    """The cases hypothesis found against 8 nodes (s = -0.875, K = 7.8 mm under a
+    0.25 m wheel: the shear mobilises within 0.007 rad of the entry): within 1e-4."""
+    soil = Soil.from_bekker(n=n, k_c=0.0, k_phi=200000.0, c=2728.0, phi=0.5, K=0.0078125)
+    wr = WongReece(soil, Wheel(radius=0.25, width=0.25))
+    fn = 0.5 * wr.max_load(-0.875)
+    sol, ref = wr.solve(-0.875, fn), wr.reference(-0.875, fn)
+    assert sol.drawbar_pull == pytest.approx(ref["drawbar_pull"], rel=1e-4)
+    assert sol.torque == pytest.approx(ref["torque"], rel=1e-4)
+    assert sol.sinkage == pytest.approx(ref["sinkage"], rel=1e-4)
 
 
 def test_quadrature_at_reference_integrals() -> None:

@@ -75,6 +75,7 @@ def test_backward_travel_mirrors_the_wheel() -> None:
     assert bwd[1] == pytest.approx(-fwd[1], rel=1e-12)  # thrust
     assert bwd[3] == pytest.approx(-fwd[3], rel=1e-12)  # torque
     assert bwd[2] == pytest.approx(fwd[2], rel=1e-12)  # resistance magnitude
+    # the plant solves the sinkage to 1e-8 (WONG_REECE_TOL), the library to 1e-12
     assert fwd[3] == pytest.approx(WongReece(SAND, VEH.wheel).solve(0.3, fn).torque, rel=1e-6)
     mid = wr_wheel(0.3, 0.0, fn, 0.0, p, 0.05)
     f = wr_wheel_slopes(0.3, fn, 0.0, p)

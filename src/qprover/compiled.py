@@ -8,6 +8,10 @@ fresh process pays only the cache load after the first run (``docs/results.md``,
 * ``fastmath`` is off: the kernels follow IEEE arithmetic in the order written, as
   the interpreted functions do, and ``tests/test_compiled_core.py`` checks that each
   compiled kernel returns the same values as its interpreted form (``kernel.py_func``).
+* numba checks a cached kernel against its own module's source only: a kernel that
+  calls a kernel of another module (every caller of :mod:`qprover.physics`) keeps its
+  cached machine code when only the callee changes. After editing a shared kernel,
+  drop the caches (``make clean-cache``); a fresh checkout has none.
 * ``NUMBA_DISABLE_JIT=1`` in the environment runs every kernel interpreted (slow,
   for debugging and line coverage). Checked: the simulator, stack, trajectory,
   allocation, compiled-core and golden regression tests pass that way too.

@@ -116,7 +116,7 @@ WR_MAXIT = WRPrm.MAXIT
 WR_SIZE = len(WRPrm)  #: length of the array
 
 #: Gauss-Legendre nodes per interval (chosen by the convergence test, docs/wong-reece.md).
-WR_NODES = 8
+WR_NODES = 10
 #: Default exponent of the power map u -> u^q.
 WR_MAP_POWER = 3.0
 
