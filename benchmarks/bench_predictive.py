@@ -13,7 +13,8 @@ planning on.
         [--quick]
 
 The targets are printed next to the numbers. Wall times depend on the machine's load;
-the CPU times (this thread's for a solve, the process's for a run) do much less.
+so the run's process CPU time is printed too, and every QP of the run is replayed on
+the solver alone (update, warm start, solve; the fastest of 3 passes per QP).
 """
 
 from __future__ import annotations
@@ -68,6 +69,8 @@ def run(case: str, stack: str, options: dict[str, Any] | None = None) -> dict[st
     if case == "bend-3mps-r3":
         map_geometry(d)
     loop = build_closed_loop(parse_scenario(d, name), stack)
+    if hasattr(loop.controller, "qp_log"):
+        loop.controller.qp_log = []
     t0 = time.perf_counter()
     c0 = time.process_time()
     res = loop.run()
@@ -87,18 +90,45 @@ def run(case: str, stack: str, options: dict[str, Any] | None = None) -> dict[st
     if hasattr(c, "solve_times"):
         st = np.array(c.solve_times) * 1e3
         mt = np.array(c.mpc_times) * 1e3
-        sc_ = np.array(c.solve_cpu_times) * 1e3
-        mc = np.array(c.mpc_cpu_times) * 1e3
-        out.update(solve_cpu_ms_median=float(np.median(sc_)),
-                   solve_cpu_ms_p99=float(np.percentile(sc_, 99)),
-                   mpc_step_cpu_ms_median=float(np.median(mc)),
-                   mpc_step_cpu_ms_p99=float(np.percentile(mc, 99)),
-                   cpu_s=res_cpu, realtime_factor_cpu=m.duration_s / res_cpu)
+        rep = replay_times(c) * 1e3
+        out.update(replay_ms_median=float(np.median(rep)),
+                   replay_ms_p99=float(np.percentile(rep, 99)))
         out.update(solves=c.mpc_solves, mpc_fallbacks=c.mpc_fallback_count,
                    solve_ms_median=float(np.median(st)), solve_ms_p99=float(np.percentile(st, 99)),
                    mpc_step_ms_median=float(np.median(mt)),
                    mpc_step_ms_p99=float(np.percentile(mt, 99)))
     return out
+
+
+def replay_times(stack: Any, passes: int = 3) -> np.ndarray:
+    """The solver alone, replayed: every QP of the run (``stack.qp_log``) updated and
+    solved in order on a workspace like the stack's, ``passes`` times; per QP the fastest
+    pass [s] (so preemption by other processes drops out)."""
+    import osqp
+
+    st = stack.structure
+    log = stack.qp_log
+    if st.form != "condensed":  # the sparse form's A changes too: not logged
+        return np.full(1, np.nan)
+    best = np.full(len(log), np.inf)
+    for _ in range(passes):
+        solver = None
+        for i, (Px, q, lo, hi, fresh) in enumerate(log):
+            t0 = time.perf_counter()
+            if fresh or solver is None:
+                P = st.P.copy()
+                P.data = Px
+                A = st.A.copy()
+                A.data = np.ones(A.nnz)
+                solver = osqp.OSQP()
+                solver.setup(P, q, A, lo, hi, **stack.osqp_settings)
+                t0 = time.perf_counter()  # the setup is not a solve
+            else:
+                solver.update(q=q, l=lo, u=hi, Px=Px)
+            solver.warm_start(x=np.zeros(st.n))
+            solver.solve(raise_error=False)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
 
 
 def line(r: dict[str, Any]) -> str:
@@ -109,7 +139,7 @@ def line(r: dict[str, Any]) -> str:
          f" (cpu x{r['realtime_factor_cpu']:.1f})")
     if "solve_ms_median" in r:
         s += (f" solve {r['solve_ms_median']:.2f}/{r['solve_ms_p99']:.2f} ms"
-              f" (cpu {r['solve_cpu_ms_median']:.2f}/{r['solve_cpu_ms_p99']:.2f})"
+              f" (replayed {r['replay_ms_median']:.2f}/{r['replay_ms_p99']:.2f})"
               f" step {r['mpc_step_ms_median']:.2f}/{r['mpc_step_ms_p99']:.2f} ms"
               f" fallbacks {r['mpc_fallbacks']}/{r['solves']}")
     return s

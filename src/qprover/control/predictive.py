@@ -254,6 +254,10 @@ class PredictiveStack(ModelBasedStack):
         self._hi2 = np.zeros(NU)
         self.solve_times: list[float] = []
         self.mpc_times: list[float] = []
+        #: Set to a list to record every QP solved, ``(P data, q, l, u, fresh)`` with
+        #: ``fresh`` True on a new workspace (a replay that times the solver alone:
+        #: ``benchmarks/bench_predictive.py``); cleared by :meth:`reset`.
+        self.qp_log: list[tuple[Any, ...]] | None = None
         self._reset_mpc()
 
     # -- state ---------------------------------------------------------------------
@@ -274,9 +278,8 @@ class PredictiveStack(ModelBasedStack):
         self._mpc_time = 0.0
         self.solve_times = []
         self.mpc_times = []
-        #: CPU times of this thread [s] (immune to preemption on a loaded machine).
-        self.solve_cpu_times: list[float] = []
-        self.mpc_cpu_times: list[float] = []
+        if self.qp_log is not None:
+            self.qp_log.clear()
 
     def _reset_layer(self) -> None:
         super()._reset_layer()
@@ -322,15 +325,17 @@ class PredictiveStack(ModelBasedStack):
             fill_condensed(self._As, self._Bs, self.nodes, ubar, lo2, hi2, self._dp_applied,
                            self._w, self._S, self._G, self._H, self._Pv, self._q, self._lo,
                            self._hi)
-        if self._solver is None:
+        fresh = self._solver is None
+        if fresh:
             self._setup()
         else:
             self._solver.update(q=self._q, l=self._lo, u=self._hi,
                                 Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
         self._solver.warm_start(x=np.zeros(st.n))
-        c0 = time.thread_time()
+        if self.qp_log is not None:
+            self.qp_log.append((self._Pv[st.P_perm].copy(), self._q.copy(), self._lo.copy(),
+                                self._hi.copy(), fresh))
         res = self._solver.solve(raise_error=False)
-        self.solve_cpu_times.append(time.thread_time() - c0)
         info = res.info
         self._mpc_status = str(info.status)
         self._mpc_iter = int(info.iter)
@@ -355,7 +360,6 @@ class PredictiveStack(ModelBasedStack):
         ``fallback_dp`` (4,) seeds the nominal inputs when there is no previous plan.
         """
         t_start = time.perf_counter()
-        c_start = time.thread_time()
         tc = self.traction
         sig = self._sig2
         sig[0] = 0.5 * (tc.sigma[0] + tc.sigma[1])
@@ -389,7 +393,6 @@ class PredictiveStack(ModelBasedStack):
             ubar = np.clip(plan, lo2, hi2)
         self._mpc_time = time.perf_counter() - t_start
         self.mpc_times.append(self._mpc_time)
-        self.mpc_cpu_times.append(time.thread_time() - c_start)
         return ok, plan
 
     # -- one period -----------------------------------------------------------------

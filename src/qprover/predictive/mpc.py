@@ -61,8 +61,8 @@ IArray = NDArray[np.int64]
 
 #: OSQP settings of the MPC workspace.
 DEFAULT_OSQP: dict[str, Any] = {
-    "eps_abs": 1e-4,
-    "eps_rel": 1e-4,
+    "eps_abs": 1e-3,  # 1e-4 gave the same closed loop with a p99 solve three times longer
+    "eps_rel": 1e-3,
     "polishing": False,
     "warm_starting": True,
     "adaptive_rho": True,
