@@ -190,17 +190,23 @@ def regress(
     raise typer.Exit(regress_job(update, golden))
 
 
+# The options of the dask studies (stability map, robustness), declared once.
+_OUT_RESUMABLE = typer.Option(..., "--out", "-o", help="Output folder (resumable).")
+_SCHEDULER = typer.Option(
+    None, "--scheduler", help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
+                              "(default: a LocalCluster sized to the machine's cores).")
+_CONNECT_TIMEOUT = typer.Option(10.0, "--connect-timeout", min=0.1, max=3600.0,
+                                help="Seconds to wait for --scheduler before giving up.")
+_WORKERS = typer.Option(None, "--workers", help="Workers of the LocalCluster.")
+
+
 @analyze_app.command("stability-map")
 def analyze_stability_map(
     spec: Path = typer.Argument(..., help="SPEC.toml: grid, soils, stacks, base scenario."),
-    out: str = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
-    scheduler: str | None = typer.Option(
-        None, help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
-                   "(default: a LocalCluster sized to the machine's cores)."),
-    connect_timeout: float = typer.Option(
-        10.0, "--connect-timeout", min=0.1, max=3600.0,
-        help="Seconds to wait for --scheduler before giving up."),
-    workers: int | None = typer.Option(None, help="Workers of the LocalCluster."),
+    out: str = _OUT_RESUMABLE,
+    scheduler: str | None = _SCHEDULER,
+    connect_timeout: float = _CONNECT_TIMEOUT,
+    workers: int | None = _WORKERS,
     no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
                                      help="No progress bar."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the heat maps."),
@@ -218,14 +224,10 @@ def analyze_stability_map(
 def analyze_robustness(
     spec: Path = typer.Argument(..., help="SPEC.toml: base, stacks, samples, sampler, "
                                           "[parameters] (docs/robustness.md)."),
-    out: str = typer.Option(..., "--out", "-o", help="Output folder (resumable)."),
-    scheduler: str | None = typer.Option(
-        None, help="Address of a running dask scheduler, e.g. tcp://HOST:PORT "
-                   "(default: a LocalCluster sized to the machine's cores)."),
-    connect_timeout: float = typer.Option(
-        10.0, "--connect-timeout", min=0.1, max=3600.0,
-        help="Seconds to wait for --scheduler before giving up."),
-    workers: int | None = typer.Option(None, help="Workers of the LocalCluster."),
+    out: str = _OUT_RESUMABLE,
+    scheduler: str | None = _SCHEDULER,
+    connect_timeout: float = _CONNECT_TIMEOUT,
+    workers: int | None = _WORKERS,
     no_progress: bool = _NO_PROGRESS,
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
 ) -> None:
