@@ -328,7 +328,9 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     den = 1.0 + z2 / n
     centre = (p + z2 / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if k <= 0 else max(0.0, centre - half)
+    hi = 1.0 if k >= n else min(1.0, centre + half)  # exact ends: no 1 - 1e-16
+    return (lo, hi)
 
 
 def mcnemar(only_a: int, only_b: int) -> dict[str, float]:
@@ -549,8 +551,10 @@ def figures(df: Any, spec: RobustnessSpec, params: Sequence[Parameter],
     fig = Figure(figsize=(1.6 + 1.3 * len(stacks), 3.6))
     ax = fig.add_subplot()
     rates = [summary["stacks"][s]["pass_rate"] or 0.0 for s in stacks]
-    lo = [r - summary["stacks"][s]["ci95"][0] for r, s in zip(rates, stacks, strict=True)]
-    hi = [summary["stacks"][s]["ci95"][1] - r for r, s in zip(rates, stacks, strict=True)]
+    lo = [max(0.0, r - summary["stacks"][s]["ci95"][0])
+          for r, s in zip(rates, stacks, strict=True)]
+    hi = [max(0.0, summary["stacks"][s]["ci95"][1] - r)
+          for r, s in zip(rates, stacks, strict=True)]
     ax.bar(range(len(stacks)), rates, yerr=[lo, hi], capsize=5, color="tab:blue", alpha=0.8)
     for i, s in enumerate(stacks):
         st = summary["stacks"][s]

@@ -72,6 +72,7 @@ def test_wilson_interval_against_a_hand_computed_value() -> None:
     lo, hi = rb.wilson(0, 20)
     assert lo == 0.0 and hi == pytest.approx(0.16113, abs=5e-5)
     assert rb.wilson(20, 20)[1] == 1.0 and rb.wilson(0, 0) == (0.0, 1.0)
+    assert rb.wilson(256, 256)[1] == 1.0  # not 1 - 1e-16 (a negative error bar)
 
 
 @pytest.mark.parametrize("b, c", [(0, 0), (0, 5), (3, 11), (10, 10), (25, 7), (1, 40),
