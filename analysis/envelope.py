@@ -315,6 +315,16 @@ def achievable_shares(env: list[EnvelopeResult], table: Any) -> dict[str, dict[s
     return out
 
 
+def _short(failure: Any) -> str:
+    """A cell label for a failure of the map."""
+    text = str(failure or "unstable")
+    for key, label in (("stall", "stall"), ("cross-track", "off path"),
+                       ("runaway", "runaway"), ("heading", "heading")):
+        if key in text:
+            return label
+    return text[:10]
+
+
 def plot_achievable(env: list[EnvelopeResult], table: Any, path: Path) -> Path:
     """The map's verdicts per stack (one panel each: stable cells filled) with the
     offline optimum's achievable region outlined."""
@@ -337,7 +347,7 @@ def plot_achievable(env: list[EnvelopeResult], table: Any, path: Path) -> Path:
             j = radii.index(round(float(r.radius_m), 6))
             color = "#4caf50" if bool(r.stable) else "#e57373"
             ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color=color, alpha=0.8))
-            label = "stable" if bool(r.stable) else str(r.failure or "unstable")[:12]
+            label = "stable" if bool(r.stable) else _short(r.failure)
             ax.text(i, j, label, ha="center", va="center", fontsize=7)
         for (vv, rr), ok in ach.items():  # outline of the achievable cells
             if not ok:
@@ -395,8 +405,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bend-only", action="store_true")
     ap.add_argument("--overlay-only", action="store_true",
                     help="only the bend overlay, from OUT/bend_optimum.json")
+    ap.add_argument("--replot", action="store_true",
+                    help="only the map figure and shares, from OUT/envelope.json and --map")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.replot:
+        import pandas as pd
+
+        summary = json.loads((args.out / "envelope.json").read_text())
+        grid = [e for e in summary["records"] if e["case"] == "map"]
+        table = pd.read_parquet(args.map / "map.parquet")
+        table = table[table["soil"] == "paper-dry-sand"]
+        summary["shares"] = achievable_shares(grid, table)
+        plot_achievable(grid, table, args.out / "map_achievable.png")
+        (args.out / "envelope.json").write_text(json.dumps(summary, indent=1) + "\n")
+        return 0
     if args.overlay_only:
         overlay(json.loads((args.out / "bend_optimum.json").read_text()),
                 args.out / "bend_overlay.png")
