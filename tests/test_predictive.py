@@ -275,3 +275,30 @@ def test_registered() -> None:
 def test_bad_options_name_the_option(options: dict, named: str) -> None:
     with pytest.raises(ParameterError, match=named.replace(".", r"\.")):
         control.get("predictive/qp", **options)
+
+
+def test_low_speed_allocator_is_honoured() -> None:
+    """The model-based stack's stall recovery (``low_speed_allocator_options``) applies
+    below the plan too: a stopped rover whose reference moves uses the other allocator."""
+    from qprover.measurement import Measurement
+
+    stack = control.get("predictive/qp", low_speed=0.3,
+                        low_speed_allocator_options={"weights": (3.0, 1.0 / 0.23)})
+    calls = {"slow": 0, "main": 0}
+    slow, main = stack.low_speed_allocator, stack.allocator
+
+    def counted(alloc, key):  # type: ignore[no-untyped-def]
+        inner = alloc.allocate
+
+        def allocate(*args, **kwargs):  # type: ignore[no-untyped-def]
+            calls[key] += 1
+            return inner(*args, **kwargs)
+        return allocate
+
+    slow.allocate = counted(slow, "slow")
+    main.allocate = counted(main, "main")
+    m = Measurement(t=0.0, x=0.0, y=0.0, psi=0.0, vx=0.05, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.full(4, 0.5))
+    for i in range(40):
+        stack.step(1.0 + i * 1e-3, m)  # the reference moves at 1 m/s by then
+    assert calls["slow"] == 40 and calls["main"] == 0

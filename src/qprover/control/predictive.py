@@ -470,8 +470,12 @@ class PredictiveStack(ModelBasedStack):
                 M = 2.0 * self._b * (right - left) + lateral_moment(self._a, f1, f2, f3, f4)
         if not (self._use_plan and self.merge_allocation) or self._guarded:
             try:
+                alloc = self.allocator
+                slow = self.low_speed_allocator
+                if slow is not None and abs(m.vx) < self.low_speed < tr.v_ref:
+                    alloc = slow  # stalled while the reference moves (ModelBasedStack)
                 forces, self._saturated, self._status, fallback, self._alloc_time = (
-                    self.allocator.allocate((F_X, M), tc.F_l, tc.lower, tc.upper))
+                    alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper))
                 if not fallback:
                     f1, f2, f3, f4 = forces.tolist()
                     if math.isfinite(f1 + f2 + f3 + f4):
