@@ -138,7 +138,11 @@ def test_model_based_pipeline_with_the_pseudo_inverse():
     assert not d["fallback"] and d["alloc_status"] == "solved"
 
 
-@pytest.mark.parametrize("name", [n for n in control.available() if n != "baseline"])
+# The predictive stacks replace the trajectory law by their MPC: the F_X, M_psi of their
+# diagnostics are the paper's law (their fallback), not the wrench their plan allocates;
+# tests/test_predictive.py checks their allocation.
+@pytest.mark.parametrize("name", [n for n in control.available()
+                                  if n != "baseline" and not n.startswith("predictive/")])
 def test_unsaturated_requests_give_the_same_allocation_everywhere(name):
     """Inside the bounds every allocator delivers the pseudo-inverse's wrench."""
     c = control.get(name, V, SOIL, straight())
