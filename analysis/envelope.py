@@ -405,10 +405,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bend-only", action="store_true")
     ap.add_argument("--overlay-only", action="store_true",
                     help="only the bend overlay, from OUT/bend_optimum.json")
+    ap.add_argument("--pace", type=str, default=None,
+                    help="comma-separated lag budgets [m]: the paper's bend at each, into "
+                         "OUT/bend_pace.json")
     ap.add_argument("--replot", action="store_true",
                     help="only the map figure and shares, from OUT/envelope.json and --map")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.pace:
+        rows = []
+        for lag in (float(x) for x in args.pace.split(",")):
+            e = solve_bend(1.7, 0.54, lag_max=lag)
+            rec = {k: x for k, x in e.items() if k not in ("t", "s", "d", "x", "y")}
+            rec["lag_max_m"] = lag
+            rows.append(rec)
+            print(f"lag <= {lag:g} m: {e['status']}, max |d| {e['max_cross_track_m']:.3f} m, "
+                  f"rms {e['rms_cross_track_m']:.3f} m", flush=True)
+        (args.out / "bend_pace.json").write_text(json.dumps(rows, indent=1) + "\n")
+        return 0
     if args.replot:
         import pandas as pd
 
