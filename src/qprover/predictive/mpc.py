@@ -64,6 +64,7 @@ DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,  # 1e-4 gave the same closed loop with a p99 solve three times longer
     "eps_rel": 1e-3,
     "polishing": False,
+    "scaling": 2,  # Ruiz passes; OSQP's 10 made the KKT update twice as long, no better
     "warm_starting": True,
     "adaptive_rho": True,
     "adaptive_rho_interval": 25,  # a fixed interval: OSQP's default (0) times the setup,
