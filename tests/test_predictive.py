@@ -196,7 +196,8 @@ def _run(stack: str, duration: float = 2.5, **options):  # type: ignore[no-untyp
 def test_fallback_is_the_papers_law() -> None:
     """An MPC that never converges (one OSQP iteration) falls back to the paper's law at
     every solve, counts each, and the closed loop is then that of model-based/qp."""
-    loop, res = _run("predictive/qp", 1.5, osqp_settings={"max_iter": 1}, stall_guard=0.0)
+    loop, res = _run("predictive/qp", 1.5, osqp_settings={"max_iter": 1}, stall_guard=0.0,
+                     low_speed_allocator_options=None)
     c = loop.controller
     assert c.mpc_solves == 75
     assert c.mpc_fallback_count == c.mpc_solves
@@ -238,6 +239,15 @@ def test_deterministic_and_reset() -> None:
 # ---------------------------------------------------------------------------------------
 # Input validation
 # ---------------------------------------------------------------------------------------
+
+
+def test_stall_recovery_default() -> None:
+    """With a weighted allocator the guard's recovery is on by default; None turns it off;
+    the pseudo-inverse has no weights and no recovery."""
+    assert control.get("predictive/qp").low_speed_allocator is not None
+    assert control.get("predictive/qp", low_speed_allocator_options=None
+                       ).low_speed_allocator is None
+    assert control.get("predictive/pinv").low_speed_allocator is None
 
 
 def test_registered() -> None:

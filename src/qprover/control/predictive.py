@@ -80,6 +80,9 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 
 _SOLVED = (1, 2)  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
 
+#: Allocators with priority weights: for them the stall guard's recovery is on by default.
+_WEIGHTED = ("qp", "qp-exact")
+
 
 class PredictiveStack(ModelBasedStack):
     """LTV-MPC on OSQP above the allocation, traction control and slip servo.
@@ -122,7 +125,10 @@ class PredictiveStack(ModelBasedStack):
     osqp_settings : dict, optional
         OSQP settings merged into :data:`~qprover.predictive.mpc.DEFAULT_OSQP`.
     **options
-        The options of :class:`ModelBasedStack` (``allocator`` included).
+        The options of :class:`ModelBasedStack` (``allocator`` included). With the
+        ``qp`` and ``qp-exact`` allocators, ``low_speed_allocator_options`` defaults to
+        the forward-force priority ``{"weights": (3, 1 / b)}`` below ``low_speed`` = 0.3
+        m/s (the model-based stack's stall recovery; pass None to turn it off).
     """
 
     def __init__(
@@ -146,6 +152,13 @@ class PredictiveStack(ModelBasedStack):
         osqp_settings: dict[str, Any] | None = None,
         **options: Any,
     ) -> None:
+        if options.get("allocator", "pinv") in _WEIGHTED and "low_speed_allocator_options" \
+                not in options:
+            # The guard's recovery: a forward-force priority below low_speed (the
+            # model-based stack's opt-in stall recovery, on by default here).
+            b = (vehicle or VehicleParams.paper()).b
+            options["low_speed_allocator_options"] = {"weights": (3.0, 1.0 / b)}
+            options.setdefault("low_speed", 0.3)
         super().__init__(vehicle, soil, reference, **options)
         owner = "PredictiveStack"
         self.name = self.name.replace("model-based/", "predictive/")
