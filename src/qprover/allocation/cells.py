@@ -51,7 +51,10 @@ __all__ = [
     "cell_levels",
     "cell_violation",
     "is_vector",
+    "pinv_on_request",
     "qp_constants",
+    "request_on",
+    "request_target",
     "solve_on_cells",
     "walk_cells",
 ]
@@ -112,25 +115,9 @@ def allocate_on_cells(
     hands the kernel its checked form. The code can still be :data:`BAD_REQUEST` for
     a request the check accepts: numbers whose float sums overflow (near 1e308).
     """
-    try:
-        w = wrench.tolist() if type(wrench) is _ND else wrench
-        if type(w) in _SEQUENCES:
-            f_x, m_psi = w
-            f_x = float(f_x + 0.0)
-            m_psi = float(m_psi + 0.0)
-            if is_vector(lateral) and is_vector(lower) and is_vector(upper):
-                return solve_on_cells(f_x, m_psi, lateral, lower, upper, consts, hot_start,
-                                      free_walk, enumerate_all, cell, x)
-            if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
-                    and type(upper) in _SEQUENCES):
-                return solve_on_cells(f_x, m_psi, as_floats(lateral), as_floats(lower),
-                                      as_floats(upper), consts, hot_start, free_walk,
-                                      enumerate_all, cell, x)
-    except (TypeError, ValueError):
-        pass
-    t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, float(consts[0]))
-    return solve_on_cells(float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi),
-                          consts, hot_start, free_walk, enumerate_all, cell, x)
+    f_x, m_psi, f_l, lo, hi = request_on(wrench, lateral, lower, upper, float(consts[0]))
+    return solve_on_cells(f_x, m_psi, f_l, lo, hi, consts, hot_start, free_walk,
+                          enumerate_all, cell, x)
 
 
 def is_vector(v: Any) -> TypeGuard[NDArray[np.float64]]:
@@ -327,6 +314,75 @@ def walk_cells(
 
 
 @jit
+def request_target(f_x: float, m_psi: float, f_l: Vector4, lo: Vector4, hi: Vector4,
+                   a: float) -> tuple[bool, float]:
+    """The request check of the compiled allocators and the moment target of Eq. 19.
+
+    Returns ``(ok, t_psi)``: ``t_psi = M* - A_l F_l`` [N m] (the half wheelbase ``a``
+    [m]), and ``ok`` False for sizes other than 4, NaN/inf (or sums that overflow) and
+    ``lo > hi`` on a wheel (the caller raises the named error).
+    """
+    if len(f_l) != 4 or len(lo) != 4 or len(hi) != 4:
+        return False, 0.0
+    t_psi = m_psi - lateral_moment(a, f_l[0], f_l[1], f_l[2], f_l[3])  # Eq. 19
+    if not math.isfinite(f_x + t_psi):
+        return False, 0.0
+    if not math.isfinite(lo[0] + lo[1] + lo[2] + lo[3] + hi[0] + hi[1] + hi[2] + hi[3]):
+        return False, 0.0
+    if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2] or lo[3] > hi[3]:
+        return False, 0.0
+    return True, t_psi
+
+
+@jit
+def pinv_on_request(f_x: float, m_psi: float, f_l: Vector4, lo: Vector4, hi: Vector4,
+                    a: float, rows: NDArray[np.float64], x: NDArray[np.float64]) -> int:
+    """Eq. 19 with a fixed pseudo-inverse, compiled: the request check, then
+    ``x = A_t^+ (F* - A_l F_l)`` into ``x`` with ``rows`` the (4, 2) pseudo-inverse.
+
+    Returns :data:`BAD_REQUEST`, or 1 (answered, unsaturated) or 2 (answered, a wheel
+    on or beyond a bound to :data:`~qprover.allocation.base.SAT_TOL`).
+    """
+    ok, t_psi = request_target(f_x, m_psi, f_l, lo, hi, a)
+    if not ok:
+        return BAD_REQUEST
+    sat = False
+    for i in range(4):
+        v = rows[i, 0] * f_x + rows[i, 1] * t_psi
+        x[i] = v
+        if v <= lo[i] + SAT_TOL or v >= hi[i] - SAT_TOL:
+            sat = True
+    return 2 if sat else 1
+
+
+def request_on(wrench: Any, lateral: Any, lower: Any, upper: Any, a: float,
+               ) -> tuple[float, float, Vector4, Vector4, Vector4]:
+    """A request in the compiled allocators' input form: ``(f_x, m_psi, f_l, lo, hi)``.
+
+    float64 vectors pass as they are, lists and tuples become tuples of floats
+    (:func:`as_floats`); anything else goes through
+    :func:`~qprover.allocation.problem.unpack_request`, which raises the named
+    ParameterError for a bad request or returns its checked form (with F_l folded
+    into the moment target).
+    """
+    try:
+        w = wrench.tolist() if type(wrench) is _ND else wrench
+        if type(w) in _SEQUENCES:
+            f_x, m_psi = w
+            f_x = float(f_x + 0.0)
+            m_psi = float(m_psi + 0.0)
+            if is_vector(lateral) and is_vector(lower) and is_vector(upper):
+                return f_x, m_psi, lateral, lower, upper
+            if (type(lateral) in _SEQUENCES and type(lower) in _SEQUENCES
+                    and type(upper) in _SEQUENCES):
+                return f_x, m_psi, as_floats(lateral), as_floats(lower), as_floats(upper)
+    except (TypeError, ValueError):
+        pass
+    t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, a)
+    return float(t_x), float(t_psi), _NO_LATERAL, as_floats(lo), as_floats(hi)
+
+
+@jit
 def solve_on_cells(
     f_x: float, m_psi: float,
     f_l: Vector4, lo: Vector4, hi: Vector4,
@@ -357,21 +413,14 @@ def solve_on_cells(
         hold the answer); the cells the walk visited (``-1``: it enumerated); and
         whether the answer is saturated.
     """
-    if len(f_l) != 4 or len(lo) != 4 or len(hi) != 4:
+    ok, t_psi = request_target(f_x, m_psi, f_l, lo, hi, consts[0])
+    if not ok:
         return BAD_REQUEST, 0, False
-    a = consts[0]
     wx2 = consts[1]
     wpsi2_b = consts[2]
     alpha = consts[3]
     beta = consts[4]
     eps = consts[5]
-    t_psi = m_psi - lateral_moment(a, f_l[0], f_l[1], f_l[2], f_l[3])  # Eq. 19
-    if not math.isfinite(f_x + t_psi):
-        return BAD_REQUEST, 0, False
-    if not math.isfinite(lo[0] + lo[1] + lo[2] + lo[3] + hi[0] + hi[1] + hi[2] + hi[3]):
-        return BAD_REQUEST, 0, False
-    if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2] or lo[3] > hi[3]:
-        return BAD_REQUEST, 0, False
     c_r = wx2 * f_x + wpsi2_b * t_psi
     c_l = wx2 * f_x - wpsi2_b * t_psi
     tried_free = False

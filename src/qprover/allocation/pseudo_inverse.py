@@ -7,14 +7,23 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import ParameterError
 from ..physics import eq20_split
 from ..vehicle import VehicleParams
-from .base import AllocationResult, is_saturated, make_result
+from .base import AllocationResult, make_result
+from .cells import BAD_REQUEST, pinv_on_request, request_on
 from .problem import unpack_request
+
+
+def _overflow(*request: Any) -> ParameterError:
+    return ParameterError(
+        f"allocation request {request!r}: its numbers overflow in floating point: expected "
+        "finite forces [N] and moments [N m] of a physical size")
 
 __all__ = ["ClosedFormAllocator", "PseudoInverseAllocator", "clipped_pseudo_inverse"]
 
@@ -60,8 +69,8 @@ class PseudoInverseAllocator:
         self._A_l = np.array(self.vehicle.A_l)
         self.pinv: NDArray[np.float64] = self._build_pinv()
         self.pinv.setflags(write=False)
-        (r1x, r1m), (r2x, r2m), (r3x, r3m), (r4x, r4m) = self.pinv.tolist()
-        self._rows = (r1x, r1m, r2x, r2m, r3x, r3m, r4x, r4m)
+        self._pinv_rows = np.ascontiguousarray(self.pinv)  # (4, 2), for the kernel
+        self._x = np.empty(4)  # the kernel's answer [N]
         self._a = self.vehicle.a
 
     def _build_pinv(self) -> NDArray[np.float64]:
@@ -72,16 +81,13 @@ class PseudoInverseAllocator:
     ) -> AllocationResult:
         """Allocate F* = (F_X [N], M_psi [N m]); bounds (4,) [N] are only reported."""
         t0 = _perf_counter()
-        t_x, t_psi, lo, hi = unpack_request(wrench, lateral, lower, upper, self._a)
-        r1x, r1m, r2x, r2m, r3x, r3m, r4x, r4m = self._rows
-        x = [  # Eq. 19
-            r1x * t_x + r1m * t_psi,
-            r2x * t_x + r2m * t_psi,
-            r3x * t_x + r3m * t_psi,
-            r4x * t_x + r4m * t_psi,
-        ]
-        sat = is_saturated(x, lo, hi)
-        return make_result(np.array(x), sat, "solved", False, _perf_counter() - t0)
+        f_x, m_psi, f_l, lo, hi = request_on(wrench, lateral, lower, upper, self._a)
+        x = self._x
+        code = pinv_on_request(f_x, m_psi, f_l, lo, hi, self._a, self._pinv_rows, x)
+        if code == BAD_REQUEST:  # a request whose float sums overflow: the named error
+            unpack_request(wrench, lateral, lower, upper, self._a)
+            raise _overflow(wrench, lateral, lower, upper)
+        return make_result(x.copy(), code == 2, "solved", False, _perf_counter() - t0)
 
 
 class ClosedFormAllocator(PseudoInverseAllocator):
