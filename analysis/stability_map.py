@@ -545,10 +545,6 @@ def run_stability_map(
     connect_timeout : float
         Seconds to wait for ``scheduler`` [s].
 
-    A Ctrl-C (SIGINT) stops the map between results: the runs in flight are cancelled,
-    the workers stop quietly, and what finished is written (``map.parquet``,
-    ``summary.json`` with ``interrupted: true``); a re-run completes it.
-
     Raises
     ------
     ScenarioError
@@ -560,6 +556,12 @@ def run_stability_map(
         When ``scheduler`` does not answer (nothing is run, nothing is written).
     MissingExtraError
         Without dask and distributed (``qprover[sweep]``).
+
+    Notes
+    -----
+    A Ctrl-C (SIGINT) stops the map between results: the runs in flight are cancelled,
+    the workers stop quietly, and what finished is written (``map.parquet``,
+    ``summary.json`` with ``interrupted: true``); a re-run completes it.
     """
     from qprover.extras import require_all
 
