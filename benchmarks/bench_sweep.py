@@ -1,7 +1,7 @@
 """Throughput, speed-up and scheduling overhead of the sweep engine (issue 15, speed).
 
-Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--speedup-runs 64]
-[--stack model-based/qp] [--json FILE]``.
+Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--speedup-runs 128]
+[--repeat 2] [--stack model-based/qp] [--json FILE]``.
 
 * **1,000 runs**: ``--runs`` closed-loop runs of the paper's bend (``paper-right-bend``,
   7.2 s, the stack ``--stack``) with the soil drawn at random (c, phi, K as in
@@ -10,7 +10,8 @@ Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--speedup-runs 
   that of the engine's task loop (submit, run, collect, write the Parquet journal); the
   cluster's start and stop are printed apart.
 * **Speed-up**: the same ``--speedup-runs`` runs with 1 worker, then with 2 (fresh
-  stores, warm workers), in one invocation: the ratio of the loop times.
+  stores, warm workers), ``--repeat`` rounds in one invocation: the ratio of the loop
+  times per round and of the best loop times.
 * **Overhead**: per configuration, ``1 - sum(run wall) / (workers x loop time)``: the
   share of the workers' time not spent inside a run (scheduling, transfer, writing,
   the idle tail of the last batches); and the in-batch cost ``sum(batch wall) -
@@ -102,7 +103,8 @@ def once(tasks: list[Task], workers: int, root: Path) -> dict[str, Any]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000)
-    ap.add_argument("--speedup-runs", type=int, default=64)
+    ap.add_argument("--speedup-runs", type=int, default=128)
+    ap.add_argument("--repeat", type=int, default=2, help="rounds of 1 then 2 workers")
     ap.add_argument("--stack", default="model-based/qp")
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     a = ap.parse_args()
@@ -111,13 +113,24 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         small = tasks_for(a.speedup_runs, a.stack, seed=1)
-        one = once(small, 1, root)
-        two = once(small, 2, root)
-        res["speedup"] = {"one": one, "two": two,
-                          "speedup": round(one["loop_s"] / two["loop_s"], 3)}
-        print(f"speed-up, {a.speedup_runs} runs: 1 worker {one['loop_s']:.1f} s, 2 workers "
-              f"{two['loop_s']:.1f} s -> {res['speedup']['speedup']:.2f}x "
-              f"(overhead {one['overhead_fraction']:.1%} / {two['overhead_fraction']:.1%})")
+        rounds = []
+        for r in range(a.repeat):  # 1, 2, 1, 2, ...: a burst of other load hits both
+            one = once(small, 1, root / f"r{r}")
+            two = once(small, 2, root / f"r{r}")
+            rounds.append({"one": one, "two": two,
+                           "speedup": round(one["loop_s"] / two["loop_s"], 3)})
+            print(f"speed-up, {a.speedup_runs} runs, round {r + 1}: 1 worker "
+                  f"{one['loop_s']:.1f} s (mean run {one['mean_run_s']:.3f} s), 2 workers "
+                  f"{two['loop_s']:.1f} s (mean run {two['mean_run_s']:.3f} s) -> "
+                  f"{rounds[-1]['speedup']:.2f}x (overhead {one['overhead_fraction']:.1%} / "
+                  f"{two['overhead_fraction']:.1%}; load {one['load_before']} -> "
+                  f"{two['load_after']})")
+        best1 = min(x["one"]["loop_s"] for x in rounds)
+        best2 = min(x["two"]["loop_s"] for x in rounds)
+        res["speedup"] = {"rounds": rounds, "best_one_s": best1, "best_two_s": best2,
+                          "speedup_of_best": round(best1 / best2, 3)}
+        print(f"speed-up of the best loop times: {best1:.1f} s / {best2:.1f} s = "
+              f"{best1 / best2:.2f}x")
         if a.runs:
             big = once(tasks_for(a.runs, a.stack, seed=0), 2, root)
             res["thousand"] = big
