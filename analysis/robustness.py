@@ -761,7 +761,8 @@ def run_robustness(
 
     def prepare() -> None:
         text = Path(spec_path).read_text(encoding="utf-8")
-        write_atomic(outp / "spec.toml", lambda p: p.write_text(text, encoding="utf-8"))
+        write_atomic(outp / "robustness-spec.toml",
+                     lambda p: p.write_text(text, encoding="utf-8"))
 
     with Interrupt() as stop:  # a Ctrl-C while the outputs are written waits for them
         sweep = run_sweep(tasks, store, scheduler=scheduler, workers=workers,
