@@ -204,6 +204,20 @@ class ModelBasedStack(StackBase):
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
         w = four(m.wheel_speeds, "wheel_speeds")
+        F_X, M = self._front(t, m, w)
+        alloc = self.allocator
+        slow = self.low_speed_allocator
+        if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
+            alloc = slow  # stalled while the reference moves: the other priority
+        self._allocate(alloc, F_X, M)
+        return self._wheel_layer(t, m, w)
+
+    # The three layers of a control period, shared with the stacks built on this one
+    # (control.predictive).
+
+    def _front(self, t: float, m: Measurement, w: NDArray[np.float64]) -> tuple[float, float]:
+        """The trajectory controller (Eqs. 8-12) and the traction layer's estimates;
+        return F* = (F_X [N], M_psi [N m])."""
         hold = self.integrator_hold and self._saturated  # the previous period's
         tc = self.traction
         tr = self.tracking
@@ -220,20 +234,17 @@ class ModelBasedStack(StackBase):
             proj.arc_position = s_arc
             if scanned:
                 proj.fallbacks += 1
-            F_X = float(out[_F_X])
-            M = float(out[_M_PSI])
-        else:
-            F_X, M = tr.step(t, m, ref, hold)
-            tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
+            return float(out[_F_X]), float(out[_M_PSI])
+        F_X, M = tr.step(t, m, ref, hold)
+        tc.update(m.vx, m.vy, m.yaw_rate, w)  # also the wheel-centre speeds tc.v_x
+        return F_X, M
 
+    def _allocate(self, alloc: Any, F_X: float, M: float) -> None:
+        """DP* into ``self._dp_a`` from ``alloc`` (Eq. 19 or the QP); on any failure the
+        clipped pseudo-inverse, flagged and counted (the loop never stops on it)."""
+        tc = self.traction
         fallback = False
         try:
-            # Plain floats and lists: the allocators take any array-like, and lists skip
-            # the array round trips (the traction lists are refreshed every step).
-            alloc = self.allocator
-            slow = self.low_speed_allocator
-            if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
-                alloc = slow  # stalled while the reference moves: the other priority
             forces, self._saturated, self._status, fallback, self._alloc_time = alloc.allocate(
                 (F_X, M), tc.F_l, tc.lower, tc.upper)
             if not fallback:
@@ -253,6 +264,10 @@ class ModelBasedStack(StackBase):
             self.fallback_count += 1
         self._fallback = fallback
 
+    def _wheel_layer(self, t: float, m: Measurement, w: NDArray[np.float64]
+                     ) -> NDArray[np.float64]:
+        """DP* to desired slips (Eq. 3, Eq. 5 inverted) and the slip PIs: the torques."""
+        tc = self.traction
         servo = self.slip_servo
         sched = self.slip_schedule
         if sched is not None:

@@ -34,7 +34,6 @@ faster, the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -414,27 +413,9 @@ class PredictiveStack(ModelBasedStack):
         """Return the four motor torques [N m] for this control period."""
         m = measurement
         w = four(m.wheel_speeds, "wheel_speeds")
-        hold = self.integrator_hold and self._saturated
+        F_X, M = self._front(t, m, w)  # Eqs. 8-12: the fallback, and the first seed
         tc = self.traction
         tr = self.tracking
-        ref = self.reference
-        c = self._ref
-        if tr.compiled:
-            proj = ref.projector  # type: ignore[attr-defined]
-            gains, out = self._tracking_args
-            geo, prm, state = self._traction_args
-            s_arc, scanned = kernels.stack_front(
-                t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, bool(hold), proj.arc_position,
-                gains, c.profile, c.segs, c.knots, c.ends, c.gl, out, w, geo, prm, state,
-            )
-            proj.arc_position = s_arc
-            if scanned:
-                proj.fallbacks += 1
-            F_X = float(out[_F_X])
-            M = float(out[_M_PSI])
-        else:
-            F_X, M = tr.step(t, m, ref, hold)
-            tc.update(m.vx, m.vy, m.yaw_rate, w)
 
         if self._count % self._every == 0:
             ok = False
@@ -456,7 +437,6 @@ class PredictiveStack(ModelBasedStack):
                 self._solver = None  # and from a fresh workspace
         self._count += 1
 
-        fallback = False
         guard = self.stall_guard
         self._guarded = guard > 0.0 and abs(m.vx) < guard < tr.v_ref
         if self._guarded:
@@ -482,46 +462,16 @@ class PredictiveStack(ModelBasedStack):
                 # -sum y_i DP_i with y = (-b, -b, +b, +b), plus the lateral moment (Eq. 19)
                 M = 2.0 * self._b * (right - left) + lateral_moment(self._a, f1, f2, f3, f4)
         if not (self._use_plan and self.merge_allocation) or self._guarded:
-            try:
-                alloc = self.allocator
-                slow = self.low_speed_allocator
-                if slow is not None and abs(m.vx) < self.low_speed < tr.v_ref:
-                    alloc = slow  # stalled while the reference moves (ModelBasedStack)
-                forces, self._saturated, self._status, fallback, self._alloc_time = (
-                    alloc.allocate((F_X, M), tc.F_l, tc.lower, tc.upper))
-                if not fallback:
-                    f1, f2, f3, f4 = forces.tolist()
-                    if math.isfinite(f1 + f2 + f3 + f4):
-                        self._dp_a[:] = forces
-                    else:
-                        fallback = True
-                        self._status = f"non-finite forces ({self._status})"
-            except Exception as exc:
-                fallback = True
-                self._status = f"exception: {type(exc).__name__}: {exc}"
-                self._alloc_time = 0.0
-            if fallback:
-                self._clipped_pinv(F_X, M)
-                self._saturated = True
-                self.fallback_count += 1
-        self._fallback = fallback
+            alloc = self.allocator
+            slow = self.low_speed_allocator
+            if slow is not None and abs(m.vx) < self.low_speed < tr.v_ref:
+                alloc = slow  # stalled while the reference moves (ModelBasedStack)
+            self._allocate(alloc, F_X, M)
+        else:
+            self._fallback = False
         self._dp_applied[0] = 0.5 * (self._dp_a[0] + self._dp_a[1])
         self._dp_applied[1] = 0.5 * (self._dp_a[2] + self._dp_a[3])
-
-        servo = self.slip_servo
-        sched = self.slip_schedule
-        if sched is not None:
-            servo.kp, servo.ki = sched.gains_at(m.vx)
-        Rr, s_max, f_max, inv_h, k_s, k_ds = self._wheel_consts
-        capped = kernels.wheel_torques(
-            self._dp_a, tc.state, Rr, s_max, f_max, inv_h, k_s, k_ds, w,
-            servo.kernel_constants(), servo.state,
-        )
-        tc.capped = capped
-        if capped:
-            self._saturated = True
-        self._t = t
-        return servo.torque.copy()
+        return self._wheel_layer(t, m, w)
 
     # -- logging --------------------------------------------------------------------
 
