@@ -30,3 +30,17 @@ def per_call_us(
     overhead = float(np.median(empty))
     samples = np.maximum(samples - overhead, 0.0) / 1e3
     return float(np.median(samples)), float(np.percentile(samples, 99))
+
+
+def best_run(build: Callable[[], Any], repeat: int,
+             clock: Callable[[], float] = time.perf_counter) -> tuple[float, Any]:
+    """Best time [s] of ``build().run()`` over ``repeat`` passes after a warm-up pass
+    (which loads or compiles the kernels), and the last object built."""
+    best = float("inf")
+    obj = None
+    for _ in range(repeat + 1):
+        obj = build()
+        t0 = clock()
+        obj.run()
+        best = min(best, clock() - t0)
+    return best, obj

@@ -20,6 +20,8 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
+from _timing import best_run
+
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover import control
@@ -46,12 +48,7 @@ def main(repeat: int = 3) -> None:
     print(f"paper-right-bend, {sc.duration_s} s simulated, {n} control steps, best of {repeat}")
     print(f"{'stack':26s} {'wall [s]':>9s} {'x real time':>12s} {'us/step':>9s}")
     for stack in control.available():
-        best = float("inf")
-        for _ in range(repeat + 1):  # the first pass loads (or compiles) the kernels
-            loop = build_closed_loop(sc, stack)
-            t0 = time.perf_counter()
-            loop.run()
-            best = min(best, time.perf_counter() - t0)
+        best, _ = best_run(lambda stack=stack: build_closed_loop(sc, stack), repeat)
         note = ""
         if stack == "model-based/qp":
             rtf = sc.duration_s / best
@@ -99,12 +96,8 @@ def main(repeat: int = 3) -> None:
                          ["hot_start=false", "interior_shortcut=false"])):
         sc_off = load_scenario("paper-right-bend",
                                [f"controller.allocator.{o}" for o in opts])
-        best = float("inf")
-        for _ in range(repeat + 1):
-            loop = build_closed_loop(sc_off, "model-based/qp")
-            t0 = time.perf_counter()
-            loop.run()
-            best = min(best, time.perf_counter() - t0)
+        best, loop = best_run(lambda sc_off=sc_off: build_closed_loop(sc_off, "model-based/qp"),
+                              repeat)
         a = loop.controller.allocator  # type: ignore[attr-defined]
         print(f"  {label:38s} {sc.duration_s / best:6.1f}x real time, {best / n * 1e6:6.1f} "
               f"us/step, OSQP on {a.backend.calls} of {a.calls} steps")

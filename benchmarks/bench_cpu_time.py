@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from _timing import best_run
+
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 
@@ -24,12 +26,8 @@ def main(stacks: tuple[str, ...], scenario: str, repeat: int) -> None:
     print(f"{scenario}: {n} control steps, CPU time, best of {repeat}")
     print(f"{'stack':26s} {'us/step':>9s} {'x real time (CPU)':>18s}")
     for stack in stacks:
-        best = float("inf")
-        for _ in range(repeat + 1):  # the first pass loads (or compiles) the kernels
-            loop = build_closed_loop(sc, stack)
-            t0 = time.process_time()
-            loop.run()
-            best = min(best, time.process_time() - t0)
+        best, _ = best_run(lambda stack=stack: build_closed_loop(sc, stack), repeat,
+                           clock=time.process_time)
         print(f"{stack:26s} {best / n * 1e6:9.1f} {sc.duration_s / best:18.1f}")
 
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from _timing import best_run
+
 from planar_sim import Simulator
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
@@ -38,12 +40,7 @@ def plant_rtf(model: str, repeat: int) -> float:
 
 def loop_rtf(model: str, repeat: int) -> float:
     sc = load_scenario("paper-right-bend", [f"terrain.model='{model}'"])
-    best = float("inf")
-    for _ in range(repeat + 1):
-        loop = build_closed_loop(sc, "model-based/qp")
-        t0 = time.perf_counter()
-        loop.run()
-        best = min(best, time.perf_counter() - t0)
+    best, _ = best_run(lambda: build_closed_loop(sc, "model-based/qp"), repeat)
     return sc.duration_s / best
 
 
