@@ -48,6 +48,12 @@ class CellAllocator:
         self._cell = np.full(4, NO_CELL, dtype=np.int64)  # the last answer's active set
         self._x = np.empty(4)  # the compiled front's answer [N]
         self.fallbacks = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the counters and forget the last active set (subclasses add theirs)."""
+        self.fallbacks = 0
+        self._cell[0] = NO_CELL
 
     def _fallback(self, wrench: Any, lateral: Any, lower: Any, upper: Any, status: str,
                   t0: float) -> AllocationResult:

@@ -52,7 +52,6 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..vehicle import VehicleParams
 from .base import AllocationResult
 from .cell_allocator import CellAllocator
 from .cells import (
@@ -63,7 +62,6 @@ from .cells import (
     as_floats,
     walk_cells,
 )
-from .problem import DEFAULT_REGULARIZATION
 
 __all__ = ["SaturatedQPExact", "solve_levels"]
 
@@ -144,15 +142,6 @@ class SaturatedQPExact(CellAllocator):
     """
 
     name = "qp-exact"
-
-    def __init__(
-        self,
-        vehicle: VehicleParams | None = None,
-        weights: Sequence[float] | None = None,
-        regularization: float = DEFAULT_REGULARIZATION,
-    ) -> None:
-        super().__init__(vehicle, weights, regularization)
-        self.exhaustive_calls = 0
 
     def reset(self) -> None:
         """Zero :attr:`exhaustive_calls` and :attr:`fallbacks`."""

@@ -225,16 +225,8 @@ def hermite_slip(a: float, inv_h: float, knots_s: Array, knots_ds: Array) -> flo
 
 @jit
 def slip_targets(
-    dp: Array,
-    sigma: Array,
-    Rr: float,
-    s_max: float,
-    f_max: float,
-    inv_h: float,
-    knots_s: Array,
-    knots_ds: Array,
-    dp_prev: Array,
-    s_ref: Array,
+    dp: Array, sigma: Array, Rr: float, s_max: float, f_max: float, inv_h: float,
+    knots_s: Array, knots_ds: Array, dp_prev: Array, s_ref: Array,
 ) -> bool:
     """Desired slips into ``s_ref`` for drawbar pulls ``dp`` [N]; return "capped".
 
@@ -420,17 +412,8 @@ def stack_front(
 
 @jit
 def wheel_torques(
-    dp: Array,
-    traction: Array,
-    Rr: float,
-    s_max: float,
-    f_max: float,
-    inv_h: float,
-    knots_s: Array,
-    knots_ds: Array,
-    wheel_speeds: Array,
-    pi_prm: Array,
-    servo: Array,
+    dp: Array, traction: Array, Rr: float, s_max: float, f_max: float, inv_h: float,
+    knots_s: Array, knots_ds: Array, wheel_speeds: Array, pi_prm: Array, servo: Array,
 ) -> bool:
     """:func:`slip_targets` then :func:`slip_pi` in one call (the model-based stack's
     layer below the allocation), on the rows of the traction block ``traction``
