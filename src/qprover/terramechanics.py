@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, overload
 
 import numpy as np
@@ -42,7 +42,7 @@ from .physics import (
     max_shear_force,
     slip,
 )
-from .validation import as_finite_array, check_instance, check_range
+from .validation import as_finite_array, check_instance, check_range, replace_fields
 
 __all__ = [
     "SLIP_SPEED_FLOOR",
@@ -168,15 +168,7 @@ class Soil:
 
     def replace(self, **changes: Any) -> Soil:
         """Return a copy with some fields changed (validated again)."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ParameterError(
-                f"Soil has no field(s) {sorted(unknown)}: expected one of "
-                f"{[f.name for f in fields(self)]}"
-            )
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        values.update(changes)
-        return Soil(**values)
+        return replace_fields(self, changes)  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,14 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError
 
-__all__ = ["as_finite_array", "check_finite", "check_instance", "check_range", "four"]
+__all__ = [
+    "as_finite_array",
+    "check_finite",
+    "check_instance",
+    "check_range",
+    "four",
+    "replace_fields",
+]
 
 
 def check_finite(owner: str, name: str, value: Any) -> float:
@@ -104,3 +111,18 @@ def four(x: object, what: str) -> NDArray[np.float64]:
     if a is None or a.shape != (4,) or not np.isfinite(a).all():
         raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
     return a
+
+
+def replace_fields(obj: Any, changes: dict[str, Any]) -> Any:
+    """A copy of the frozen dataclass ``obj`` with ``changes`` applied, validated again by
+    its constructor. An unknown field raises ParameterError naming it and the fields."""
+    import dataclasses
+
+    names = [f.name for f in dataclasses.fields(obj)]
+    unknown = sorted(set(changes) - set(names))
+    if unknown:
+        raise ParameterError(
+            f"{type(obj).__name__} has no field(s) {unknown}: expected one of {names}")
+    values = {n: getattr(obj, n) for n in names}
+    values.update(changes)
+    return type(obj)(**values)

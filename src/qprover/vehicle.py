@@ -7,7 +7,7 @@ left (-a, +b). The yaw moment about G is ``M = sum(x_i F_y,i - y_i F_x,i)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError
 from .terramechanics import Wheel
-from .validation import check_range
+from .validation import check_range, replace_fields
 
 __all__ = ["GRAVITY", "VehicleParams"]
 
@@ -120,15 +120,7 @@ class VehicleParams:
 
     def replace(self, **changes: Any) -> VehicleParams:
         """Return a copy with some fields changed (validated again)."""
-        names = [f.name for f in fields(self)]
-        unknown = set(changes) - set(names)
-        if unknown:
-            raise ParameterError(
-                f"VehicleParams has no field(s) {sorted(unknown)}: expected one of {names}"
-            )
-        values = {n: getattr(self, n) for n in names}
-        values.update(changes)
-        return VehicleParams(**values)
+        return replace_fields(self, changes)  # type: ignore[no-any-return]
 
     # -- derived quantities -------------------------------------------------------------
 

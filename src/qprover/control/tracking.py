@@ -42,7 +42,7 @@ Anti-windup, two mechanisms:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..trajectory.base import Reference
-from ..validation import check_range
+from ..validation import check_range, replace_fields
 from . import kernels
 from .kernels import TrackingOut, TrackingPrm
 
@@ -126,15 +126,7 @@ class TrackingGains:
 
     def replace(self, **changes: Any) -> TrackingGains:
         """Return a copy with some gains changed (validated again)."""
-        names = [f.name for f in fields(self)]
-        unknown = sorted(set(changes) - set(names))
-        if unknown:
-            raise ParameterError(
-                f"TrackingGains has no field(s) {unknown}: expected some of {names}"
-            )
-        values = {n: getattr(self, n) for n in names}
-        values.update(changes)
-        return TrackingGains(**values)
+        return replace_fields(self, changes)  # type: ignore[no-any-return]
 
 
 def _value(index: int, doc: str) -> property:
