@@ -719,6 +719,9 @@ def run_robustness(
 ) -> RobustnessRun:
     """Run (or complete) a robustness study; see the module docstring.
 
+    A Ctrl-C stops the study between results; what finished is written
+    (``summary.json`` with ``complete: false``) and a re-run completes it.
+
     Parameters
     ----------
     spec_path : path
@@ -737,9 +740,6 @@ def run_robustness(
         Seconds to wait for ``scheduler`` [s].
     batch_size : int, optional
         Runs per dask task (default: the engine's choice).
-
-    A Ctrl-C stops the study between results; what finished is written
-    (``summary.json`` with ``complete: false``) and a re-run completes it.
 
     Raises
     ------
