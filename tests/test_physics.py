@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from qprover import physics
@@ -129,6 +129,7 @@ def test_max_shear_force_hand_value() -> None:
 
 @settings(max_examples=300, deadline=None)
 @given(d=st.floats(-0.2, 0.2), mu_fn=st.floats(0.0, 100.0), dls=st.floats(1e-3, 0.05))
+@example(d=1e-6, mu_fn=1.0, dls=0.0078125)  # found by a fresh-clone run
 def test_lateral_force_opposes_the_displacement_and_saturates(d: float, mu_fn: float,
                                                               dls: float) -> None:
     f = _same(physics.lateral_force, d, mu_fn, dls)
@@ -137,7 +138,8 @@ def test_lateral_force_opposes_the_displacement_and_saturates(d: float, mu_fn: f
     assert f * d <= 0.0
     x = abs(d) / dls
     # the exp form where it is accurate, its first-order series where it cancels
-    mag = mu_fn * (1.0 - math.exp(-x)) if x > 1e-3 else mu_fn * x * (1.0 - x / 2.0)
+    mag = (mu_fn * (1.0 - math.exp(-x)) if x > 1e-3  # its series where exp cancels:
+           else mu_fn * x * (1.0 - x / 2.0 * (1.0 - x / 3.0 * (1.0 - x / 4.0))))
     assert f == pytest.approx(-math.copysign(1.0, d) * mag, rel=1e-9, abs=1e-300)
 
 
