@@ -25,6 +25,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "analyze fig10": ("fig10.json", "fig10_nonlinear.parquet"),
     "analyze slip-loop": ("margins.json", "loopshaped.json"),
     "analyze stability-map": ("map.parquet", "spec.toml", "runs"),
+    "analyze robustness": ("runs.parquet", "robustness-spec.toml", "sensitivity.json"),
 }
 
 
