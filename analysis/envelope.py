@@ -426,13 +426,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.replot:
         import pandas as pd
 
-        summary = json.loads((args.out / "envelope.json").read_text())
-        grid = [e for e in summary["records"] if e["case"] == "map"]
+        saved = json.loads((args.out / "envelope.json").read_text())
+        grid = [e for e in saved["records"] if e["case"] == "map"]
         table = pd.read_parquet(args.map / "map.parquet")
         table = table[table["soil"] == "paper-dry-sand"]
-        summary["shares"] = achievable_shares(grid, table)
+        saved["shares"] = achievable_shares(grid, table)
         plot_achievable(grid, table, args.out / "map_achievable.png")
-        (args.out / "envelope.json").write_text(json.dumps(summary, indent=1) + "\n")
+        (args.out / "envelope.json").write_text(json.dumps(saved, indent=1) + "\n")
         return 0
     if args.overlay_only:
         overlay(json.loads((args.out / "bend_optimum.json").read_text()),

@@ -45,7 +45,8 @@ def identifiability(soil: Soil) -> list[tuple[str, list[float], int]]:
     """(excitation, singular values relative to the largest, rank at 1e-6)."""
     out = []
     for label, (slips, loads) in EXCITATIONS.items():
-        S = sensitivity(soil, V.wheel, slips, [f * V.normal_load for f in loads])
+        S = sensitivity(soil, V.wheel, [float(x) for x in slips],
+                        [f * V.normal_load for f in loads])
         sv, rank = rank_report(S)
         out.append((label, (sv / sv[0]).tolist(), rank))
     return out

@@ -20,6 +20,7 @@ Writes ``mismatch.json`` and ``mismatch.png``::
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -62,7 +63,7 @@ def mismatch(scenario: str = "paper-right-bend", stack: str = "model-based/qp",
     pick = np.linspace(0, len(s) - 1, min(400, len(s))).astype(int)
     z_plant = np.array([wr.solve(float(s[k]), v.normal_load).sinkage for k in pick])
     by_slip = []
-    for lo, hi in zip(SLIP_BINS[:-1], SLIP_BINS[1:], strict=True):
+    for lo, hi in itertools.pairwise(SLIP_BINS):
         sel = (s >= lo) & (s < hi)
         if sel.sum() < 10:
             continue
@@ -72,7 +73,7 @@ def mismatch(scenario: str = "paper-right-bend", stack: str = "model-based/qp",
         "scenario": scenario, "stack": stack, "plant": "wong-reece",
         "stable": bool(res.metrics.stable), "failure": res.metrics.failure,
         "rms_cross_track_m": res.metrics.rms_cross_track_m,
-        "samples": int(len(s)),
+        "samples": len(s),
         "slip": {"median": float(np.median(s)), "p95": float(np.percentile(s, 95))},
         "longitudinal": {
             "dp_plant_minus_model_N": _stats(dp_plant - dp_model),

@@ -294,7 +294,8 @@ def test_plant_substep_kernel_equals_its_interpreted_form(u, w, r, psi, torque) 
     body = BodyPrm.pack(h=1e-3, m=18.0, i_z=1.52, v2_max=2.0**2, r_max=3.0)
     gam = (torque, 0.3 * torque, -torque, 1.0)
     c, s = math.cos(psi), math.sin(psi)
-    a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_, np.zeros((len(WheelState), 4)))
+    a = plant_substep(consts, geo, prm, body, u, w, r, c, s, gam, st_,
+                      np.zeros((len(WheelState), 4)))
     b = interpreted(plant_substep)(consts, geo, prm, body, u, w, r, c, s, gam, st_,
                               np.zeros((len(WheelState), 4)))
     assert a[5] == b[5]
