@@ -31,10 +31,8 @@ or that could not run (``status = "error"``, counted under ``error: <type>``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 import time
 import tomllib
 from collections.abc import Sequence
@@ -49,11 +47,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from planar_sim.runner import write_atomic
 from planar_sim.scenario import ScenarioError, apply_overrides, parse_scenario
 from qprover import control
-from qprover.errors import ParameterError
 
 from .sweep import (
     METRIC_DTYPES,
-    ClusterConnectionError,
     Interrupt,
     Parameter,
     ParquetStore,
@@ -71,6 +67,7 @@ from .sweep import (
     unit_design,
     warm_closed_loops,
 )
+from .sweep.command import study_argparser, study_exit_code
 
 __all__ = [
     "ROW_VERSION",
@@ -812,49 +809,33 @@ def main(
         unreachable scheduler (nothing run, nothing written); 130 after a Ctrl-C (what
         finished is written; run it again to resume).
     """
-    from qprover.extras import MissingExtraError
+    def report(run: RobustnessRun) -> None:
+        s = run.summary
+        print(f"robustness {s['name']}: {s['rows']}/{s['tasks']} runs in "
+              f"{run.out}/runs.parquet ({run.sweep.n_run} run now, {run.sweep.n_skipped} "
+              f"already done, {run.sweep.n_failed} failed; {run.sweep.workers} workers; "
+              f"{run.elapsed_s:.1f} s)")
+        for name, st in s["stacks"].items():
+            lo, hi = st["ci95"]
+            rate = st["pass_rate"]
+            print(f"  {name:26s} pass {st['stable']}/{st['runs']} = "
+                  f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]")
+        for p in s["paired"]:
+            print(f"  {p['a']} vs {p['b']}: both {p['both_pass']}, only {p['a']} "
+                  f"{p['only_a']}, only {p['b']} {p['only_b']}, neither {p['neither']}; "
+                  f"McNemar p = {p['mcnemar_p']:.3g}")
 
-    try:
-        run = run_robustness(spec_path, out, scheduler=scheduler, workers=workers,
-                             progress=progress, figures_=figures_,
-                             connect_timeout=connect_timeout)
-    except (ScenarioError, ParameterError, ClusterConnectionError, MissingExtraError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    s = run.summary
-    if run.interrupted:
-        print(f"interrupted: {s['rows']} of {s['tasks']} runs done, rerun the same "
-              "command to resume", file=sys.stderr)
-        return 130
-    print(f"robustness {s['name']}: {s['rows']}/{s['tasks']} runs in {run.out}/runs.parquet "
-          f"({run.sweep.n_run} run now, {run.sweep.n_skipped} already done, "
-          f"{run.sweep.n_failed} failed; {run.sweep.workers} workers; {run.elapsed_s:.1f} s)")
-    for name, st in s["stacks"].items():
-        lo, hi = st["ci95"]
-        rate = st["pass_rate"]
-        print(f"  {name:26s} pass {st['stable']}/{st['runs']} = "
-              f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]")
-    for p in s["paired"]:
-        print(f"  {p['a']} vs {p['b']}: both {p['both_pass']}, only {p['a']} {p['only_a']}, "
-              f"only {p['b']} {p['only_b']}, neither {p['neither']}; McNemar p = "
-              f"{p['mcnemar_p']:.3g}")
-    return 0 if run.complete else 1
+    return study_exit_code(
+        lambda: run_robustness(spec_path, out, scheduler=scheduler, workers=workers,
+                               progress=progress, figures_=figures_,
+                               connect_timeout=connect_timeout),
+        lambda run: (run.summary["rows"], run.summary["tasks"]), report)
 
 
 def cli_main(argv: Sequence[str] | None = None) -> int:
     """``python -m analysis.robustness SPEC --out DIR [...]``."""
-    ap = argparse.ArgumentParser(prog="python -m analysis.robustness",
-                                 description="Monte Carlo robustness study on dask.")
-    ap.add_argument("spec", help="SPEC TOML")
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a dask scheduler")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="workers of the local cluster (default: the cores)")
-    ap.add_argument("--connect-timeout", type=float, default=10.0,
-                    help="seconds to wait for --scheduler")
-    ap.add_argument("--no-progress", "-q", "--quiet", action="store_true",
-                    help="no progress bar")
-    ap.add_argument("--no-figures", action="store_true", help="no figures")
+    ap = study_argparser("python -m analysis.robustness",
+                         "Monte Carlo robustness study on dask.", "no figures")
     a = ap.parse_args(argv)
     return main(a.spec, a.out, scheduler=a.scheduler, workers=a.workers,
                 progress=not a.no_progress, figures_=not a.no_figures,

@@ -33,10 +33,8 @@ of the grid are gathered into ``OUT/map.parquet`` (one row per run), with
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 import time
 import tomllib
 from collections.abc import Sequence
@@ -73,6 +71,7 @@ from .sweep import (
     run_key,
     run_sweep,
 )
+from .sweep.command import study_argparser, study_exit_code
 
 __all__ = [
     "ROW_VERSION",
@@ -674,44 +673,27 @@ def main(
         option, or an unreachable scheduler (nothing run, nothing written); 130 when a
         Ctrl-C stopped it (what finished is written; run it again to resume).
     """
-    from qprover.extras import MissingExtraError
+    def report(run: MapRun) -> None:
+        where = f"{run.workers} workers" if run.workers else "nothing to run"
+        print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
+              f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
+              f"{where}; {run.elapsed_s:.1f} s)")
+        for c in json.loads((run.out / "summary.json").read_text())["cells"]:
+            print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
+                  + (f", {c['errors']} errors" if c["errors"] else ""))
 
-    try:
-        run = run_stability_map(spec_path, out, scheduler=scheduler, workers=workers,
-                                progress=progress, figures=figures,
-                                connect_timeout=connect_timeout)
-    except (ScenarioError, ParameterError, ClusterConnectionError, MissingExtraError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if run.interrupted:
-        print(f"interrupted: {len(run.table)} of {run.n_tasks} runs done, rerun the same "
-              "command to resume", file=sys.stderr)
-        return 130
-    where = f"{run.workers} workers" if run.workers else "nothing to run"
-    print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
-          f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
-          f"{where}; {run.elapsed_s:.1f} s)")
-    for c in json.loads((run.out / "summary.json").read_text())["cells"]:
-        print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
-              + (f", {c['errors']} errors" if c["errors"] else ""))
-    return 0 if run.complete else 1
+    return study_exit_code(
+        lambda: run_stability_map(spec_path, out, scheduler=scheduler, workers=workers,
+                                  progress=progress, figures=figures,
+                                  connect_timeout=connect_timeout),
+        lambda run: (len(run.table), run.n_tasks), report)
 
 
 def cli_main(argv: Sequence[str] | None = None) -> int:
     """``python -m analysis.stability_map SPEC --out DIR [...]``."""
-    ap = argparse.ArgumentParser(
-        prog="python -m analysis.stability_map",
-        description="Stability map of the closed loop on dask.distributed.")
-    ap.add_argument("spec", help="SPEC TOML")
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a dask scheduler")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="workers of the local cluster (default: the cores)")
-    ap.add_argument("--connect-timeout", type=float, default=10.0,
-                    help="seconds to wait for --scheduler")
-    ap.add_argument("--no-progress", "-q", "--quiet", action="store_true",
-                    help="no progress bar")
-    ap.add_argument("--no-figures", action="store_true", help="no heat maps")
+    ap = study_argparser("python -m analysis.stability_map",
+                         "Stability map of the closed loop on dask.distributed.",
+                         "no heat maps")
     a = ap.parse_args(argv)
     return main(a.spec, a.out, scheduler=a.scheduler, workers=a.workers,
                 progress=not a.no_progress, figures=not a.no_figures,

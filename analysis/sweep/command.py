@@ -1,0 +1,61 @@
+"""What the sweep studies' commands share: the ``python -m`` argument parser, and the
+exit-code rule around a study run (``docs/user-guide.md``, *Exit codes*)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from planar_sim.scenario import ScenarioError
+from qprover.errors import ParameterError
+
+from .cluster import ClusterConnectionError
+
+__all__ = ["study_argparser", "study_exit_code"]
+
+R = TypeVar("R")
+
+
+def study_argparser(prog: str, description: str, figures_help: str) -> argparse.ArgumentParser:
+    """The parser of ``python -m <study> SPEC --out DIR [--scheduler ADDR] [--workers N]
+    [--connect-timeout S] [--no-progress] [--no-figures]``."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("spec", help="SPEC TOML")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a dask scheduler")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="workers of the local cluster (default: the cores)")
+    ap.add_argument("--connect-timeout", type=float, default=10.0,
+                    help="seconds to wait for --scheduler")
+    ap.add_argument("--no-progress", "-q", "--quiet", action="store_true",
+                    help="no progress bar")
+    ap.add_argument("--no-figures", action="store_true", help=figures_help)
+    return ap
+
+
+def study_exit_code(run_study: Callable[[], R], done: Callable[[R], tuple[int, int]],
+                    report: Callable[[R], None]) -> int:
+    """Run a study and return its command's exit code.
+
+    2 for an invalid SPEC, sample or option, a missing extra or an unreachable scheduler
+    (the message on stderr; nothing run, nothing written); 130 when a Ctrl-C stopped it
+    (``done(run)`` gives the runs done and in all for the message; what finished is
+    written); otherwise ``report(run)`` prints the outcome and the code is 0 when every
+    run has a row, 1 when some are missing (a batch failed on the cluster).
+    """
+    from qprover.extras import MissingExtraError
+
+    try:
+        run: Any = run_study()
+    except (ScenarioError, ParameterError, ClusterConnectionError, MissingExtraError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if run.interrupted:
+        n, total = done(run)
+        print(f"interrupted: {n} of {total} runs done, rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    report(run)
+    return 0 if run.complete else 1
