@@ -34,7 +34,6 @@ from __future__ import annotations
 import json
 import math
 import time
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -42,7 +41,7 @@ from itertools import combinations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from planar_sim.runner import write_atomic
 from planar_sim.scenario import ScenarioError, apply_overrides, parse_scenario
@@ -59,6 +58,7 @@ from .sweep import (
     check_cluster_options,
     load_base,
     parse_parameter,
+    read_spec,
     run_key,
     run_sweep,
     saltelli_blocks,
@@ -165,20 +165,7 @@ def load_spec(path: str | Path) -> tuple[RobustnessSpec, dict[str, Any], str,
         Naming the file and the key (``parameters."terrain.soil.c".uniform``, ...).
     """
     p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"{p}: no such robustness SPEC file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
-    try:
-        spec = RobustnessSpec.model_validate(data)
-    except ValidationError as exc:
-        lines = [f"{p}: invalid robustness SPEC"]
-        for e in exc.errors():
-            loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-            lines.append(f"  {loc} = {e.get('input')!r}: {e['msg']}")
-        raise ScenarioError("\n".join(lines)) from None
+    spec = read_spec(p, RobustnessSpec, "robustness")
     base, source, sc = load_base(spec.base, p, spec.overrides)
     params = []
     for key, dist in spec.parameters.items():

@@ -36,20 +36,17 @@ from __future__ import annotations
 import json
 import math
 import time
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from planar_sim.runner import write_atomic
 from planar_sim.scenario import (
     Scenario,
     ScenarioError,
-    apply_overrides,
-    builtin_text,
     parse_scenario,
 )
 from qprover import control
@@ -67,7 +64,9 @@ from .sweep import (
     check_cluster_options,
     closed_loop_row,
     grid_design,
+    load_base,
     progress_bar,
+    read_spec,
     run_key,
     run_sweep,
 )
@@ -219,35 +218,8 @@ def load_spec(path: str | Path) -> tuple[MapSpec, dict[str, Any], str]:
         Naming the file, the key path and the value.
     """
     p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"{p}: no such stability-map SPEC file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
-    try:
-        spec = MapSpec.model_validate(data)
-    except ValidationError as exc:
-        lines = [f"{p}: invalid stability-map SPEC"]
-        for e in exc.errors():
-            loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-            lines.append(f"  {loc} = {e.get('input')!r}: {e['msg']}")
-        raise ScenarioError("\n".join(lines)) from None
-    base_path = Path(spec.base)
-    if spec.base.endswith(".toml") or base_path.suffix == ".toml":
-        bp = base_path if base_path.is_absolute() else p.parent / base_path
-        if not bp.is_file():
-            raise ScenarioError(f"{p}: base = {spec.base!r}: no such scenario file ({bp})")
-        text, source = bp.read_text(encoding="utf-8"), str(bp)
-    else:
-        text, source = builtin_text(spec.base), f"<builtin {spec.base}>"
-    try:
-        base = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    if spec.overrides:
-        base = apply_overrides(base, list(spec.overrides), f"{p}: overrides")
-    sc = parse_scenario(base, source)  # the base itself must be a valid scenario
+    spec = read_spec(p, MapSpec, "stability-map")
+    base, source, sc = load_base(spec.base, p, list(spec.overrides))
     if sc.reference.path != "right-bend":
         raise ScenarioError(f"{source}: reference.path = {sc.reference.path!r}: a stability "
                             "map needs a 'right-bend' base")

@@ -10,7 +10,7 @@ Ctrl-C handling; a run that fails is a row (``status``, ``error``), never a cras
 
 from __future__ import annotations
 
-from .base import load_base
+from .base import load_base, read_spec
 from .cluster import ClusterConnectionError, check_cluster_options, client, connect
 from .engine import Interrupt, SweepRun, progress_bar, run_sweep
 from .samplers import (
@@ -67,6 +67,7 @@ __all__ = [
     "load_base",
     "parse_parameter",
     "progress_bar",
+    "read_spec",
     "run_batch",
     "run_key",
     "run_sweep",

@@ -6,7 +6,37 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-__all__ = ["load_base"]
+__all__ = ["load_base", "read_spec"]
+
+
+def read_spec(path: str | Path, model: Any, what: str) -> Any:
+    """Read a study's SPEC file and validate it with the pydantic ``model``.
+
+    Raises
+    ------
+    ScenarioError
+        For a missing file, invalid TOML, or a SPEC that ``model`` rejects: the message
+        names the file (and ``what`` the SPEC is), every key path, value and reason.
+    """
+    from pydantic import ValidationError
+
+    from planar_sim.scenario import ScenarioError
+
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{p}: no such {what} SPEC file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        lines = [f"{p}: invalid {what} SPEC"]
+        for e in exc.errors():
+            loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+            lines.append(f"  {loc} = {e.get('input')!r}: {e['msg']}")
+        raise ScenarioError("\n".join(lines)) from None
 
 
 def load_base(base: str, spec_path: str | Path,
