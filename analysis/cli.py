@@ -207,8 +207,7 @@ def analyze_stability_map(
     scheduler: str | None = _SCHEDULER,
     connect_timeout: float = _CONNECT_TIMEOUT,
     workers: int | None = _WORKERS,
-    no_progress: bool = typer.Option(False, "--no-progress", "--quiet", "-q",
-                                     help="No progress bar."),
+    no_progress: bool = _NO_PROGRESS,
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the heat maps."),
 ) -> None:
     """Closed-loop stability over (cruise speed, minimum radius) per soil and stack, on dask."""
