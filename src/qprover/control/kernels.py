@@ -27,9 +27,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import Layout, jit
-from ..physics import janosi_traction, lateral_force, relax_lateral, slip, slip_partials
+from ..physics import (
+    ROLL_MAX,
+    janosi_traction,
+    lateral_force,
+    relax_lateral,
+    rolling_speed,
+    slip,
+    slip_partials,
+)
 from ..trajectory.path_kernel import path_pose, project_local, speed_law
-from ..validation import four
 
 __all__ = [
     "SERVO_ROWS",
@@ -38,7 +45,6 @@ __all__ = [
     "TrackingOut",
     "TrackingPrm",
     "TractionPrm",
-    "four",
     "hermite_slip",
     "slip_pi",
     "slip_targets",
@@ -191,9 +197,7 @@ def traction_update(
         vxi = vx - yaw_rate * geo[1, i]  # wheel-centre forward speed [m/s]
         v_x[i] = vxi
         v_lat = vy + yaw_rate * geo[0, i]  # wheel-centre lateral speed [m/s]
-        rw = abs(R * wheel_speeds[i])
-        a = abs(vxi)
-        v_roll = rw if rw > a else a  # the speed at which the patch meets fresh soil
+        v_roll = rolling_speed(ROLL_MAX, R * wheel_speeds[i], vxi, v_lat)
         d = relax_lateral(d_l[i], dt, v_lat, v_roll, L, dl_max)
         d_l[i] = d
         F_l[i] = lateral_force(d, mu_fn, d_ls)

@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
-from ..validation import check_range
+from ..validation import check_range, four
 from . import kernels
 
 __all__ = ["SlipPI"]
@@ -167,7 +167,7 @@ class SlipPI:
 
     @integral.setter
     def integral(self, value: ArrayLike) -> None:
-        self._integral[:] = kernels.four(value, "SlipPI.integral")
+        self._integral[:] = four(value, "SlipPI.integral")
 
     @property
     def saturated(self) -> list[bool]:
@@ -189,8 +189,8 @@ class SlipPI:
         refreshed in place)."""
         prm = self.kernel_constants()
         kernels.slip_pi(
-            kernels.four(s_ref, "s_ref"), kernels.four(v_x, "v_x"),
-            kernels.four(wheel_speeds, "wheel_speeds"), prm, self._integral, self.s,
+            four(s_ref, "s_ref"), four(v_x, "v_x"),
+            four(wheel_speeds, "wheel_speeds"), prm, self._integral, self.s,
             self.torque, self._sat,
         )
         return self.torque

@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
-from ..validation import check_instance, check_range
+from ..validation import check_instance, check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
 
@@ -243,7 +243,7 @@ class TractionControl:
             Encoder spin rates [rad/s].
         """
         kernels.traction_update(
-            vx, vy, yaw_rate, kernels.four(wheel_speeds, "wheel_speeds"),
+            vx, vy, yaw_rate, four(wheel_speeds, "wheel_speeds"),
             self._geo, self._prm, self.d_l, self.F_l, self.sigma, self.lower, self.upper, self.v_x,
             self.dp_prev,
         )
@@ -257,7 +257,7 @@ class TractionControl:
         """
         f_max, inv_h, knots_s, knots_ds = self.slip_table.kernel_args()
         self.capped = kernels.slip_targets(
-            kernels.four(dp, "dp"), self.sigma, self.patch.R_r, self.s_max, f_max,
+            four(dp, "dp"), self.sigma, self.patch.R_r, self.s_max, f_max,
             inv_h, knots_s, knots_ds, self.dp_prev, self.s_ref,
         )
         return self.s_ref
