@@ -32,7 +32,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Layout", "entry_point", "jit"]
+__all__ = ["Layout", "entry_point", "jit", "monotonic_s"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -40,6 +40,34 @@ F = TypeVar("F", bound=Callable[..., Any])
 def jit(func: F) -> F:
     """Compile ``func`` in nopython mode, cached on disk, without fastmath."""
     return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
+
+
+#: libc's ``clock_gettime(clk_id, struct timespec *)``, bound by name when a kernel that
+#: calls it is compiled or loaded from the cache (the pointer passes as an integer).
+_clock_gettime: Any = numba.types.ExternalFunction(
+    "clock_gettime", numba.types.int32(numba.types.int32, numba.types.intp))
+#: ``CLOCK_MONOTONIC``, the clock of Python's ``time.perf_counter`` on Linux.
+_CLOCK_MONOTONIC = 1
+
+
+@jit
+def monotonic_s(ts: NDArray[np.int64]) -> float:
+    """The monotonic clock [s] inside a kernel: ``time.perf_counter``'s clock on Linux.
+
+    ``ts`` is a C-contiguous (2,) int64 scratch array (a ``struct timespec``: seconds,
+    nanoseconds), owned by the caller so that the kernel allocates nothing. Under
+    ``NUMBA_DISABLE_JIT`` it reads ``time.perf_counter`` instead.
+    """
+    _clock_gettime(_CLOCK_MONOTONIC, ts.ctypes.data)
+    return float(ts[0]) + 1e-9 * float(ts[1])
+
+
+if getattr(numba.config, "DISABLE_JIT", False):  # pragma: no cover - the interpreted debugging mode
+    import time as _time
+
+    def monotonic_s(ts: NDArray[np.int64]) -> float:
+        """``time.perf_counter`` (the interpreted form of the compiled clock)."""
+        return _time.perf_counter()
 
 
 #: Whether :func:`entry_point` returns compiled entries (``QPROVER_DISPATCH=1``: no).

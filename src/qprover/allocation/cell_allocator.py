@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from ..compiled import entry_point
 from ..vehicle import VehicleParams
 from .base import AllocationResult, is_saturated, make_result
-from .cells import NO_CELL, qp_constants, solve_on_cells
+from .cells import NEEDS_SOLVER, NO_CELL, qp_constants, solve_on_cells
 from .problem import DEFAULT_REGULARIZATION, AllocationQP, unpack_request
 from .pseudo_inverse import clipped_pseudo_inverse
 
@@ -80,13 +80,53 @@ class CellAllocator:
         forces written into ``out`` (4,) [N]: the stacks' path, bit for bit the same
         answer as ``allocate((f_x, m_psi), lateral, lower, upper)``.
 
-        ``lateral``, ``lower`` and ``upper`` must be C-contiguous float64 (4,) arrays
-        (a stack's own; they are not checked here). Returns ``(saturated, status,
-        fallback, solve_time_s)``, the other fields of :class:`AllocationResult`.
+        The compiled cells first (as :meth:`cell_walk` asks them), counted by
+        :meth:`count_cell_answer`; when they give no answer, the subclass's
+        :meth:`_without_cells`. ``lateral``, ``lower`` and ``upper`` must be
+        C-contiguous float64 (4,) arrays (a stack's own; they are not checked here).
+        Returns ``(saturated, status, fallback, solve_time_s)``, the other fields of
+        :class:`AllocationResult`.
         """
-        res = self.allocate((f_x, m_psi), lateral, lower, upper)
+        t0 = time.perf_counter()
+        hot, walk, exhaustive = self.cell_walk()
+        if hot or walk:
+            x = self._x
+            code, visited, sat = self._on_cells(f_x + 0.0, m_psi + 0.0, lateral, lower, upper,
+                                                self._kc, hot, walk, exhaustive, self._cell, x)
+            if code > NEEDS_SOLVER:
+                self.count_cell_answer(code, visited)
+                out[:] = x
+                return sat, "solved", False, time.perf_counter() - t0
+        res = self._without_cells(f_x, m_psi, lateral, lower, upper, t0)
         out[:] = res.forces
         return res.saturated, res.status, res.fallback, res.solve_time_s
+
+    def cell_walk(self) -> tuple[bool, int, bool]:
+        """How this allocator asks its compiled cells now: the ``hot_start``,
+        ``free_walk`` and ``enumerate_all`` arguments of
+        :func:`~qprover.allocation.cells.solve_on_cells` (``(False, 0, False)``: not at
+        all). A fused kernel that calls the cells itself (the model-based stack's
+        control period) asks this too, so both paths ask the same question."""
+        return False, 0, False
+
+    def cell_workspace(self) -> tuple[NDArray[np.float64], NDArray[np.int64],
+                                      NDArray[np.float64]]:
+        """``(consts, cell, x)``: the QP's constants (:func:`~qprover.allocation.cells.
+        qp_constants`), the last answer's active set and the answer's forces [N], the
+        arrays :func:`~qprover.allocation.cells.solve_on_cells` reads and writes in
+        place (for a fused kernel that calls it)."""
+        return self._kc, self._cell, self._x
+
+    def count_cell_answer(self, code: int, visited: int) -> None:
+        """Count one answer of the cells (``code`` and ``visited`` as
+        :func:`~qprover.allocation.cells.solve_on_cells` returns them); each subclass
+        keeps its own counters."""
+
+    def _without_cells(self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
+                       lower: NDArray[np.float64], upper: NDArray[np.float64],
+                       t0: float) -> AllocationResult:
+        """The answer when the cells gave none (default: :meth:`allocate`)."""
+        return self.allocate((f_x, m_psi), lateral, lower, upper)
 
     def reset(self) -> None:
         """Zero the counters and forget the last active set (subclasses add theirs)."""

@@ -50,7 +50,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .base import AllocationResult
 from .cell_allocator import CellAllocator
@@ -142,34 +142,28 @@ class SaturatedQPExact(CellAllocator):
     ) -> AllocationResult:
         """Exact optimum for F* = (F_X [N], M_psi [N m]), F_l (4,) [N], bounds (4,) [N]."""
         t0 = _perf_counter()
-        x, cell, kc = self._x, self._cell, self._kc
-        code, it, sat = allocate_on_cells(wrench, lateral, lower, upper, kc, False, MAX_WALK,
-                                          True, cell, x)  # raises on a bad request
+        x = self._x
+        hot, walk, exhaustive = self.cell_walk()
+        code, it, sat = allocate_on_cells(wrench, lateral, lower, upper, self._kc, hot, walk,
+                                          exhaustive, self._cell, x)  # raises on a bad request
         if code <= NEEDS_SOLVER:
             # A valid request whose numbers overflow in floating point (near 1e308): no
             # cell solve is finite. The clipped pseudo-inverse, flagged, as qp does.
             res = self._fallback(wrench, lateral, lower, upper,
                                  "qp-exact: the cell solve overflowed", t0)
             return res._replace(saturated=True)
-        if it < 0:
-            self.exhaustive_calls += 1
+        self.count_cell_answer(code, it)
         return _tuple_new(  # type: ignore[no-any-return]
             AllocationResult, (x.copy(), sat, "solved", False, _perf_counter() - t0)
         )
 
-    def allocate_into(
-        self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
-        lower: NDArray[np.float64], upper: NDArray[np.float64], out: NDArray[np.float64],
-    ) -> tuple[bool, str, bool, float]:
-        """:meth:`CellAllocator.allocate_into`: the exact cell solve without building a
-        result (the stacks' path); the overflow fallback through :meth:`allocate`."""
-        t0 = _perf_counter()
-        x = self._x
-        code, it, sat = self._on_cells(f_x + 0.0, m_psi + 0.0, lateral, lower, upper,
-                                       self._kc, False, MAX_WALK, True, self._cell, x)
-        if code <= NEEDS_SOLVER:
-            return super().allocate_into(f_x, m_psi, lateral, lower, upper, out)
-        if it < 0:
+    def cell_walk(self) -> tuple[bool, int, bool]:
+        """:meth:`CellAllocator.cell_walk`: the whole walk from the all-free cell, then
+        the enumeration."""
+        return False, MAX_WALK, True
+
+    def count_cell_answer(self, code: int, visited: int) -> None:
+        """:meth:`CellAllocator.count_cell_answer`: the calls that needed the
+        enumeration (``visited < 0``)."""
+        if visited < 0:
             self.exhaustive_calls += 1
-        out[:] = x
-        return sat, "solved", False, _perf_counter() - t0

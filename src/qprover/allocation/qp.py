@@ -156,41 +156,34 @@ class SaturatedQP(CellAllocator):
     ) -> AllocationResult:
         """Allocate F* = (F_X [N], M_psi [N m]) given F_l (4,) [N] and the bounds (4,) [N]."""
         t0 = _perf_counter()
-        hot, free = self.hot_start, self.interior_shortcut
-        if hot or free:  # raises the named error on a bad request
-            code, _, sat = allocate_on_cells(wrench, lateral, lower, upper, self._kc, hot,
-                                             int(free), False, self._cell, self._x)
+        hot, walk, exhaustive = self.cell_walk()
+        if hot or walk:  # raises the named error on a bad request
+            code, visited, sat = allocate_on_cells(wrench, lateral, lower, upper, self._kc,
+                                                   hot, walk, exhaustive, self._cell, self._x)
             if code > NEEDS_SOLVER:
-                self._count_cell_answer(code)
+                self.count_cell_answer(code, visited)
                 return make_result(self._x.copy(), sat, SOLVED, False, _perf_counter() - t0)
         return self._solve(wrench, lateral, lower, upper, t0)
 
-    def allocate_into(
-        self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
-        lower: NDArray[np.float64], upper: NDArray[np.float64], out: NDArray[np.float64],
-    ) -> tuple[bool, str, bool, float]:
-        """:meth:`CellAllocator.allocate_into`: the cells' answer without building a
-        result (the hot path of the stacks), else :meth:`allocate`'s back end."""
-        t0 = _perf_counter()
-        hot, free = self.hot_start, self.interior_shortcut
-        if hot or free:
-            xs = self._x
-            code, _, sat = self._on_cells(f_x + 0.0, m_psi + 0.0, lateral, lower, upper,
-                                          self._kc, hot, int(free), False, self._cell, xs)
-            if code > NEEDS_SOLVER:
-                self._count_cell_answer(code)
-                out[:] = xs
-                return sat, SOLVED, False, _perf_counter() - t0
-        res = self._solve((f_x, m_psi), lateral, lower, upper, t0)
-        out[:] = res.forces
-        return res.saturated, res.status, res.fallback, res.solve_time_s
+    def cell_walk(self) -> tuple[bool, int, bool]:
+        """:meth:`CellAllocator.cell_walk`: the hot start's cell, then the interior
+        shortcut's one free cell, as set."""
+        return self.hot_start, int(self.interior_shortcut), False
 
-    def _count_cell_answer(self, code: int) -> None:
+    def count_cell_answer(self, code: int, visited: int) -> None:
+        """:meth:`CellAllocator.count_cell_answer`: a call, answered by the hot start
+        or by the interior shortcut."""
         self.calls += 1
         if code == HOT_CELL_ANSWERED:
             self.hot_starts += 1
         else:
             self.interior += 1
+
+    def _without_cells(self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
+                       lower: NDArray[np.float64], upper: NDArray[np.float64],
+                       t0: float) -> AllocationResult:
+        """The back end (:meth:`_solve`)."""
+        return self._solve((f_x, m_psi), lateral, lower, upper, t0)
 
     def _solve(self, wrench: Any, lateral: Any, lower: Any, upper: Any,
                t0: float) -> AllocationResult:
