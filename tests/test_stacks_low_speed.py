@@ -19,8 +19,10 @@ def _meas(t: float, vx: float) -> Measurement:
 
 
 def _counting(alloc):  # type: ignore[no-untyped-def]
-    """Count the calls of the allocator, by either entry (the stacks call the cell
-    allocators through allocate_into, which falls back on allocate: one count each)."""
+    """Count the requests the allocator answers, by any path: the stacks ask the cell
+    allocators' cells through allocate_into or the fused period (each cell answer is
+    counted by count_cell_answer), and the rest through _without_cells (one count
+    each)."""
     calls = {"n": 0}
 
     def spy(real):  # type: ignore[no-untyped-def]
@@ -29,18 +31,20 @@ def _counting(alloc):  # type: ignore[no-untyped-def]
             return real(*args)
         return counted
 
-    into = getattr(alloc, "allocate_into", None)
-    if into is not None:
-        alloc.allocate_into = spy(into)
+    if hasattr(alloc, "count_cell_answer"):
+        alloc.count_cell_answer = spy(alloc.count_cell_answer)
+        alloc._without_cells = spy(alloc._without_cells)
     else:
         alloc.allocate = spy(alloc.allocate)
     return calls
 
 
-def test_low_speed_allocator_used_only_when_stalled() -> None:
+@pytest.mark.parametrize("fused", [True, False])
+def test_low_speed_allocator_used_only_when_stalled(fused: bool) -> None:
     v = VehicleParams.paper()
     stack = control.get("model-based/qp-exact", v, Soil.paper_dry_sand(), RightBend.paper(),
                         low_speed_allocator_options={"weights": (3.0, 1.0 / v.b)})
+    stack.fused_period = fused  # type: ignore[attr-defined]
     assert stack.low_speed_allocator is not None  # type: ignore[attr-defined]
     slow = _counting(stack.low_speed_allocator)  # type: ignore[attr-defined]
     normal = _counting(stack.allocator)  # type: ignore[attr-defined]
@@ -51,6 +55,7 @@ def test_low_speed_allocator_used_only_when_stalled() -> None:
     assert (normal["n"], slow["n"]) == (1, 1)
     stack.step(1.001, _meas(1.001, 1.0))  # rolling again: back to the normal one
     assert (normal["n"], slow["n"]) == (2, 1)
+    assert stack.fused_periods == (2 if fused else 0)  # type: ignore[attr-defined]
 
 
 def test_low_speed_option_validated() -> None:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import allocation
+from ..allocation.cells import NEEDS_SOLVER
 from ..allocation.pseudo_inverse import clipped_pseudo_inverse
 from ..compiled import entry_point
 from ..errors import ParameterError
@@ -36,6 +37,7 @@ from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
+from .period import FUSED_PERIOD, LOW_SPEED, NO_LOW_SPEED, period_args, stack_period
 from .slip_servo import SlipPI
 from .stack import StackBase
 from .tracking import TrackingGains
@@ -99,6 +101,20 @@ class ModelBasedStack(StackBase):
         Plastic limit of the lateral-displacement estimate, in units of d_ls.
     static_band : float
         Drawbar pull [N] over which the static rolling resistance at rest changes side.
+
+    Attributes
+    ----------
+    fused_period : bool
+        Run a period as one compiled call (:func:`~qprover.control.period.
+        stack_period`) when it can: a ``qp`` or ``qp-exact`` allocator whose cells
+        answer, a compiled reference, no slip schedule. The same kernels and the same
+        numbers as the layered path (checked bit for bit by the tests); the allocation
+        time is then the cells' time alone, read inside the kernel, rather than that of
+        the Python call. Default True (False under ``NUMBA_DISABLE_JIT`` and off
+        Linux, where the kernels' clock is not bound). Set it False to take the layered
+        path at every period.
+    fused_periods : int
+        Periods since the last reset that ran as one compiled call.
     """
 
     def __init__(
@@ -184,9 +200,12 @@ class ModelBasedStack(StackBase):
             self.slip_servo.state, (0.0, 0.0, 0.0, 0.0), z4, 0)
         self._stack_front: Any = None
         self._front_ref: Any = None
+        self.fused_period = FUSED_PERIOD
+        self._period: Any = None  # (allocator, reference, wheel consts, (entry, args))
         self._reset_layer()
 
     def _reset_layer(self) -> None:
+        self.fused_periods = 0
         # The allocators start each run afresh: counters, and qp's hot-start guess.
         for alloc in (self.allocator, self.low_speed_allocator):
             reset = getattr(alloc, "reset", None)
@@ -220,12 +239,79 @@ class ModelBasedStack(StackBase):
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
         w = four(m.wheel_speeds, "wheel_speeds")
-        F_X, M = self._front(t, m, w)
         alloc = self.allocator
         slow = self.low_speed_allocator
+        if self.fused_period and self.slip_schedule is None and type(alloc) in _CELL_ALLOCATORS:
+            period = self._period_for(alloc)
+            if period is not None:
+                return self._fused_step(t, m, w, alloc, period)
+        F_X, M = self._front(t, m, w)
         if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
             alloc = slow  # stalled while the reference moves: the other priority
         self._allocate(alloc, F_X, M)
+        return self._wheel_layer(t, m, w)
+
+    def _period_for(self, alloc: Any) -> Any:
+        """The fused period's (entry, arguments) for ``alloc`` on this reference, made on
+        first use; None when the reference has no compiled form or the tracking
+        controller runs interpreted."""
+        c = getattr(self.reference, "compiled", None) if self.tracking.compiled else None
+        period = self._period
+        consts_now = self._wheel_consts  # a new tuple when a stack rebuilds its contact
+        if (period is not None and period[0] is alloc and period[1] is c
+                and period[2] is consts_now):
+            return period[3]
+        if c is None:
+            return None
+        tc = self.traction
+        gains, out = self._tracking_args
+        geo, prm, state = self._traction_args
+        consts, cell, x = alloc.cell_workspace()
+        r_r, s_max, f_max, inv_h, knots_s, knots_ds = consts_now
+        args = period_args(
+            gains=gains, out=out, profile=c.profile, segs=c.segs, knots=c.knots,
+            ends=c.ends, gl=c.gl, geo=geo, prm=prm, traction=state, consts=consts,
+            cell=cell, x=x, dp=self._dp_a, r_r=r_r, s_max=s_max, f_max=f_max,
+            inv_h=inv_h, knots_s=knots_s, knots_ds=knots_ds,
+            pi_prm=self.slip_servo.kernel_constants(), servo=self.slip_servo.state,
+            clock=np.zeros(2, dtype=np.int64))
+        assert tc.state is state
+        entry = entry_point(stack_period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
+                            False, 1, False, 0.0, self._dp_a, args)
+        self._period = (alloc, c, consts_now, (entry, args))
+        return self._period[3]
+
+    def _fused_step(self, t: float, m: Measurement, w: NDArray[np.float64], alloc: Any,
+                    period: Any) -> NDArray[np.float64]:
+        """:meth:`step` as one compiled call (:func:`~qprover.control.period.
+        stack_period`); the layered path from the allocation on when the cells give no
+        answer or the low-speed allocator takes over."""
+        entry, args = period
+        proj = self.reference.projector  # type: ignore[attr-defined]
+        slow = self.low_speed_allocator
+        hot, walk, exhaustive = alloc.cell_walk()
+        servo = self.slip_servo
+        servo.kernel_constants()  # the gains, as the layered path refreshes them
+        s_arc, scanned, code, visited, sat, capped, t_alloc = entry(
+            t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
+            bool(self.integrator_hold and self._saturated), proj.arc_position,
+            hot, walk, exhaustive, NO_LOW_SPEED if slow is None else self.low_speed, w, args)
+        proj.arc_position = s_arc
+        if scanned:
+            proj.fallbacks += 1
+        if code > NEEDS_SOLVER:  # the cells answered: the period is done
+            alloc.count_cell_answer(code, visited)
+            self.fused_periods += 1
+            self._saturated = sat or capped
+            self._status = "solved"
+            self._fallback = False
+            self._alloc_time = t_alloc
+            self.traction.capped = capped
+            self._t = t
+            return servo.torque.copy()
+        out = self._tracking_args[1]
+        self._allocate(slow if code == LOW_SPEED else alloc, float(out[_F_X]),
+                       float(out[_M_PSI]))
         return self._wheel_layer(t, m, w)
 
     # The three layers of a control period, shared with the stacks built on this one

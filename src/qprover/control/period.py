@@ -1,0 +1,180 @@
+"""The model-based stack's control period in one compiled call (the hot path).
+
+:class:`~qprover.control.model_based.ModelBasedStack` runs a period as three layers:
+the trajectory controller and the traction estimates
+(:func:`~qprover.control.kernels.stack_front`), the allocation (for ``qp`` and
+``qp-exact``, :func:`~qprover.allocation.cells.solve_on_cells` first) and the wheel
+layer (:func:`~qprover.control.kernels.wheel_torques`). Each is one compiled kernel;
+the Python between them (the calls, the arguments, the flags) cost more than the
+kernels themselves. :func:`stack_period` calls the same three kernels in one call, so
+the arithmetic has one implementation and the fused form cannot drift from the
+layered one (``tests/test_stack_period.py`` checks the two paths bit for bit).
+
+The arguments that stay fixed for a run travel in one :class:`PeriodArgs` (a numba
+StructRef): passing an array to a compiled function costs about as much as a small
+kernel, and a StructRef of twenty arrays passes as one. Its fields are references to
+the stack's own arrays, so the layered path and the fused one work on the same state
+and a stack can take either path at any period.
+
+When the cells give no answer (:data:`~qprover.allocation.cells.NEEDS_SOLVER`), or
+when the low-speed allocator takes over (:data:`LOW_SPEED`), the kernel stops after
+the first layer and the stack finishes the period with its Python layers.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import numba
+import numpy as np
+from numba.core import types
+from numba.experimental import structref
+from numpy.typing import NDArray
+
+from ..allocation.cells import NEEDS_SOLVER, solve_on_cells
+from ..compiled import jit, monotonic_s
+from .kernels import TrackingOut, stack_front, wheel_torques
+
+__all__ = ["FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS", "PeriodArgs",
+           "period_args", "stack_period"]
+
+#: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
+#: stack allocates with that allocator in Python (no cell code is negative but
+#: :data:`~qprover.allocation.cells.BAD_REQUEST`).
+LOW_SPEED = -2
+
+#: The fields of :class:`PeriodArgs`, in order: the trajectory controller's gains and
+#: in/out block (``TrajectoryController.kernel_args``), the compiled reference's arrays
+#: (``CompiledReference``), the traction layer's geometry, constants and state block
+#: (``TractionControl.kernel_args``), the QP's cell workspace
+#: (``CellAllocator.cell_workspace``), DP* [N], the wheel layer's constants (rolling
+#: resistance R_r [N], the slip cap, the Hermite table of ``SlipTable.kernel_args``),
+#: the slip PI's constants and state block, and the clock's scratch array.
+PERIOD_FIELDS = (
+    "gains", "out", "profile", "segs", "knots", "ends", "gl",
+    "geo", "prm", "traction",
+    "consts", "cell", "x", "dp",
+    "r_r", "s_max", "f_max", "inv_h", "knots_s", "knots_ds",
+    "pi_prm", "servo", "clock",
+)
+
+
+@structref.register
+class PeriodArgsType(types.StructRef):
+    """numba's type of :class:`PeriodArgs`."""
+
+    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class PeriodArgs(structref.StructRefProxy):
+    """The fixed arguments of :func:`stack_period`, by name (:data:`PERIOD_FIELDS`).
+
+    Build it with :func:`period_args`; from Python its fields read back through
+    numba (slowly): it is meant to be passed, not read.
+    """
+
+
+structref.define_proxy(PeriodArgs, PeriodArgsType, list(PERIOD_FIELDS))
+
+
+def period_args(**fields: Any) -> PeriodArgs:
+    """A :class:`PeriodArgs` from one keyword per field of :data:`PERIOD_FIELDS`.
+
+    The arrays must be C-contiguous: the struct holds them, not copies, so the kernel
+    works on the caller's arrays in place.
+
+    Raises
+    ------
+    TypeError
+        When a field is missing or a keyword names no field.
+    ValueError
+        When an array is not C-contiguous.
+    """
+    missing = [f for f in PERIOD_FIELDS if f not in fields]
+    unknown = sorted(set(fields) - set(PERIOD_FIELDS))
+    if missing or unknown:
+        raise TypeError(f"period_args: missing fields {missing}, unknown fields {unknown}")
+    for name, value in fields.items():
+        if isinstance(value, np.ndarray) and not value.flags.c_contiguous:
+            raise ValueError(f"period_args: {name} is not C-contiguous: expected the "
+                             "stack's own array")
+    values = [fields[f] if isinstance(fields[f], np.ndarray) else float(fields[f])
+              for f in PERIOD_FIELDS]
+    return PeriodArgs(*values)  # type: ignore[no-untyped-call]
+
+
+_F_X = TrackingOut.F_X
+_M_PSI = TrackingOut.M_PSI
+_V_REF = TrackingOut.V_REF
+
+
+@jit
+def stack_period(
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, hot: bool, walk: int, exhaustive: bool, low_speed: float,
+    wheel_speeds: NDArray[np.float64], a: Any,
+) -> tuple[float, bool, int, int, bool, bool, float]:
+    """One control period of the model-based stack on a cell allocator.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    mx, my, mpsi, mvx, mvy, myaw : float
+        The measurement: position [m], heading [rad], body velocity [m/s], yaw rate
+        [rad/s].
+    hold : bool
+        Hold the trajectory controller's integrators (the previous period saturated).
+    s_proj : float
+        The projector's arc position [m] before the period.
+    hot, walk, exhaustive : bool, int, bool
+        How the allocator asks its cells (``CellAllocator.cell_walk``).
+    low_speed : float
+        The low-speed allocator's speed [m/s] (``-inf``: the stack has none).
+    wheel_speeds : (4,) float64 array
+        Measured wheel spin rates [rad/s].
+    a : PeriodArgs
+        The fixed arguments.
+
+    Returns
+    -------
+    (float, bool, int, int, bool, bool, float)
+        The projector's new arc position [m] and whether it scanned (as
+        :func:`~qprover.control.kernels.stack_front`); the code (the cells' code, or
+        :data:`LOW_SPEED`) and the cells they visited; whether the allocation is
+        saturated; whether the wheel layer capped a slip; the allocation's time [s]
+        (``0`` unless the cells answered). When the code is not positive, only the
+        first layer ran.
+    """
+    s_arc, scanned = stack_front(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
+                                 a.profile, a.segs, a.knots, a.ends, a.gl, a.out,
+                                 wheel_speeds, a.geo, a.prm, a.traction)
+    out = a.out
+    if abs(mvx) < low_speed < out[_V_REF]:  # stalled while the reference moves
+        return s_arc, scanned, LOW_SPEED, 0, False, False, 0.0
+    tr = a.traction
+    t0 = monotonic_s(a.clock)
+    code, visited, sat = solve_on_cells(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3],
+                                        tr[4], a.consts, hot, walk, exhaustive, a.cell, a.x)
+    if code <= NEEDS_SOLVER:
+        return s_arc, scanned, code, visited, sat, False, 0.0
+    dp = a.dp
+    x = a.x
+    for i in range(4):
+        dp[i] = x[i]
+    t_alloc = monotonic_s(a.clock) - t0
+    capped = wheel_torques(dp, tr, a.r_r, a.s_max, a.f_max, a.inv_h, a.knots_s, a.knots_ds,
+                           wheel_speeds, a.pi_prm, a.servo)
+    return s_arc, scanned, code, visited, sat, capped, t_alloc
+
+
+#: ``low_speed`` for a stack without a low-speed allocator.
+NO_LOW_SPEED = -math.inf
+
+#: Whether stacks take the fused period by default: not under ``NUMBA_DISABLE_JIT``,
+#: and only on Linux, where :func:`~qprover.compiled.monotonic_s` is bound.
+FUSED_PERIOD = sys.platform.startswith("linux") and not getattr(numba.config, "DISABLE_JIT",
+                                                                 False)

@@ -1,0 +1,140 @@
+"""The model-based stack's fused control period (qprover.control.period) against its
+layered path: the same numbers bit for bit, the same counters, each branch taken."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planar_sim.runner import RunResult, build_closed_loop
+from planar_sim.scenario import apply_overrides, builtin_text, load_scenario, parse_scenario
+from qprover import control
+from qprover.allocation.cells import NEEDS_SOLVER
+from qprover.control.period import PERIOD_FIELDS, period_args
+from qprover.terramechanics import Soil
+from qprover.trajectory import RightBend
+from qprover.vehicle import VehicleParams
+
+
+def _counters(ctrl: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {"fallback_count": ctrl.fallback_count,
+                           "projector_fallbacks": ctrl.reference.projector.fallbacks}
+    for role in ("allocator", "low_speed_allocator"):
+        alloc = getattr(ctrl, role)
+        if alloc is None:
+            continue
+        for name in ("calls", "hot_starts", "interior", "fallbacks", "exhaustive_calls"):
+            if hasattr(alloc, name):
+                out[f"{role}.{name}"] = getattr(alloc, name)
+    return out
+
+
+def _run(sc: Any, stack: str, fused: bool) -> tuple[RunResult, dict[str, Any], int]:
+    loop = build_closed_loop(sc, stack)
+    loop.controller.fused_period = fused  # type: ignore[attr-defined]
+    res = loop.run(warm_up=False)
+    ctrl = loop.controller
+    return res, _counters(ctrl), ctrl.fused_periods  # type: ignore[attr-defined]
+
+
+def _same_log(a: RunResult, b: RunResult) -> None:
+    assert a.columns == b.columns
+    keep = [i for i, c in enumerate(a.columns) if not c.endswith("_time_s")]  # wall clocks
+    np.testing.assert_array_equal(a.data[:, keep], b.data[:, keep])
+    ma = {k: v for k, v in a.metrics.to_dict().items() if "time" not in k}
+    mb = {k: v for k, v in b.metrics.to_dict().items() if "time" not in k}
+    assert ma == mb
+
+
+def _scenario(name: str, *sets: str, duration: float | None = None) -> Any:
+    data = apply_overrides(__import__("tomllib").loads(builtin_text(name)),
+                           [*sets, *([f"duration_s={duration}"] if duration else [])], "<t>")
+    return parse_scenario(data)
+
+
+@pytest.mark.parametrize("stack", ["model-based/qp", "model-based/qp-exact"])
+def test_fused_period_is_the_layered_path_bit_for_bit(stack: str) -> None:
+    """The paper's bend: every logged value (but the wall-clock columns), every metric
+    and every counter the same; most periods fused, and for qp some periods on OSQP
+    (the cells' no-answer branch of the fused path)."""
+    sc = load_scenario("paper-right-bend")
+    fused, c_fused, n_fused = _run(sc, stack, True)
+    layered, c_layered, n_layered = _run(sc, stack, False)
+    _same_log(fused, layered)
+    assert c_fused == c_layered
+    n = len(fused.data)
+    assert n_layered == 0 and n_fused > 0.9 * n
+    if stack == "model-based/qp":
+        answered = c_fused["allocator.hot_starts"] + c_fused["allocator.interior"]
+        assert c_fused["allocator.calls"] > answered  # OSQP was asked, from the fused path
+        assert n_fused == answered
+
+
+def test_fused_period_on_the_wong_reece_plant_with_a_wrong_soil() -> None:
+    """A plant that is not the controller's model (the saturated, slipping branch)."""
+    sc = _scenario("paper-right-bend-wong-reece", duration=4.0)
+    fused, c_fused, _ = _run(sc, "model-based/qp", True)
+    layered, c_layered, _ = _run(sc, "model-based/qp", False)
+    _same_log(fused, layered)
+    assert c_fused == c_layered
+
+
+def test_fused_period_hands_the_stall_to_the_low_speed_allocator() -> None:
+    """The stall-recovery scenario: the low-speed allocator's periods leave the kernel
+    (its code LOW_SPEED) and run layered, with the same numbers as the layered path."""
+    sc = load_scenario("paper-right-bend-stall-recovery")
+    stack = sc.controller.stack
+    fused, c_fused, n_fused = _run(sc, stack, True)
+    layered, c_layered, _ = _run(sc, stack, False)
+    _same_log(fused, layered)
+    assert c_fused == c_layered
+    slow = {k: v for k, v in c_fused.items() if k.startswith("low_speed_allocator.")}
+    assert slow and sum(slow.values()) > 0  # the low-speed allocator did answer
+    assert 0 < n_fused < len(fused.data)
+
+
+def test_fused_step_matches_layered_step_by_step() -> None:
+    """Two stacks fed the same measurements: equal torques at every step, through a
+    rest start, a stall (the low-speed allocator) and rolling again."""
+    v = VehicleParams.paper()
+    kw: dict[str, Any] = {"low_speed_allocator_options": {"weights": (3.0, 1.0 / v.b)}}
+    a = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
+    b = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
+    b.fused_period = False  # type: ignore[attr-defined]
+    from qprover.measurement import Measurement
+
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        t = k * 1e-3
+        vx = 0.0 if 100 <= k < 200 else 0.4 + 0.1 * rng.standard_normal()
+        w = np.full(4, vx / v.radius) + rng.standard_normal(4)
+        m = Measurement(t=t, x=0.3 * t, y=0.01 * rng.standard_normal(), psi=0.0, vx=vx,
+                        vy=0.0, yaw_rate=0.1 * rng.standard_normal(), wheel_speeds=w)
+        np.testing.assert_array_equal(a.step(t, m), b.step(t, m))
+    assert _counters(a) == _counters(b)
+    assert 0 < a.fused_periods < 400  # type: ignore[attr-defined]
+
+
+def test_fused_period_off_for_other_allocators_and_schedules() -> None:
+    sc = _scenario("paper-right-bend", duration=0.2)
+    _, _, n = _run(sc, "model-based/pinv", True)
+    assert n == 0
+
+
+def test_period_args_names_missing_fields_and_refuses_strided_arrays() -> None:
+    fields = {f: np.zeros(4) for f in PERIOD_FIELDS}
+    with pytest.raises(TypeError, match=r"missing fields \['gains'\]"):
+        period_args(**{k: v for k, v in fields.items() if k != "gains"})
+    with pytest.raises(TypeError, match=r"unknown fields \['bogus'\]"):
+        period_args(**fields, bogus=1.0)
+    with pytest.raises(ValueError, match="dp is not C-contiguous"):
+        period_args(**{**fields, "dp": np.zeros(8)[::2]})
+
+
+def test_no_answer_code_is_the_cells_code() -> None:
+    """The kernel's 'finish in Python' codes do not collide with a cell answer."""
+    from qprover.control.period import LOW_SPEED
+
+    assert LOW_SPEED < NEEDS_SOLVER
