@@ -37,7 +37,14 @@ from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
-from .period import FUSED_PERIOD, LOW_SPEED, NO_LOW_SPEED, period_args, stack_period
+from .period import (
+    FUSED_PERIOD,
+    LOW_SPEED,
+    NO_LOW_SPEED,
+    period_args,
+    period_log,
+    stack_period,
+)
 from .slip_servo import SlipPI
 from .stack import StackBase
 from .tracking import TrackingGains
@@ -201,7 +208,7 @@ class ModelBasedStack(StackBase):
         self._stack_front: Any = None
         self._front_ref: Any = None
         self.fused_period = FUSED_PERIOD
-        self._period: Any = None  # (allocator, reference, wheel consts, (entry, args))
+        self._period: Any = None  # (allocator, reference, wheel consts, (entry, args, log))
         self._reset_layer()
 
     def _reset_layer(self) -> None:
@@ -222,11 +229,15 @@ class ModelBasedStack(StackBase):
 
     def log_into(self, row: NDArray[np.float64], start: int) -> None:
         """:meth:`StackBase.log_into`, in one compiled call (the blocks are arrays)."""
+        flags = (float(self._saturated), float(self._fallback), float(self.fallback_count),
+                 float(self._alloc_time))
+        period = self._period
+        if period is not None and row.flags.c_contiguous:  # the fused period's arrays
+            period[3][2](period[3][1], flags, row, start)
+            return
         log = self._stack_log if row.flags.c_contiguous else kernels.stack_log
         log(self.tracking.values, self._dp_a, self.traction.state, self.slip_servo.state,
-            (float(self._saturated), float(self._fallback), float(self.fallback_count),
-             float(self._alloc_time)),
-            row, start)
+            flags, row, start)
 
     def _clipped_pinv(self, F_X: float, M: float) -> None:
         """The fallback: Eq. 19 clipped to the bounds, into ``self._dp``."""
@@ -252,9 +263,9 @@ class ModelBasedStack(StackBase):
         return self._wheel_layer(t, m, w)
 
     def _period_for(self, alloc: Any) -> Any:
-        """The fused period's (entry, arguments) for ``alloc`` on this reference, made on
-        first use; None when the reference has no compiled form or the tracking
-        controller runs interpreted."""
+        """The fused period's (entry, arguments, log entry) for ``alloc`` on this
+        reference, made on first use; None when the reference has no compiled form or the
+        tracking controller runs interpreted."""
         c = getattr(self.reference, "compiled", None) if self.tracking.compiled else None
         period = self._period
         consts_now = self._wheel_consts  # a new tuple when a stack rebuilds its contact
@@ -278,7 +289,8 @@ class ModelBasedStack(StackBase):
         assert tc.state is state
         entry = entry_point(stack_period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
                             False, 1, False, 0.0, self._dp_a, args)
-        self._period = (alloc, c, consts_now, (entry, args))
+        log = entry_point(period_log, args, (0.0, 0.0, 0.0, 0.0), self._dp_a, 0)
+        self._period = (alloc, c, consts_now, (entry, args, log))
         return self._period[3]
 
     def _fused_step(self, t: float, m: Measurement, w: NDArray[np.float64], alloc: Any,
@@ -286,7 +298,7 @@ class ModelBasedStack(StackBase):
         """:meth:`step` as one compiled call (:func:`~qprover.control.period.
         stack_period`); the layered path from the allocation on when the cells give no
         answer or the low-speed allocator takes over."""
-        entry, args = period
+        entry, args, _ = period
         proj = self.reference.projector  # type: ignore[attr-defined]
         slow = self.low_speed_allocator
         hot, walk, exhaustive = alloc.cell_walk()

@@ -35,10 +35,10 @@ from numpy.typing import NDArray
 
 from ..allocation.cells import NEEDS_SOLVER, solve_on_cells
 from ..compiled import jit, monotonic_s
-from .kernels import TrackingOut, stack_front, wheel_torques
+from .kernels import TrackingOut, stack_front, stack_log, wheel_torques
 
 __all__ = ["FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS", "PeriodArgs",
-           "period_args", "stack_period"]
+           "period_args", "period_log", "stack_period"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but
@@ -169,6 +169,14 @@ def stack_period(
     capped = wheel_torques(dp, tr, a.r_r, a.s_max, a.f_max, a.inv_h, a.knots_s, a.knots_ds,
                            wheel_speeds, a.pi_prm, a.servo)
     return s_arc, scanned, code, visited, sat, capped, t_alloc
+
+
+@jit
+def period_log(a: Any, flags: tuple[float, float, float, float], row: NDArray[np.float64],
+               start: int) -> None:
+    """:func:`~qprover.control.kernels.stack_log` on the arrays of ``a`` (a
+    :class:`PeriodArgs`): the stack's log row, one argument for its four blocks."""
+    stack_log(a.out, a.dp, a.traction, a.servo, flags, row, start)
 
 
 #: ``low_speed`` for a stack without a low-speed allocator.
