@@ -61,6 +61,8 @@ __all__ = [
     "memory_access_verified",
     "memory_layout_verified",
     "open_body",
+    "view_drive",
+    "view_read",
 ]
 
 #: How the simulator reaches its pymunk body (the ``body_access`` option), fastest first:
@@ -135,13 +137,13 @@ class ChipmunkBody:
 
 
 @jit
-def _view_read(view: NDArray[np.float64]) -> Reading:
+def view_read(view: NDArray[np.float64]) -> Reading:
     """(X, Y, psi, v_x, v_y, r) from a cpBody memory view."""
     return view[_P], view[_P + 1], view[_A], view[_V], view[_V + 1], view[_W]
 
 
 @jit
-def _view_drive(view: NDArray[np.float64], fx: float, fy: float, mz: float) -> None:
+def view_drive(view: NDArray[np.float64], fx: float, fy: float, mz: float) -> None:
     """The body's force [N] and torque [N m] into a cpBody memory view."""
     view[_F] = fx
     view[_F + 1] = fy
@@ -170,8 +172,8 @@ class ChipmunkMemoryBody:
         self._step = lib.cpSpaceStep
         self._view = _body_view(body, ffi)
         # the view is this handle's own C-contiguous float64 array: compiled entries
-        self._read = entry_point(_view_read, self._view)
-        self._drive = entry_point(_view_drive, self._view, 0.0, 0.0, 0.0)
+        self._read = entry_point(view_read, self._view)
+        self._drive = entry_point(view_drive, self._view, 0.0, 0.0, 0.0)
 
     def read(self) -> Reading:
         return self._read(self._view)  # type: ignore[no-any-return]
@@ -181,6 +183,12 @@ class ChipmunkMemoryBody:
         self._drive(view, fx, fy, mz)
         self._step(self._space_ptr, h)
         return self._read(view)  # type: ignore[no-any-return]
+
+    def parts(self) -> tuple[NDArray[np.float64], Any, Any]:
+        """``(view, cpSpaceStep, cpSpace*)``: the body's memory view (float64, the
+        offsets above) and the space's step, for a caller that drives and reads the view
+        in its own kernels (``planar_sim.substep``); the handle keeps them alive."""
+        return self._view, self._step, self._space_ptr
 
 
 @functools.cache

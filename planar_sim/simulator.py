@@ -51,7 +51,7 @@ from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, WongRee
 from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import VehicleParams
 
-from .body import BodyAccess, open_body
+from .body import BodyAccess, ChipmunkMemoryBody, open_body
 from .errors import SimulationError
 from .layout import WHEEL_MODELS, BodyPrm, WheelConst, WheelState
 from .options import (
@@ -66,6 +66,7 @@ from .options import (
     reject_unknown,
 )
 from .sensors import SensorModel
+from .substep import SubstepArgs, read_body_frame, substep_args, wheels_and_drive
 from .terrain import Terrain
 from .wheel_kernel import plant_log, plant_substep
 from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet, wong_reece_row
@@ -392,6 +393,15 @@ class Simulator:
         self._plant_log = entry_point(
             plant_log, ws.st, ws.geo, ws.prm, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
             self._log_buf, 0)
+        # The memory body: the sub-step in two kernels around cpSpaceStep (substep).
+        self._fused_sub: SubstepArgs | None = None
+        if isinstance(self._cp, ChipmunkMemoryBody):
+            view, self._space_step, self._space_ptr = self._cp.parts()
+            self._fused_sub = substep_args(ws.consts, ws.geo, ws.prm, self._body_prm, view)
+            self._wheels_and_drive = entry_point(
+                wheels_and_drive, self._fused_sub, 0.0, 0.0, 0.0, 1.0, 0.0,
+                (0.0, 0.0, 0.0, 0.0), ws.st, ws.st_n)
+            self._read_frame = entry_point(read_body_frame, self._fused_sub)
 
         self.reset()
 
@@ -589,16 +599,25 @@ class Simulator:
         if self.load_transfer:
             self._update_loads()
         ws = self._wheels
-        # The wheels, the divergence check of the state this sub-step would produce and
-        # the world-frame resultant, compiled (wheel_kernel.plant_substep).
-        fxw, fyw, MZ, ax, ay, bad = self._plant_substep(
-            ws.consts, ws.geo, ws.prm, self._body_prm, u, w, r, c, sn, gam, ws.st, ws.st_n
-        )
-        if bad >= 0:
-            self._diverged(self._problem(bad, u, w, r, ax, ay, MZ))
-        # The force [N] and the moment [N m], then pymunk steps the body by h; the body
-        # is read once, here, for the next sub-step, measure() and log_values().
-        self._store_body(*self._cp.step_and_read(fxw, fyw, MZ, self._h))
+        sub = self._fused_sub
+        if sub is not None:  # the memory body: substep's two kernels, the same arithmetic
+            MZ, ax, ay, bad = self._wheels_and_drive(sub, u, w, r, c, sn, gam, ws.st,
+                                                     ws.st_n)
+            if bad >= 0:
+                self._diverged(self._problem(bad, u, w, r, ax, ay, MZ))
+            self._space_step(self._space_ptr, self._h)
+            self._bs, self._cs = self._read_frame(sub)
+        else:
+            # The wheels, the divergence check of the state this sub-step would produce
+            # and the world-frame resultant, compiled (wheel_kernel.plant_substep).
+            fxw, fyw, MZ, ax, ay, bad = self._plant_substep(
+                ws.consts, ws.geo, ws.prm, self._body_prm, u, w, r, c, sn, gam, ws.st,
+                ws.st_n)
+            if bad >= 0:
+                self._diverged(self._problem(bad, u, w, r, ax, ay, MZ))
+            # The force [N] and the moment [N m], then pymunk steps the body by h; the
+            # body is read once, here, for the next sub-step, measure() and log_values().
+            self._store_body(*self._cp.step_and_read(fxw, fyw, MZ, self._h))
         ws.st, ws.st_n = ws.st_n, ws.st  # commit (inline WheelSet.commit)
         self._ax = ax
         self._ay = ay

@@ -99,6 +99,8 @@ def test_chipmunk_handles_equal_the_public_pymunk_api(kw: dict) -> None:
         sim = Simulator(VEH, SAND, body_access=access)
         assert isinstance(sim._cp, cls) and sim.body_access_used == access
     assert Simulator(VEH, SAND).body_access_used == "memory"  # the default
+    assert Simulator(VEH, SAND)._fused_sub is not None  # memory: planar_sim.substep's path
+    assert Simulator(VEH, SAND, body_access="functions")._fused_sub is None
     memory = _trajectory(terrain, **kw)
     functions = _trajectory(terrain, body_access="functions", **kw)
     public = _trajectory(terrain, body_access="api", **kw)
