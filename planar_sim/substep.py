@@ -71,7 +71,14 @@ def substep_args(consts: NDArray[np.float64], geo: NDArray[np.float64],
     for name, a in arrays.items():
         if a.dtype != np.float64 or not a.flags.c_contiguous:
             raise ValueError(f"substep_args: {name} is not a C-contiguous float64 array")
-    return SubstepArgs(consts, geo, prm, body, view)  # type: ignore[no-untyped-call]
+    return _new_substep_args(consts, geo, prm, body, view)  # type: ignore[no-any-return]
+
+
+@jit
+def _new_substep_args(consts: Any, geo: Any, prm: Any, body: Any, view: Any) -> Any:
+    """:class:`SubstepArgs` made in a cached kernel (the proxy's own constructor is
+    compiled anew in every process)."""
+    return SubstepArgs(consts, geo, prm, body, view)
 
 
 @jit

@@ -103,7 +103,20 @@ def period_args(**fields: Any) -> PeriodArgs:
                              "stack's own array")
     values = [fields[f] if isinstance(fields[f], np.ndarray) else float(fields[f])
               for f in PERIOD_FIELDS]
-    return PeriodArgs(*values)  # type: ignore[no-untyped-call]
+    return _new_period_args(*values)  # type: ignore[no-any-return]
+
+
+@jit
+def _new_period_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any, ends: Any,
+                     gl: Any, geo: Any, prm: Any, traction: Any, consts: Any, cell: Any,
+                     x: Any, dp: Any, r_r: Any, s_max: Any, f_max: Any, inv_h: Any,
+                     knots_s: Any, knots_ds: Any, pi_prm: Any, servo: Any,
+                     clock: Any) -> Any:
+    """:class:`PeriodArgs` made in a cached kernel (the proxy's own constructor is
+    compiled anew in every process, about half a second)."""
+    return PeriodArgs(gains, out, profile, segs, knots, ends, gl, geo, prm, traction,
+                      consts, cell, x, dp, r_r, s_max, f_max, inv_h, knots_s, knots_ds,
+                      pi_prm, servo, clock)
 
 
 _F_X = TrackingOut.F_X
