@@ -66,7 +66,13 @@ from .options import (
     reject_unknown,
 )
 from .sensors import SensorModel
-from .substep import SubstepArgs, read_body_frame, substep_args, wheels_and_drive
+from .substep import (
+    FUSED_SUBSTEP,
+    SubstepArgs,
+    read_body_frame,
+    substep_args,
+    wheels_and_drive,
+)
 from .terrain import Terrain
 from .wheel_kernel import plant_log, plant_substep
 from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet, wong_reece_row
@@ -395,7 +401,7 @@ class Simulator:
             self._log_buf, 0)
         # The memory body: the sub-step in two kernels around cpSpaceStep (substep).
         self._fused_sub: SubstepArgs | None = None
-        if isinstance(self._cp, ChipmunkMemoryBody):
+        if isinstance(self._cp, ChipmunkMemoryBody) and FUSED_SUBSTEP:
             view, self._space_step, self._space_ptr = self._cp.parts()
             self._fused_sub = substep_args(ws.consts, ws.geo, ws.prm, self._body_prm, view)
             self._wheels_and_drive = entry_point(

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 from numba.core import types
 from numba.experimental import structref
@@ -31,13 +32,17 @@ from qprover.compiled import jit
 from .body import view_drive, view_read
 from .wheel_kernel import plant_substep
 
-__all__ = ["SUBSTEP_FIELDS", "SubstepArgs", "read_body_frame", "substep_args",
+__all__ = ["FUSED_SUBSTEP", "SUBSTEP_FIELDS", "SubstepArgs", "read_body_frame", "substep_args",
            "wheels_and_drive"]
 
 #: The fields of :class:`SubstepArgs`: the wheel set's constants, geometry and
 #: parameters (``WheelSet.consts``, ``geo``, ``prm``), the body's constants
 #: (``layout.BodyPrm``) and the cpBody memory view (not ``view``: numba's arrays have
 #: a method of that name).
+#: Whether the memory handle takes this path: not under ``NUMBA_DISABLE_JIT`` (a
+#: StructRef needs the compiler), where it takes the layered one.
+FUSED_SUBSTEP = not getattr(numba.config, "DISABLE_JIT", False)
+
 SUBSTEP_FIELDS = ("consts", "geo", "prm", "body", "body_view")
 
 

@@ -90,6 +90,7 @@ def test_chipmunk_handles_equal_the_public_pymunk_api(kw: dict) -> None:
     """The memory-view handle, the C-function handle and pymunk's public API (the
     ``body_access`` option) give the same trajectory, bit for bit."""
     from planar_sim import body
+    from planar_sim import substep as body_substep
 
     terrain = Terrain(SAND, [SoilPatch(Rectangle(0.1, -5.0, 10.0, 5.0), get_preset("lete-sand"))])
     assert body.memory_access_verified()  # the layout check passed on this pymunk
@@ -99,7 +100,7 @@ def test_chipmunk_handles_equal_the_public_pymunk_api(kw: dict) -> None:
         sim = Simulator(VEH, SAND, body_access=access)
         assert isinstance(sim._cp, cls) and sim.body_access_used == access
     assert Simulator(VEH, SAND).body_access_used == "memory"  # the default
-    assert Simulator(VEH, SAND)._fused_sub is not None  # memory: planar_sim.substep's path
+    assert (Simulator(VEH, SAND)._fused_sub is not None) == body_substep.FUSED_SUBSTEP
     assert Simulator(VEH, SAND, body_access="functions")._fused_sub is None
     memory = _trajectory(terrain, **kw)
     functions = _trajectory(terrain, body_access="functions", **kw)

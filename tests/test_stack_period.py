@@ -12,10 +12,13 @@ from planar_sim.runner import RunResult, build_closed_loop
 from planar_sim.scenario import apply_overrides, builtin_text, load_scenario, parse_scenario
 from qprover import control
 from qprover.allocation.cells import NEEDS_SOLVER
-from qprover.control.period import PERIOD_FIELDS, period_args
+from qprover.control.period import FUSED_PERIOD, PERIOD_FIELDS, period_args
 from qprover.terramechanics import Soil
 from qprover.trajectory import RightBend
 from qprover.vehicle import VehicleParams
+
+pytestmark = pytest.mark.skipif(not FUSED_PERIOD, reason="no fused period here (NUMBA_DISABLE_JIT "
+                                "or not Linux)")
 
 
 def _counters(ctrl: Any) -> dict[str, Any]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from qprover import control
+from qprover.control.period import FUSED_PERIOD
 from qprover.measurement import Measurement
 from qprover.terramechanics import Soil
 from qprover.trajectory import RightBend
@@ -55,7 +56,7 @@ def test_low_speed_allocator_used_only_when_stalled(fused: bool) -> None:
     assert (normal["n"], slow["n"]) == (1, 1)
     stack.step(1.001, _meas(1.001, 1.0))  # rolling again: back to the normal one
     assert (normal["n"], slow["n"]) == (2, 1)
-    assert stack.fused_periods == (2 if fused else 0)  # type: ignore[attr-defined]
+    assert stack.fused_periods == (2 if fused and FUSED_PERIOD else 0)  # type: ignore[attr-defined]
 
 
 def test_low_speed_option_validated() -> None:

@@ -272,7 +272,7 @@ class ModelBasedStack(StackBase):
         if (period is not None and period[0] is alloc and period[1] is c
                 and period[2] is consts_now):
             return period[3]
-        if c is None:
+        if c is None or not FUSED_PERIOD:  # (no StructRef without the compiler)
             return None
         tc = self.traction
         gains, out = self._tracking_args
