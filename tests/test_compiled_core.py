@@ -486,3 +486,31 @@ def test_slip_table_knots_are_the_patch_inversion_bit_for_bit(n, k_phi, c, phi, 
     s = [patch.slip_for_traction(i * h) for i in range(pieces)] + [1.0]
     assert tab.knots_s.tolist() == s
     assert tab.knots_ds.tolist() == [h / patch.traction_slope(x) for x in s]
+
+
+@settings(max_examples=150, deadline=None)
+@given(length=st.floats(1e-3, 6.0), k0=st.floats(-4.0, 4.0), k1=st.floats(-4.0, 4.0),
+       psi0=st.floats(-7.0, 7.0))
+def test_clothoid_knots_kernel_equals_its_interpreted_form(length, k0, k1, psi0) -> None:
+    """The clothoid's knot table, compiled, against its interpreted form, bit for bit,
+    and against a direct composite Simpson integration of the heading (independent,
+    to 1e-9 m)."""
+    from qprover.trajectory.geometry import (
+        _GL_NODE_ARRAY,
+        _GL_WEIGHT_ARRAY,
+        Clothoid,
+        clothoid_knots,
+    )
+
+    c = Clothoid(length, k0, k1, 0.3, -0.2, psi0)
+    args = (0.3, -0.2, psi0, c.k0, c.dk, c._h, c._n, _GL_NODE_ARRAY, _GL_WEIGHT_ARRAY)
+    kx, ky = clothoid_knots(*args)
+    px, py = interpreted(clothoid_knots)(*args)
+    assert kx.tolist() == px.tolist() and ky.tolist() == py.tolist()
+    assert kx.tolist() == c._kx
+    u = np.linspace(0.0, length, 4001)
+    psi = psi0 + u * (c.k0 + 0.5 * c.dk * u)
+    from scipy.integrate import simpson
+
+    assert abs(0.3 + simpson(np.cos(psi), x=u) - kx[-1]) < 1e-9
+    assert abs(-0.2 + simpson(np.sin(psi), x=u) - ky[-1]) < 1e-9

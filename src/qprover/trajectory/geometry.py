@@ -23,6 +23,7 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
+from ..compiled import jit
 from ..errors import ParameterError
 from ..validation import check_finite, check_range
 
@@ -35,6 +36,43 @@ CLOTHOID_KNOT_SPACING = 0.005
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
 _GL_NODES = tuple(float(0.5 * (x + 1.0)) for x in _GL_X)
 _GL_WEIGHTS = tuple(float(0.5 * w) for w in _GL_W)
+_GL_NODE_ARRAY = np.array(_GL_NODES)
+_GL_WEIGHT_ARRAY = np.array(_GL_WEIGHTS)
+#: Gauss-Legendre pieces per knot interval of :func:`clothoid_knots`.
+CLOTHOID_PIECES = 4
+
+
+@jit
+def clothoid_knots(
+    x0: float, y0: float, psi0: float, k0: float, dk: float, h: float, n: int,
+    nodes: np.ndarray, weights: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The clothoid's knot positions ``x[i], y[i]`` [m] at arc lengths ``i h``, i = 0..n.
+
+    Each interval integrates ``(cos psi, sin psi)``, ``psi(u) = psi0 + u (k0 + dk u / 2)``
+    [rad] with curvature rate ``dk`` [1/m^2], by :data:`CLOTHOID_PIECES` 6-point
+    Gauss-Legendre pieces (``nodes`` and ``weights`` on [0, 1]), summed from the start
+    ``(x0, y0)`` (compiled: it runs for every knot of every clothoid a loop builds).
+    """
+    kx = np.empty(n + 1)
+    ky = np.empty(n + 1)
+    kx[0] = x0
+    ky[0] = y0
+    hp = h / CLOTHOID_PIECES
+    for i in range(n):
+        u0 = i * h
+        sx = 0.0
+        sy = 0.0
+        for p in range(CLOTHOID_PIECES):
+            a = u0 + p * hp
+            for j in range(nodes.shape[0]):
+                u = a + nodes[j] * hp
+                psi = psi0 + u * (k0 + 0.5 * dk * u)
+                sx += weights[j] * math.cos(psi)
+                sy += weights[j] * math.sin(psi)
+        kx[i + 1] = kx[i] + sx * hp
+        ky[i + 1] = ky[i] + sy * hp
+    return kx, ky
 
 Pose = tuple[float, float, float, float]
 """(x [m], y [m], psi [rad], curvature [1/m]) of a point of a path."""
@@ -200,30 +238,13 @@ class Clothoid(_SegmentBase):
         n = max(1, math.ceil(self.length / CLOTHOID_KNOT_SPACING))
         self._n = n
         self._h = self.length / n  # knot spacing [m]
-        kx = [self.x0]
-        ky = [self.y0]
-        for i in range(n):
-            dx, dy = self._integrate(i * self._h, self._h, pieces=4)
-            kx.append(kx[-1] + dx)
-            ky.append(ky[-1] + dy)
-        self._kx = kx
-        self._ky = ky
+        kx, ky = clothoid_knots(self.x0, self.y0, self.psi0, self.k0, self.dk, self._h, n,
+                                _GL_NODE_ARRAY, _GL_WEIGHT_ARRAY)
+        self._kx: list[float] = kx.tolist()  # plain floats: pose() is the hot path
+        self._ky: list[float] = ky.tolist()
 
     def _heading(self, u: float) -> float:
         return self.psi0 + u * (self.k0 + 0.5 * self.dk * u)
-
-    def _integrate(self, u0: float, du: float, pieces: int = 1) -> tuple[float, float]:
-        """Integral of (cos psi, sin psi) over [u0, u0 + du] (composite 6-point GL)."""
-        sx = 0.0
-        sy = 0.0
-        h = du / pieces
-        for p in range(pieces):
-            a = u0 + p * h
-            for xn, wn in zip(_GL_NODES, _GL_WEIGHTS, strict=True):
-                psi = self._heading(a + xn * h)
-                sx += wn * math.cos(psi)
-                sy += wn * math.sin(psi)
-        return sx * h, sy * h
 
     def pose(self, u: float) -> Pose:
         """(x, y, psi, curvature) at arc length u [m], 0 <= u <= length."""
