@@ -6,7 +6,9 @@ at 1 kHz, 7.2 s simulated. Prints, per stack, the best-of-N wall time of
 computed after it), the real-time factor against the issue-5 target of 20x for
 ``model-based/qp``, and the microseconds per control step. Then it splits one
 ``model-based/qp`` run into its parts by timing each call inside the real loop (the
-timers add a little to each part), and counts how often the allocation reached OSQP.
+timers add a little to each part; the controller's periods are fused, one compiled call
+each, except those whose allocation reaches OSQP: ``docs/control.md``), and counts how
+often the allocation reached OSQP.
 
 The first run of a fresh checkout also compiles the numba kernels (``docs/results.md``);
 the cache makes later runs start in well under a second. Best-of-N excludes it.
@@ -25,7 +27,6 @@ from _timing import best_run
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover import control
-from qprover.control import kernels
 
 TARGET = 20.0  # issue 5: model-based/qp at least 20x faster than real time
 
@@ -65,11 +66,10 @@ def main(repeat: int = 3) -> None:
         (sim, "log_into", "log: plant log_into()"),
         (ctrl, "step", "controller: step() in all"),
         (ctrl, "log_into", "log: controller log_into()"),
-        (kernels, "stack_front", "  tracking + traction (stack_front)"),
-        (ctrl.allocator, "allocate", "  allocation (qp)"),
+        (ctrl, "_fused_step", "  fused periods (stack_period)"),
+        (ctrl, "_allocate", "  layered allocations (cells, OSQP)"),
         (ctrl.allocator.backend, "solve", "    of which OSQP back end"),
     ]
-    stack_front = kernels.stack_front
     for obj, name, label in parts:
         setattr(obj, name, _timed(acc, label, getattr(obj, name)))
     t0 = time.perf_counter()
@@ -82,7 +82,7 @@ def main(repeat: int = 3) -> None:
         print(f"  {label:32s} {acc[label] / n * 1e6:7.1f}")
     rest = wall - sum(acc[label] for _, _, label in parts[:5])
     print(f"  {'runner (row, loop, post-pass)':32s} {rest / n * 1e6:7.1f}")
-    kernels.stack_front = stack_front  # undo the timer
+    print(f"  ({ctrl.fused_periods} of {n} periods fused: control.period)")  # type: ignore[attr-defined]
     be = alloc.backend
     print(f"\nallocation calls {alloc.calls}: hot start {alloc.hot_starts}, interior shortcut "
           f"{alloc.interior}, OSQP {getattr(be, 'calls', '?')} (certificate re-solves "
