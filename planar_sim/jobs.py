@@ -117,7 +117,11 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
                      *(len(fmt.format(m[key])) for m in records for key, _, fmt in shown
                        if m.get(key) is not None)) + 3
     per_table = max(1, (TABLE_WIDTH - label_width) // cell_width)
-    caption = ", ".join(legend) if legend else None
+    notes = list(legend)
+    if any(_fused_allocation(name) for name in rows):
+        notes.append("alloc med of qp, qp-exact in mb/ad: the cells' time inside the fused "
+                     "period, without the Python call the others include")
+    caption = "; ".join(notes) if notes else None
     tables = []
     for start in range(0, len(names), per_table):
         part = range(start, min(start + per_table, len(names)))
@@ -134,6 +138,13 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
             table.add_row(_escape(head), *cells)
         tables.append(table)
     return Group(*tables)
+
+
+def _fused_allocation(stack: str) -> bool:
+    """Whether the stack's periods run fused (``qprover.control.period``), so that its
+    allocation time is timed inside the kernel."""
+    family, _, allocator = stack.partition("/")
+    return family in ("model-based", "adaptive") and allocator in ("qp", "qp-exact")
 
 
 def _row(res: RunResult) -> dict[str, Any]:
