@@ -120,6 +120,28 @@ def test_fused_step_matches_layered_step_by_step() -> None:
     assert 0 < a.fused_periods < 400  # type: ignore[attr-defined]
 
 
+def test_fused_period_hands_a_bad_request_to_the_layered_fallback() -> None:
+    """A measurement that makes the request non-finite: the cells refuse it
+    (BAD_REQUEST), the stack finishes the period layered and falls back, counted, as the
+    layered path does; the next periods are fused again."""
+    v = VehicleParams.paper()
+    a = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper())
+    b = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper())
+    b.fused_period = False  # type: ignore[attr-defined]
+    from qprover.measurement import Measurement
+
+    for k in range(60):
+        t = k * 1e-3
+        vx = 1e308 if k == 30 else 0.3  # F_X overflows to inf at k = 30
+        m = Measurement(t=t, x=0.3 * t, y=0.0, psi=0.0, vx=vx, vy=0.0, yaw_rate=0.0,
+                        wheel_speeds=np.full(4, 3.0))
+        np.testing.assert_array_equal(a.step(t, m), b.step(t, m))
+        assert a.diagnostics["fallback"] == b.diagnostics["fallback"]
+    assert a.fallback_count == b.fallback_count >= 1
+    assert _counters(a) == _counters(b)
+    assert a.fused_periods == 59  # type: ignore[attr-defined]
+
+
 def test_fused_period_off_for_other_allocators_and_schedules() -> None:
     sc = _scenario("paper-right-bend", duration=0.2)
     _, _, n = _run(sc, "model-based/pinv", True)
