@@ -119,8 +119,8 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
     per_table = max(1, (TABLE_WIDTH - label_width) // cell_width)
     notes = list(legend)
     if any(_fused_allocation(name) for name in rows):
-        notes.append("alloc med of qp, qp-exact in mb/ad: the cells' time inside the fused "
-                     "period, without the Python call the others include")
+        notes.append("alloc med in mb/ad: the allocation's own time inside the fused "
+                     "period, without the Python call that the others include")
     caption = "; ".join(notes) if notes else None
     tables = []
     for start in range(0, len(names), per_table):
@@ -144,7 +144,8 @@ def _fused_allocation(stack: str) -> bool:
     """Whether the stack's periods run fused (``qprover.control.period``), so that its
     allocation time is timed inside the kernel."""
     family, _, allocator = stack.partition("/")
-    return family in ("model-based", "adaptive") and allocator in ("qp", "qp-exact")
+    return family in ("model-based", "adaptive") and allocator in ("qp", "qp-exact", "pinv",
+                                                                    "closed-form")
 
 
 def _row(res: RunResult) -> dict[str, Any]:

@@ -57,7 +57,8 @@ def _scenario(name: str, *sets: str, duration: float | None = None) -> Any:
     return parse_scenario(data)
 
 
-@pytest.mark.parametrize("stack", ["model-based/qp", "model-based/qp-exact"])
+@pytest.mark.parametrize("stack", ["model-based/qp", "model-based/qp-exact",
+                                   "model-based/pinv", "model-based/closed-form"])
 def test_fused_period_is_the_layered_path_bit_for_bit(stack: str) -> None:
     """The paper's bend: every logged value (but the wall-clock columns), every metric
     and every counter the same; most periods fused, and for qp some periods on OSQP
@@ -142,10 +143,31 @@ def test_fused_period_hands_a_bad_request_to_the_layered_fallback() -> None:
     assert a.fused_periods == 59  # type: ignore[attr-defined]
 
 
-def test_fused_period_off_for_other_allocators_and_schedules() -> None:
-    sc = _scenario("paper-right-bend", duration=0.2)
-    _, _, n = _run(sc, "model-based/pinv", True)
-    assert n == 0
+def test_fused_period_off_for_a_slip_schedule_and_a_foreign_allocator() -> None:
+    """Only the exact allocator types it knows, and no gain schedule."""
+    from qprover.allocation import SaturatedQP
+
+    class MyQP(SaturatedQP):  # a subclass may change allocate: the layered path
+        pass
+
+    v = VehicleParams.paper()
+    stack = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper())
+    stack.allocator = MyQP(v)  # type: ignore[attr-defined]
+    from qprover.measurement import Measurement
+
+    m = Measurement(t=0.0, x=0.0, y=0.0, psi=0.0, vx=0.2, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.full(4, 2.0))
+    stack.step(0.0, m)
+    assert stack.fused_periods == 0  # type: ignore[attr-defined]
+
+    class Schedule:
+        def gains_at(self, v: float) -> tuple[float, float]:
+            return 300.0, 1000.0
+
+    stack = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(),
+                        slip_schedule=Schedule())
+    stack.step(0.0, m)
+    assert stack.fused_periods == 0  # type: ignore[attr-defined]
 
 
 def test_period_args_names_missing_fields_and_refuses_strided_arrays() -> None:

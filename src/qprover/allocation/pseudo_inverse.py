@@ -76,6 +76,13 @@ class PseudoInverseAllocator:
     def _build_pinv(self) -> NDArray[np.float64]:
         return np.linalg.pinv(np.array(self.vehicle.A_t))
 
+    def kernel_workspace(self) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+        """``(rows, x, a)``: the (4, 2) pseudo-inverse, the answer's forces [N] and the
+        half wheelbase ``a`` [m], the arguments of
+        :func:`~qprover.allocation.cells.pinv_on_request` (for a fused kernel that calls
+        it, ``qprover.control.period``)."""
+        return self._pinv_rows, self._x, self._a
+
     def allocate(
         self, wrench: ArrayLike, lateral: ArrayLike, lower: ArrayLike, upper: ArrayLike
     ) -> AllocationResult:

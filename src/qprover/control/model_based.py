@@ -44,6 +44,7 @@ from .period import (
     period_args,
     period_log,
     stack_period,
+    stack_period_pinv,
 )
 from .slip_servo import SlipPI
 from .stack import StackBase
@@ -57,6 +58,18 @@ _M_PSI = int(kernels.TrackingOut.M_PSI)
 #: The allocators whose answer the stack takes through ``allocate_into`` (the forces
 #: written into DP*, no result object): the exact types only, not subclasses.
 _CELL_ALLOCATORS = frozenset({allocation.SaturatedQP, allocation.SaturatedQPExact})
+#: The fused period's kernel of each allocator type it covers (exact types only).
+_PERIOD_KERNELS: dict[type, Any] = {
+    allocation.SaturatedQP: stack_period,
+    allocation.SaturatedQPExact: stack_period,
+    allocation.PseudoInverseAllocator: stack_period_pinv,
+    allocation.ClosedFormAllocator: stack_period_pinv,
+}
+#: Placeholders for the fields of the other allocator kind in PeriodArgs.
+_NO_CONSTS = np.zeros(6)
+_NO_CELL = np.zeros(4, dtype=np.int64)
+_NO_ROWS = np.zeros((4, 2))
+_NO_WALK = (False, 0, False)
 
 
 class ModelBasedStack(StackBase):
@@ -113,10 +126,11 @@ class ModelBasedStack(StackBase):
     ----------
     fused_period : bool
         Run a period as one compiled call (:func:`~qprover.control.period.
-        stack_period`) when it can: a ``qp`` or ``qp-exact`` allocator whose cells
-        answer, a compiled reference, no slip schedule. The same kernels and the same
+        stack_period`, ``stack_period_pinv``) when it can: a ``qp`` or ``qp-exact``
+        allocator whose cells answer, or ``pinv`` or ``closed-form`` on a finite
+        request; a compiled reference; no slip schedule. The same kernels and the same
         numbers as the layered path (checked bit for bit by the tests); the allocation
-        time is then the cells' time alone, read inside the kernel, rather than that of
+        time is then the allocation's own time, read inside the kernel, rather than that of
         the Python call. Default True (False under ``NUMBA_DISABLE_JIT`` and off
         Linux, where the kernels' clock is not bound). Set it False to take the layered
         path at every period.
@@ -252,7 +266,7 @@ class ModelBasedStack(StackBase):
         w = four(m.wheel_speeds, "wheel_speeds")
         alloc = self.allocator
         slow = self.low_speed_allocator
-        if self.fused_period and self.slip_schedule is None and type(alloc) in _CELL_ALLOCATORS:
+        if self.fused_period and self.slip_schedule is None and type(alloc) in _PERIOD_KERNELS:
             period = self._period_for(alloc)
             if period is not None:
                 return self._fused_step(t, m, w, alloc, period)
@@ -277,20 +291,28 @@ class ModelBasedStack(StackBase):
         tc = self.traction
         gains, out = self._tracking_args
         geo, prm, state = self._traction_args
-        consts, cell, x = alloc.cell_workspace()
+        kernel = _PERIOD_KERNELS[type(alloc)]
+        cells = kernel is stack_period
+        if cells:
+            consts, cell, x = alloc.cell_workspace()
+            rows, a_half = _NO_ROWS, self._a
+        else:
+            rows, x, a_half = alloc.kernel_workspace()
+            consts, cell = _NO_CONSTS, _NO_CELL
         r_r, s_max, f_max, inv_h, knots_s, knots_ds = consts_now
         args = period_args(
             gains=gains, out=out, profile=c.profile, segs=c.segs, knots=c.knots,
             ends=c.ends, gl=c.gl, geo=geo, prm=prm, traction=state, consts=consts,
-            cell=cell, x=x, dp=self._dp_a, r_r=r_r, s_max=s_max, f_max=f_max,
+            cell=cell, rows=rows, a=a_half, x=x, dp=self._dp_a, r_r=r_r, s_max=s_max,
+            f_max=f_max,
             inv_h=inv_h, knots_s=knots_s, knots_ds=knots_ds,
             pi_prm=self.slip_servo.kernel_constants(), servo=self.slip_servo.state,
             clock=np.zeros(2, dtype=np.int64))
         assert tc.state is state
-        entry = entry_point(stack_period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
+        entry = entry_point(kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
                             False, 1, False, 0.0, self._dp_a, args)
         log = entry_point(period_log, args, (0.0, 0.0, 0.0, 0.0), self._dp_a, 0)
-        self._period = (alloc, c, consts_now, (entry, args, log))
+        self._period = (alloc, c, consts_now, (entry, args, log, cells))
         return self._period[3]
 
     def _fused_step(self, t: float, m: Measurement, w: NDArray[np.float64], alloc: Any,
@@ -298,10 +320,10 @@ class ModelBasedStack(StackBase):
         """:meth:`step` as one compiled call (:func:`~qprover.control.period.
         stack_period`); the layered path from the allocation on when the cells give no
         answer or the low-speed allocator takes over."""
-        entry, args, _ = period
+        entry, args, _, cells = period
         proj = self.reference.projector  # type: ignore[attr-defined]
         slow = self.low_speed_allocator
-        hot, walk, exhaustive = alloc.cell_walk()
+        hot, walk, exhaustive = alloc.cell_walk() if cells else _NO_WALK
         servo = self.slip_servo
         servo.kernel_constants()  # the gains, as the layered path refreshes them
         s_arc, scanned, code, visited, sat, capped, t_alloc = entry(
@@ -311,8 +333,9 @@ class ModelBasedStack(StackBase):
         proj.arc_position = s_arc
         if scanned:
             proj.fallbacks += 1
-        if code > NEEDS_SOLVER:  # the cells answered: the period is done
-            alloc.count_cell_answer(code, visited)
+        if code > NEEDS_SOLVER:  # the allocation answered: the period is done
+            if cells:
+                alloc.count_cell_answer(code, visited)
             self.fused_periods += 1
             self._saturated = sat or capped
             self._status = "solved"

@@ -9,6 +9,8 @@ the Python between them (the calls, the arguments, the flags) cost more than the
 kernels themselves. :func:`stack_period` calls the same three kernels in one call, so
 the arithmetic has one implementation and the fused form cannot drift from the
 layered one (``tests/test_stack_period.py`` checks the two paths bit for bit).
+:func:`stack_period_pinv` does the same for ``pinv`` and ``closed-form``, whose
+allocation is the compiled Eq. 19 (:func:`~qprover.allocation.cells.pinv_on_request`).
 
 The arguments that stay fixed for a run travel in one :class:`PeriodArgs` (a numba
 StructRef): passing an array to a compiled function costs about as much as a small
@@ -16,9 +18,10 @@ kernel, and a StructRef of twenty arrays passes as one. Its fields are reference
 the stack's own arrays, so the layered path and the fused one work on the same state
 and a stack can take either path at any period.
 
-When the cells give no answer (:data:`~qprover.allocation.cells.NEEDS_SOLVER`), or
-when the low-speed allocator takes over (:data:`LOW_SPEED`), the kernel stops after
-the first layer and the stack finishes the period with its Python layers.
+When the allocation gives no answer (:data:`~qprover.allocation.cells.NEEDS_SOLVER`:
+the cells, or a request or answer that is not finite), or when the low-speed allocator
+takes over (:data:`LOW_SPEED`), the kernel stops after the first layer and the stack
+finishes the period with its Python layers.
 """
 
 from __future__ import annotations
@@ -33,12 +36,13 @@ from numba.core import types
 from numba.experimental import structref
 from numpy.typing import NDArray
 
-from ..allocation.cells import NEEDS_SOLVER, solve_on_cells
+from ..allocation.cells import BAD_REQUEST, NEEDS_SOLVER, pinv_on_request, solve_on_cells
 from ..compiled import jit, monotonic_s
 from .kernels import TrackingOut, stack_front, stack_log, wheel_torques
 
 __all__ = ["FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS", "PeriodArgs",
-           "period_args", "period_log", "stack_period"]
+           "period_args", "period_log", "stack_period",
+           "stack_period_pinv"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but
@@ -49,13 +53,15 @@ LOW_SPEED = -2
 #: in/out block (``TrajectoryController.kernel_args``), the compiled reference's arrays
 #: (``CompiledReference``), the traction layer's geometry, constants and state block
 #: (``TractionControl.kernel_args``), the QP's cell workspace
-#: (``CellAllocator.cell_workspace``), DP* [N], the wheel layer's constants (rolling
+#: (``CellAllocator.cell_workspace``: ``consts``, ``cell``, ``x``) or the pseudo-inverse's
+#: (``PseudoInverseAllocator.kernel_workspace``: ``rows``, the half wheelbase ``a`` [m],
+#: ``x``; the other kind's fields hold placeholders), DP* [N], the wheel layer's constants (rolling
 #: resistance R_r [N], the slip cap, the Hermite table of ``SlipTable.kernel_args``),
 #: the slip PI's constants and state block, and the clock's scratch array.
 PERIOD_FIELDS = (
     "gains", "out", "profile", "segs", "knots", "ends", "gl",
     "geo", "prm", "traction",
-    "consts", "cell", "x", "dp",
+    "consts", "cell", "rows", "a", "x", "dp",
     "r_r", "s_max", "f_max", "inv_h", "knots_s", "knots_ds",
     "pi_prm", "servo", "clock",
 )
@@ -109,14 +115,14 @@ def period_args(**fields: Any) -> PeriodArgs:
 @jit
 def _new_period_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any, ends: Any,
                      gl: Any, geo: Any, prm: Any, traction: Any, consts: Any, cell: Any,
-                     x: Any, dp: Any, r_r: Any, s_max: Any, f_max: Any, inv_h: Any,
-                     knots_s: Any, knots_ds: Any, pi_prm: Any, servo: Any,
+                     rows: Any, a: Any, x: Any, dp: Any, r_r: Any, s_max: Any, f_max: Any,
+                     inv_h: Any, knots_s: Any, knots_ds: Any, pi_prm: Any, servo: Any,
                      clock: Any) -> Any:
     """:class:`PeriodArgs` made in a cached kernel (the proxy's own constructor is
     compiled anew in every process, about half a second)."""
     return PeriodArgs(gains, out, profile, segs, knots, ends, gl, geo, prm, traction,
-                      consts, cell, x, dp, r_r, s_max, f_max, inv_h, knots_s, knots_ds,
-                      pi_prm, servo, clock)
+                      consts, cell, rows, a, x, dp, r_r, s_max, f_max, inv_h, knots_s,
+                      knots_ds, pi_prm, servo, clock)
 
 
 _F_X = TrackingOut.F_X
@@ -162,26 +168,75 @@ def stack_period(
         (``0`` unless the cells answered). When the code is not positive, only the
         first layer ran.
     """
-    s_arc, scanned = stack_front(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
-                                 a.profile, a.segs, a.knots, a.ends, a.gl, a.out,
-                                 wheel_speeds, a.geo, a.prm, a.traction)
-    out = a.out
-    if abs(mvx) < low_speed < out[_V_REF]:  # stalled while the reference moves
+    s_arc, scanned, slow = _front_layer(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj,
+                                        low_speed, wheel_speeds, a)
+    if slow:
         return s_arc, scanned, LOW_SPEED, 0, False, False, 0.0
+    out = a.out
     tr = a.traction
     t0 = monotonic_s(a.clock)
     code, visited, sat = solve_on_cells(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3],
                                         tr[4], a.consts, hot, walk, exhaustive, a.cell, a.x)
     if code <= NEEDS_SOLVER:
         return s_arc, scanned, code, visited, sat, False, 0.0
+    t_alloc = monotonic_s(a.clock) - t0
+    return s_arc, scanned, code, visited, sat, _wheel_layer(a, wheel_speeds), t_alloc
+
+
+@jit
+def stack_period_pinv(
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, hot: bool, walk: int, exhaustive: bool, low_speed: float,
+    wheel_speeds: NDArray[np.float64], a: Any,
+) -> tuple[float, bool, int, int, bool, bool, float]:
+    """:func:`stack_period` with the fixed pseudo-inverse of ``pinv`` or ``closed-form``
+    (Eq. 19, :func:`~qprover.allocation.cells.pinv_on_request` on ``a.rows``) in place of
+    the cells; ``hot``, ``walk`` and ``exhaustive`` are not read.
+
+    The code is 1 (answered) or 2 (answered, a wheel on or beyond a bound: saturated),
+    or :data:`~qprover.allocation.cells.NEEDS_SOLVER` when the request or its answer is
+    not finite (the stack then allocates layered, and falls back as that path does).
+    """
+    s_arc, scanned, slow = _front_layer(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj,
+                                        low_speed, wheel_speeds, a)
+    if slow:
+        return s_arc, scanned, LOW_SPEED, 0, False, False, 0.0
+    out = a.out
+    tr = a.traction
+    x = a.x
+    t0 = monotonic_s(a.clock)
+    code = pinv_on_request(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3], tr[4], a.a,
+                           a.rows, x)
+    if code == BAD_REQUEST or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
+        return s_arc, scanned, NEEDS_SOLVER, 0, False, False, 0.0
+    t_alloc = monotonic_s(a.clock) - t0
+    return s_arc, scanned, code, 0, code == 2, _wheel_layer(a, wheel_speeds), t_alloc
+
+
+@jit
+def _front_layer(
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, low_speed: float, wheel_speeds: NDArray[np.float64], a: Any,
+) -> tuple[float, bool, bool]:
+    """:func:`~qprover.control.kernels.stack_front` on ``a``; returns its arc position and
+    scan flag, and whether the low-speed allocator's condition holds (stalled while the
+    reference moves: ``|vx| < low_speed < v_ref``)."""
+    s_arc, scanned = stack_front(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
+                                 a.profile, a.segs, a.knots, a.ends, a.gl, a.out,
+                                 wheel_speeds, a.geo, a.prm, a.traction)
+    return s_arc, scanned, abs(mvx) < low_speed < a.out[_V_REF]
+
+
+@jit
+def _wheel_layer(a: Any, wheel_speeds: NDArray[np.float64]) -> bool:
+    """DP* = the allocator's answer ``a.x``, then
+    :func:`~qprover.control.kernels.wheel_torques`; returns "capped"."""
     dp = a.dp
     x = a.x
     for i in range(4):
         dp[i] = x[i]
-    t_alloc = monotonic_s(a.clock) - t0
-    capped = wheel_torques(dp, tr, a.r_r, a.s_max, a.f_max, a.inv_h, a.knots_s, a.knots_ds,
-                           wheel_speeds, a.pi_prm, a.servo)
-    return s_arc, scanned, code, visited, sat, capped, t_alloc
+    return wheel_torques(dp, a.traction, a.r_r, a.s_max, a.f_max, a.inv_h, a.knots_s,
+                         a.knots_ds, wheel_speeds, a.pi_prm, a.servo)
 
 
 @jit
