@@ -119,6 +119,10 @@ WR_SIZE = len(WRPrm)  #: length of the array
 WR_NODES = 10
 #: Default exponent of the power map u -> u^q.
 WR_MAP_POWER = 3.0
+#: In skid, the side of the shear reversal theta0 is integrated in one panel when it is
+#: at most this many times the shear's layer there (K over the rate of |j|), else in
+#: panels graded away from theta0 (docs/wong-reece.md).
+LAYER_PANELS = 16.0
 
 #: Loads at or below this [N] are out of contact (everything 0): a sinkage of about
 #: 1e-15 m or less, below which the quadrature's angles underflow.
@@ -407,13 +411,19 @@ def wr_integrals(
     # tau (C1 there, not C2) is integrated on both sides of it (u0 splits the interval).
     u0f = 2.0
     u0r = 2.0
+    du0 = 1.0  # the shear's layer at theta0, in u (graded panels when it is thin)
     if not locked and rho * c1 < 1.0 and rho > 1.0:
         th0 = _shear_reversal(th1, -lam * th1, rho, s1, c1)
         if th0 > -lam * th1:
+            # |j| grows from 0 at theta0 at the rate R |rho cos theta0 - 1| [m/rad]: tau
+            # mobilises within K / that rate of theta0 on either side.
+            dth = K / (R * abs(rho * math.cos(th0) - 1.0) + 1e-300)
             if th0 >= kappa * th1:
                 u0f = ((1.0 - th0 / th1) / fk) ** (1.0 / q)
+                du0 = dth / (th1 * fk * q * u0f ** (q - 1.0) + 1e-300)
             else:
                 u0r = ((th0 / th1 + lam) / rk) ** (1.0 / q)
+                du0 = dth / (th1 * rk * q * u0r ** (q - 1.0) + 1e-300)
     if u0f > 1.0 and u0r > 1.0:  # one sigma per node for both intervals
         sums = _panel(_NO_SUMS, 0.0, 1.0, True, True, us, ws, th1, s1, c1, fk, rk, lam, q,
                       n, krn, c, t, K, R, rho, locked)
@@ -425,11 +435,27 @@ def wr_integrals(
             if u0 > 1.0:
                 if part % 2 == 1:
                     continue
-                lo, hi = 0.0, 1.0
-            else:
-                lo, hi = (0.0, u0) if part % 2 == 0 else (u0, 1.0)
-            sums = _panel(sums, lo, hi, front, not front, us, ws, th1, s1, c1, fk, rk, lam,
-                          q, n, krn, c, t, K, R, rho, locked)
+                sums = _panel(sums, 0.0, 1.0, front, not front, us, ws, th1, s1, c1, fk,
+                              rk, lam, q, n, krn, c, t, K, R, rho, locked)
+                continue
+            lo, hi = (0.0, u0) if part % 2 == 0 else (u0, 1.0)
+            if hi - lo <= LAYER_PANELS * du0:  # the layer is resolved by one panel
+                sums = _panel(sums, lo, hi, front, not front, us, ws, th1, s1, c1, fk, rk,
+                              lam, q, n, krn, c, t, K, R, rho, locked)
+                continue
+            # A thin layer at u0 (a fine shear modulus under a deep, skidding wheel):
+            # panels of width 2 du0, 4 du0, ... away from u0, the last one to the end.
+            w = 0.0
+            step = 2.0 * du0
+            while w < hi - lo:
+                w1 = min(w + step, hi - lo)
+                if w1 > hi - lo - step:  # do not leave a sliver
+                    w1 = hi - lo
+                a, b = (hi - w1, hi - w) if part % 2 == 0 else (lo + w, lo + w1)
+                sums = _panel(sums, a, b, front, not front, us, ws, th1, s1, c1, fk, rk,
+                              lam, q, n, krn, c, t, K, R, rho, locked)
+                w = w1
+                step *= 2.0
     W, dW, H, Rs, T, Fy = sums
     Rb = R * p[WR_B] * th1
     W *= Rb
