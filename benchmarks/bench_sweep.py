@@ -12,6 +12,9 @@ Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--speedup-runs 
 * **Speed-up**: the same ``--speedup-runs`` runs with 1 worker, then with 2 (fresh
   stores, warm workers), ``--repeat`` rounds in one invocation: the ratio of the loop
   times per round and of the best loop times.
+* **Profiler** (``--profiler-rounds N``): the same runs on 1 worker with dask's
+  statistical profiler on and off (the engine turns it off: ``analysis.sweep.cluster``),
+  alternating, N rounds: the mean run of each.
 * **Overhead**: per configuration, ``1 - sum(run wall) / (workers x loop time)``: the
   share of the workers' time not spent inside a run (scheduling, transfer, writing,
   the idle tail of the last batches); and the in-batch cost ``sum(batch wall) -
@@ -127,6 +130,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=2, help="rounds of 1 then 2 workers")
     ap.add_argument("--stack", default="model-based/qp")
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    ap.add_argument("--profiler-rounds", type=int, default=0,
+                    help="rounds of --speedup-runs on 1 worker with dask's profiler on, "
+                         "then off (the engine's default), alternating")
     a = ap.parse_args()
     print(f"cores: {os.cpu_count()}, load average: {_load()}, stack: {a.stack}")
     res: dict[str, Any] = {"cores": os.cpu_count(), "stack": a.stack}
@@ -153,6 +159,20 @@ def main() -> None:
                               "speedup_of_best": round(best1 / best2, 3)}
             print(f"speed-up of the best loop times: {best1:.1f} s / {best2:.1f} s = "
                   f"{best1 / best2:.2f}x")
+        if a.profiler_rounds:
+            from analysis.sweep import cluster
+
+            prof: dict[str, list[float]] = {"on": [], "off": []}
+            for r in range(a.profiler_rounds):
+                for mode in ("on", "off"):
+                    cluster.WORKER_CONFIG["distributed.worker.profile.enabled"] = mode == "on"
+                    out = once(small, 1, root / f"p{r}{mode}")
+                    prof[mode].append(out["mean_run_s"])
+            cluster.WORKER_CONFIG["distributed.worker.profile.enabled"] = False
+            res["profiler"] = prof
+            print(f"dask's worker profiler, {a.speedup_runs} runs on 1 worker, mean run [s]: "
+                  f"on {prof['on']}, off {prof['off']}; off / on of the sums "
+                  f"{sum(prof['off']) / sum(prof['on']):.3f}")
         if a.runs:
             probe0 = host_probe(a.stack)
             big = once(tasks_for(a.runs, a.stack, seed=0), 2, root)

@@ -275,3 +275,18 @@ def test_run_sweep_runs_only_what_is_missing(tmp_path: Path) -> None:
     assert os.listdir(st.parts_dir) == []
     again = sweep.run_sweep(tasks, st, workers=1, progress=False)
     assert again.n_run == 0 and again.workers == 0  # no cluster started
+
+
+def test_local_cluster_workers_run_without_the_statistical_profiler() -> None:
+    """The engine's LocalCluster starts its workers with dask's profiler off
+    (cluster.WORKER_CONFIG), and leaves the caller's dask config as it was."""
+    import dask
+
+    from analysis.sweep.cluster import WORKER_CONFIG, client
+
+    assert WORKER_CONFIG == {"distributed.worker.profile.enabled": False}
+    before = dask.config.get("distributed.worker.profile.enabled")
+    with client(None, 1) as (c, n):
+        seen = c.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
+    assert n == 1 and list(seen.values()) == [False]
+    assert dask.config.get("distributed.worker.profile.enabled") == before

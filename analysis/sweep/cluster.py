@@ -7,6 +7,13 @@ dashboard, whose processes ignore SIGINT (a Ctrl-C reaches the client alone, whi
 stops them quietly). With ``scheduler="tcp://HOST:PORT"`` it connects to a running
 scheduler within ``connect_timeout`` seconds, or raises
 :class:`ClusterConnectionError` (nothing is run).
+
+The LocalCluster's workers run without dask's statistical profiler
+(:data:`WORKER_CONFIG`): it samples the running task's stack every 10 ms, from a second
+thread that takes the GIL, for a dashboard that the sweep does not start (its cost is
+measured in ``docs/results.md``). Workers of an external scheduler are configured by
+whoever starts them (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` does the
+same).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from typing import Any
 from qprover.errors import ParameterError, QproverError
 
 __all__ = [
+    "WORKER_CONFIG",
     "ClusterConnectionError",
     "check_cluster_options",
     "client",
@@ -29,6 +37,10 @@ __all__ = [
     "warm_workers",
     "workers_ignore_sigint",
 ]
+
+
+#: dask settings of the LocalCluster's workers: no statistical profiler (see above).
+WORKER_CONFIG: dict[str, Any] = {"distributed.worker.profile.enabled": False}
 
 
 class ClusterConnectionError(QproverError, ConnectionError):
@@ -131,8 +143,10 @@ def client(scheduler: str | None, workers: int | None,
             n = len(c.scheduler_info().get("workers", {}))
             yield c, n
         return
+    import dask
+
     n = (os.cpu_count() or 1) if workers is None else workers
-    with workers_ignore_sigint():  # only while the worker processes start
+    with dask.config.set(WORKER_CONFIG), workers_ignore_sigint():  # while the workers start
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=None, host="127.0.0.1",
                                silence_logs=logging.CRITICAL)
