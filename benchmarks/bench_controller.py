@@ -7,7 +7,8 @@ planar_sim a synthetic stream is used. Each stack is reset, then stepped through
 whole stream; every call is timed with ``perf_counter_ns``.
 
 Prints median and p99 per step [us], the ratio to the baseline, the median time inside
-the allocator's ``allocate`` call and the rest of the step, and a per-layer breakdown
+the allocator's ``allocate`` call and the rest of the step ("fused" for a stack whose
+periods are one compiled call, ``docs/control.md``), and a per-layer breakdown
 of model-based/pinv. Target (issue 4): a model-based/pinv step of at most 20 us, so that
 controller plus plant can run 20x faster than real time at 1 kHz.
 
@@ -57,9 +58,12 @@ def recorded_stream(seconds: float) -> tuple[list[Measurement], str]:
     return out, "closed loop, paper bend, model-based/pinv"
 
 
-def time_stack(name: str, stream: list[Measurement], repeat: int) -> tuple[np.ndarray, float]:
-    """Per-step times [us] (best of ``repeat`` passes per step) and the median time [us]
-    spent inside the allocator's ``allocate`` call (0 for the baseline, which has none)."""
+def time_stack(name: str, stream: list[Measurement], repeat: int
+               ) -> tuple[np.ndarray, float, bool]:
+    """Per-step times [us] (best of ``repeat`` passes per step), the median time [us]
+    spent inside the allocator's ``allocate`` call (0 for the baseline, which has none)
+    and whether the stack's periods ran fused (``control.period``: one compiled call,
+    with no ``allocate`` call to time)."""
     c = control.get(name, V, SOIL, trajectory.RightBend.paper())
     clock = time.perf_counter_ns
     inside = [0]
@@ -87,7 +91,8 @@ def time_stack(name: str, stream: list[Measurement], repeat: int) -> tuple[np.nd
             a[k] = inside[0]
         best = np.minimum(best, times)
         best_alloc = np.minimum(best_alloc, a)
-    return best / 1e3, float(np.median(best_alloc)) / 1e3
+    fused = getattr(c, "fused_periods", 0) > len(stream) // 2
+    return best / 1e3, float(np.median(best_alloc)) / 1e3, fused
 
 
 def layer_breakdown(stream: list[Measurement]) -> dict[str, float]:
@@ -132,12 +137,13 @@ def main() -> None:
           f"{'allocate us':>12s} {'rest us':>8s}")
     base = None
     for name in control.available():
-        us, alloc = time_stack(name, stream, args.repeat)
+        us, alloc, fused = time_stack(name, stream, args.repeat)
         med = float(np.median(us))
         p99 = float(np.percentile(us, 99))
         base = med if base is None else base
-        print(f"{name:28s} {med:10.1f} {p99:9.1f} {med / base:11.2f} {alloc:12.1f} "
-              f"{med - alloc:8.1f}")
+        split = (f"{'fused':>12s} {'':>8s}" if fused
+                 else f"{alloc:12.1f} {med - alloc:8.1f}")
+        print(f"{name:28s} {med:10.1f} {p99:9.1f} {med / base:11.2f} {split}")
     print("\nmodel-based/pinv, per layer (median us):")
     for k, v in layer_breakdown(stream).items():
         print(f"  {k:24s} {v:7.1f}")
