@@ -142,26 +142,30 @@ def test_deep_skid_on_a_fine_shear_modulus(n: float) -> None:
     assert sol.sinkage == pytest.approx(ref["sinkage"], rel=1e-4)
 
 
-@pytest.mark.parametrize("K", [0.005, 0.0078125])
-def test_deep_sinkage_skid_resolves_the_shear_layer_at_the_reversal(K: float) -> None:
-    """The cases hypothesis found against one panel per side of the shear reversal
-    (s = -0.5, z/R = 0.75 under a 0.5 m wheel, K = 5 and 7.8 mm: tau mobilises within
-    about 0.01 rad of theta0 on either side). One panel left 1.4e-4 on the sinkage and
-    4.7e-4 on DP; the graded panels (LAYER_PANELS) give 1e-9 or better. The first
-    assertion shows that the case needs them."""
-    soil = Soil.from_bekker(n=1.0, k_c=0.0, k_phi=200000.0, c=0.0, phi=0.5, K=K)
+@pytest.mark.parametrize(("phi", "K", "s"), [(0.5, 0.005, -0.5), (0.5, 0.0078125, -0.5),
+                                            (0.375, 0.0078125, -0.3125)])
+def test_deep_sinkage_skid_resolves_the_shear_layer_at_the_reversal(
+    phi: float, K: float, s: float
+) -> None:
+    """The cases hypothesis found against one panel per interval side (R = 0.5 m,
+    z/R = 0.63-0.75, K = 5 and 7.8 mm: tau mobilises within 0.01-0.05 rad of the shear
+    reversal theta0). One panel left 1.4e-4 on the sinkage and 4.7e-4 on DP at s = -0.5;
+    at s = -0.3125, where theta0 lies 0.04 rad below theta_m, 1.5e-4 on DP from the
+    front interval. The graded panels (LAYER_PANELS) give 1e-8 or better. The first
+    assertion shows that each case has a thin layer."""
+    soil = Soil.from_bekker(n=1.0, k_c=0.0, k_phi=200000.0, c=0.0, phi=phi, K=K)
     wr = WongReece(soil, Wheel(radius=0.5, width=0.25))
-    fn = 0.5 * wr.max_load(-0.5)
-    sol, ref = wr.solve(-0.5, fn), wr.reference(-0.5, fn)
+    fn = 0.5 * wr.max_load(s)
+    sol, ref = wr.solve(s, fn), wr.reference(s, fn)
     th1 = ref["entry_angle"]
     p = wr.params
-    rho = 2.0  # 1 / (1 + s)
+    rho = 1.0 / (1.0 + s)
     th0 = k._shear_reversal(th1, 0.0, rho, math.sin(th1), math.cos(th1))
     layer = p[k.WR_K] / (p[k.WR_R] * abs(rho * math.cos(th0) - 1.0))
-    assert layer < 0.05 * th1  # the layer is thin against the contact (2-3 %)
+    assert layer < 0.05 * th1  # the layer is thin against the contact (1-4 %)
     for got, want in ((sol.sinkage, ref["sinkage"]), (sol.drawbar_pull, ref["drawbar_pull"]),
                       (sol.torque, ref["torque"])):
-        assert got == pytest.approx(want, rel=1e-9)
+        assert got == pytest.approx(want, rel=1e-8)
 
 
 def test_quadrature_at_reference_integrals() -> None:

@@ -119,9 +119,10 @@ WR_SIZE = len(WRPrm)  #: length of the array
 WR_NODES = 10
 #: Default exponent of the power map u -> u^q.
 WR_MAP_POWER = 3.0
-#: In skid, the side of the shear reversal theta0 is integrated in one panel when it is
+#: In skid, each side of the shear reversal theta0 is integrated in one panel when it is
 #: at most this many times the shear's layer there (K over the rate of |j|), else in
-#: panels graded away from theta0 (docs/wong-reece.md).
+#: panels graded away from theta0; the other interval likewise toward theta_m when the
+#: layer reaches it (docs/wong-reece.md).
 LAYER_PANELS = 16.0
 
 #: Loads at or below this [N] are out of contact (everything 0): a sinkage of about
@@ -356,6 +357,35 @@ def _panel(
 
 
 @jit
+def _graded(
+    sums: tuple[float, float, float, float, float, float], lo: float, hi: float,
+    toward_hi: bool, du: float, front: bool, us: NDArray[np.float64], ws: NDArray[np.float64],
+    th1: float, s1: float, c1: float, fk: float, rk: float, lam: float, q: float,
+    n: float, krn: float, c: float, t: float, K: float, R: float, rho: float, locked: bool,
+) -> tuple[float, float, float, float, float, float]:
+    """``sums`` plus the rule on ``[lo, hi]`` for one interval (front or rear): one panel
+    when the interval is at most :data:`LAYER_PANELS` times ``du`` (the shear's layer at
+    the end ``hi`` if ``toward_hi``, else at ``lo``), else panels 2 du, 4 du, ... wide
+    from that end, the last one to the other end (no sliver narrower than the panel
+    before it)."""
+    if hi - lo <= LAYER_PANELS * du:
+        return _panel(sums, lo, hi, front, not front, us, ws, th1, s1, c1, fk, rk, lam, q, n,
+                      krn, c, t, K, R, rho, locked)
+    w = 0.0
+    step = 2.0 * du
+    while w < hi - lo:
+        w1 = min(w + step, hi - lo)
+        if w1 > hi - lo - step:  # do not leave a sliver
+            w1 = hi - lo
+        a, b = (hi - w1, hi - w) if toward_hi else (lo + w, lo + w1)
+        sums = _panel(sums, a, b, front, not front, us, ws, th1, s1, c1, fk, rk, lam, q, n,
+                      krn, c, t, K, R, rho, locked)
+        w = w1
+        step *= 2.0
+    return sums
+
+
+@jit
 def wr_integrals(
     s: float, th1: float, p: NDArray[np.float64], us: NDArray[np.float64],
     ws: NDArray[np.float64],
@@ -411,19 +441,23 @@ def wr_integrals(
     # tau (C1 there, not C2) is integrated on both sides of it (u0 splits the interval).
     u0f = 2.0
     u0r = 2.0
-    du0 = 1.0  # the shear's layer at theta0, in u (graded panels when it is thin)
+    du0 = 1.0  # the shear's layer at theta0, in u of the interval holding theta0
+    dend = 1.0  # theta0's distance plus its layer, in u of the other interval at theta_m
     if not locked and rho * c1 < 1.0 and rho > 1.0:
         th0 = _shear_reversal(th1, -lam * th1, rho, s1, c1)
         if th0 > -lam * th1:
             # |j| grows from 0 at theta0 at the rate R |rho cos theta0 - 1| [m/rad]: tau
             # mobilises within K / that rate of theta0 on either side.
             dth = K / (R * abs(rho * math.cos(th0) - 1.0) + 1e-300)
-            if th0 >= kappa * th1:
+            thm = kappa * th1
+            if th0 >= thm:
                 u0f = ((1.0 - th0 / th1) / fk) ** (1.0 / q)
                 du0 = dth / (th1 * fk * q * u0f ** (q - 1.0) + 1e-300)
+                dend = (th0 - thm + dth) / (th1 * rk * q + 1e-300)
             else:
                 u0r = ((th0 / th1 + lam) / rk) ** (1.0 / q)
                 du0 = dth / (th1 * rk * q * u0r ** (q - 1.0) + 1e-300)
+                dend = (thm - th0 + dth) / (th1 * fk * q + 1e-300)
     if u0f > 1.0 and u0r > 1.0:  # one sigma per node for both intervals
         sums = _panel(_NO_SUMS, 0.0, 1.0, True, True, us, ws, th1, s1, c1, fk, rk, lam, q,
                       n, krn, c, t, K, R, rho, locked)
@@ -432,30 +466,17 @@ def wr_integrals(
         for part in range(4):
             front = part < 2
             u0 = u0f if front else u0r
-            if u0 > 1.0:
+            if u0 > 1.0:  # theta0 is in the other interval: grade toward theta_m (u = 1)
                 if part % 2 == 1:
                     continue
-                sums = _panel(sums, 0.0, 1.0, front, not front, us, ws, th1, s1, c1, fk,
-                              rk, lam, q, n, krn, c, t, K, R, rho, locked)
-                continue
-            lo, hi = (0.0, u0) if part % 2 == 0 else (u0, 1.0)
-            if hi - lo <= LAYER_PANELS * du0:  # the layer is resolved by one panel
-                sums = _panel(sums, lo, hi, front, not front, us, ws, th1, s1, c1, fk, rk,
-                              lam, q, n, krn, c, t, K, R, rho, locked)
-                continue
-            # A thin layer at u0 (a fine shear modulus under a deep, skidding wheel):
-            # panels of width 2 du0, 4 du0, ... away from u0, the last one to the end.
-            w = 0.0
-            step = 2.0 * du0
-            while w < hi - lo:
-                w1 = min(w + step, hi - lo)
-                if w1 > hi - lo - step:  # do not leave a sliver
-                    w1 = hi - lo
-                a, b = (hi - w1, hi - w) if part % 2 == 0 else (lo + w, lo + w1)
-                sums = _panel(sums, a, b, front, not front, us, ws, th1, s1, c1, fk, rk,
-                              lam, q, n, krn, c, t, K, R, rho, locked)
-                w = w1
-                step *= 2.0
+                sums = _graded(sums, 0.0, 1.0, True, dend, front, us, ws, th1, s1, c1, fk,
+                               rk, lam, q, n, krn, c, t, K, R, rho, locked)
+            elif part % 2 == 0:  # [0, u0]: grade toward u0
+                sums = _graded(sums, 0.0, u0, True, du0, front, us, ws, th1, s1, c1, fk,
+                               rk, lam, q, n, krn, c, t, K, R, rho, locked)
+            else:  # [u0, 1]: grade away from u0
+                sums = _graded(sums, u0, 1.0, False, du0, front, us, ws, th1, s1, c1, fk,
+                               rk, lam, q, n, krn, c, t, K, R, rho, locked)
     W, dW, H, Rs, T, Fy = sums
     Rb = R * p[WR_B] * th1
     W *= Rb
