@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from _strategies import soil_space, wheel_space
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from qprover.errors import ParameterError
@@ -68,6 +68,9 @@ def test_against_quad_reference(
 ) -> None:
     m = WongReece(soil, wheel, rear_ratio=lam)
     Fn = load * m.max_load(s)
+    # In deep skid on a cohesive soil under a small wheel, W at z = R can be negative
+    # (the shear's pull down outweighs the normal stress): no load to test there.
+    assume(Fn > 0.0)
     sol = m.solve(s, Fn)
     ref = m.reference(s, Fn)
     scale = shear_scale(m, sol)
