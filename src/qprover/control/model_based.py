@@ -44,7 +44,6 @@ from .period import (
     period_args,
     period_log,
     stack_period,
-    stack_period_pinv,
 )
 from .slip_servo import SlipPI
 from .stack import StackBase
@@ -58,12 +57,13 @@ _M_PSI = int(kernels.TrackingOut.M_PSI)
 #: The allocators whose answer the stack takes through ``allocate_into`` (the forces
 #: written into DP*, no result object): the exact types only, not subclasses.
 _CELL_ALLOCATORS = frozenset({allocation.SaturatedQP, allocation.SaturatedQPExact})
-#: The fused period's kernel of each allocator type it covers (exact types only).
-_PERIOD_KERNELS: dict[type, Any] = {
-    allocation.SaturatedQP: stack_period,
-    allocation.SaturatedQPExact: stack_period,
-    allocation.PseudoInverseAllocator: stack_period_pinv,
-    allocation.ClosedFormAllocator: stack_period_pinv,
+#: The allocator types the fused period covers (exact types only), and whether each
+#: allocates by the fixed pseudo-inverse (True) or the cells (False).
+_PERIOD_PINV: dict[type, bool] = {
+    allocation.SaturatedQP: False,
+    allocation.SaturatedQPExact: False,
+    allocation.PseudoInverseAllocator: True,
+    allocation.ClosedFormAllocator: True,
 }
 #: Placeholders for the fields of the other allocator kind in PeriodArgs.
 _NO_CONSTS = np.zeros(6)
@@ -126,7 +126,7 @@ class ModelBasedStack(StackBase):
     ----------
     fused_period : bool
         Run a period as one compiled call (:func:`~qprover.control.period.
-        stack_period`, ``stack_period_pinv``) when it can: a ``qp`` or ``qp-exact``
+        stack_period`) when it can: a ``qp`` or ``qp-exact``
         allocator whose cells answer, or ``pinv`` or ``closed-form`` on a finite
         request; a compiled reference; no slip schedule. The same kernels and the same
         numbers as the layered path (checked bit for bit by the tests); the allocation
@@ -266,7 +266,7 @@ class ModelBasedStack(StackBase):
         w = four(m.wheel_speeds, "wheel_speeds")
         alloc = self.allocator
         slow = self.low_speed_allocator
-        if self.fused_period and self.slip_schedule is None and type(alloc) in _PERIOD_KERNELS:
+        if self.fused_period and self.slip_schedule is None and type(alloc) in _PERIOD_PINV:
             period = self._period_for(alloc)
             if period is not None:
                 return self._fused_step(t, m, w, alloc, period)
@@ -288,11 +288,9 @@ class ModelBasedStack(StackBase):
             return period[3]
         if c is None or not FUSED_PERIOD:  # (no StructRef without the compiler)
             return None
-        tc = self.traction
         gains, out = self._tracking_args
         geo, prm, state = self._traction_args
-        kernel = _PERIOD_KERNELS[type(alloc)]
-        cells = kernel is stack_period
+        cells = not _PERIOD_PINV[type(alloc)]
         if cells:
             consts, cell, x = alloc.cell_workspace()
             rows, a_half = _NO_ROWS, self._a
@@ -308,9 +306,8 @@ class ModelBasedStack(StackBase):
             inv_h=inv_h, knots_s=knots_s, knots_ds=knots_ds,
             pi_prm=self.slip_servo.kernel_constants(), servo=self.slip_servo.state,
             clock=np.zeros(2, dtype=np.int64))
-        assert tc.state is state
-        entry = entry_point(kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
-                            False, 1, False, 0.0, self._dp_a, args)
+        entry = entry_point(stack_period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
+                            False, False, 1, False, 0.0, self._dp_a, args)
         log = entry_point(period_log, args, (0.0, 0.0, 0.0, 0.0), self._dp_a, 0)
         self._period = (alloc, c, consts_now, (entry, args, log, cells))
         return self._period[3]
@@ -329,7 +326,8 @@ class ModelBasedStack(StackBase):
         s_arc, scanned, code, visited, sat, capped, t_alloc = entry(
             t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate,
             bool(self.integrator_hold and self._saturated), proj.arc_position,
-            hot, walk, exhaustive, NO_LOW_SPEED if slow is None else self.low_speed, w, args)
+            not cells, hot, walk, exhaustive,
+            NO_LOW_SPEED if slow is None else self.low_speed, w, args)
         proj.arc_position = s_arc
         if scanned:
             proj.fallbacks += 1

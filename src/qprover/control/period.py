@@ -8,9 +8,9 @@ layer (:func:`~qprover.control.kernels.wheel_torques`). Each is one compiled ker
 the Python between them (the calls, the arguments, the flags) cost more than the
 kernels themselves. :func:`stack_period` calls the same three kernels in one call, so
 the arithmetic has one implementation and the fused form cannot drift from the
-layered one (``tests/test_stack_period.py`` checks the two paths bit for bit).
-:func:`stack_period_pinv` does the same for ``pinv`` and ``closed-form``, whose
-allocation is the compiled Eq. 19 (:func:`~qprover.allocation.cells.pinv_on_request`).
+layered one (``tests/test_stack_period.py`` checks the two paths bit for bit). With
+``pinv`` and ``closed-form`` the allocation is the compiled Eq. 19
+(:func:`~qprover.allocation.cells.pinv_on_request`) in place of the cells.
 
 The arguments that stay fixed for a run travel in one :class:`PeriodArgs` (a numba
 StructRef): passing an array to a compiled function costs about as much as a small
@@ -41,8 +41,7 @@ from ..compiled import jit, monotonic_s
 from .kernels import TrackingOut, stack_front, stack_log, wheel_torques
 
 __all__ = ["FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS", "PeriodArgs",
-           "period_args", "period_log", "stack_period",
-           "stack_period_pinv"]
+           "period_args", "period_log", "stack_period"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but
@@ -133,10 +132,10 @@ _V_REF = TrackingOut.V_REF
 @jit
 def stack_period(
     t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
-    hold: bool, s_proj: float, hot: bool, walk: int, exhaustive: bool, low_speed: float,
-    wheel_speeds: NDArray[np.float64], a: Any,
+    hold: bool, s_proj: float, pinv: bool, hot: bool, walk: int, exhaustive: bool,
+    low_speed: float, wheel_speeds: NDArray[np.float64], a: Any,
 ) -> tuple[float, bool, int, int, bool, bool, float]:
-    """One control period of the model-based stack on a cell allocator.
+    """One control period of the model-based stack.
 
     Parameters
     ----------
@@ -149,8 +148,13 @@ def stack_period(
         Hold the trajectory controller's integrators (the previous period saturated).
     s_proj : float
         The projector's arc position [m] before the period.
+    pinv : bool
+        The allocator is ``pinv`` or ``closed-form``: the compiled Eq. 19
+        (:func:`~qprover.allocation.cells.pinv_on_request` on ``a.rows``); else ``qp``
+        or ``qp-exact``: the cells (:func:`~qprover.allocation.cells.solve_on_cells`).
     hot, walk, exhaustive : bool, int, bool
-        How the allocator asks its cells (``CellAllocator.cell_walk``).
+        How the allocator asks its cells (``CellAllocator.cell_walk``; not read with
+        ``pinv``).
     low_speed : float
         The low-speed allocator's speed [m/s] (``-inf``: the stack has none).
     wheel_speeds : (4,) float64 array
@@ -162,21 +166,19 @@ def stack_period(
     -------
     (float, bool, int, int, bool, bool, float)
         The projector's new arc position [m] and whether it scanned (as
-        :func:`~qprover.control.kernels.stack_front`); the code (the cells' code, or
-        :data:`LOW_SPEED`) and the cells they visited; whether the allocation is
+        :func:`~qprover.control.kernels.stack_front`); the code and the cells visited
+        (:func:`_allocation`), or :data:`LOW_SPEED`; whether the allocation is
         saturated; whether the wheel layer capped a slip; the allocation's time [s]
-        (``0`` unless the cells answered). When the code is not positive, only the
-        first layer ran.
+        (``0`` unless it answered). When the code is not positive, only the first
+        layer ran.
     """
-    s_arc, scanned, slow = _front_layer(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj,
-                                        low_speed, wheel_speeds, a)
-    if slow:
+    s_arc, scanned = stack_front(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
+                                 a.profile, a.segs, a.knots, a.ends, a.gl, a.out,
+                                 wheel_speeds, a.geo, a.prm, a.traction)
+    if abs(mvx) < low_speed < a.out[_V_REF]:  # stalled while the reference moves
         return s_arc, scanned, LOW_SPEED, 0, False, False, 0.0
-    out = a.out
-    tr = a.traction
     t0 = monotonic_s(a.clock)
-    code, visited, sat = solve_on_cells(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3],
-                                        tr[4], a.consts, hot, walk, exhaustive, a.cell, a.x)
+    code, visited, sat = _allocation(pinv, hot, walk, exhaustive, a)
     if code <= NEEDS_SOLVER:
         return s_arc, scanned, code, visited, sat, False, 0.0
     t_alloc = monotonic_s(a.clock) - t0
@@ -184,47 +186,26 @@ def stack_period(
 
 
 @jit
-def stack_period_pinv(
-    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
-    hold: bool, s_proj: float, hot: bool, walk: int, exhaustive: bool, low_speed: float,
-    wheel_speeds: NDArray[np.float64], a: Any,
-) -> tuple[float, bool, int, int, bool, bool, float]:
-    """:func:`stack_period` with the fixed pseudo-inverse of ``pinv`` or ``closed-form``
-    (Eq. 19, :func:`~qprover.allocation.cells.pinv_on_request` on ``a.rows``) in place of
-    the cells; ``hot``, ``walk`` and ``exhaustive`` are not read.
+def _allocation(pinv: bool, hot: bool, walk: int, exhaustive: bool, a: Any
+                ) -> tuple[int, int, bool]:
+    """DP* of the request ``a.out`` into ``a.x``: ``(code, cells visited, saturated)``.
 
-    The code is 1 (answered) or 2 (answered, a wheel on or beyond a bound: saturated),
-    or :data:`~qprover.allocation.cells.NEEDS_SOLVER` when the request or its answer is
-    not finite (the stack then allocates layered, and falls back as that path does).
+    With ``pinv`` the code is 1 (answered) or 2 (answered, a wheel on or beyond a bound:
+    saturated), or :data:`~qprover.allocation.cells.NEEDS_SOLVER` when the request or its
+    answer is not finite (the stack then allocates layered, and falls back as that path
+    does); else the cells' code.
     """
-    s_arc, scanned, slow = _front_layer(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj,
-                                        low_speed, wheel_speeds, a)
-    if slow:
-        return s_arc, scanned, LOW_SPEED, 0, False, False, 0.0
     out = a.out
     tr = a.traction
-    x = a.x
-    t0 = monotonic_s(a.clock)
-    code = pinv_on_request(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3], tr[4], a.a,
-                           a.rows, x)
-    if code == BAD_REQUEST or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
-        return s_arc, scanned, NEEDS_SOLVER, 0, False, False, 0.0
-    t_alloc = monotonic_s(a.clock) - t0
-    return s_arc, scanned, code, 0, code == 2, _wheel_layer(a, wheel_speeds), t_alloc
-
-
-@jit
-def _front_layer(
-    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
-    hold: bool, s_proj: float, low_speed: float, wheel_speeds: NDArray[np.float64], a: Any,
-) -> tuple[float, bool, bool]:
-    """:func:`~qprover.control.kernels.stack_front` on ``a``; returns its arc position and
-    scan flag, and whether the low-speed allocator's condition holds (stalled while the
-    reference moves: ``|vx| < low_speed < v_ref``)."""
-    s_arc, scanned = stack_front(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
-                                 a.profile, a.segs, a.knots, a.ends, a.gl, a.out,
-                                 wheel_speeds, a.geo, a.prm, a.traction)
-    return s_arc, scanned, abs(mvx) < low_speed < a.out[_V_REF]
+    if pinv:
+        x = a.x
+        code = pinv_on_request(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3], tr[4],
+                               a.a, a.rows, x)
+        if code == BAD_REQUEST or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
+            return NEEDS_SOLVER, 0, False
+        return code, 0, code == 2
+    return solve_on_cells(out[_F_X] + 0.0, out[_M_PSI] + 0.0, tr[1], tr[3], tr[4],
+                          a.consts, hot, walk, exhaustive, a.cell, a.x)
 
 
 @jit
