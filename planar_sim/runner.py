@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 import qprover.control as control
 import qprover.trajectory as trajectory
-from qprover.compiled import entry_point, jit
+from qprover.compiled import entry_point
 from qprover.control.base import Controller, as_logged
 from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
@@ -49,12 +49,13 @@ from qprover.trajectory.base import Reference
 from qprover.validation import four
 from qprover.vehicle import VehicleParams
 
+from .compiled_loop import CompiledLoop, Phase, compiled_loop
+from .compiled_loop import log_io as log_io_kernel
 from .errors import SimulationError
 from .scenario import Scenario, ScenarioError, SoilSpec, scenario_to_toml
 from .sensors import Noise, SensorModel
 from .simulator import Simulator
 from .terrain import Polygon, Rectangle, SoilPatch, Terrain
-from .wheel_kernel import log_pose
 
 __all__ = [
     "ClosedLoop",
@@ -352,6 +353,9 @@ class ClosedLoop:
     reference: Reference  # the runner's own copy, for the log and the metrics
     steps_per_control: int
     criterion: StabilityCriterion = field(default_factory=StabilityCriterion)
+    #: Run the periods in the compiled loop where it applies (``planar_sim.
+    #: compiled_loop``: the same log to the last bit); False: every period in Python.
+    compiled_loop: bool = True
 
     def needs_warm_up(self) -> bool:
         """True until a loop of this kind has run in this process (kernels not loaded)."""
@@ -428,33 +432,62 @@ class ClosedLoop:
         # are filled after the loop (_reference_columns); the loop fills the rest.
         first = 1 + _N_REF_COLUMNS
         z4 = np.zeros(4)
-        log_io = entry_point(_log_io, z4, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z4, z4, 0)
+        log_io = entry_point(log_io_kernel, z4, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z4, z4, 0)
         tau_what = f"{self.stack} torques"
+        # The compiled loop (planar_sim.compiled_loop), made after the first period (which
+        # sizes the log and makes the stack's fused period); None: every period here.
+        fast: CompiledLoop | None = None
+        phase = Phase.PYTHON
         wall0 = time.perf_counter()
         try:
-            for k in range(n_ctrl):
+            while k < n_ctrl:
+                if fast is not None:
+                    assert buf is not None
+                    # up to the next period that reports progress (included), as below
+                    end = (n_ctrl if progress is None
+                           else min(n_ctrl, -(-k // report_every) * report_every + 1))
+                    k, phase = fast.run(k, min(end, k + _CHUNK), buf)
+                    written = k + 1 if phase is Phase.PLANT else k
+                    if phase is Phase.DONE:
+                        if progress is not None and (k - 1) % report_every == 0:
+                            progress((k - 1) * Tc, sc.duration_s)
+                        continue
                 t = k * Tc
-                m = sim.measure()
-                tau = ctrl.step(t, m)
-                if columns is None:
-                    columns = _columns(ctrl.LOG_FIELDS)
-                    buf = np.full((n_ctrl, len(columns)), np.nan)
-                assert buf is not None
-                r = buf[k]
-                # four: C-contiguous float64 (4,) arrays, as the kernel's entry takes them
-                # (it raises a named error for anything that is not four numbers)
-                ws = four(m.wheel_speeds, "measurement.wheel_speeds")
-                tau_a = four(tau, tau_what)
-                log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, ws, tau_a,
-                       first + 6 + nsim)
-                sim.log_into(r, first + 6)
-                ctrl.log_into(r, first + 14 + nsim)
-                written = k + 1
-                tau_t = tuple(tau_a.tolist())  # four floats: the plant's validation fast path
-                for _ in range(nsub):
+                steps = nsub
+                if phase is Phase.PLANT:  # logged; its next physics step diverges
+                    steps -= fast.steps_done  # type: ignore[union-attr]
+                    tau_t = tuple(ctrl.slip_servo.torque.tolist())  # type: ignore[attr-defined]
+                else:
+                    m = sim.measure()
+                    if phase is Phase.FRONT:
+                        tau = ctrl.finish_period(t, m, fast.code)  # type: ignore[attr-defined,union-attr]
+                    elif phase is Phase.TORQUES:
+                        tau = ctrl.slip_servo.torque.copy()  # type: ignore[attr-defined]
+                    else:
+                        tau = ctrl.step(t, m)
+                    if columns is None:
+                        columns = _columns(ctrl.LOG_FIELDS)
+                        buf = np.full((n_ctrl, len(columns)), np.nan)
+                    assert buf is not None
+                    r = buf[k]
+                    # four: C-contiguous float64 (4,) arrays, as the kernel's entry takes
+                    # them (it raises a named error for anything that is not four numbers)
+                    ws = four(m.wheel_speeds, "measurement.wheel_speeds")
+                    tau_a = four(tau, tau_what)
+                    log_io(r, first, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, ws, tau_a,
+                           first + 6 + nsim)
+                    sim.log_into(r, first + 6)
+                    ctrl.log_into(r, first + 14 + nsim)
+                    written = k + 1
+                    tau_t = tuple(tau_a.tolist())  # four floats: the plant's validation fast path
+                for _ in range(steps):
                     sim.step(tau_t)
                 if progress is not None and k % report_every == 0:
                     progress(t, sc.duration_s)
+                k += 1
+                phase = Phase.PYTHON
+                if fast is None and k == 1 and self.compiled_loop:
+                    fast = compiled_loop(sim, ctrl, nsub, Tc, first, nsim)
             k = n_ctrl
         except SimulationError as exc:
             error = f"simulation diverged at t = {sim.t:.4f} s: {exc}"
@@ -487,6 +520,8 @@ class ClosedLoop:
         return res
 
 
+#: Periods of one call of the compiled loop at the most (a Ctrl-C waits for the call).
+_CHUNK = 4096
 #: Control steps of the throwaway loop of :meth:`ClosedLoop.warm_up`.
 _WARM_STEPS = 20
 #: Kinds of loop already warmed up in this process (see :func:`_warm_key`).
@@ -497,22 +532,6 @@ def _warm_key(loop: ClosedLoop) -> tuple[Any, ...]:
     sc = loop.scenario
     return (loop.stack, sc.reference.path, bool(sc.terrain.patches),
             sc.controller.slip_gains == "loopshaped")
-
-
-@jit
-def _log_io(
-    row: NDArray[np.float64], start: int, x: float, y: float, psi: float, vx: float,
-    vy: float, yaw_rate: float, wheel_speeds: NDArray[np.float64],
-    torques: NDArray[np.float64], wheels: int,
-) -> None:
-    """The measurement's pose and velocities into ``row[start : start + 6]``, then its
-    wheel speeds [rad/s] and the torques [N m] into ``row[wheels : wheels + 8]`` (one
-    compiled call for the runner's direct log). Both arrays must hold four values
-    (``validation.four``): a kernel does not bounds-check."""
-    log_pose(row, start, x, y, psi, vx, vy, yaw_rate)
-    for i in range(4):
-        row[wheels + i] = wheel_speeds[i]
-        row[wheels + 4 + i] = torques[i]
 
 
 #: The reference columns, first in every log and filled after the loop.

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pymunk
@@ -51,7 +51,7 @@ from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, WongRee
 from qprover.validation import check_finite, check_instance, check_range
 from qprover.vehicle import VehicleParams
 
-from .body import BodyAccess, ChipmunkMemoryBody, open_body
+from .body import BodyAccess, ChipmunkMemoryBody, chipmunk_lib, open_body
 from .errors import SimulationError
 from .layout import WHEEL_MODELS, BodyPrm, WheelConst, WheelState
 from .options import (
@@ -79,6 +79,7 @@ from .wheel_set import RELAXATION_CODES, STICK_FACTOR, RelaxationLaw, WheelSet, 
 
 __all__ = [
     "LOAD_QUANTUM",
+    "PlantParts",
     "SanityLimits",
     "SimState",
     "Simulator",
@@ -89,6 +90,20 @@ __all__ = [
 LOAD_QUANTUM = 0.01
 
 _tuple_new = tuple.__new__  # builds a named tuple without its Python-level __new__
+#: The methods a host's compiled loop stands in for (Simulator.plant_parts).
+_LOOP_METHODS = frozenset({"step", "measure", "log_into"})
+
+
+class PlantParts(NamedTuple):
+    """:meth:`Simulator.plant_parts`: the sub-step's fixed arguments, the pymunk space's
+    address (an integer, for ``cpSpaceStep``), the sub-step h [s], the motor torque
+    limit [N m] and the wheel set (its ``st`` and ``st_n`` arrays)."""
+
+    sub: SubstepArgs
+    space: int
+    h: float
+    torque_limit: float
+    wheels: WheelSet
 
 
 # ---------------------------------------------------------------------------------------
@@ -408,6 +423,8 @@ class Simulator:
                 wheels_and_drive, self._fused_sub, 0.0, 0.0, 0.0, 1.0, 0.0,
                 (0.0, 0.0, 0.0, 0.0), ws.st, ws.st_n)
             self._read_frame = entry_point(read_body_frame, self._fused_sub)
+            _, ffi = chipmunk_lib()
+            self._space_address = int(ffi.cast("uintptr_t", self._space_ptr))
 
         self.reset()
 
@@ -629,6 +646,52 @@ class Simulator:
         self._ay = ay
         self._k += 1
         self._snapshot = None
+
+    # -- the host's compiled loop (planar_sim.compiled_loop) -------------------------
+
+    def plant_parts(self) -> PlantParts | None:
+        """What a compiled loop needs to step this plant itself, or None where it cannot.
+
+        It can with the memory body (``body_access_used == "memory"``, compiled), one
+        sub-step per step, a uniform soil, no load transfer, ideal sensors, and
+        :meth:`step`, :meth:`measure` and :meth:`log_into` not replaced on the instance
+        (a wrapper that must see each call): then a
+        step is :func:`~planar_sim.substep.wheels_and_drive`, ``cpSpaceStep`` and
+        :func:`~planar_sim.substep.read_body_frame`, and a measurement is the body's
+        state. Between its calls the loop hands the state back with
+        :meth:`commit_state`.
+        """
+        sub = self._fused_sub
+        if (sub is None or self.substeps != 1 or not self._uniform or self.load_transfer
+                or not self._ideal_sensors
+                or not _LOOP_METHODS.isdisjoint(vars(self))):  # a wrapper must see each call
+            return None
+        return PlantParts(sub, self._space_address, self._h, self._tau_max, self._wheels)
+
+    def read_state_into(self, f: NDArray[np.float64]) -> None:
+        """The body's state into ``f[0:10]``: X, Y [m], psi [rad], u, w [m/s], r
+        [rad/s] (as :meth:`measure` reports them), cos psi, sin psi, and the last
+        sub-step's body-frame acceleration a_x, a_y [m/s^2]."""
+        f[0:6] = self._bs
+        f[6:8] = self._cs
+        f[8] = self._ax
+        f[9] = self._ay
+
+    def commit_state(self, f: NDArray[np.float64], substeps: int, swapped: bool) -> None:
+        """Take back the state a compiled loop left in ``f`` (:meth:`read_state_into`'s
+        layout) after ``substeps`` sub-steps; ``swapped``: the wheel set's state and its
+        scratch ended swapped."""
+        if substeps:
+            X, Y, psi, u, w, r, c, sn, ax, ay = f[0:10].tolist()
+            self._bs = (X, Y, psi, u, w, r)
+            self._cs = (c, sn)
+            self._ax = ax
+            self._ay = ay
+            self._k += substeps
+            self._snapshot = None
+        if swapped:
+            ws = self._wheels
+            ws.st, ws.st_n = ws.st_n, ws.st
 
     def _problem(
         self, bad: int, u: float, w: float, r: float, ax: float, ay: float, MZ: float

@@ -122,6 +122,12 @@ class CellAllocator:
         :func:`~qprover.allocation.cells.solve_on_cells` returns them); each subclass
         keeps its own counters."""
 
+    def count_cell_answers(self, answers: dict[int, int], enumerated: int) -> None:
+        """Count many answers of the cells at once: ``answers`` maps each code to its
+        number of answers, ``enumerated`` is how many of them needed the enumeration
+        (``visited < 0``); the same counts as :meth:`count_cell_answer` once per answer
+        (for a fused loop that runs many periods in one call)."""
+
     def _without_cells(self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
                        lower: NDArray[np.float64], upper: NDArray[np.float64],
                        t0: float) -> AllocationResult:

@@ -167,3 +167,7 @@ class SaturatedQPExact(CellAllocator):
         enumeration (``visited < 0``)."""
         if visited < 0:
             self.exhaustive_calls += 1
+
+    def count_cell_answers(self, answers: dict[int, int], enumerated: int) -> None:
+        """:meth:`CellAllocator.count_cell_answers`: the enumerated ones."""
+        self.exhaustive_calls += enumerated

@@ -179,6 +179,15 @@ class SaturatedQP(CellAllocator):
         else:
             self.interior += 1
 
+    def count_cell_answers(self, answers: dict[int, int], enumerated: int) -> None:
+        """:meth:`CellAllocator.count_cell_answers`: the calls, those answered by the
+        hot start and the others (the interior shortcut)."""
+        n = sum(answers.values())
+        hot = answers.get(HOT_CELL_ANSWERED, 0)
+        self.calls += n
+        self.hot_starts += hot
+        self.interior += n - hot
+
     def _without_cells(self, f_x: float, m_psi: float, lateral: NDArray[np.float64],
                        lower: NDArray[np.float64], upper: NDArray[np.float64],
                        t0: float) -> AllocationResult:

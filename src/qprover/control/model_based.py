@@ -20,7 +20,7 @@ counts it in :attr:`StackBase.fallback_count` and flags
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,7 +50,7 @@ from .stack import StackBase
 from .tracking import TrackingGains
 from .traction import DEFAULT_SLIP_CAP, TractionControl
 
-__all__ = ["ModelBasedStack"]
+__all__ = ["LoopPlan", "ModelBasedStack"]
 
 _F_X = int(kernels.TrackingOut.F_X)
 _M_PSI = int(kernels.TrackingOut.M_PSI)
@@ -65,11 +65,30 @@ _PERIOD_PINV: dict[type, bool] = {
     allocation.PseudoInverseAllocator: True,
     allocation.ClosedFormAllocator: True,
 }
+#: The methods a host's compiled loop stands in for: replaced on an instance, no loop.
+_LOOP_METHODS = frozenset({"step", "log_into"})
 #: Placeholders for the fields of the other allocator kind in PeriodArgs.
 _NO_CONSTS = np.zeros(6)
 _NO_CELL = np.zeros(4, dtype=np.int64)
 _NO_ROWS = np.zeros((4, 2))
 _NO_WALK = (False, 0, False)
+
+
+class LoopPlan(NamedTuple):
+    """:meth:`ModelBasedStack.loop_plan`: :func:`~qprover.control.period.stack_period`'s
+    fixed arguments (``args`` to ``low_speed``), the stack's ``integrator_hold``, its
+    "saturated" flag and fallback count now, and the projector's arc position [m]."""
+
+    args: Any
+    pinv: bool
+    hot: bool
+    walk: int
+    exhaustive: bool
+    low_speed: float
+    hold: bool
+    saturated: bool
+    fallbacks: int
+    s_proj: float
 
 
 class ModelBasedStack(StackBase):
@@ -335,17 +354,105 @@ class ModelBasedStack(StackBase):
             if cells:
                 alloc.count_cell_answer(code, visited)
             self.fused_periods += 1
-            self._saturated = sat or capped
-            self._status = "solved"
-            self._fallback = False
-            self._alloc_time = t_alloc
-            self.traction.capped = capped
-            self._t = t
+            self._fused_flags(t, sat or capped, capped, t_alloc)
             return servo.torque.copy()
+        return self._finish_layered(t, m, w, code)
+
+    def _fused_flags(self, t: float, saturated: bool, capped: bool, alloc_time: float) -> None:
+        """The stack's flags after a fused period at time t [s]."""
+        self._saturated = saturated
+        self._status = "solved"
+        self._fallback = False
+        self._alloc_time = alloc_time
+        self.traction.capped = capped
+        self._t = t
+
+    def _finish_layered(self, t: float, m: Measurement, w: NDArray[np.float64], code: int
+                        ) -> NDArray[np.float64]:
+        """A fused period that stopped after its first layer (``code``, not positive),
+        finished in the Python layers: the allocation, then the wheel layer."""
+        alloc = self.low_speed_allocator if code == LOW_SPEED else self.allocator
         out = self._tracking_args[1]
-        self._allocate(slow if code == LOW_SPEED else alloc, float(out[_F_X]),
-                       float(out[_M_PSI]))
+        self._allocate(alloc, float(out[_F_X]), float(out[_M_PSI]))
         return self._wheel_layer(t, m, w)
+
+    # A host's own compiled loop over many periods (planar_sim.compiled_loop).
+
+    def loop_plan(self) -> LoopPlan | None:
+        """The arguments with which a host's compiled loop can run this stack's periods
+        itself (:func:`~qprover.control.period.stack_period` per period), or None when
+        it cannot: a subclass that changes :meth:`step`, a :meth:`step` or
+        :meth:`log_into` replaced on the instance (a wrapper that must see each period),
+        a fused period turned off or not available (see :attr:`fused_period`), or a slip
+        schedule.
+
+        Between its calls the loop hands back what the periods changed with
+        :meth:`record_loop`, and finishes a period that stopped after the first layer
+        with :meth:`finish_period`.
+        """
+        if (type(self).step is not ModelBasedStack.step or not self.fused_period
+                or self.slip_schedule is not None
+                or not _LOOP_METHODS.isdisjoint(vars(self))):  # step or log replaced
+            return None
+        alloc: Any = self.allocator
+        if type(alloc) not in _PERIOD_PINV:
+            return None
+        period = self._period_for(alloc)
+        if period is None:
+            return None
+        _, args, _, cells = period
+        hot, walk, exhaustive = alloc.cell_walk() if cells else _NO_WALK
+        self.slip_servo.kernel_constants()  # the gains, as each period refreshes them
+        slow = self.low_speed_allocator
+        return LoopPlan(
+            args=args, pinv=not cells, hot=hot, walk=walk, exhaustive=exhaustive,
+            low_speed=NO_LOW_SPEED if slow is None else self.low_speed,
+            hold=self.integrator_hold, saturated=self._saturated,
+            fallbacks=self.fallback_count,
+            s_proj=self.reference.projector.arc_position)  # type: ignore[attr-defined]
+
+    def record_loop(self, *, s_proj: float, scanned: int, periods: int,
+                    answers: dict[int, int], enumerated: int, t: float, saturated: bool,
+                    capped: bool, alloc_time: float) -> None:
+        """What a host's compiled loop did to this stack, handed back after a call.
+
+        Parameters
+        ----------
+        s_proj : float
+            The projector's arc position [m] after the call.
+        scanned : int
+            Periods whose projection fell back to a scan.
+        periods : int
+            Periods the loop ran whole (they count as fused periods).
+        answers : dict of int to int
+            The cells' answers by code (``solve_on_cells``), for the allocator's counters.
+        enumerated : int
+            Of those, the answers that needed the enumeration.
+        t : float
+            Time [s] of the last period run whole.
+        saturated, capped : bool
+            That period's flags.
+        alloc_time : float
+            That period's allocation time [s].
+        """
+        proj = self.reference.projector  # type: ignore[attr-defined]
+        proj.arc_position = s_proj
+        proj.fallbacks += scanned
+        if periods <= 0:
+            return
+        alloc: Any = self.allocator
+        if not _PERIOD_PINV[type(alloc)]:
+            alloc.count_cell_answers(answers, enumerated)
+        self.fused_periods += periods
+        self._fused_flags(t, saturated, capped, alloc_time)
+
+    def finish_period(self, t: float, measurement: Measurement, code: int
+                      ) -> NDArray[np.float64]:
+        """Finish in the Python layers the period at time t [s] that a host's compiled
+        loop stopped after its first layer (``stack_period``'s ``code``, not positive);
+        return its torques [N m], as :meth:`step` would."""
+        return self._finish_layered(t, measurement,
+                                    four(measurement.wheel_speeds, "wheel_speeds"), code)
 
     # The three layers of a control period, shared with the stacks built on this one
     # (control.predictive).

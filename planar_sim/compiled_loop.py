@@ -1,0 +1,333 @@
+"""The closed loop's control periods in one compiled call: the runner's hot path.
+
+:meth:`~planar_sim.runner.ClosedLoop.run` runs a control period as calls from Python:
+the measurement, the stack's period (for a model-based stack one compiled call,
+:func:`qprover.control.period.stack_period`), three log writes and the plant's step
+(two compiled calls around pymunk's ``cpSpaceStep``, :mod:`planar_sim.substep`). Each
+call is a kernel; the Python around them costs as much as the kernels do.
+:func:`run_periods` runs many periods in one call: the same kernels, in the same order,
+on the same arrays, so a run's log is the same to the last bit as the Python loop's
+(``tests/test_compiled_loop.py``).
+
+It covers the case that costs the most and varies the least, and hands everything
+else back to the Python loop:
+
+* the plant: the memory body with one sub-step per physics step, a uniform soil and
+  no load transfer (:meth:`Simulator.plant_parts <planar_sim.simulator.Simulator.plant_parts>`),
+  and ideal sensors;
+* the stack: a :class:`~qprover.control.model_based.ModelBasedStack` whose periods are
+  fused (:meth:`~qprover.control.model_based.ModelBasedStack.loop_plan`);
+* a period stops the call, at a named point (:class:`Phase`), when the stack's
+  allocation has no compiled answer (OSQP, the low-speed allocator, a request that is
+  not finite), when the torques are not finite (the plant then refuses them), or when
+  the plant's step would diverge (the Python step then raises the named error). The
+  Python loop finishes that period from that point and the call resumes at the next.
+
+``cpSpaceStep`` is bound by name (:func:`llvmlite.binding.add_symbol`, at import), so
+the kernel caches on disk like the others.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import llvmlite.binding as llvm
+import numba
+import numpy as np
+from numba.core import types
+from numpy.typing import NDArray
+
+from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED, NEEDS_SOLVER
+from qprover.compiled import jit
+from qprover.control.kernels import SERVO_ROWS
+from qprover.control.period import period_log, stack_period
+
+from .body import chipmunk_lib
+from .substep import read_body_frame, wheels_and_drive
+from .wheel_kernel import log_pose, plant_log
+
+__all__ = ["COMPILED_LOOP", "CompiledLoop", "Count", "Phase", "State", "compiled_loop",
+           "log_io", "run_periods"]
+
+
+class Phase(enum.IntEnum):
+    """Where :func:`run_periods` stopped (``Count.PHASE``), for the period ``k`` it
+    returns."""
+
+    #: Every period of the call ran; ``k`` is the first not run.
+    DONE = 0
+    #: Period ``k`` ran the stack's first layer only (``stack_period``'s code is not
+    #: positive, ``Count.CODE``): the stack finishes it, then the log and the plant.
+    FRONT = 1
+    #: Period ``k``'s controller ran, but its torques are not finite: neither logged
+    #: nor stepped.
+    TORQUES = 2
+    #: Period ``k`` is logged and ``Count.STEPS_DONE`` of its physics steps ran; the
+    #: next one would diverge (nothing of it was committed).
+    PLANT = 3
+    #: Period ``k`` has not begun (the stack cannot fuse its periods now): the Python
+    #: loop runs it whole.
+    PYTHON = 4
+
+
+class Count(enum.IntEnum):
+    """The rows of :func:`run_periods`' int64 block (counts since the call began, then
+    where it stopped)."""
+
+    SUBSTEPS = 0  #: physics sub-steps committed
+    SWAPPED = 1  #: 1 when the wheel state and its scratch end swapped
+    SCANNED = 2  #: periods whose projection fell back to a scan
+    FUSED = 3  #: periods the stack ran whole (its fused periods)
+    HOT = 4  #: cell answers by the hot start's cell
+    FREE = 5  #: cell answers by another cell
+    ENUMERATED = 6  #: cell answers that needed the enumeration
+    PHASE = 7  #: the :class:`Phase`
+    CODE = 8  #: ``stack_period``'s code at :attr:`Phase.FRONT`
+    STEPS_DONE = 9  #: physics steps of period k done at :attr:`Phase.PLANT`
+
+
+class State(enum.IntEnum):
+    """The rows of :func:`run_periods`' float64 block, read at the call's start and
+    written as the periods run."""
+
+    X = 0  #: position of G, world frame [m]
+    Y = 1
+    PSI = 2  #: heading [rad]
+    U = 3  #: velocity of G in the body frame [m/s]
+    W = 4
+    R = 5  #: yaw rate [rad/s]
+    COS = 6  #: cos psi
+    SIN = 7  #: sin psi
+    AX = 8  #: body-frame acceleration of G over the last sub-step [m/s^2]
+    AY = 9
+    S_PROJ = 10  #: the projector's arc position [m]
+    SATURATED = 11  #: the last period's "saturated" flag (1.0 or 0.0)
+    CAPPED = 12  #: the last period's "slip capped" flag
+    ALLOC_TIME = 13  #: the last period's allocation time [s]
+
+
+_TORQUE = SERVO_ROWS.index("torque")
+# The layouts' rows as plain ints (a kernel's globals are compile-time constants).
+_SUBSTEPS, _SWAPPED, _SCANNED, _FUSED, _HOT, _FREE, _ENUMERATED, _PHASE, _CODE, _STEPS = (
+    int(m) for m in Count)
+(_X, _Y, _PSI, _U, _W, _R, _COS, _SIN, _AX, _AY, _S_PROJ, _SAT, _CAPPED,
+ _ALLOC_TIME) = (int(m) for m in State)
+_FRONT = int(Phase.FRONT)
+_TORQUES = int(Phase.TORQUES)
+_PLANT = int(Phase.PLANT)
+_DONE = int(Phase.DONE)
+
+
+def _bind_space_step() -> bool:
+    """Register ``cpSpaceStep``'s address under its name for the JIT (False when
+    pymunk's cffi ``lib`` lacks it: no compiled loop)."""
+    lib, ffi = chipmunk_lib()
+    if lib is None:
+        return False
+    llvm.add_symbol("cpSpaceStep", int(ffi.cast("uintptr_t", ffi.addressof(lib, "cpSpaceStep"))))
+    return True
+
+
+#: Whether the runner takes the compiled loop where it applies: not under
+#: ``NUMBA_DISABLE_JIT`` (its StructRef arguments need the compiler), and only with a
+#: pymunk whose cffi ``lib`` has ``cpSpaceStep``.
+COMPILED_LOOP = not getattr(numba.config, "DISABLE_JIT", False) and _bind_space_step()
+
+#: Chipmunk's ``void cpSpaceStep(cpSpace *space, cpFloat dt)``, the pointer as an integer.
+_space_step: Any = types.ExternalFunction("cpSpaceStep", types.void(types.intp, types.float64))
+
+
+@jit
+def log_io(
+    row: NDArray[np.float64], start: int, x: float, y: float, psi: float, vx: float,
+    vy: float, yaw_rate: float, wheel_speeds: NDArray[np.float64],
+    torques: NDArray[np.float64], wheels: int,
+) -> None:
+    """The measurement's pose and velocities into ``row[start : start + 6]``, then its
+    wheel speeds [rad/s] and the torques [N m] into ``row[wheels : wheels + 8]`` (the
+    runner's own log columns). Both arrays must hold four values
+    (``validation.four``): a kernel does not bounds-check."""
+    log_pose(row, start, x, y, psi, vx, vy, yaw_rate)
+    for i in range(4):
+        row[wheels + i] = wheel_speeds[i]
+        row[wheels + 4 + i] = torques[i]
+
+
+@jit
+def _store_body(f: NDArray[np.float64], values: tuple[float, ...]) -> None:
+    """The body's state after a sub-step into ``f[0:10]`` (:class:`State`'s order)."""
+    for i in range(10):
+        f[i] = values[i]
+
+
+@jit
+def run_periods(
+    k0: int, k1: int, Tc: float, nsub: int, h: float, torque_limit: float, sub: Any,
+    st: NDArray[np.float64], st_n: NDArray[np.float64], space: int, pa: Any, pinv: bool,
+    hot: bool, walk: int, exhaustive: bool, low_speed: float, hold: bool, fallbacks: float,
+    buf: NDArray[np.float64], first: int, nsim: int, ws: NDArray[np.float64],
+    f: NDArray[np.float64], c: NDArray[np.int64],
+) -> int:
+    """Control periods ``k0 .. k1 - 1`` of the closed loop; returns the period it
+    stopped at (``k1`` when all ran, :attr:`Phase.DONE`).
+
+    Per period k, at t = k Tc [s], as the runner's Python loop does it: the ideal
+    measurement (the body's state ``f`` and the wheel speeds ``st[0]``, copied into
+    ``ws``); :func:`~qprover.control.period.stack_period` on the stack's arguments
+    ``pa``; the log row ``buf[k]`` (:func:`log_io`, the plant's
+    :func:`~planar_sim.wheel_kernel.plant_log` at ``first + 6``, the stack's
+    :func:`~qprover.control.period.period_log` at ``first + 14 + nsim``); the torques
+    saturated at ``+-torque_limit`` [N m] and ``nsub`` physics steps of h [s]
+    (:func:`~planar_sim.substep.wheels_and_drive`, ``cpSpaceStep`` on the space at
+    address ``space``, :func:`~planar_sim.substep.read_body_frame`).
+
+    ``pinv`` .. ``low_speed`` are ``stack_period``'s, ``hold`` the stack's
+    ``integrator_hold``, ``fallbacks`` its fallback count (logged). ``f`` (:class:`State`)
+    carries the body's state, the projector's arc position and the last period's flags
+    in and out; ``c`` (:class:`Count`, zero at the call) receives the counts and where
+    the call stopped. The wheel state ``st`` and its scratch ``st_n`` swap at each
+    committed sub-step (``Count.SWAPPED`` says how they end).
+    """
+    X, Y, psi, u, w, r, cs, sn = f[_X], f[_Y], f[_PSI], f[_U], f[_W], f[_R], f[_COS], f[_SIN]
+    s_proj = f[_S_PROJ]
+    saturated = f[_SAT] > 0.5
+    cur = st
+    nxt = st_n
+    swapped = 0
+    tau = pa.servo[_TORQUE]
+    lim = torque_limit
+    for k in range(k0, k1):
+        t = k * Tc
+        for i in range(4):
+            ws[i] = cur[0, i]
+        s_arc, scanned, code, visited, sat, capped, t_alloc = stack_period(
+            t, X, Y, psi, u, w, r, hold and saturated, s_proj, pinv, hot, walk, exhaustive,
+            low_speed, ws, pa)
+        s_proj = s_arc
+        f[_S_PROJ] = s_arc
+        if scanned:
+            c[_SCANNED] += 1
+        if code <= NEEDS_SOLVER:
+            c[_PHASE] = _FRONT
+            c[_CODE] = code
+            c[_SWAPPED] = swapped
+            return k
+        if not pinv:
+            if code == HOT_CELL_ANSWERED:
+                c[_HOT] += 1
+            else:
+                c[_FREE] += 1
+            if visited < 0:
+                c[_ENUMERATED] += 1
+        c[_FUSED] += 1
+        saturated = sat or capped
+        f[_SAT] = 1.0 if saturated else 0.0
+        f[_CAPPED] = 1.0 if capped else 0.0
+        f[_ALLOC_TIME] = t_alloc
+        g0 = tau[0]
+        g1 = tau[1]
+        g2 = tau[2]
+        g3 = tau[3]
+        if not math.isfinite(g0 + g1 + g2 + g3):
+            c[_PHASE] = _TORQUES
+            c[_SWAPPED] = swapped
+            return k
+        row = buf[k]
+        log_io(row, first, X, Y, psi, u, w, r, ws, tau, first + 6 + nsim)
+        plant_log(cur, sub.geo, sub.prm, X, Y, psi, u, w, r, row, first + 6)
+        period_log(pa, (f[_SAT], 0.0, fallbacks, t_alloc), row, first + 14 + nsim)
+        gam = (lim if g0 > lim else (-lim if g0 < -lim else g0),
+               lim if g1 > lim else (-lim if g1 < -lim else g1),
+               lim if g2 > lim else (-lim if g2 < -lim else g2),
+               lim if g3 > lim else (-lim if g3 < -lim else g3))
+        for j in range(nsub):
+            _, ax, ay, bad = wheels_and_drive(sub, u, w, r, cs, sn, gam, cur, nxt)
+            if bad >= 0:
+                c[_PHASE] = _PLANT
+                c[_STEPS] = j
+                c[_SWAPPED] = swapped
+                return k
+            _space_step(space, h)
+            (X, Y, psi, u, w, r), (cs, sn) = read_body_frame(sub)
+            tmp = cur
+            cur = nxt
+            nxt = tmp
+            swapped ^= 1
+            c[_SUBSTEPS] += 1
+            _store_body(f, (X, Y, psi, u, w, r, cs, sn, ax, ay))
+    c[_PHASE] = _DONE
+    c[_SWAPPED] = swapped
+    return k1
+
+
+@dataclass
+class CompiledLoop:
+    """:func:`run_periods` bound to one simulator and one stack (see
+    :func:`compiled_loop`): it gathers their arguments before a call and hands the
+    state back to them after it, so that between calls both are as the Python loop
+    leaves them."""
+
+    sim: Any
+    ctrl: Any
+    nsub: int
+    Tc: float
+    first: int
+    nsim: int
+
+    def __post_init__(self) -> None:
+        self._f = np.zeros(len(State))
+        self._c = np.zeros(len(Count), dtype=np.int64)
+        self._ws = np.zeros(4)
+        #: ``stack_period``'s code at the last call's :attr:`Phase.FRONT` period.
+        self.code = 0
+        #: The physics steps of the last call's :attr:`Phase.PLANT` period that ran.
+        self.steps_done = 0
+
+    def run(self, k0: int, k1: int, buf: NDArray[np.float64]) -> tuple[int, Phase]:
+        """Run periods ``k0 .. k1 - 1`` into the log ``buf``; return the period it
+        stopped at and the :class:`Phase` of that period (``(k1, DONE)`` when all ran)."""
+        plan = self.ctrl.loop_plan()
+        parts = self.sim.plant_parts()
+        if plan is None or parts is None:  # not now: this period in Python
+            return k0, Phase.PYTHON
+        f = self._f
+        c = self._c
+        c[:] = 0
+        self.sim.read_state_into(f)
+        f[State.S_PROJ] = plan.s_proj
+        f[State.SATURATED] = 1.0 if plan.saturated else 0.0
+        ws = parts.wheels
+        k = run_periods(k0, k1, self.Tc, self.nsub, parts.h, parts.torque_limit, parts.sub,
+                        ws.st, ws.st_n, parts.space, plan.args, plan.pinv, plan.hot, plan.walk,
+                        plan.exhaustive, plan.low_speed, plan.hold, float(plan.fallbacks),
+                        buf, self.first, self.nsim, self._ws, f, c)
+        self.sim.commit_state(f, int(c[Count.SUBSTEPS]), bool(c[Count.SWAPPED]))
+        phase = Phase(int(c[Count.PHASE]))
+        self.code = int(c[Count.CODE])
+        self.steps_done = int(c[Count.STEPS_DONE])
+        # the last period whose controller ran in the call (at FRONT the stack's own
+        # finish of period k sets its time)
+        last = k if phase in (Phase.TORQUES, Phase.PLANT) else k - 1
+        self.ctrl.record_loop(
+            s_proj=float(f[State.S_PROJ]), scanned=int(c[Count.SCANNED]),
+            periods=int(c[Count.FUSED]),
+            answers={HOT_CELL_ANSWERED: int(c[Count.HOT]), FREE_CELL_ANSWERED: int(c[Count.FREE])},
+            enumerated=int(c[Count.ENUMERATED]), t=last * self.Tc,
+            saturated=bool(f[State.SATURATED] > 0.5), capped=bool(f[State.CAPPED] > 0.5),
+            alloc_time=float(f[State.ALLOC_TIME]))
+        return k, phase
+
+
+def compiled_loop(sim: Any, ctrl: Any, nsub: int, Tc: float, first: int,
+                  nsim: int) -> CompiledLoop | None:
+    """A :class:`CompiledLoop` for this simulator and stack, or None where it does not
+    apply (see the module docstring): the runner then runs every period in Python."""
+    if not COMPILED_LOOP or sim.plant_parts() is None:
+        return None
+    loop_plan = getattr(ctrl, "loop_plan", None)
+    if not callable(loop_plan) or loop_plan() is None:
+        return None
+    return CompiledLoop(sim, ctrl, nsub, Tc, first, nsim)

@@ -1,0 +1,259 @@
+"""The runner's compiled loop (planar_sim.compiled_loop) against the Python loop: the
+same log bit for bit, the same counters and flags, each hand-back point taken, and the
+cases it must leave to the Python loop."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+import planar_sim.runner as runner
+from planar_sim.compiled_loop import COMPILED_LOOP, CompiledLoop, Phase
+from planar_sim.options import SanityLimits
+from planar_sim.runner import ClosedLoop, RunResult, build_closed_loop
+from planar_sim.scenario import apply_overrides, builtin_text, load_scenario, parse_scenario
+from planar_sim.simulator import Simulator
+from qprover.errors import ParameterError
+
+pytestmark = pytest.mark.skipif(not COMPILED_LOOP, reason="no compiled loop here "
+                                "(NUMBA_DISABLE_JIT or a pymunk without cpSpaceStep)")
+
+
+@pytest.fixture
+def phases(monkeypatch: pytest.MonkeyPatch) -> list[Phase]:
+    """The phases the compiled loop's calls return, in order (the loop ran when any)."""
+    seen: list[Phase] = []
+    real = CompiledLoop.run
+
+    def run(self: CompiledLoop, k0: int, k1: int, buf: Any) -> tuple[int, Phase]:
+        k, phase = real(self, k0, k1, buf)
+        seen.append(phase)
+        return k, phase
+
+    monkeypatch.setattr(CompiledLoop, "run", run)
+    return seen
+
+
+def _scenario(name: str, *sets: str) -> Any:
+    return parse_scenario(apply_overrides(__import__("tomllib").loads(builtin_text(name)),
+                                          list(sets), "<t>"))
+
+
+def _state(loop: ClosedLoop) -> dict[str, Any]:
+    """Everything of the stack and the plant that the loop hands back, after a run."""
+    ctrl: Any = loop.controller
+    sim = loop.simulator
+    out: dict[str, Any] = {
+        "fused_periods": ctrl.fused_periods, "fallback_count": ctrl.fallback_count,
+        "projector": (ctrl.reference.projector.arc_position,
+                      ctrl.reference.projector.fallbacks),
+        "diagnostics": {k: np.asarray(v).tolist() for k, v in ctrl.diagnostics.items()
+                        if "time" not in k},
+        "t_sim": sim.t, "state": sim.state, "accel": (sim._ax, sim._ay),
+    }
+    for role in ("allocator", "low_speed_allocator"):
+        alloc = getattr(ctrl, role)
+        for name in ("calls", "hot_starts", "interior", "fallbacks", "exhaustive_calls"):
+            if alloc is not None and hasattr(alloc, name):
+                out[f"{role}.{name}"] = getattr(alloc, name)
+    return out
+
+
+def _run(loop: ClosedLoop, compiled: bool) -> tuple[RunResult, dict[str, Any]]:
+    loop.compiled_loop = compiled
+    res = loop.run(warm_up=False)
+    return res, _state(loop)
+
+
+def _same(a: tuple[RunResult, dict[str, Any]], b: tuple[RunResult, dict[str, Any]]) -> None:
+    ra, rb = a[0], b[0]
+    assert ra.columns == rb.columns
+    keep = [i for i, c in enumerate(ra.columns) if not c.endswith("_time_s")]  # wall clocks
+    np.testing.assert_array_equal(ra.data[:, keep], rb.data[:, keep])
+    ma = {k: v for k, v in ra.metrics.to_dict().items() if "time" not in k and "realtime" not in k}
+    mb = {k: v for k, v in rb.metrics.to_dict().items() if "time" not in k and "realtime" not in k}
+    assert ma == mb
+    assert ra.error == rb.error
+    assert a[1] == b[1]
+
+
+@pytest.mark.parametrize("stack", ["model-based/qp", "model-based/qp-exact",
+                                   "model-based/pinv", "model-based/closed-form"])
+def test_compiled_loop_is_the_python_loop_bit_for_bit(stack: str, phases: list[Phase]) -> None:
+    """The paper's bend: the log, the metrics, the counters and the plant's final state
+    the same; with qp the periods that reach OSQP leave the loop (Phase.FRONT) and come
+    back."""
+    sc = load_scenario("paper-right-bend")
+    compiled = _run(build_closed_loop(sc, stack), True)
+    n_calls = len(phases)
+    python = _run(build_closed_loop(sc, stack), False)
+    assert len(phases) == n_calls  # the Python loop made no call
+    _same(compiled, python)
+    assert compiled[1]["fused_periods"] > 0.9 * len(compiled[0].data)
+    assert phases[-1] is Phase.DONE
+    assert (Phase.FRONT in phases) == (stack == "model-based/qp")  # OSQP's periods
+    if stack == "model-based/qp":
+        st = compiled[1]
+        assert st["allocator.calls"] > st["allocator.hot_starts"] + st["allocator.interior"]
+
+
+def test_compiled_loop_runs_the_periods_in_one_call() -> None:
+    """Without OSQP periods (pinv) the stack's step runs from Python once, in the first
+    period; every other period runs in the compiled loop, fused."""
+    loop = build_closed_loop(load_scenario("paper-right-bend"), "model-based/pinv")
+    ctrl: Any = loop.controller
+    cls = type(ctrl)
+    calls = {"n": 0}
+    real = cls.step
+
+    def counting(self: Any, t: float, m: Any) -> Any:
+        calls["n"] += 1
+        return real(self, t, m)
+
+    cls.step = counting  # on the class: still the stack's own step, so the loop applies
+    try:
+        res = loop.run(warm_up=False)
+    finally:
+        cls.step = real
+    assert calls["n"] == 1
+    assert ctrl.fused_periods == len(res.data) == 7200
+
+
+def test_compiled_loop_hands_the_stall_to_the_low_speed_allocator(phases: list[Phase]) -> None:
+    """The stall-recovery scenario: the low-speed allocator's periods leave the loop at
+    Phase.FRONT, run in Python, and the loop resumes."""
+    sc = load_scenario("paper-right-bend-stall-recovery")
+    compiled = _run(build_closed_loop(sc), True)
+    python = _run(build_closed_loop(sc), False)
+    _same(compiled, python)
+    assert phases.count(Phase.FRONT) > 100
+    slow = [v for k, v in compiled[1].items() if k.startswith("low_speed_allocator.")]
+    assert sum(slow) > 0
+    assert 0 < compiled[1]["fused_periods"] < len(compiled[0].data)
+
+
+def test_compiled_loop_on_the_wong_reece_plant_and_a_lane_change(phases: list[Phase]) -> None:
+    for name in ("paper-right-bend-wong-reece", "lane-change"):
+        sc = _scenario(name, "duration_s=3.0")
+        phases.clear()
+        _same(_run(build_closed_loop(sc, "model-based/qp"), True),
+              _run(build_closed_loop(sc, "model-based/qp"), False))
+        assert phases[-1] is Phase.DONE
+
+
+def test_compiled_loop_in_small_calls_and_with_progress(monkeypatch: pytest.MonkeyPatch,
+                                                        phases: list[Phase]) -> None:
+    """Calls of 7 periods, and calls cut at each progress report: the same log, and the
+    same progress reports as the Python loop."""
+    sc = _scenario("paper-right-bend", "duration_s=2.0")
+    reports: dict[bool, list[tuple[float, float]]] = {}
+    results = {}
+    for compiled in (True, False):
+        got: list[tuple[float, float]] = []
+        loop = build_closed_loop(sc, "model-based/qp")
+        loop.compiled_loop = compiled
+        results[compiled] = (loop.run(lambda t, d, got=got: got.append((t, d)),
+                                      warm_up=False),
+                             _state(loop))
+        reports[compiled] = got
+    assert reports[True] == reports[False] and len(reports[True]) > 100
+    assert phases.count(Phase.DONE) >= len(reports[True]) - 1  # a call per report
+    monkeypatch.setattr(runner, "_CHUNK", 7)
+    phases.clear()
+    small = _run(build_closed_loop(sc, "model-based/qp"), True)
+    assert phases.count(Phase.DONE) >= 2000 / 7 - 1
+    _same(small, results[False])
+    _same(results[True], results[False])
+
+
+def _diverging(sc: Any, stack: str) -> ClosedLoop:
+    """The loop of ``sc`` on a plant whose body-speed bound is 0.8 m/s: it diverges in
+    the acceleration."""
+    loop = build_closed_loop(sc, stack)
+    old = loop.simulator
+    sim = Simulator(old.vehicle, old.terrain, old.dt, limits=SanityLimits(body_speed=0.8))
+    return dataclasses.replace(loop, simulator=sim)
+
+
+def test_compiled_loop_hands_a_divergence_to_the_plant_step(phases: list[Phase]) -> None:
+    """The plant's step would leave its bounds: the loop stops with that period logged
+    (Phase.PLANT), the Python step raises the named error, the run is partial with the
+    same rows and the same message."""
+    sc = load_scenario("paper-right-bend")
+    compiled = _run(_diverging(sc, "model-based/qp"), True)
+    python = _run(_diverging(sc, "model-based/qp"), False)
+    assert compiled[0].partial and "body speed" in (compiled[0].error or "")
+    _same(compiled, python)
+    assert phases[-1] is Phase.PLANT
+
+
+def test_compiled_loop_hands_non_finite_torques_to_the_plant(phases: list[Phase]) -> None:
+    """A slip PI gain of NaN from the second period on makes the torques NaN: the loop
+    stops before logging them (Phase.TORQUES) and the plant refuses them, as it does
+    from the Python loop."""
+    sc = load_scenario("paper-right-bend")
+    messages = []
+    for compiled in (True, False):
+        loop = build_closed_loop(sc, "model-based/pinv")
+        loop.compiled_loop = compiled
+        cls: Any = type(loop.controller)
+        real = cls.step
+
+        def break_after_first(self: Any, t: float, m: Any, real: Any = real) -> Any:
+            out = real(self, t, m)
+            self.slip_servo.kp = float("nan")  # read by the next period
+            return out
+
+        cls.step = break_after_first  # on the class: the compiled loop still applies
+        try:
+            with pytest.raises(ParameterError, match="torques") as err:
+                loop.run(warm_up=False)
+        finally:
+            cls.step = real
+        messages.append(str(err.value))
+        if compiled:
+            assert phases == [Phase.TORQUES]
+    assert messages[0] == messages[1]
+
+
+def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
+    """Noisy sensors, a soil patch, load transfer, a slip schedule, an adaptive stack, a
+    replaced step: no compiled loop (the plan or the plant parts are None)."""
+    from planar_sim.compiled_loop import compiled_loop
+
+    sc = load_scenario("paper-right-bend")
+
+    def loop_of(sc: Any, stack: str = "model-based/qp", **sim_kw: Any) -> ClosedLoop:
+        loop = build_closed_loop(sc, stack)
+        if sim_kw:
+            old = loop.simulator
+            sim = Simulator(old.vehicle, old.terrain, old.dt, **sim_kw)
+            loop = dataclasses.replace(loop, simulator=sim)
+        loop.compiled_loop = False
+        loop.run(warm_up=False)  # makes the stack's fused period, as the first period does
+        return loop
+
+    def has_loop(loop: ClosedLoop) -> bool:
+        return compiled_loop(loop.simulator, loop.controller, 1, 1e-3, 12, 26) is not None
+
+    assert has_loop(loop_of(sc))
+    assert not has_loop(loop_of(sc, load_transfer=True))
+    assert not has_loop(loop_of(sc, body_access="functions"))
+    assert not has_loop(loop_of(sc, substeps=2))
+    assert not has_loop(loop_of(_scenario("paper-right-bend", "sensors.yaw_rate.sigma=0.01")))
+    assert not has_loop(loop_of(_scenario(
+        "paper-right-bend",
+        "terrain.patches=[{soil={preset='lete-sand'}, rectangle=[1.0, -1.0, 2.0, 1.0]}]")))
+    assert not has_loop(loop_of(sc, "adaptive/qp"))
+    assert not has_loop(loop_of(sc, "baseline"))
+    loopshaped = 'controller.slip_gains="loopshaped"'
+    assert not has_loop(loop_of(_scenario("paper-right-bend", loopshaped)))
+    loop = loop_of(sc)
+    loop.simulator.measure = loop.simulator.measure  # type: ignore[method-assign]
+    assert not has_loop(loop)
+    loop = loop_of(sc)
+    loop.controller.fused_period = False  # type: ignore[attr-defined]
+    assert not has_loop(loop)
