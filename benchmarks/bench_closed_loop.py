@@ -5,10 +5,13 @@ at 1 kHz, 7.2 s simulated. Prints, per stack, the best-of-N wall time of
 ``ClosedLoop.run()`` (the whole run: the loop, the log and the reference columns
 computed after it), the real-time factor against the issue-5 target of 20x for
 ``model-based/qp``, and the microseconds per control step. Then it splits one
-``model-based/qp`` run into its parts by timing each call inside the real loop (the
-timers add a little to each part; the controller's periods are fused, one compiled call
-each, except those whose allocation reaches OSQP: ``docs/control.md``), and counts how
-often the allocation reached OSQP.
+``model-based/qp`` run into its parts by timing each call inside the runner's Python
+loop (the timers wrap the instances' methods, which turns the compiled loop of
+``planar_sim.compiled_loop`` off, as any such wrapper does; the timers add a little to
+each part; the controller's periods are fused, one compiled call each, except those
+whose allocation reaches OSQP: ``docs/control.md``), prints the same run in the compiled
+loop and the Python loop untimed, best of N each, and counts how often the allocation
+reached OSQP.
 
 The first run of a fresh checkout also compiles the numba kernels (``docs/results.md``);
 the cache makes later runs start in well under a second. Best-of-N excludes it.
@@ -76,13 +79,22 @@ def main(repeat: int = 3) -> None:
     loop.run()
     wall = time.perf_counter() - t0
     alloc = ctrl.allocator
-    print(f"\nmodel-based/qp, one run timed by part ({wall / n * 1e6:.1f} us per step with the "
-          "timers), mean us per control step:")
+    print(f"\nmodel-based/qp, one run of the Python loop timed by part ({wall / n * 1e6:.1f} us "
+          "per step with the timers), mean us per control step:")
     for _, _, label in parts:
         print(f"  {label:32s} {acc[label] / n * 1e6:7.1f}")
     rest = wall - sum(acc[label] for _, _, label in parts[:5])
     print(f"  {'runner (row, loop, post-pass)':32s} {rest / n * 1e6:7.1f}")
     print(f"  ({ctrl.fused_periods} of {n} periods fused: control.period)")  # type: ignore[attr-defined]
+    for compiled in (True, False):
+        def make(compiled: bool = compiled) -> object:
+            loop = build_closed_loop(sc, "model-based/qp")
+            loop.compiled_loop = compiled
+            return loop
+
+        best, _ = best_run(make, repeat)
+        what = "compiled loop (planar_sim.compiled_loop)" if compiled else "Python loop, untimed"
+        print(f"  {what:42s} {best / n * 1e6:6.1f} us per step")
     be = alloc.backend
     print(f"\nallocation calls {alloc.calls}: hot start {alloc.hot_starts}, interior shortcut "
           f"{alloc.interior}, OSQP {getattr(be, 'calls', '?')} (certificate re-solves "

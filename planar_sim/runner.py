@@ -438,16 +438,25 @@ class ClosedLoop:
         # sizes the log and makes the stack's fused period); None: every period here.
         fast: CompiledLoop | None = None
         phase = Phase.PYTHON
+        resume_at = backoff = 0  # periods kept in Python after calls that stop at once
         wall0 = time.perf_counter()
         try:
             while k < n_ctrl:
-                if fast is not None:
+                if fast is not None and k >= resume_at:
                     assert buf is not None
                     # up to the next period that reports progress (included), as below
                     end = (n_ctrl if progress is None
                            else min(n_ctrl, -(-k // report_every) * report_every + 1))
+                    k0 = k
                     k, phase = fast.run(k, min(end, k + _CHUNK), buf)
                     written = k + 1 if phase is Phase.PLANT else k
+                    if phase is Phase.FRONT and k - k0 < _SHORT_CALL:
+                        # the periods keep leaving the loop (OSQP at every period, say):
+                        # run them here for a while, twice as long each time in a row
+                        backoff = min(2 * backoff or _SHORT_CALL, _CHUNK)
+                        resume_at = k + 1 + backoff
+                    elif phase is not Phase.PYTHON:
+                        backoff = 0
                     if phase is Phase.DONE:
                         if progress is not None and (k - 1) % report_every == 0:
                             progress((k - 1) * Tc, sc.duration_s)
@@ -522,6 +531,9 @@ class ClosedLoop:
 
 #: Periods of one call of the compiled loop at the most (a Ctrl-C waits for the call).
 _CHUNK = 4096
+#: A call of the compiled loop that stops at Phase.FRONT within this many periods is
+#: short: the next periods run in Python (16, 32, ... up to _CHUNK periods in a row).
+_SHORT_CALL = 16
 #: Control steps of the throwaway loop of :meth:`ClosedLoop.warm_up`.
 _WARM_STEPS = 20
 #: Kinds of loop already warmed up in this process (see :func:`_warm_key`).

@@ -129,7 +129,7 @@ def test_compiled_loop_hands_the_stall_to_the_low_speed_allocator(phases: list[P
     compiled = _run(build_closed_loop(sc), True)
     python = _run(build_closed_loop(sc), False)
     _same(compiled, python)
-    assert phases.count(Phase.FRONT) > 100
+    assert Phase.FRONT in phases and Phase.DONE in phases
     slow = [v for k, v in compiled[1].items() if k.startswith("low_speed_allocator.")]
     assert sum(slow) > 0
     assert 0 < compiled[1]["fused_periods"] < len(compiled[0].data)
@@ -257,3 +257,16 @@ def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
     loop = loop_of(sc)
     loop.controller.fused_period = False  # type: ignore[attr-defined]
     assert not has_loop(loop)
+
+
+def test_compiled_loop_backs_off_when_periods_keep_leaving(phases: list[Phase]) -> None:
+    """OSQP at every period (both certified guesses off): each call stops at once, so
+    the runner keeps the next periods in Python, longer each time; the log is still the
+    Python loop's, and the loop made far fewer calls than there are periods."""
+    sc = _scenario("paper-right-bend", "duration_s=2.0", "controller.allocator.hot_start=false",
+                   "controller.allocator.interior_shortcut=false")
+    compiled = _run(build_closed_loop(sc, "model-based/qp"), True)
+    python = _run(build_closed_loop(sc, "model-based/qp"), False)
+    _same(compiled, python)
+    assert phases and set(phases) == {Phase.FRONT}
+    assert len(phases) < 20  # 16, 32, 64 ... periods in Python between calls
