@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ..errors import ParameterError
+from ..registry import Registry
 from ..vehicle import VehicleParams
 from .base import AllocationResult, Allocator
 from .exact import SaturatedQPExact
@@ -36,17 +36,17 @@ __all__ = [
 ]
 
 #: name -> factory(vehicle, **options) returning an Allocator.
-REGISTRY: dict[str, Callable[..., Allocator]] = {
+REGISTRY: Registry[Callable[..., Allocator]] = Registry("allocator", {
     "pinv": PseudoInverseAllocator,
     "closed-form": ClosedFormAllocator,
     "qp": SaturatedQP,
     "qp-exact": SaturatedQPExact,
-}
+})
 
 
 def available() -> list[str]:
     """Names of the registered allocators."""
-    return list(REGISTRY)
+    return REGISTRY.names()
 
 
 def get(name: str, vehicle: VehicleParams | None = None, **options: Any) -> Allocator:
@@ -66,14 +66,6 @@ def get(name: str, vehicle: VehicleParams | None = None, **options: Any) -> Allo
     ParameterError
         For an unknown name (the message lists the valid ones) or an unknown option.
     """
-    try:
-        factory = REGISTRY[name]
-    except KeyError:
-        raise ParameterError(
-            f"allocator {name!r} is unknown: expected one of {available()}"
-        ) from None
+    REGISTRY.lookup(name)  # an unknown name before the default vehicle is built
     vehicle = vehicle if vehicle is not None else VehicleParams.paper()
-    try:
-        return factory(vehicle, **options)
-    except TypeError as exc:
-        raise ParameterError(f"allocator {name!r}: bad option(s) {sorted(options)}: {exc}") from exc
+    return REGISTRY.build(name, vehicle, **options)  # type: ignore[no-any-return]

@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
+from ..registry import Registry
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -87,12 +88,12 @@ class StackFamily(NamedTuple):
 
 
 #: family -> its entry. Adding a stack family is one module and one line here.
-REGISTRY: dict[str, StackFamily] = {
+REGISTRY: Registry[StackFamily] = Registry("stack family", {
     "baseline": StackFamily(_baseline, per_allocator=False),
     "model-based": StackFamily(_per_allocator(ModelBasedStack), per_allocator=True),
     "adaptive": StackFamily(_per_allocator(AdaptiveStack), per_allocator=True),
     "predictive": StackFamily(_per_allocator(PredictiveStack), per_allocator=True),
-}
+})
 
 
 def available() -> list[str]:

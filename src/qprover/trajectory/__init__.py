@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ..errors import ParameterError
+from ..registry import Registry
 from .base import Projection, Reference, ReferencePoint
 from .circle import Circle, CircleParams
 from .figure_eight import FigureEight, FigureEightParams
@@ -60,19 +60,19 @@ __all__ = [
 ]
 
 #: name -> factory(**params) returning a Reference.
-REGISTRY: dict[str, Callable[..., PathReference]] = {
+REGISTRY: Registry[Callable[..., PathReference]] = Registry("reference", {
     "right-bend": RightBend,
     "straight": StraightLine,
     "circle": Circle,
     "lane-change": LaneChange,
     "s-curve": SCurve,
     "figure-eight": FigureEight,
-}
+})
 
 
 def available() -> list[str]:
     """Names of the registered reference families."""
-    return list(REGISTRY)
+    return REGISTRY.names()
 
 
 def get(name: str, **params: Any) -> PathReference:
@@ -91,10 +91,4 @@ def get(name: str, **params: Any) -> PathReference:
     ParameterError
         For an unknown name (the message lists the valid ones) or parameter.
     """
-    try:
-        factory = REGISTRY[name]
-    except KeyError:
-        raise ParameterError(
-            f"reference {name!r} is unknown: expected one of {available()}"
-        ) from None
-    return factory(**params)
+    return REGISTRY.lookup(name)(**params)

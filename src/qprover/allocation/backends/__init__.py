@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ...errors import ParameterError
+from ...registry import Registry
 from ..problem import AllocationQP
 from .base import SOLVED, BackendSolution, QPBackend
 from .cvxpy_backend import CvxpyBackend
@@ -28,10 +29,10 @@ __all__ = [
 ]
 
 #: name -> factory(problem, **options) returning a QPBackend.
-BACKENDS: dict[str, Callable[..., QPBackend]] = {
+BACKENDS: Registry[Callable[..., QPBackend]] = Registry("backend", {
     "osqp": OSQPBackend,
     "cvxpy": CvxpyBackend,
-}
+})
 
 _QPSOLVERS_PREFIX = "qpsolvers:"
 
