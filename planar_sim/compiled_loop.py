@@ -1,8 +1,8 @@
 """The closed loop's control periods in one compiled call: the runner's hot path.
 
 :meth:`~planar_sim.runner.ClosedLoop.run` runs a control period as calls from Python:
-the measurement, the stack's period (for a model-based stack one compiled call,
-:func:`qprover.control.period.stack_period`), three log writes and the plant's step
+the measurement, the stack's period (for a model-based stack or the baseline one
+compiled call, :func:`qprover.control.period.stack_period` or ``baseline_period``), three log writes and the plant's step
 (two compiled calls around pymunk's ``cpSpaceStep``, :mod:`planar_sim.substep`). Each
 call is a kernel; the Python around them costs as much as the kernels do.
 :func:`run_periods` runs many periods in one call: the same kernels, in the same order,
@@ -15,8 +15,10 @@ else back to the Python loop:
 * the plant: the memory body with one sub-step per physics step, a uniform soil and
   no load transfer (:meth:`Simulator.plant_parts <planar_sim.simulator.Simulator.plant_parts>`),
   and ideal sensors;
-* the stack: a :class:`~qprover.control.model_based.ModelBasedStack` whose periods are
-  fused (:meth:`~qprover.control.model_based.ModelBasedStack.loop_plan`);
+* the stack: a :class:`~qprover.control.model_based.ModelBasedStack` or the
+  :class:`~qprover.control.baseline.BaselineStack` whose periods are fused
+  (``loop_plan()``, :class:`~qprover.control.base.LoopPlan`; :func:`stack_step` picks
+  the stack's period kernel by the type of its arguments);
 * a period stops the call, at a named point (:class:`Phase`), when the stack's
   allocation has no compiled answer (OSQP, the low-speed allocator, a request that is
   not finite), when the torques are not finite (the plant then refuses them), or when
@@ -38,19 +40,26 @@ import llvmlite.binding as llvm
 import numba
 import numpy as np
 from numba.core import types
+from numba.extending import overload
 from numpy.typing import NDArray
 
 from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED, NEEDS_SOLVER
 from qprover.compiled import jit
 from qprover.control.kernels import SERVO_ROWS
-from qprover.control.period import period_log, stack_period
+from qprover.control.period import (
+    BaselineArgsType,
+    PeriodArgsType,
+    baseline_period,
+    period_log,
+    stack_period,
+)
 
 from .body import chipmunk_lib
 from .substep import read_body_frame, wheels_and_drive
 from .wheel_kernel import log_pose, plant_log
 
 __all__ = ["COMPILED_LOOP", "CompiledLoop", "Count", "Phase", "State", "compiled_loop",
-           "log_io", "run_periods"]
+           "log_io", "run_periods", "stack_step"]
 
 
 class Phase(enum.IntEnum):
@@ -140,6 +149,41 @@ COMPILED_LOOP = not getattr(numba.config, "DISABLE_JIT", False) and _bind_space_
 _space_step: Any = types.ExternalFunction("cpSpaceStep", types.void(types.intp, types.float64))
 
 
+def stack_step(
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, pinv: bool, hot: bool, walk: int, exhaustive: bool,
+    low_speed: float, wheel_speeds: NDArray[np.float64], pa: Any,
+) -> tuple[float, bool, int, int, bool, bool, float]:
+    """The stack's part of a period in :func:`run_periods`, by the type of ``pa``:
+    :func:`~qprover.control.period.stack_period` for a ``PeriodArgs`` (a model-based
+    stack), :func:`~qprover.control.period.baseline_period` for a ``BaselineArgs`` (the
+    baseline, whose allocation always answers: code 1). Compiled only (a numba
+    overload); it returns what ``stack_period`` returns."""
+    raise NotImplementedError("stack_step runs inside compiled code only")
+
+
+@overload(stack_step)
+def _stack_step(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: Any,
+                hold: Any, s_proj: Any, pinv: Any, hot: Any, walk: Any, exhaustive: Any,
+                low_speed: Any, wheel_speeds: Any, pa: Any) -> Any:
+    if isinstance(pa, PeriodArgsType):
+        def model_based(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: Any,
+                        hold: Any, s_proj: Any, pinv: Any, hot: Any, walk: Any,
+                        exhaustive: Any, low_speed: Any, wheel_speeds: Any, pa: Any) -> Any:
+            return stack_period(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, pinv, hot,
+                                walk, exhaustive, low_speed, wheel_speeds, pa)
+        return model_based
+    if isinstance(pa, BaselineArgsType):
+        def baseline(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: Any,
+                     hold: Any, s_proj: Any, pinv: Any, hot: Any, walk: Any,
+                     exhaustive: Any, low_speed: Any, wheel_speeds: Any, pa: Any) -> Any:
+            s_arc, scanned, sat, t_alloc = baseline_period(t, mx, my, mpsi, mvx, mvy, myaw,
+                                                           hold, s_proj, wheel_speeds, pa)
+            return s_arc, scanned, 1, 0, sat, False, t_alloc
+        return baseline
+    return None
+
+
 @jit
 def log_io(
     row: NDArray[np.float64], start: int, x: float, y: float, psi: float, vx: float,
@@ -169,7 +213,7 @@ def run_periods(
     st: NDArray[np.float64], st_n: NDArray[np.float64], space: int, pa: Any, pinv: bool,
     hot: bool, walk: int, exhaustive: bool, low_speed: float, hold: bool, fallbacks: float,
     buf: NDArray[np.float64], first: int, nsim: int, ws: NDArray[np.float64],
-    f: NDArray[np.float64], c: NDArray[np.int64],
+    f: NDArray[np.float64], c: NDArray[np.int64], tau_out: NDArray[np.float64],
 ) -> int:
     """Control periods ``k0 .. k1 - 1`` of the closed loop; returns the period it
     stopped at (``k1`` when all ran, :attr:`Phase.DONE`).
@@ -189,7 +233,9 @@ def run_periods(
     carries the body's state, the projector's arc position and the last period's flags
     in and out; ``c`` (:class:`Count`, zero at the call) receives the counts and where
     the call stopped. The wheel state ``st`` and its scratch ``st_n`` swap at each
-    committed sub-step (``Count.SWAPPED`` says how they end).
+    committed sub-step (``Count.SWAPPED`` says how they end). At :attr:`Phase.TORQUES`
+    and :attr:`Phase.PLANT` the period's torques [N m], before saturation, are copied
+    into ``tau_out``.
     """
     X, Y, psi, u, w, r, cs, sn = f[_X], f[_Y], f[_PSI], f[_U], f[_W], f[_R], f[_COS], f[_SIN]
     s_proj = f[_S_PROJ]
@@ -203,7 +249,7 @@ def run_periods(
         t = k * Tc
         for i in range(4):
             ws[i] = cur[0, i]
-        s_arc, scanned, code, visited, sat, capped, t_alloc = stack_period(
+        s_arc, scanned, code, visited, sat, capped, t_alloc = stack_step(
             t, X, Y, psi, u, w, r, hold and saturated, s_proj, pinv, hot, walk, exhaustive,
             low_speed, ws, pa)
         s_proj = s_arc
@@ -232,6 +278,7 @@ def run_periods(
         g2 = tau[2]
         g3 = tau[3]
         if not math.isfinite(g0 + g1 + g2 + g3):
+            tau_out[:] = tau
             c[_PHASE] = _TORQUES
             c[_SWAPPED] = swapped
             return k
@@ -246,6 +293,7 @@ def run_periods(
         for j in range(nsub):
             _, ax, ay, bad = wheels_and_drive(sub, u, w, r, cs, sn, gam, cur, nxt)
             if bad >= 0:
+                tau_out[:] = tau
                 c[_PHASE] = _PLANT
                 c[_STEPS] = j
                 c[_SWAPPED] = swapped
@@ -281,6 +329,9 @@ class CompiledLoop:
         self._f = np.zeros(len(State))
         self._c = np.zeros(len(Count), dtype=np.int64)
         self._ws = np.zeros(4)
+        #: The torques [N m] of the last call's :attr:`Phase.TORQUES` or
+        #: :attr:`Phase.PLANT` period, as the stack returned them.
+        self.torques = np.zeros(4)
         #: ``stack_period``'s code at the last call's :attr:`Phase.FRONT` period.
         self.code = 0
         #: The physics steps of the last call's :attr:`Phase.PLANT` period that ran.
@@ -303,7 +354,7 @@ class CompiledLoop:
         k = run_periods(k0, k1, self.Tc, self.nsub, parts.h, parts.torque_limit, parts.sub,
                         ws.st, ws.st_n, parts.space, plan.args, plan.pinv, plan.hot, plan.walk,
                         plan.exhaustive, plan.low_speed, plan.hold, float(plan.fallbacks),
-                        buf, self.first, self.nsim, self._ws, f, c)
+                        buf, self.first, self.nsim, self._ws, f, c, self.torques)
         self.sim.commit_state(f, int(c[Count.SUBSTEPS]), bool(c[Count.SWAPPED]))
         phase = Phase(int(c[Count.PHASE]))
         self.code = int(c[Count.CODE])

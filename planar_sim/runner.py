@@ -465,13 +465,13 @@ class ClosedLoop:
                 steps = nsub
                 if phase is Phase.PLANT:  # logged; its next physics step diverges
                     steps -= fast.steps_done  # type: ignore[union-attr]
-                    tau_t = tuple(ctrl.slip_servo.torque.tolist())  # type: ignore[attr-defined]
+                    tau_t = tuple(fast.torques.tolist())  # type: ignore[union-attr]
                 else:
                     m = sim.measure()
                     if phase is Phase.FRONT:
                         tau = ctrl.finish_period(t, m, fast.code)  # type: ignore[attr-defined,union-attr]
                     elif phase is Phase.TORQUES:
-                        tau = ctrl.slip_servo.torque.copy()  # type: ignore[attr-defined]
+                        tau = fast.torques.copy()  # type: ignore[union-attr]
                     else:
                         tau = ctrl.step(t, m)
                     if columns is None:

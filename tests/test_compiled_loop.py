@@ -42,6 +42,13 @@ def _scenario(name: str, *sets: str) -> Any:
                                           list(sets), "<t>"))
 
 
+def _plain(v: Any) -> Any:
+    """A diagnostics value in a form == compares, NaN equal to NaN (as its repr)."""
+    if isinstance(v, str):
+        return v
+    return repr(np.asarray(v, dtype=float).tolist())
+
+
 def _state(loop: ClosedLoop) -> dict[str, Any]:
     """Everything of the stack and the plant that the loop hands back, after a run."""
     ctrl: Any = loop.controller
@@ -50,12 +57,11 @@ def _state(loop: ClosedLoop) -> dict[str, Any]:
         "fused_periods": ctrl.fused_periods, "fallback_count": ctrl.fallback_count,
         "projector": (ctrl.reference.projector.arc_position,
                       ctrl.reference.projector.fallbacks),
-        "diagnostics": {k: np.asarray(v).tolist() for k, v in ctrl.diagnostics.items()
-                        if "time" not in k},
+        "diagnostics": {k: _plain(v) for k, v in ctrl.diagnostics.items() if "time" not in k},
         "t_sim": sim.t, "state": sim.state, "accel": (sim._ax, sim._ay),
     }
     for role in ("allocator", "low_speed_allocator"):
-        alloc = getattr(ctrl, role)
+        alloc = getattr(ctrl, role, None)
         for name in ("calls", "hot_starts", "interior", "fallbacks", "exhaustive_calls"):
             if alloc is not None and hasattr(alloc, name):
                 out[f"{role}.{name}"] = getattr(alloc, name)
@@ -81,7 +87,7 @@ def _same(a: tuple[RunResult, dict[str, Any]], b: tuple[RunResult, dict[str, Any
 
 
 @pytest.mark.parametrize("stack", ["model-based/qp", "model-based/qp-exact",
-                                   "model-based/pinv", "model-based/closed-form"])
+                                   "model-based/pinv", "model-based/closed-form", "baseline"])
 def test_compiled_loop_is_the_python_loop_bit_for_bit(stack: str, phases: list[Phase]) -> None:
     """The paper's bend: the log, the metrics, the counters and the plant's final state
     the same; with qp the periods that reach OSQP leave the loop (Phase.FRONT) and come
@@ -135,12 +141,14 @@ def test_compiled_loop_hands_the_stall_to_the_low_speed_allocator(phases: list[P
     assert 0 < compiled[1]["fused_periods"] < len(compiled[0].data)
 
 
-def test_compiled_loop_on_the_wong_reece_plant_and_a_lane_change(phases: list[Phase]) -> None:
+@pytest.mark.parametrize("stack", ["model-based/qp", "baseline"])
+def test_compiled_loop_on_the_wong_reece_plant_and_a_lane_change(stack: str,
+                                                                 phases: list[Phase]) -> None:
     for name in ("paper-right-bend-wong-reece", "lane-change"):
         sc = _scenario(name, "duration_s=3.0")
         phases.clear()
-        _same(_run(build_closed_loop(sc, "model-based/qp"), True),
-              _run(build_closed_loop(sc, "model-based/qp"), False))
+        _same(_run(build_closed_loop(sc, stack), True),
+              _run(build_closed_loop(sc, stack), False))
         assert phases[-1] is Phase.DONE
 
 
@@ -178,13 +186,15 @@ def _diverging(sc: Any, stack: str) -> ClosedLoop:
     return dataclasses.replace(loop, simulator=sim)
 
 
-def test_compiled_loop_hands_a_divergence_to_the_plant_step(phases: list[Phase]) -> None:
+@pytest.mark.parametrize("stack", ["model-based/qp", "baseline"])
+def test_compiled_loop_hands_a_divergence_to_the_plant_step(stack: str,
+                                                            phases: list[Phase]) -> None:
     """The plant's step would leave its bounds: the loop stops with that period logged
     (Phase.PLANT), the Python step raises the named error, the run is partial with the
     same rows and the same message."""
     sc = load_scenario("paper-right-bend")
-    compiled = _run(_diverging(sc, "model-based/qp"), True)
-    python = _run(_diverging(sc, "model-based/qp"), False)
+    compiled = _run(_diverging(sc, stack), True)
+    python = _run(_diverging(sc, stack), False)
     assert compiled[0].partial and "body speed" in (compiled[0].error or "")
     _same(compiled, python)
     assert phases[-1] is Phase.PLANT
@@ -221,7 +231,8 @@ def test_compiled_loop_hands_non_finite_torques_to_the_plant(phases: list[Phase]
 
 def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
     """Noisy sensors, a soil patch, load transfer, a slip schedule, an adaptive stack, a
-    replaced step: no compiled loop (the plan or the plant parts are None)."""
+    replaced step: no compiled loop (the plan or the plant parts are None); the
+    model-based stacks and the baseline have one."""
     from planar_sim.compiled_loop import compiled_loop
 
     sc = load_scenario("paper-right-bend")
@@ -248,7 +259,7 @@ def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
         "paper-right-bend",
         "terrain.patches=[{soil={preset='lete-sand'}, rectangle=[1.0, -1.0, 2.0, 1.0]}]")))
     assert not has_loop(loop_of(sc, "adaptive/qp"))
-    assert not has_loop(loop_of(sc, "baseline"))
+    assert has_loop(loop_of(sc, "baseline"))
     loopshaped = 'controller.slip_gains="loopshaped"'
     assert not has_loop(loop_of(_scenario("paper-right-bend", loopshaped)))
     loop = loop_of(sc)

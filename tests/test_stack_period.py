@@ -25,7 +25,7 @@ def _counters(ctrl: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"fallback_count": ctrl.fallback_count,
                            "projector_fallbacks": ctrl.reference.projector.fallbacks}
     for role in ("allocator", "low_speed_allocator"):
-        alloc = getattr(ctrl, role)
+        alloc = getattr(ctrl, role, None)
         if alloc is None:
             continue
         for name in ("calls", "hot_starts", "interior", "fallbacks", "exhaustive_calls"):
@@ -74,6 +74,21 @@ def test_fused_period_is_the_layered_path_bit_for_bit(stack: str) -> None:
         answered = c_fused["allocator.hot_starts"] + c_fused["allocator.interior"]
         assert c_fused["allocator.calls"] > answered  # OSQP was asked, from the fused path
         assert n_fused == answered
+
+
+@pytest.mark.parametrize("name", ["paper-right-bend", "paper-right-bend-wong-reece",
+                                  "lane-change"])
+def test_baseline_fused_period_is_its_layered_path_bit_for_bit(name: str) -> None:
+    """The baseline's period as one compiled call (baseline_period) against the
+    interpreted trajectory controller's path: the same log, metrics and counters (the
+    Wong-Reece bend diverges: the same partial run)."""
+    sc = load_scenario(name)
+    fused, c_fused, n_fused = _run(sc, "baseline", True)
+    layered, c_layered, n_layered = _run(sc, "baseline", False)
+    _same_log(fused, layered)
+    assert fused.error == layered.error
+    assert c_fused == c_layered
+    assert n_layered == 0 and n_fused == len(fused.data)
 
 
 def test_fused_period_on_the_wong_reece_plant_with_a_wrong_soil() -> None:

@@ -12,18 +12,48 @@ The host logs every stack one way: through the two logging members of
 The built-in stacks have both (:class:`~qprover.control.stack.StackBase`, compiled for
 the model-based stacks). A controller with only :attr:`Controller.diagnostics` gets
 them from :func:`as_logged`, which wraps it in a :class:`DiagnosticsLog`.
+
+A host may also run many periods of a built-in stack in one compiled call of its own
+(the simulator's runner does, ``planar_sim.compiled_loop``). It asks the stack's
+``loop_plan()`` for a :class:`LoopPlan` (None: run every period through :meth:`step`),
+hands back what its periods changed with ``record_loop(...)``, and finishes with
+``finish_period(t, measurement, code)`` a period that stopped after its first layer
+(:class:`~qprover.control.stack.StackBase`, ``ModelBasedStack``).
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..measurement import Measurement
 
-__all__ = ["Controller", "DiagnosticsLog", "LoggedController", "as_logged"]
+__all__ = ["Controller", "DiagnosticsLog", "LoggedController", "LoopPlan", "as_logged"]
+
+
+class LoopPlan(NamedTuple):
+    """What a host's compiled loop needs to run a stack's periods itself
+    (``StackBase.loop_plan``).
+
+    ``args`` is the stack's fused period's argument struct (``control.period``: a
+    ``PeriodArgs`` or a ``BaselineArgs``); ``pinv`` .. ``low_speed`` are
+    :func:`~qprover.control.period.stack_period`'s (the baseline's: ``True, False, 0,
+    False, -inf``); then the stack's ``integrator_hold``, its "saturated" flag and
+    fallback count now, and the projector's arc position [m].
+    """
+
+    args: Any
+    pinv: bool
+    hot: bool
+    walk: int
+    exhaustive: bool
+    low_speed: float
+    hold: bool
+    saturated: bool
+    fallbacks: int
+    s_proj: float
 
 
 @runtime_checkable

@@ -5,21 +5,34 @@
 (the paper: "the input desired torques are saturated"). Lateral forces and rolling
 resistance are ignored (treated as perturbations), the wheel's inertia too; the soil's
 limits are not known to it. The trajectory controller is the shared one (Eqs. 8-12).
+
+With a compiled reference the whole period is one compiled call
+(:func:`~qprover.control.period.baseline_period`), the fused period of the model-based
+stacks; else the trajectory controller runs interpreted and the layer below it is
+:func:`~qprover.control.kernels.baseline_torques`. Both give the same numbers.
 """
 
 from __future__ import annotations
 
+import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import entry_point
 from ..measurement import Measurement
-from ..physics import eq20_split
 from ..validation import four
+from . import kernels
+from .base import LoopPlan
+from .period import FUSED_PERIOD, baseline_args, baseline_period, period_log
 from .stack import StackBase
 
 __all__ = ["BaselineStack"]
+
+_ROW = {name: i for i, name in enumerate(kernels.TRACTION_ROWS)}
+_SERVO = {name: i for i, name in enumerate(kernels.SERVO_ROWS)}
 
 
 class BaselineStack(StackBase):
@@ -39,45 +52,120 @@ class BaselineStack(StackBase):
         Control rate [Hz].
     integrator_hold : bool
         Hold the trajectory integrators while the torques were clipped (default False).
+
+    Attributes
+    ----------
+    fused_period : bool
+        Run a period as one compiled call when the reference has a compiled form and
+        the trajectory controller is compiled (default True; False under
+        ``NUMBA_DISABLE_JIT`` and off Linux, as for the model-based stacks).
+    fused_periods : int
+        Periods since the last reset that ran as one compiled call.
     """
 
     name = "baseline"
 
     def _setup_layer(self) -> None:
-        """The constants of Eqs. 22-23 (called by :class:`StackBase`'s constructor)."""
+        """The constants and blocks of Eqs. 22-23 (called by :class:`StackBase`'s
+        constructor)."""
         v = self.vehicle
         self._b = v.b
         self._tmax = v.torque_limit
         f = v.torque_limit / v.radius  # the DP a saturated motor gives [N]
-        self._lower = [-f] * 4
-        self._upper = [f] * 4
+        # The logged blocks in the model-based stack's layouts (kernels.TRACTION_ROWS and
+        # SERVO_ROWS), so that one log kernel writes both: no lateral estimate (0), the
+        # motor's bounds +-f, no desired slip (NaN); the measured slips and the torques.
+        blocks = np.zeros((len(kernels.TRACTION_ROWS), 4))
+        blocks[_ROW["lower"]] = -f
+        blocks[_ROW["upper"]] = f
+        blocks[_ROW["s_ref"]] = math.nan
+        self._blocks = blocks
+        self._F_l = blocks[_ROW["F_l"]]
+        self._lower = blocks[_ROW["lower"]]
+        self._upper = blocks[_ROW["upper"]]
+        self._s_ref = blocks[_ROW["s_ref"]]
+        self._servo = np.zeros((len(kernels.SERVO_ROWS), 4))
+        self._s = self._servo[_SERVO["s"]]
+        self._tq: NDArray[np.float64] = self._servo[_SERVO["torque"]]
+        self._torques = self._tq
+        self._v_x = np.zeros(4)
+        self._dp_a = np.zeros(4)  # DP* [N]
+        self._dp = self._dp_a
         self._status = "solved"
+        self.fused_period = FUSED_PERIOD
+        self.fused_periods = 0
+        self._period: Any = None  # (compiled reference, (entry, arguments, log entry))
+        z4 = np.zeros(4)
+        self._torque_law = entry_point(kernels.baseline_torques, 0.0, 0.0, 1.0, 1.0, 1.0, z4,
+                                       self._tq)
+        self._stack_log = entry_point(kernels.stack_log, self.tracking.values, self._dp_a,
+                                      blocks, self._servo, (0.0, 0.0, 0.0, 0.0), z4, 0)
+
+    def _reset_layer(self) -> None:
+        self.fused_periods = 0
+
+    def _period_for(self) -> Any:
+        """The fused period's (entry, arguments, log entry) on this reference, made on
+        first use; None when the reference has no compiled form or the trajectory
+        controller runs interpreted."""
+        c = getattr(self.reference, "compiled", None) if self.tracking.compiled else None
+        period = self._period
+        if period is not None and period[0] is c:
+            return period[1]
+        if c is None or not FUSED_PERIOD:
+            return None
+        gains, out = self.tracking.kernel_args()
+        args = baseline_args(
+            gains=gains, out=out, profile=c.profile, segs=c.segs, knots=c.knots, ends=c.ends,
+            gl=c.gl, ys=self._y_a, v_x=self._v_x, dp=self._dp_a, traction=self._blocks,
+            servo=self._servo, clock=np.zeros(2, dtype=np.int64), R=self._R, b=self._b,
+            limit=self._tmax, floor=self._slip_floor)
+        entry = entry_point(baseline_period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0,
+                            self._dp_a, args)
+        log = entry_point(period_log, args, (0.0, 0.0, 0.0, 0.0), self._dp_a, 0)
+        self._period = (c, (entry, args, log))
+        return self._period[1]
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] (Eqs. 8-12, 22, 23)."""
         m = measurement
-        hold = self.integrator_hold and self._saturated  # the previous period's
-        F_X, M = self.tracking.step(t, m, self.reference, hold)
-        self._wheel_kinematics(m.vx, m.yaw_rate, four(m.wheel_speeds, "wheel_speeds"))
-        t1 = time.perf_counter()
-        right, left = eq20_split(F_X, M, self._b)  # Eq. 22 with Eq. 20: wheels 1-2, 3-4
-        dp = self._dp
-        dp[0] = dp[1] = right
-        dp[2] = dp[3] = left
-        self._alloc_time = time.perf_counter() - t1
-        R = self._R
-        lim = self._tmax
-        tq = self._torques
-        sat = False
-        for i in range(4):
-            g = R * dp[i]  # Eq. 23
-            if g > lim:
-                g = lim
-                sat = True
-            elif g < -lim:
-                g = -lim
-                sat = True
-            tq[i] = g
+        w = four(m.wheel_speeds, "wheel_speeds")
+        hold = bool(self.integrator_hold and self._saturated)  # the previous period's
+        period = self._period_for() if self.fused_period else None
+        if period is not None:
+            proj = self.reference.projector  # type: ignore[attr-defined]
+            s_arc, scanned, sat, t_alloc = period[0](
+                t, m.x, m.y, m.psi, m.vx, m.vy, m.yaw_rate, hold, proj.arc_position, w,
+                period[1])
+            proj.arc_position = s_arc
+            if scanned:
+                proj.fallbacks += 1
+            self.fused_periods += 1
+        else:
+            F_X, M = self.tracking.step(t, m, self.reference, hold)
+            self._wheel_kinematics(m.vx, m.yaw_rate, w)
+            t1 = time.perf_counter()
+            sat = self._torque_law(F_X, M, self._b, self._R, self._tmax, self._dp_a,
+                                   self._tq)  # Eqs. 20, 22, 23
+            t_alloc = time.perf_counter() - t1
         self._saturated = sat
+        self._alloc_time = t_alloc
         self._t = t
-        return np.array(tq)
+        return self._tq.copy()
+
+    def log_into(self, row: NDArray[np.float64], start: int) -> None:
+        """:meth:`StackBase.log_into`, in one compiled call (the blocks are arrays)."""
+        flags = (float(self._saturated), 0.0, float(self.fallback_count),
+                 float(self._alloc_time))
+        log = self._stack_log if row.flags.c_contiguous else kernels.stack_log
+        log(self.tracking.values, self._dp_a, self._blocks, self._servo, flags, row, start)
+
+    def loop_plan(self) -> LoopPlan | None:
+        """:meth:`StackBase.loop_plan`: the fused period's arguments, when it runs fused
+        and its :meth:`step` is this class's own."""
+        if not self._own_loop(BaselineStack) or not self.fused_period:
+            return None
+        period = self._period_for()
+        if period is None:
+            return None
+        return self._plan_of(period[1])

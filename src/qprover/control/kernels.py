@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from ..compiled import Layout, jit
 from ..physics import (
     ROLL_MAX,
+    eq20_split,
     invert_shear_fraction,
     janosi_traction,
     lateral_force,
@@ -46,6 +47,7 @@ __all__ = [
     "TrackingOut",
     "TrackingPrm",
     "TractionPrm",
+    "baseline_torques",
     "hermite_slip",
     "slip_pi",
     "slip_targets",
@@ -433,6 +435,31 @@ def stack_front(
     traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, traction[0], traction[1],
                     traction[2], traction[3], traction[4], traction[5], traction[6])
     return s_arc, scanned
+
+
+@jit
+def baseline_torques(f_x: float, m_psi: float, b: float, R: float, limit: float, dp: Array,
+                     torques: Array) -> bool:
+    """The baseline's layer below F* (Section IV-A): DP* = A_t^+ F* (Eq. 22, with the
+    closed form of Eq. 20: wheels 1-2 the right share, 3-4 the left) into ``dp`` [N],
+    then ``Gamma = R DP*`` (Eq. 23) clipped at ``+-limit`` [N m] into ``torques``, for the
+    half track b [m] and the wheel radius R [m]; returns whether a torque was clipped."""
+    right, left = eq20_split(f_x, m_psi, b)
+    dp[0] = right
+    dp[1] = right
+    dp[2] = left
+    dp[3] = left
+    sat = False
+    for i in range(4):
+        g = R * dp[i]  # Eq. 23
+        if g > limit:
+            g = limit
+            sat = True
+        elif g < -limit:
+            g = -limit
+            sat = True
+        torques[i] = g
+    return sat
 
 
 @jit

@@ -20,7 +20,7 @@ counts it in :attr:`StackBase.fallback_count` and flags
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,7 @@ from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
+from .base import LoopPlan
 from .period import (
     FUSED_PERIOD,
     LOW_SPEED,
@@ -50,7 +51,7 @@ from .stack import StackBase
 from .tracking import TrackingGains
 from .traction import DEFAULT_SLIP_CAP, TractionControl
 
-__all__ = ["LoopPlan", "ModelBasedStack"]
+__all__ = ["ModelBasedStack"]
 
 _F_X = int(kernels.TrackingOut.F_X)
 _M_PSI = int(kernels.TrackingOut.M_PSI)
@@ -65,30 +66,11 @@ _PERIOD_PINV: dict[type, bool] = {
     allocation.PseudoInverseAllocator: True,
     allocation.ClosedFormAllocator: True,
 }
-#: The methods a host's compiled loop stands in for: replaced on an instance, no loop.
-_LOOP_METHODS = frozenset({"step", "log_into"})
 #: Placeholders for the fields of the other allocator kind in PeriodArgs.
 _NO_CONSTS = np.zeros(6)
 _NO_CELL = np.zeros(4, dtype=np.int64)
 _NO_ROWS = np.zeros((4, 2))
 _NO_WALK = (False, 0, False)
-
-
-class LoopPlan(NamedTuple):
-    """:meth:`ModelBasedStack.loop_plan`: :func:`~qprover.control.period.stack_period`'s
-    fixed arguments (``args`` to ``low_speed``), the stack's ``integrator_hold``, its
-    "saturated" flag and fallback count now, and the projector's arc position [m]."""
-
-    args: Any
-    pinv: bool
-    hot: bool
-    walk: int
-    exhaustive: bool
-    low_speed: float
-    hold: bool
-    saturated: bool
-    fallbacks: int
-    s_proj: float
 
 
 class ModelBasedStack(StackBase):
@@ -390,9 +372,8 @@ class ModelBasedStack(StackBase):
         :meth:`record_loop`, and finishes a period that stopped after the first layer
         with :meth:`finish_period`.
         """
-        if (type(self).step is not ModelBasedStack.step or not self.fused_period
-                or self.slip_schedule is not None
-                or not _LOOP_METHODS.isdisjoint(vars(self))):  # step or log replaced
+        if (not self._own_loop(ModelBasedStack) or not self.fused_period
+                or self.slip_schedule is not None):
             return None
         alloc: Any = self.allocator
         if type(alloc) not in _PERIOD_PINV:
@@ -404,47 +385,15 @@ class ModelBasedStack(StackBase):
         hot, walk, exhaustive = alloc.cell_walk() if cells else _NO_WALK
         self.slip_servo.kernel_constants()  # the gains, as each period refreshes them
         slow = self.low_speed_allocator
-        return LoopPlan(
-            args=args, pinv=not cells, hot=hot, walk=walk, exhaustive=exhaustive,
-            low_speed=NO_LOW_SPEED if slow is None else self.low_speed,
-            hold=self.integrator_hold, saturated=self._saturated,
-            fallbacks=self.fallback_count,
-            s_proj=self.reference.projector.arc_position)  # type: ignore[attr-defined]
+        return self._plan_of(args, not cells, hot, walk, exhaustive,
+                          NO_LOW_SPEED if slow is None else self.low_speed)
 
-    def record_loop(self, *, s_proj: float, scanned: int, periods: int,
-                    answers: dict[int, int], enumerated: int, t: float, saturated: bool,
-                    capped: bool, alloc_time: float) -> None:
-        """What a host's compiled loop did to this stack, handed back after a call.
-
-        Parameters
-        ----------
-        s_proj : float
-            The projector's arc position [m] after the call.
-        scanned : int
-            Periods whose projection fell back to a scan.
-        periods : int
-            Periods the loop ran whole (they count as fused periods).
-        answers : dict of int to int
-            The cells' answers by code (``solve_on_cells``), for the allocator's counters.
-        enumerated : int
-            Of those, the answers that needed the enumeration.
-        t : float
-            Time [s] of the last period run whole.
-        saturated, capped : bool
-            That period's flags.
-        alloc_time : float
-            That period's allocation time [s].
-        """
-        proj = self.reference.projector  # type: ignore[attr-defined]
-        proj.arc_position = s_proj
-        proj.fallbacks += scanned
-        if periods <= 0:
-            return
+    def _record_layer(self, answers: dict[int, int], enumerated: int, capped: bool) -> None:
+        """:meth:`StackBase.record_loop`'s hook: the allocator's counters and the slip cap."""
         alloc: Any = self.allocator
         if not _PERIOD_PINV[type(alloc)]:
             alloc.count_cell_answers(answers, enumerated)
-        self.fused_periods += periods
-        self._fused_flags(t, saturated, capped, alloc_time)
+        self.traction.capped = capped
 
     def finish_period(self, t: float, measurement: Measurement, code: int
                       ) -> NDArray[np.float64]:

@@ -22,6 +22,14 @@ When the allocation gives no answer (:data:`~qprover.allocation.cells.NEEDS_SOLV
 the cells, or a request or answer that is not finite), or when the low-speed allocator
 takes over (:data:`LOW_SPEED`), the kernel stops after the first layer and the stack
 finishes the period with its Python layers.
+
+The baseline's period (:class:`~qprover.control.baseline.BaselineStack`) is one
+compiled call the same way: :func:`baseline_period` runs
+:func:`~qprover.control.kernels.tracking_step`, the measured slips and
+:func:`~qprover.control.kernels.baseline_torques` on the fields of a
+:class:`BaselineArgs`. Its fields ``out``, ``dp``, ``traction`` and ``servo`` have the
+names and layouts of :class:`PeriodArgs`', so :func:`period_log` writes either stack's
+log row.
 """
 
 from __future__ import annotations
@@ -38,10 +46,19 @@ from numpy.typing import NDArray
 
 from ..allocation.cells import BAD_REQUEST, NEEDS_SOLVER, pinv_on_request, solve_on_cells
 from ..compiled import jit, monotonic_s
-from .kernels import TrackingOut, stack_front, stack_log, wheel_torques
+from .kernels import (
+    TrackingOut,
+    baseline_torques,
+    stack_front,
+    stack_log,
+    tracking_step,
+    wheel_slips,
+    wheel_torques,
+)
 
-__all__ = ["FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS", "PeriodArgs",
-           "period_args", "period_log", "stack_period"]
+__all__ = ["BASELINE_FIELDS", "FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS",
+           "BaselineArgs", "PeriodArgs", "baseline_args", "baseline_period", "period_args",
+           "period_log", "stack_period"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but
@@ -98,16 +115,7 @@ def period_args(**fields: Any) -> PeriodArgs:
     ValueError
         When an array is not C-contiguous.
     """
-    missing = [f for f in PERIOD_FIELDS if f not in fields]
-    unknown = sorted(set(fields) - set(PERIOD_FIELDS))
-    if missing or unknown:
-        raise TypeError(f"period_args: missing fields {missing}, unknown fields {unknown}")
-    for name, value in fields.items():
-        if isinstance(value, np.ndarray) and not value.flags.c_contiguous:
-            raise ValueError(f"period_args: {name} is not C-contiguous: expected the "
-                             "stack's own array")
-    values = [fields[f] if isinstance(fields[f], np.ndarray) else float(fields[f])
-              for f in PERIOD_FIELDS]
+    values = _checked_fields("period_args", PERIOD_FIELDS, fields)
     return _new_period_args(*values)  # type: ignore[no-any-return]
 
 
@@ -127,6 +135,96 @@ def _new_period_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any, 
 _F_X = TrackingOut.F_X
 _M_PSI = TrackingOut.M_PSI
 _V_REF = TrackingOut.V_REF
+
+#: The fields of :class:`BaselineArgs`: the trajectory controller's gains and in/out
+#: block and the compiled reference's arrays (as :data:`PERIOD_FIELDS`), the wheels'
+#: lateral positions y_i [m], the wheel-centre speeds [m/s] (written), DP* [N] (written),
+#: a (8, 4) block in the rows of ``kernels.TRACTION_ROWS`` holding what the baseline
+#: logs as its lateral estimates (0), bounds (the motor's +-DP) and desired slips (NaN),
+#: a (4, 4) block in the rows of ``kernels.SERVO_ROWS`` whose ``s`` and ``torque`` rows
+#: are the measured slips and the torques [N m] (written), the clock's scratch array,
+#: the wheel radius R [m], the half track b [m], the torque limit [N m] and the slip
+#: speed floor [m/s].
+BASELINE_FIELDS = ("gains", "out", "profile", "segs", "knots", "ends", "gl", "ys", "v_x",
+                   "dp", "traction", "servo", "clock", "R", "b", "limit", "floor")
+
+
+@structref.register
+class BaselineArgsType(types.StructRef):
+    """numba's type of :class:`BaselineArgs`."""
+
+    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class BaselineArgs(structref.StructRefProxy):
+    """The fixed arguments of :func:`baseline_period`, by name (:data:`BASELINE_FIELDS`);
+    build it with :func:`baseline_args`."""
+
+
+structref.define_proxy(BaselineArgs, BaselineArgsType, list(BASELINE_FIELDS))
+
+
+def baseline_args(**fields: Any) -> BaselineArgs:
+    """A :class:`BaselineArgs` from one keyword per field of :data:`BASELINE_FIELDS`
+    (the arrays held, not copied); it refuses what :func:`period_args` refuses, with the
+    same errors."""
+    values = _checked_fields("baseline_args", BASELINE_FIELDS, fields)
+    return _new_baseline_args(*values)  # type: ignore[no-any-return]
+
+
+def _checked_fields(what: str, names: tuple[str, ...], fields: dict[str, Any]) -> list[Any]:
+    """The values of ``fields`` in the order of ``names`` (arrays as they are, numbers as
+    floats), checked: every name given once, every array C-contiguous."""
+    missing = [f for f in names if f not in fields]
+    unknown = sorted(set(fields) - set(names))
+    if missing or unknown:
+        raise TypeError(f"{what}: missing fields {missing}, unknown fields {unknown}")
+    for name, value in fields.items():
+        if isinstance(value, np.ndarray) and not value.flags.c_contiguous:
+            raise ValueError(f"{what}: {name} is not C-contiguous: expected the "
+                             "stack's own array")
+    return [fields[f] if isinstance(fields[f], np.ndarray) else float(fields[f])
+            for f in names]
+
+
+@jit
+def _new_baseline_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any, ends: Any,
+                       gl: Any, ys: Any, v_x: Any, dp: Any, traction: Any, servo: Any,
+                       clock: Any, R: Any, b: Any, limit: Any, floor: Any) -> Any:
+    """:class:`BaselineArgs` made in a cached kernel (as :func:`_new_period_args`)."""
+    return BaselineArgs(gains, out, profile, segs, knots, ends, gl, ys, v_x, dp, traction,
+                        servo, clock, R, b, limit, floor)
+
+
+_S = 1  # kernels.SERVO_ROWS: the measured slips
+_TORQUE = 2  # the torques
+
+
+@jit
+def baseline_period(
+    t: float, mx: float, my: float, mpsi: float, mvx: float, mvy: float, myaw: float,
+    hold: bool, s_proj: float, wheel_speeds: NDArray[np.float64], a: Any,
+) -> tuple[float, bool, bool, float]:
+    """One control period of the baseline stack (Eqs. 8-12, 22, 23).
+
+    The arguments are :func:`stack_period`'s (the measurement, the integrator hold, the
+    projector's arc position [m], the wheel speeds [rad/s]) and a :class:`BaselineArgs`.
+    Returns the projector's new arc position [m] and whether it scanned
+    (:func:`~qprover.control.kernels.tracking_step`), whether a torque was clipped, and
+    the time of the allocation (Eq. 22 and the clip) [s].
+    """
+    s_arc, scanned = tracking_step(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, a.gains,
+                                   a.profile, a.segs, a.knots, a.ends, a.gl, a.out)
+    servo = a.servo
+    wheel_slips(mvx, myaw, wheel_speeds, a.R, a.ys, a.floor, a.v_x, servo[_S])
+    t0 = monotonic_s(a.clock)
+    out = a.out
+    sat = baseline_torques(out[_F_X] + 0.0, out[_M_PSI] + 0.0, a.b, a.R, a.limit, a.dp,
+                           servo[_TORQUE])
+    return s_arc, scanned, sat, monotonic_s(a.clock) - t0
+
+
 
 
 @jit

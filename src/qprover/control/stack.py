@@ -49,6 +49,7 @@ from ..terramechanics import SLIP_SPEED_FLOOR
 from ..trajectory.base import Reference
 from ..validation import check_range
 from ..vehicle import VehicleParams
+from .base import LoopPlan
 from .kernels import wheel_slips
 from .tracking import TrackingGains, TrajectoryController
 
@@ -56,6 +57,8 @@ __all__ = ["StackBase"]
 
 _Wheels = list[float] | NDArray[np.float64]
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
+#: The methods a host's compiled loop stands in for: replaced on an instance, no loop.
+_LOOP_METHODS = frozenset({"step", "log_into"})
 
 
 class StackBase:
@@ -113,6 +116,7 @@ class StackBase:
         self._R = vehicle.radius
         self._y = [float(vehicle.wheel_positions[i, 1]) for i in range(4)]
         self.fallback_count = 0
+        self._slip_floor = SLIP_SPEED_FLOOR  # of the measured slips [m/s]
         self._t = 0.0
         # Per-wheel blocks: lists, or (4,) arrays owned by a compiled layer.
         self._y_a = np.array(self._y)  # wheel y_i [m]
@@ -156,12 +160,76 @@ class StackBase:
     def _wheel_kinematics(self, vx: float, yaw_rate: float, w: NDArray[np.float64]) -> None:
         """Wheel-centre forward speeds ``v_x,i = vx - r y_i`` and measured slips (one
         compiled call, :func:`~qprover.control.kernels.wheel_slips`)."""
-        wheel_slips(vx, yaw_rate, w, self._R, self._y_a, SLIP_SPEED_FLOOR,
+        wheel_slips(vx, yaw_rate, w, self._R, self._y_a, self._slip_floor,
                     self._v_x, self._s)  # type: ignore[arg-type]  # arrays in StackBase
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period."""
         raise NotImplementedError
+
+    # A host's own compiled loop over many periods (control.base, LoopPlan).
+
+    def loop_plan(self) -> LoopPlan | None:
+        """The arguments with which a host's compiled loop can run this stack's periods
+        itself, or None (the default) when it cannot: the host then calls :meth:`step`
+        at every period. Between its calls the host hands back what its periods changed
+        with :meth:`record_loop`."""
+        return None
+
+    def _own_loop(self, cls: type[StackBase]) -> bool:
+        """Whether a host's loop may stand in for this stack's periods: its ``step`` is
+        ``cls``'s own (no subclass changed it) and neither ``step`` nor ``log_into`` is
+        replaced on the instance (a wrapper that must see each period)."""
+        return type(self).step is cls.step and not _LOOP_METHODS.intersection(vars(self))
+
+    def _plan_of(self, args: Any, pinv: bool = True, hot: bool = False, walk: int = 0,
+              exhaustive: bool = False, low_speed: float = -math.inf) -> LoopPlan:
+        """A :class:`~qprover.control.base.LoopPlan` of ``args`` and this stack's state."""
+        return LoopPlan(args=args, pinv=pinv, hot=hot, walk=walk, exhaustive=exhaustive,
+                        low_speed=low_speed, hold=self.integrator_hold,
+                        saturated=self._saturated, fallbacks=self.fallback_count,
+                        s_proj=self.reference.projector.arc_position)  # type: ignore[attr-defined]
+
+    def record_loop(self, *, s_proj: float, scanned: int, periods: int,
+                    answers: dict[int, int], enumerated: int, t: float, saturated: bool,
+                    capped: bool, alloc_time: float) -> None:
+        """What a host's compiled loop did to this stack, handed back after a call.
+
+        Parameters
+        ----------
+        s_proj : float
+            The projector's arc position [m] after the call.
+        scanned : int
+            Periods whose projection fell back to a scan.
+        periods : int
+            Periods the loop ran whole (they count as fused periods).
+        answers : dict of int to int
+            The allocation cells' answers by code (``solve_on_cells``), for the
+            allocator's counters (none for the baseline).
+        enumerated : int
+            Of those, the answers that needed the enumeration.
+        t : float
+            Time [s] of the last period run whole.
+        saturated, capped : bool
+            That period's flags.
+        alloc_time : float
+            That period's allocation time [s].
+        """
+        proj = self.reference.projector  # type: ignore[attr-defined]
+        proj.arc_position = s_proj
+        proj.fallbacks += scanned
+        if periods <= 0:
+            return
+        self.fused_periods += periods  # type: ignore[attr-defined]
+        self._saturated = saturated
+        self._status = "solved"
+        self._fallback = False
+        self._alloc_time = alloc_time
+        self._t = t
+        self._record_layer(answers, enumerated, capped)
+
+    def _record_layer(self, answers: dict[int, int], enumerated: int, capped: bool) -> None:
+        """What :meth:`record_loop` hands to the layer below F* (subclasses)."""
 
     #: Names of :meth:`log_values`, in order (per-wheel blocks ``name_1 .. name_4``).
     LOG_FIELDS: tuple[str, ...] = (
