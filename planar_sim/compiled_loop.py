@@ -1,10 +1,10 @@
 """The closed loop's control periods in one compiled call: the runner's hot path.
 
 :meth:`~planar_sim.runner.ClosedLoop.run` runs a control period as calls from Python:
-the measurement, the stack's period (for a model-based stack or the baseline one
-compiled call, :func:`qprover.control.period.stack_period` or ``baseline_period``), three log writes and the plant's step
-(two compiled calls around pymunk's ``cpSpaceStep``, :mod:`planar_sim.substep`). Each
-call is a kernel; the Python around them costs as much as the kernels do.
+the measurement, the stack's period (one compiled call for the model-based, adaptive
+and baseline stacks, :mod:`qprover.control.period`), three log writes and the plant's
+step (two compiled calls around pymunk's ``cpSpaceStep``, :mod:`planar_sim.substep`).
+Each call is a kernel; the Python around them costs as much as the kernels do.
 :func:`run_periods` runs many periods in one call: the same kernels, in the same order,
 on the same arrays, so a run's log is the same to the last bit as the Python loop's
 (``tests/test_compiled_loop.py``).
@@ -15,15 +15,19 @@ else back to the Python loop:
 * the plant: the memory body with one sub-step per physics step, a uniform soil and
   no load transfer (:meth:`Simulator.plant_parts <planar_sim.simulator.Simulator.plant_parts>`),
   and ideal sensors;
-* the stack: a :class:`~qprover.control.model_based.ModelBasedStack` or the
+* the stack: a :class:`~qprover.control.model_based.ModelBasedStack`, an
+  :class:`~qprover.control.adaptive.AdaptiveStack` without excitation or the
   :class:`~qprover.control.baseline.BaselineStack` whose periods are fused
-  (``loop_plan()``, :class:`~qprover.control.base.LoopPlan`; :func:`stack_step` picks
-  the stack's period kernel by the type of its arguments);
+  (``loop_plan()``, :class:`~qprover.control.base.LoopPlan`; :func:`stack_step`,
+  :func:`stack_tail` and :func:`stack_log_row` pick the stack's kernels by the type of
+  its argument struct);
 * a period stops the call, at a named point (:class:`Phase`), when the stack's
   allocation has no compiled answer (OSQP, the low-speed allocator, a request that is
-  not finite), when the torques are not finite (the plant then refuses them), or when
-  the plant's step would diverge (the Python step then raises the named error). The
-  Python loop finishes that period from that point and the call resumes at the next.
+  not finite), when the adaptive stack's estimator closes a window or is due a rebuild
+  (the fit and the rebuild stay in Python), when the torques are not finite (the plant
+  then refuses them), or when the plant's step would diverge (the Python step then
+  raises the named error). The Python loop finishes that period from that point and
+  the call resumes at the next.
 
 ``cpSpaceStep`` is bound by name (:func:`llvmlite.binding.add_symbol`, at import), so
 the kernel caches on disk like the others.
@@ -47,19 +51,22 @@ from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED, NEED
 from qprover.compiled import jit
 from qprover.control.kernels import SERVO_ROWS
 from qprover.control.period import (
+    AdaptiveArgsType,
     BaselineArgsType,
     PeriodArgsType,
+    adaptive_tail,
     baseline_period,
     period_log,
     stack_period,
 )
+from qprover.control.stack import StackBase
 
 from .body import chipmunk_lib
 from .substep import read_body_frame, wheels_and_drive
 from .wheel_kernel import log_pose, plant_log
 
 __all__ = ["COMPILED_LOOP", "CompiledLoop", "Count", "Phase", "State", "compiled_loop",
-           "log_io", "run_periods", "stack_step"]
+           "log_io", "run_periods", "stack_log_row", "stack_step", "stack_tail"]
 
 
 class Phase(enum.IntEnum):
@@ -80,6 +87,11 @@ class Phase(enum.IntEnum):
     #: Period ``k`` has not begun (the stack cannot fuse its periods now): the Python
     #: loop runs it whole.
     PYTHON = 4
+    #: Period ``k``'s stack ran its period, then its tail handed the rest back
+    #: (``stack_tail``: the adaptive stack's estimator closed a window, met an input
+    #: that is not finite, or is due a rebuild; ``Count.CODE``): the stack finishes it
+    #: (``finish_tail``), then the log and the plant.
+    TAIL = 5
 
 
 class Count(enum.IntEnum):
@@ -94,7 +106,7 @@ class Count(enum.IntEnum):
     FREE = 5  #: cell answers by another cell
     ENUMERATED = 6  #: cell answers that needed the enumeration
     PHASE = 7  #: the :class:`Phase`
-    CODE = 8  #: ``stack_period``'s code at :attr:`Phase.FRONT`
+    CODE = 8  #: ``stack_period``'s code at :attr:`Phase.FRONT`, the tail's at :attr:`Phase.TAIL`
     STEPS_DONE = 9  #: physics steps of period k done at :attr:`Phase.PLANT`
 
 
@@ -119,6 +131,9 @@ class State(enum.IntEnum):
 
 
 _TORQUE = SERVO_ROWS.index("torque")
+#: The model-based stack's log fields (``StackBase.LOG_FIELDS``): the adaptive stack's
+#: estimate follows them.
+_N_STACK_LOG = len(StackBase.LOG_FIELDS)
 # The layouts' rows as plain ints (a kernel's globals are compile-time constants).
 _SUBSTEPS, _SWAPPED, _SCANNED, _FUSED, _HOT, _FREE, _ENUMERATED, _PHASE, _CODE, _STEPS = (
     int(m) for m in Count)
@@ -127,6 +142,7 @@ _SUBSTEPS, _SWAPPED, _SCANNED, _FUSED, _HOT, _FREE, _ENUMERATED, _PHASE, _CODE, 
 _FRONT = int(Phase.FRONT)
 _TORQUES = int(Phase.TORQUES)
 _PLANT = int(Phase.PLANT)
+_TAIL = int(Phase.TAIL)
 _DONE = int(Phase.DONE)
 
 
@@ -173,6 +189,13 @@ def _stack_step(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: A
             return stack_period(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, pinv, hot,
                                 walk, exhaustive, low_speed, wheel_speeds, pa)
         return model_based
+    if isinstance(pa, AdaptiveArgsType):
+        def adaptive(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: Any,
+                     hold: Any, s_proj: Any, pinv: Any, hot: Any, walk: Any,
+                     exhaustive: Any, low_speed: Any, wheel_speeds: Any, pa: Any) -> Any:
+            return stack_period(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, pinv, hot,
+                                walk, exhaustive, low_speed, wheel_speeds, pa.period)
+        return adaptive
     if isinstance(pa, BaselineArgsType):
         def baseline(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: Any,
                      hold: Any, s_proj: Any, pinv: Any, hot: Any, walk: Any,
@@ -182,6 +205,52 @@ def _stack_step(t: Any, mx: Any, my: Any, mpsi: Any, mvx: Any, mvy: Any, myaw: A
             return s_arc, scanned, 1, 0, sat, False, t_alloc
         return baseline
     return None
+
+
+def stack_tail(pa: Any, t: float, mvx: float, mvy: float, myaw: float,
+               wheel_speeds: NDArray[np.float64]) -> tuple[bool, int]:
+    """The stack's part after its period in :func:`run_periods`: for an
+    ``AdaptiveArgs`` the estimator's sample (:func:`~qprover.control.period.
+    adaptive_tail`, which may hand the period back), for the others nothing
+    (``(False, 0)``). Compiled only (a numba overload)."""
+    raise NotImplementedError("stack_tail runs inside compiled code only")
+
+
+@overload(stack_tail)
+def _stack_tail(pa: Any, t: Any, mvx: Any, mvy: Any, myaw: Any, wheel_speeds: Any) -> Any:
+    if isinstance(pa, AdaptiveArgsType):
+        def adaptive(pa: Any, t: Any, mvx: Any, mvy: Any, myaw: Any,
+                     wheel_speeds: Any) -> Any:
+            return adaptive_tail(pa, t, mvx, mvy, myaw, wheel_speeds)
+        return adaptive
+
+    def nothing(pa: Any, t: Any, mvx: Any, mvy: Any, myaw: Any, wheel_speeds: Any) -> Any:
+        return False, 0
+    return nothing
+
+
+def stack_log_row(pa: Any, flags: tuple[float, float, float, float],
+                  row: NDArray[np.float64], start: int) -> None:
+    """The stack's log row in :func:`run_periods`: :func:`~qprover.control.period.
+    period_log`, and for an ``AdaptiveArgs`` the estimate after it (``EST_FIELDS``).
+    Compiled only (a numba overload)."""
+    raise NotImplementedError("stack_log_row runs inside compiled code only")
+
+
+@overload(stack_log_row)
+def _stack_log_row(pa: Any, flags: Any, row: Any, start: Any) -> Any:
+    if isinstance(pa, AdaptiveArgsType):
+        def adaptive(pa: Any, flags: Any, row: Any, start: Any) -> Any:
+            period_log(pa.period, flags, row, start)
+            est = pa.est
+            b = start + _N_STACK_LOG
+            for i in range(est.shape[0]):
+                row[b + i] = est[i]
+        return adaptive
+
+    def plain(pa: Any, flags: Any, row: Any, start: Any) -> Any:
+        period_log(pa, flags, row, start)
+    return plain
 
 
 @jit
@@ -273,6 +342,12 @@ def run_periods(
         f[_SAT] = 1.0 if saturated else 0.0
         f[_CAPPED] = 1.0 if capped else 0.0
         f[_ALLOC_TIME] = t_alloc
+        hand_back, tail_code = stack_tail(pa, t, u, w, r, ws)
+        if hand_back:
+            c[_PHASE] = _TAIL
+            c[_CODE] = tail_code
+            c[_SWAPPED] = swapped
+            return k
         g0 = tau[0]
         g1 = tau[1]
         g2 = tau[2]
@@ -285,7 +360,7 @@ def run_periods(
         row = buf[k]
         log_io(row, first, X, Y, psi, u, w, r, ws, tau, first + 6 + nsim)
         plant_log(cur, sub.geo, sub.prm, X, Y, psi, u, w, r, row, first + 6)
-        period_log(pa, (f[_SAT], 0.0, fallbacks, t_alloc), row, first + 14 + nsim)
+        stack_log_row(pa, (f[_SAT], 0.0, fallbacks, t_alloc), row, first + 14 + nsim)
         gam = (lim if g0 > lim else (-lim if g0 < -lim else g0),
                lim if g1 > lim else (-lim if g1 < -lim else g1),
                lim if g2 > lim else (-lim if g2 < -lim else g2),
@@ -361,7 +436,7 @@ class CompiledLoop:
         self.steps_done = int(c[Count.STEPS_DONE])
         # the last period whose controller ran in the call (at FRONT the stack's own
         # finish of period k sets its time)
-        last = k if phase in (Phase.TORQUES, Phase.PLANT) else k - 1
+        last = k if phase in (Phase.TORQUES, Phase.PLANT, Phase.TAIL) else k - 1
         self.ctrl.record_loop(
             s_proj=float(f[State.S_PROJ]), scanned=int(c[Count.SCANNED]),
             periods=int(c[Count.FUSED]),

@@ -470,6 +470,8 @@ class ClosedLoop:
                     m = sim.measure()
                     if phase is Phase.FRONT:
                         tau = ctrl.finish_period(t, m, fast.code)  # type: ignore[attr-defined,union-attr]
+                    elif phase is Phase.TAIL:
+                        tau = ctrl.finish_tail(t, m, fast.code)  # type: ignore[attr-defined,union-attr]
                     elif phase is Phase.TORQUES:
                         tau = fast.torques.copy()  # type: ignore[union-attr]
                     else:

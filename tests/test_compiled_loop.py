@@ -44,8 +44,8 @@ def _scenario(name: str, *sets: str) -> Any:
 
 def _plain(v: Any) -> Any:
     """A diagnostics value in a form == compares, NaN equal to NaN (as its repr)."""
-    if isinstance(v, str):
-        return v
+    if isinstance(v, str | dict):
+        return repr(v)
     return repr(np.asarray(v, dtype=float).tolist())
 
 
@@ -60,6 +60,10 @@ def _state(loop: ClosedLoop) -> dict[str, Any]:
         "diagnostics": {k: _plain(v) for k, v in ctrl.diagnostics.items() if "time" not in k},
         "t_sim": sim.t, "state": sim.state, "accel": (sim._ax, sim._ay),
     }
+    est = getattr(ctrl, "estimator", None)
+    if est is not None:  # an adaptive stack: the estimate, the fits, the rebuild clock
+        out.update(est_values=_plain(est.values), solves=est.solves, changes=est.changes,
+                   rebuilds=ctrl.rebuilds, since=ctrl._since, pending=ctrl._pending)
     for role in ("allocator", "low_speed_allocator"):
         alloc = getattr(ctrl, role, None)
         for name in ("calls", "hot_starts", "interior", "fallbacks", "exhaustive_calls"):
@@ -83,6 +87,7 @@ def _same(a: tuple[RunResult, dict[str, Any]], b: tuple[RunResult, dict[str, Any
     mb = {k: v for k, v in rb.metrics.to_dict().items() if "time" not in k and "realtime" not in k}
     assert ma == mb
     assert ra.error == rb.error
+    assert ra.estimation == rb.estimation
     assert a[1] == b[1]
 
 
@@ -230,9 +235,9 @@ def test_compiled_loop_hands_non_finite_torques_to_the_plant(phases: list[Phase]
 
 
 def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
-    """Noisy sensors, a soil patch, load transfer, a slip schedule, an adaptive stack, a
-    replaced step: no compiled loop (the plan or the plant parts are None); the
-    model-based stacks and the baseline have one."""
+    """Noisy sensors, a soil patch, load transfer, a slip schedule, an excited adaptive
+    stack, a replaced step: no compiled loop (the plan or the plant parts are None); the
+    model-based, adaptive and baseline stacks have one."""
     from planar_sim.compiled_loop import compiled_loop
 
     sc = load_scenario("paper-right-bend")
@@ -258,7 +263,9 @@ def test_compiled_loop_leaves_what_it_does_not_cover_to_python() -> None:
     assert not has_loop(loop_of(_scenario(
         "paper-right-bend",
         "terrain.patches=[{soil={preset='lete-sand'}, rectangle=[1.0, -1.0, 2.0, 1.0]}]")))
-    assert not has_loop(loop_of(sc, "adaptive/qp"))
+    assert has_loop(loop_of(sc, "adaptive/qp"))
+    assert not has_loop(loop_of(_scenario("paper-right-bend",
+                                          "controller.options.excitation=0.2"), "adaptive/qp"))
     assert has_loop(loop_of(sc, "baseline"))
     loopshaped = 'controller.slip_gains="loopshaped"'
     assert not has_loop(loop_of(_scenario("paper-right-bend", loopshaped)))
@@ -281,3 +288,22 @@ def test_compiled_loop_backs_off_when_periods_keep_leaving(phases: list[Phase]) 
     _same(compiled, python)
     assert phases and set(phases) == {Phase.FRONT}
     assert len(phases) < 20  # 16, 32, 64 ... periods in Python between calls
+
+
+@pytest.mark.parametrize(("name", "stack"), [
+    ("straight-soil-mismatch", "adaptive/qp"),  # the estimate moves: fits and rebuilds
+    ("paper-right-bend-wong-reece", "adaptive/qp"),
+    ("paper-right-bend-stall-recovery", "adaptive/qp"),  # the low-speed allocator too
+])
+def test_compiled_loop_runs_the_adaptive_stack_bit_for_bit(name: str, stack: str,
+                                                            phases: list[Phase]) -> None:
+    """The adaptive stack: each closed window of its estimator leaves the loop
+    (Phase.TAIL: the fit and any rebuild in Python) and the loop resumes; the log, the
+    estimate, the fits, the rebuilds and the rebuild clock are the Python loop's."""
+    sc = load_scenario(name)
+    compiled = _run(build_closed_loop(sc, stack), True)
+    python = _run(build_closed_loop(sc, stack), False)
+    _same(compiled, python)
+    assert phases.count(Phase.TAIL) >= len(compiled[0].data) // 100  # a window: 50 periods
+    if name == "straight-soil-mismatch":
+        assert compiled[1]["rebuilds"] > 0

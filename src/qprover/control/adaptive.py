@@ -48,7 +48,9 @@ from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
 from . import kernels
+from .base import LoopPlan
 from .model_based import ModelBasedStack
+from .period import adaptive_args
 
 __all__ = ["EST_FIELDS", "AdaptiveStack"]
 
@@ -145,6 +147,10 @@ class AdaptiveStack(ModelBasedStack):
         self._pending = False
         self._applied = self.estimator.contact
         self._est = np.array(self.estimator.values)  # the log's EST_FIELDS
+        # The rebuild clock as a compiled loop reads it (period.ADAPTIVE_FIELDS), and its
+        # argument struct for the current PeriodArgs.
+        self._loop_clock = np.zeros(3, dtype=np.int64)
+        self._loop_args: Any = None
 
     def reset(self) -> None:
         """:meth:`StackBase.reset`, the estimator's reset and the prior's contact."""
@@ -210,14 +216,25 @@ class AdaptiveStack(ModelBasedStack):
             self._exc = (self.excitation * self.traction.force_cap * (1.0 if sw >= 0.0 else -1.0)
                          if on else 0.0)
         torques = ModelBasedStack.step(self, t, measurement)
-        m = measurement
-        w = m.wheel_speeds  # checked by the step above
+        self._sample(t, measurement, torques)
+        return torques
+
+    def _sample(self, t: float, m: Measurement, torques: NDArray[np.float64]) -> None:
+        """The estimator's sample of this period (``torques``: the ones commanded), then
+        the rebuild clock."""
+        w = m.wheel_speeds  # checked by the step
         if type(w) is not np.ndarray or w.dtype is not _F64 or w.shape != (4,):
             w = four(w, "wheel_speeds")
         # SoilEstimator.update without its Python wrapper (torques are the servo's own
         # (4,) float64 array); a rejected input goes through update() for its error.
         code = _accumulate(self._e_prm, self._e_acc, self._e_ring, t, m.vx, m.vy,
                            m.yaw_rate, w, torques)
+        self._after_sample(t, m, torques, code)
+
+    def _after_sample(self, t: float, m: Measurement, torques: NDArray[np.float64],
+                      code: int) -> None:
+        """The estimator's sample answered ``code`` (``accumulate``'s): a new estimate
+        (1), a rejected input (-1: its named error), then the rebuild clock."""
         if code != 0:
             if code < 0:
                 self.estimator.update(t, m, torques)  # raises the named ParameterError
@@ -227,6 +244,50 @@ class AdaptiveStack(ModelBasedStack):
             self.apply_soil_estimate()
             self._pending = False
             self._since = 0
+
+    # A host's own compiled loop (control.base.LoopPlan): the model-based period, then
+    # the estimator's sample in the same call (period.adaptive_tail).
+
+    def loop_plan(self) -> LoopPlan | None:
+        """:meth:`ModelBasedStack.loop_plan` for this stack's period (the model-based
+        one and :func:`~qprover.control.period.adaptive_tail`), or None: as the
+        model-based stack's, and also with an excitation (its shift is applied in
+        Python)."""
+        if not self._own_loop(AdaptiveStack) or self.excitation > 0.0:
+            return None
+        plan = self._model_based_plan()
+        if plan is None:
+            return None
+        clock = self._loop_clock
+        clock[0] = self._since
+        clock[1] = int(self._pending)
+        clock[2] = self._rebuild_every
+        cached = self._loop_args
+        if cached is None or cached[0] is not plan.args:
+            args = adaptive_args(period=plan.args, servo=self.slip_servo.state,
+                                 e_prm=self._e_prm, e_acc=self._e_acc, e_ring=self._e_ring,
+                                 est=self._est, clock=clock)
+            cached = self._loop_args = (plan.args, args)
+        return plan._replace(args=cached[1])
+
+    def record_loop(self, **report: Any) -> None:
+        """:meth:`StackBase.record_loop`, and the rebuild clock the loop advanced."""
+        super().record_loop(**report)
+        self._since = int(self._loop_clock[0])
+
+    def finish_period(self, t: float, measurement: Measurement, code: int
+                      ) -> NDArray[np.float64]:
+        """:meth:`ModelBasedStack.finish_period`, then the estimator's sample."""
+        torques = ModelBasedStack.finish_period(self, t, measurement, code)
+        self._sample(t, measurement, torques)
+        return torques
+
+    def finish_tail(self, t: float, measurement: Measurement, code: int
+                    ) -> NDArray[np.float64]:
+        """Finish the period at time t [s] whose estimator sample a host's compiled loop
+        took (``adaptive_tail``'s ``code``) and handed back; return its torques [N m]."""
+        torques = self.slip_servo.torque.copy()
+        self._after_sample(t, measurement, torques, code)
         return torques
 
     def _new_estimate(self) -> None:

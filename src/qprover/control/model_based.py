@@ -372,8 +372,14 @@ class ModelBasedStack(StackBase):
         :meth:`record_loop`, and finishes a period that stopped after the first layer
         with :meth:`finish_period`.
         """
-        if (not self._own_loop(ModelBasedStack) or not self.fused_period
-                or self.slip_schedule is not None):
+        if not self._own_loop(ModelBasedStack):
+            return None
+        return self._model_based_plan()
+
+    def _model_based_plan(self) -> LoopPlan | None:
+        """:meth:`loop_plan` without the check of :meth:`step`'s owner (the adaptive
+        stack's plan is built on it)."""
+        if not self.fused_period or self.slip_schedule is not None:
             return None
         alloc: Any = self.allocator
         if type(alloc) not in _PERIOD_PINV:

@@ -30,6 +30,11 @@ compiled call the same way: :func:`baseline_period` runs
 :class:`BaselineArgs`. Its fields ``out``, ``dp``, ``traction`` and ``servo`` have the
 names and layouts of :class:`PeriodArgs`', so :func:`period_log` writes either stack's
 log row.
+
+The adaptive stack's period is the model-based one (its :class:`PeriodArgs`) followed by
+the estimator's sample and the rebuild clock, :func:`adaptive_tail`, on the fields of an
+:class:`AdaptiveArgs`; a window that closes, or a rebuild that is due, hands the rest
+of the period back to Python (the fit and the rebuild stay there).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from numpy.typing import NDArray
 
 from ..allocation.cells import BAD_REQUEST, NEEDS_SOLVER, pinv_on_request, solve_on_cells
 from ..compiled import jit, monotonic_s
+from ..estimation.kernels import accumulate
 from .kernels import (
     TrackingOut,
     baseline_torques,
@@ -56,9 +62,10 @@ from .kernels import (
     wheel_torques,
 )
 
-__all__ = ["BASELINE_FIELDS", "FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED", "PERIOD_FIELDS",
-           "BaselineArgs", "PeriodArgs", "baseline_args", "baseline_period", "period_args",
-           "period_log", "stack_period"]
+__all__ = ["ADAPTIVE_FIELDS", "BASELINE_FIELDS", "FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED",
+           "PERIOD_FIELDS", "AdaptiveArgs", "BaselineArgs", "PeriodArgs", "adaptive_args",
+           "adaptive_tail", "baseline_args", "baseline_period", "period_args", "period_log",
+           "stack_period"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but
@@ -83,12 +90,16 @@ PERIOD_FIELDS = (
 )
 
 
-@structref.register
-class PeriodArgsType(types.StructRef):
-    """numba's type of :class:`PeriodArgs`."""
+class _ArgsType(types.StructRef):
+    """The numba types of the argument structs: fields typed as passed, not as literals."""
 
     def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
         return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+@structref.register
+class PeriodArgsType(_ArgsType):
+    """numba's type of :class:`PeriodArgs`."""
 
 
 class PeriodArgs(structref.StructRefProxy):
@@ -150,11 +161,8 @@ BASELINE_FIELDS = ("gains", "out", "profile", "segs", "knots", "ends", "gl", "ys
 
 
 @structref.register
-class BaselineArgsType(types.StructRef):
+class BaselineArgsType(_ArgsType):
     """numba's type of :class:`BaselineArgs`."""
-
-    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)
 
 
 class BaselineArgs(structref.StructRefProxy):
@@ -175,7 +183,8 @@ def baseline_args(**fields: Any) -> BaselineArgs:
 
 def _checked_fields(what: str, names: tuple[str, ...], fields: dict[str, Any]) -> list[Any]:
     """The values of ``fields`` in the order of ``names`` (arrays as they are, numbers as
-    floats), checked: every name given once, every array C-contiguous."""
+    floats, argument structs as they are), checked: every name given once, every array
+    C-contiguous."""
     missing = [f for f in names if f not in fields]
     unknown = sorted(set(fields) - set(names))
     if missing or unknown:
@@ -184,8 +193,8 @@ def _checked_fields(what: str, names: tuple[str, ...], fields: dict[str, Any]) -
         if isinstance(value, np.ndarray) and not value.flags.c_contiguous:
             raise ValueError(f"{what}: {name} is not C-contiguous: expected the "
                              "stack's own array")
-    return [fields[f] if isinstance(fields[f], np.ndarray) else float(fields[f])
-            for f in names]
+    return [fields[f] if isinstance(fields[f], np.ndarray | structref.StructRefProxy)
+            else float(fields[f]) for f in names]
 
 
 @jit
@@ -195,6 +204,64 @@ def _new_baseline_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any
     """:class:`BaselineArgs` made in a cached kernel (as :func:`_new_period_args`)."""
     return BaselineArgs(gains, out, profile, segs, knots, ends, gl, ys, v_x, dp, traction,
                         servo, clock, R, b, limit, floor)
+
+
+#: The fields of :class:`AdaptiveArgs`: the model-based period's :class:`PeriodArgs`, its
+#: slip servo's block (the same array as the period's ``servo``: the torques), the
+#: estimator's parameters, accumulators and ring (``SoilEstimator``'s arrays, updated in
+#: place), the logged estimate (``EST_FIELDS``), and the rebuild clock, an int64 (3,)
+#: array: periods since the last rebuild, 1 when a rebuild is pending, the periods
+#: between rebuilds.
+ADAPTIVE_FIELDS = ("period", "servo", "e_prm", "e_acc", "e_ring", "est", "clock")
+
+
+@structref.register
+class AdaptiveArgsType(_ArgsType):
+    """numba's type of :class:`AdaptiveArgs`."""
+
+
+class AdaptiveArgs(structref.StructRefProxy):
+    """The fixed arguments of the adaptive stack's period (:data:`ADAPTIVE_FIELDS`);
+    build it with :func:`adaptive_args`."""
+
+
+structref.define_proxy(AdaptiveArgs, AdaptiveArgsType, list(ADAPTIVE_FIELDS))
+
+
+def adaptive_args(**fields: Any) -> AdaptiveArgs:
+    """An :class:`AdaptiveArgs` from one keyword per field of :data:`ADAPTIVE_FIELDS`;
+    it refuses what :func:`period_args` refuses, with the same errors."""
+    values = _checked_fields("adaptive_args", ADAPTIVE_FIELDS, fields)
+    return _new_adaptive_args(*values)  # type: ignore[no-any-return]
+
+
+@jit
+def _new_adaptive_args(period: Any, servo: Any, e_prm: Any, e_acc: Any, e_ring: Any,
+                       est: Any, clock: Any) -> Any:
+    """:class:`AdaptiveArgs` made in a cached kernel (as :func:`_new_period_args`)."""
+    return AdaptiveArgs(period, servo, e_prm, e_acc, e_ring, est, clock)
+
+
+@jit
+def adaptive_tail(a: Any, t: float, mvx: float, mvy: float, myaw: float,
+                  wheel_speeds: NDArray[np.float64]) -> tuple[bool, int]:
+    """The adaptive stack's part after the model-based period at time t [s]: the
+    estimator's sample of the measurement (forward and lateral speed [m/s], yaw rate
+    [rad/s], wheel speeds [rad/s]) and the torques just commanded
+    (:func:`~qprover.estimation.kernels.accumulate`), then the rebuild clock.
+
+    Returns ``(hand_back, code)``: ``(False, 0)`` when the period is done (the clock
+    advanced); else ``accumulate``'s code, with the clock untouched, when a window closed
+    (1), an input was not finite (-1) or a rebuild is due: the stack finishes the
+    period in Python (``AdaptiveStack.finish_tail``).
+    """
+    clock = a.clock
+    code = accumulate(a.e_prm, a.e_acc, a.e_ring, t, mvx, mvy, myaw, wheel_speeds,
+                      a.servo[_TORQUE])
+    if code != 0 or (clock[1] != 0 and clock[0] + 1 >= clock[2]):
+        return True, code
+    clock[0] += 1
+    return False, 0
 
 
 _S = 1  # kernels.SERVO_ROWS: the measured slips
