@@ -48,7 +48,7 @@ from numba.extending import overload
 from numpy.typing import NDArray
 
 from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED, NEEDS_SOLVER
-from qprover.compiled import jit
+from qprover.compiled import jit, put
 from qprover.control.kernels import SERVO_ROWS
 from qprover.control.period import (
     AdaptiveArgsType,
@@ -270,13 +270,6 @@ def log_io(
 
 
 @jit
-def _store_body(f: NDArray[np.float64], values: tuple[float, ...]) -> None:
-    """The body's state after a sub-step into ``f[0:10]`` (:class:`State`'s order)."""
-    for i in range(10):
-        f[i] = values[i]
-
-
-@jit
 def run_periods(
     k0: int, k1: int, Tc: float, nsub: int, h: float, torque_limit: float, sub: Any,
     st: NDArray[np.float64], st_n: NDArray[np.float64], space: int, pa: Any, pinv: bool,
@@ -380,7 +373,7 @@ def run_periods(
             nxt = tmp
             swapped ^= 1
             c[_SUBSTEPS] += 1
-            _store_body(f, (X, Y, psi, u, w, r, cs, sn, ax, ay))
+            put(f, _X, (X, Y, psi, u, w, r, cs, sn, ax, ay))  # State's order
     c[_PHASE] = _DONE
     c[_SWAPPED] = swapped
     return k1

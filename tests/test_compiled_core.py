@@ -514,3 +514,14 @@ def test_clothoid_knots_kernel_equals_its_interpreted_form(length, k0, k1, psi0)
 
     assert abs(0.3 + simpson(np.cos(psi), x=u) - kx[-1]) < 1e-9
     assert abs(-0.2 + simpson(np.sin(psi), x=u) - ky[-1]) < 1e-9
+
+
+def test_put_writes_a_record_at_its_offset() -> None:
+    """compiled.put, compiled and interpreted: the values in order from ``start``, the
+    rest of the row untouched."""
+    from qprover.compiled import put
+
+    for fn in (put, put.py_func):  # type: ignore[attr-defined]
+        row = np.full(6, -1.0)
+        fn(row, 2, (1.5, -2.0, 3.25))
+        np.testing.assert_array_equal(row, [-1.0, -1.0, 1.5, -2.0, 3.25, -1.0])

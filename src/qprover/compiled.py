@@ -32,7 +32,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Layout", "entry_point", "jit", "monotonic_s"]
+__all__ = ["Layout", "entry_point", "jit", "monotonic_s", "put"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -48,6 +48,14 @@ _clock_gettime: Any = numba.types.ExternalFunction(
     "clock_gettime", numba.types.int32(numba.types.int32, numba.types.intp))
 #: ``CLOCK_MONOTONIC``, the clock of Python's ``time.perf_counter`` on Linux.
 _CLOCK_MONOTONIC = 1
+
+
+@jit
+def put(row: NDArray[np.float64], start: int, values: tuple[float, ...]) -> None:
+    """``row[start + j] = values[j]`` for each value of the tuple ``values`` (a kernel's
+    record written in one line, in the order of its layout)."""
+    for j in range(len(values)):
+        row[start + j] = values[j]
 
 
 @jit

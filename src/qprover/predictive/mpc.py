@@ -41,7 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..compiled import jit
+from ..compiled import jit, put
 from ..trajectory.path_kernel import project_local, speed_law
 from .model import EPS_U, EPS_X, IX_PSI, IX_U, IX_X, IX_Y, NU, NX, step_jacobians
 
@@ -121,15 +121,7 @@ def linearise(
                 v_ref = v_cap
         e_psi = xs[k, IX_PSI] - psi_p
         e_psi -= 2.0 * math.pi * math.floor((e_psi + math.pi) / (2.0 * math.pi))
-        nodes[k, 0] = s
-        nodes[k, 1] = d
-        nodes[k, 2] = psi_p
-        nodes[k, 3] = kap
-        nodes[k, 4] = v_ref
-        nodes[k, 5] = d
-        nodes[k, 6] = e_psi
-        nodes[k, 7] = xs[k, IX_U] - v_ref
-        nodes[k, 8] = s - s_ref
+        put(nodes[k], 0, (s, d, psi_p, kap, v_ref, d, e_psi, xs[k, IX_U] - v_ref, s - s_ref))
     return scans
 
 

@@ -32,7 +32,7 @@ from numba import types
 from numba.extending import overload_method, register_jitable
 from numpy.typing import NDArray
 
-from ..compiled import jit
+from ..compiled import jit, put
 from .geometry import _GL_NODES, _GL_WEIGHTS, Arc, Clothoid, Pose, Straight
 from .path import Path
 
@@ -337,12 +337,7 @@ def project_track(
         s, d, px, py, psi, k, scanned = local_projection(
             tab, xs[i], ys[i], s, s - window_back, s + window_ahead
         )
-        out[i, 0] = s
-        out[i, 1] = d
-        out[i, 2] = px
-        out[i, 3] = py
-        out[i, 4] = psi
-        out[i, 5] = k
+        put(out[i], 0, (s, d, px, py, psi, k))
         if scanned:
             scans += 1
     return scans
@@ -380,10 +375,4 @@ def sample_track(
     for i in range(ts.shape[0]):
         v, s, a = speed_law(profile, ts[i])
         x, y, psi, k = path_pose(segs, knots, ends, gl, s)
-        out[i, 0] = x
-        out[i, 1] = y
-        out[i, 2] = psi
-        out[i, 3] = v
-        out[i, 4] = k
-        out[i, 5] = s
-        out[i, 6] = a
+        put(out[i], 0, (x, y, psi, v, k, s, a))
