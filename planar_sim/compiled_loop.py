@@ -398,9 +398,10 @@ class CompiledLoop:
         self._c = np.zeros(len(Count), dtype=np.int64)
         self._ws = np.zeros(4)
         #: The torques [N m] of the last call's :attr:`Phase.TORQUES` or
-        #: :attr:`Phase.PLANT` period, as the stack returned them.
+        #: :attr:`Phase.PLANT` period, as the stack returned them (before saturation).
         self.torques = np.zeros(4)
-        #: ``stack_period``'s code at the last call's :attr:`Phase.FRONT` period.
+        #: ``stack_period``'s code at the last call's :attr:`Phase.FRONT` period, or
+        #: the stack tail's at :attr:`Phase.TAIL`.
         self.code = 0
         #: The physics steps of the last call's :attr:`Phase.PLANT` period that ran.
         self.steps_done = 0
