@@ -76,6 +76,7 @@ __all__ = [
     "RobustnessRun",
     "RobustnessSpec",
     "SweepRunOptions",
+    "bootstrap_seed",
     "build_tasks",
     "cli_main",
     "draw_design",
@@ -429,6 +430,13 @@ def _codes(df: Any, p: Parameter) -> Any:
     return col.to_numpy(dtype=float, na_value=np.nan)
 
 
+def bootstrap_seed(seed: int) -> int:
+    """The seed of the Sobol indices' bootstrap intervals for the spec's ``seed``:
+    ``seed + 1``, since SALib's ``sobol.analyze`` takes a seed of 0 as "no seed" (its
+    intervals would then change from one run to the next)."""
+    return seed + 1
+
+
 def sensitivity(df: Any, spec: RobustnessSpec, params: Sequence[Parameter]) -> dict[str, Any]:
     """The ``sensitivity.json`` mapping (see the module docstring)."""
     import numpy as np
@@ -459,7 +467,8 @@ def sensitivity(df: Any, spec: RobustnessSpec, params: Sequence[Parameter]) -> d
                     continue
                 si = salib_sobol.analyze(problem, y, calc_second_order=False,
                                          conf_level=0.95, num_resamples=1000,
-                                         seed=spec.seed, print_to_console=False)
+                                         seed=bootstrap_seed(spec.seed),
+                                         print_to_console=False)
                 res[name] = {p.path: {"S1": _num(si["S1"][j]), "S1_ci95": _num(si["S1_conf"][j]),
                                       "ST": _num(si["ST"][j]), "ST_ci95": _num(si["ST_conf"][j])}
                              for j, p in enumerate(params)}

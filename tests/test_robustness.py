@@ -324,3 +324,24 @@ def test_the_same_command_on_an_external_scheduler_with_two_workers(tmp_path: Pa
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 kill_group(p.pid)
+
+
+def test_sobol_intervals_are_the_same_from_one_run_to_the_next(tmp_path: Path) -> None:
+    """The bootstrap intervals of the Sobol indices are seeded from the spec's seed, a
+    seed of 0 included (SALib takes 0 as "no seed"): the same table gives the same
+    sensitivity.json twice."""
+    spec, _base, _src, params = rb.load_spec(_spec(tmp_path, samples=8, sampler="sobol"))
+    d = len(params)
+    n = 8 * (d + 2)
+    u = np.random.default_rng(1).random((n, d))
+    df = pd.DataFrame({p.path: u[:, j] for j, p in enumerate(params)})
+    df["sample"] = np.arange(n)
+    df["stack"] = spec.stacks[0]
+    df["status"] = "ok"
+    df["stable"] = u[:, 0] > 0.4
+    df["rms_cross_track_m"] = u[:, 0] + 0.5 * u[:, 1] ** 2
+    one = rb.sensitivity(df, spec.model_copy(update={"seed": 0}), params)
+    two = rb.sensitivity(df, spec.model_copy(update={"seed": 0}), params)
+    rms = one["stacks"][spec.stacks[0]]["rms_cross_track_m"]
+    assert rms[params[0].path]["S1_ci95"] is not None
+    assert one == two
