@@ -17,8 +17,9 @@ A host may also run many periods of a built-in stack in one compiled call of its
 (the simulator's runner does, ``planar_sim.compiled_loop``). It asks the stack's
 ``loop_plan()`` for a :class:`LoopPlan` (None: run every period through :meth:`step`),
 hands back what its periods changed with ``record_loop(...)``, and finishes with
-``finish_period(t, measurement, code)`` a period that stopped after its first layer
-(:class:`~qprover.control.stack.StackBase`, ``ModelBasedStack``).
+``finish_period(t, measurement, code)`` a period that stopped after its first layer, or
+with ``finish_tail(t, measurement, code)`` one whose tail handed the rest back
+(:class:`~qprover.control.stack.StackBase`, ``ModelBasedStack``, ``AdaptiveStack``).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class LoopPlan(NamedTuple):
     (``StackBase.loop_plan``).
 
     ``args`` is the stack's fused period's argument struct (``control.period``: a
-    ``PeriodArgs`` or a ``BaselineArgs``); ``pinv`` .. ``low_speed`` are
+    ``PeriodArgs``, an ``AdaptiveArgs`` or a ``BaselineArgs``); ``pinv`` .. ``low_speed`` are
     :func:`~qprover.control.period.stack_period`'s (the baseline's: ``True, False, 0,
     False, -inf``); then the stack's ``integrator_hold``, its "saturated" flag and
     fallback count now, and the projector's arc position [m].

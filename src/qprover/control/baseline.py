@@ -93,16 +93,12 @@ class BaselineStack(StackBase):
         self._dp = self._dp_a
         self._status = "solved"
         self.fused_period = FUSED_PERIOD
-        self.fused_periods = 0
         self._period: Any = None  # (compiled reference, (entry, arguments, log entry))
         z4 = np.zeros(4)
         self._torque_law = entry_point(kernels.baseline_torques, 0.0, 0.0, 1.0, 1.0, 1.0, z4,
                                        self._tq)
         self._stack_log = entry_point(kernels.stack_log, self.tracking.values, self._dp_a,
                                       blocks, self._servo, (0.0, 0.0, 0.0, 0.0), z4, 0)
-
-    def _reset_layer(self) -> None:
-        self.fused_periods = 0
 
     def _period_for(self) -> Any:
         """The fused period's (entry, arguments, log entry) on this reference, made on
@@ -148,9 +144,7 @@ class BaselineStack(StackBase):
             sat = self._torque_law(F_X, M, self._b, self._R, self._tmax, self._dp_a,
                                    self._tq)  # Eqs. 20, 22, 23
             t_alloc = time.perf_counter() - t1
-        self._saturated = sat
-        self._alloc_time = t_alloc
-        self._t = t
+        self._fused_flags(t, sat, False, t_alloc)
         return self._tq.copy()
 
     def log_into(self, row: NDArray[np.float64], start: int) -> None:

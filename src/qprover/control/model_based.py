@@ -227,7 +227,6 @@ class ModelBasedStack(StackBase):
         self._reset_layer()
 
     def _reset_layer(self) -> None:
-        self.fused_periods = 0
         # The allocators start each run afresh: counters, and qp's hot-start guess.
         for alloc in (self.allocator, self.low_speed_allocator):
             reset = getattr(alloc, "reset", None)
@@ -341,13 +340,9 @@ class ModelBasedStack(StackBase):
         return self._finish_layered(t, m, w, code)
 
     def _fused_flags(self, t: float, saturated: bool, capped: bool, alloc_time: float) -> None:
-        """The stack's flags after a fused period at time t [s]."""
-        self._saturated = saturated
-        self._status = "solved"
-        self._fallback = False
-        self._alloc_time = alloc_time
+        """:meth:`StackBase._fused_flags`, and the traction layer's "capped"."""
+        super()._fused_flags(t, saturated, capped, alloc_time)
         self.traction.capped = capped
-        self._t = t
 
     def _finish_layered(self, t: float, m: Measurement, w: NDArray[np.float64], code: int
                         ) -> NDArray[np.float64]:
@@ -394,12 +389,11 @@ class ModelBasedStack(StackBase):
         return self._plan_of(args, not cells, hot, walk, exhaustive,
                           NO_LOW_SPEED if slow is None else self.low_speed)
 
-    def _record_layer(self, answers: dict[int, int], enumerated: int, capped: bool) -> None:
-        """:meth:`StackBase.record_loop`'s hook: the allocator's counters and the slip cap."""
+    def _record_layer(self, answers: dict[int, int], enumerated: int) -> None:
+        """:meth:`StackBase.record_loop`'s hook: the allocator's counters."""
         alloc: Any = self.allocator
         if not _PERIOD_PINV[type(alloc)]:
             alloc.count_cell_answers(answers, enumerated)
-        self.traction.capped = capped
 
     def finish_period(self, t: float, measurement: Measurement, code: int
                       ) -> NDArray[np.float64]:

@@ -53,6 +53,7 @@ from ..allocation.cells import BAD_REQUEST, NEEDS_SOLVER, pinv_on_request, solve
 from ..compiled import jit, monotonic_s
 from ..estimation.kernels import accumulate
 from .kernels import (
+    SERVO_ROWS,
     TrackingOut,
     baseline_torques,
     stack_front,
@@ -264,8 +265,8 @@ def adaptive_tail(a: Any, t: float, mvx: float, mvy: float, myaw: float,
     return False, 0
 
 
-_S = 1  # kernels.SERVO_ROWS: the measured slips
-_TORQUE = 2  # the torques
+_S = SERVO_ROWS.index("s")  # the measured slips' row of a servo block
+_TORQUE = SERVO_ROWS.index("torque")  # the torques' row
 
 
 @jit

@@ -116,6 +116,7 @@ class StackBase:
         self._R = vehicle.radius
         self._y = [float(vehicle.wheel_positions[i, 1]) for i in range(4)]
         self.fallback_count = 0
+        self.fused_periods = 0  # periods run as one compiled call since the last reset
         self._slip_floor = SLIP_SPEED_FLOOR  # of the measured slips [m/s]
         self._t = 0.0
         # Per-wheel blocks: lists, or (4,) arrays owned by a compiled layer.
@@ -151,6 +152,7 @@ class StackBase:
         self.tracking.reset()
         self.reference.reset()
         self.fallback_count = 0
+        self.fused_periods = 0
         self._saturated = False
         self._reset_layer()
 
@@ -220,15 +222,21 @@ class StackBase:
         proj.fallbacks += scanned
         if periods <= 0:
             return
-        self.fused_periods += periods  # type: ignore[attr-defined]
+        self.fused_periods += periods
+        self._fused_flags(t, saturated, capped, alloc_time)
+        self._record_layer(answers, enumerated)
+
+    def _fused_flags(self, t: float, saturated: bool, capped: bool, alloc_time: float) -> None:
+        """The stack's flags after a period that ran as one compiled call at time t [s]
+        (in :meth:`step` or in a host's loop); ``capped``: a desired slip was capped
+        (the model-based layer keeps it)."""
         self._saturated = saturated
         self._status = "solved"
         self._fallback = False
         self._alloc_time = alloc_time
         self._t = t
-        self._record_layer(answers, enumerated, capped)
 
-    def _record_layer(self, answers: dict[int, int], enumerated: int, capped: bool) -> None:
+    def _record_layer(self, answers: dict[int, int], enumerated: int) -> None:
         """What :meth:`record_loop` hands to the layer below F* (subclasses)."""
 
     #: Names of :meth:`log_values`, in order (per-wheel blocks ``name_1 .. name_4``).
