@@ -16,8 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qprover.physics import ROLL_GROUND, ROLL_MAX, ROLL_RIM
-from qprover.physics.wong_reece import WRPrm, wr_params
-from qprover.terramechanics import ContactPatch, Soil, Wheel
+from qprover.physics.wong_reece import WRPrm
+from qprover.terramechanics import ContactPatch, Soil, Wheel, WongReece
 
 from .layout import (
     MODEL_BEKKER_JANOSI,
@@ -195,8 +195,6 @@ WONG_REECE_TOL = 1e-8
 
 def wong_reece_row(soil: Soil, wheel: Wheel) -> NDArray[np.float64]:
     """The Wong-Reece parameters of ``soil`` under ``wheel`` for a wheel's ``consts``
-    row (the defaults of :class:`qprover.terramechanics.WongReece`: a0 = 0.4,
-    a1 = 0.15, no rear angle, K_y = d_ls; sinkage tolerance :data:`WONG_REECE_TOL`)."""
-    return wr_params(R=wheel.radius, b=wheel.width, n=soil.n, k_c=soil.k_c,
-                     k_phi=soil.k_phi, c=soil.c, phi=soil.phi, K=soil.K, K_y=soil.d_ls,
-                     tol=WONG_REECE_TOL)
+    row: those of :class:`qprover.terramechanics.WongReece` with its defaults (validated
+    there) and the plant's sinkage tolerance :data:`WONG_REECE_TOL`."""
+    return WongReece(soil, wheel, tol=WONG_REECE_TOL).params.copy()

@@ -105,8 +105,8 @@ def _integral_error(m: int, q: float) -> float:
     u0, w0 = k.gauss_nodes(64)
     worst = 0.0
     for soil in SOILS.values():
-        p = k.wr_params(R=0.1, b=0.06, n=soil.n, k_c=soil.k_c, k_phi=soil.k_phi, c=soil.c,
-                        phi=soil.phi, K=soil.K, q=q)
+        p = WongReece(soil, WHEEL).params.copy()
+        p[k.WR_Q] = q
         p0 = p.copy()
         p0[k.WR_Q] = 3.0
         for s in (0.0, 0.1, 0.5, 0.99, -0.3, -1.0):

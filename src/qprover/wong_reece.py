@@ -182,9 +182,8 @@ class WongReece:
         self.soil = soil
         self.wheel = wheel
         self.params = _k.wr_params(
-            R=wheel.radius, b=wheel.width, n=soil.n, k_c=soil.k_c, k_phi=soil.k_phi,
-            c=soil.c, phi=soil.phi, K=soil.K, a0=self.a0, a1=self.a1,
-            rear_ratio=self.rear_ratio, K_y=self.lateral_modulus, tol=self.tol,
+            soil, wheel, a0=self.a0, a1=self.a1, rear_ratio=self.rear_ratio,
+            K_y=self.lateral_modulus, tol=self.tol,
         )
         self.params.flags.writeable = False
         self._us, self._ws = _k.gauss_nodes(_k.WR_NODES)

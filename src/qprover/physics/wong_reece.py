@@ -34,12 +34,16 @@ the same rows), used by the builder and the kernels alike.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import Layout, jit
 from .bekker_janosi import lateral_force
+
+if TYPE_CHECKING:  # duck-typed at run time: terramechanics imports the physics
+    from ..terramechanics import Soil, Wheel
 
 __all__ = [
     "WR_A0",
@@ -160,55 +164,53 @@ _GL_U, _GL_W = gauss_nodes(WR_NODES)
 
 
 def wr_params(
+    soil: Soil,
+    wheel: Wheel,
     *,
-    R: float,
-    b: float,
-    n: float,
-    k_c: float,
-    k_phi: float,
-    c: float,
-    phi: float,
-    K: float,
-    a0: float = 0.4,
-    a1: float = 0.15,
-    rear_ratio: float = 0.0,
-    K_y: float | None = None,
+    a0: float,
+    a1: float,
+    rear_ratio: float,
+    K_y: float,
+    tol: float,
     q: float = WR_MAP_POWER,
-    tol: float = 1e-12,
     maxit: int = 40,
 ) -> NDArray[np.float64]:
     """Build the flat parameter array of the kernels (no validation).
 
+    The model's options have no defaults here: :class:`qprover.wong_reece.WongReece`
+    holds them and validates them, and every caller (the library, the plant's wheel
+    rows, the tests) builds its array through it or names each option.
+
     Parameters
     ----------
-    R, b : float
-        Wheel radius and width [m].
-    n, k_c, k_phi : float
-        Bekker exponent [-], cohesive [N/m^(n+1)] and frictional [N/m^(n+2)] moduli.
-    c, phi, K : float
-        Cohesion [Pa], friction angle [rad], shear modulus [m].
+    soil : Soil
+        Terrain; uses n [-], k_c [N/m^(n+1)], k_phi [N/m^(n+2)], c [Pa], phi [rad] and
+        the shear modulus K [m].
+    wheel : Wheel
+        Radius R [m] and width b [m].
     a0, a1 : float
         Coefficients of ``theta_m = (a0 + a1 s) theta1`` [-].
     rear_ratio : float
         lambda of ``theta2 = -lambda theta1`` [-].
-    K_y : float, optional
-        Lateral shear modulus [m]; defaults to K.
-    q : float
-        Exponent of the quadrature's power map [-].
+    K_y : float
+        Lateral shear modulus [m].
     tol : float
         Relative tolerance of the sinkage solve [-].
+    q : float
+        Exponent of the quadrature's power map [-].
     maxit : int
         Iteration cap of the sinkage solve.
 
     Returns
     -------
     ndarray
-        ``(WR_SIZE,)`` float64, laid out by the ``WR_*`` constants.
+        ``(WR_SIZE,)`` float64, laid out by :class:`WRPrm`.
     """
-    k_eq = k_c / b + k_phi
+    R, b, n = wheel.radius, wheel.width, soil.n
+    k_eq = soil.k_c / b + soil.k_phi
     return WRPrm.pack(
-        r=R, b=b, n=n, keq=k_eq, krn=k_eq * R**n, c=c, tanphi=math.tan(phi), k=K, a0=a0,
-        a1=a1, **{"lambda": rear_ratio}, ky=K if K_y is None else K_y, q=q, tol=tol,
+        r=R, b=b, n=n, keq=k_eq, krn=k_eq * R**n, c=soil.c, tanphi=math.tan(soil.phi),
+        k=soil.K, a0=a0, a1=a1, **{"lambda": rear_ratio}, ky=K_y, q=q, tol=tol,
         maxit=maxit,
     )
 
