@@ -68,7 +68,7 @@ from .sweep import (
     unit_design,
     warm_closed_loops,
 )
-from .sweep.command import study_argparser, study_exit_code
+from .sweep.command import StudyCommand
 
 __all__ = [
     "ROW_VERSION",
@@ -770,50 +770,31 @@ def run_robustness(
                              elapsed_s=time.perf_counter() - t0)
 
 
-def main(
-    spec_path: str | Path,
-    out: str | Path,
-    options: SweepRunOptions = SweepRunOptions(),
-) -> int:
-    """The ``qprover analyze robustness SPEC.toml --out DIR`` command.
-
-    Runs :func:`run_robustness` with the same arguments and prints its outcome.
-
-    Returns
-    -------
-    int
-        0 when every (sample, stack) has a row; 1 when some are missing (a batch failed
-        on the cluster: run it again); 2 for an invalid SPEC, sample or option, or an
-        unreachable scheduler (nothing run, nothing written); 130 after a Ctrl-C (what
-        finished is written; run it again to resume).
-    """
-    def report(run: RobustnessRun) -> None:
-        s = run.summary
-        print(f"robustness {s['name']}: {s['rows']}/{s['tasks']} runs in "
-              f"{run.out}/runs.parquet ({run.sweep.n_run} run now, {run.sweep.n_skipped} "
-              f"already done, {run.sweep.n_failed} failed; {run.sweep.workers} workers; "
-              f"{run.elapsed_s:.1f} s)")
-        for name, st in s["stacks"].items():
-            lo, hi = st["ci95"]
-            rate = st["pass_rate"]
-            print(f"  {name:26s} pass {st['stable']}/{st['runs']} = "
-                  f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]")
-        for p in s["paired"]:
-            print(f"  {p['a']} vs {p['b']}: both {p['both_pass']}, only {p['a']} "
-                  f"{p['only_a']}, only {p['b']} {p['only_b']}, neither {p['neither']}; "
-                  f"McNemar p = {p['mcnemar_p']:.3g}")
-
-    return study_exit_code(
-        lambda: run_robustness(spec_path, out, options),
-        lambda run: (run.summary["rows"], run.summary["tasks"]), report)
+def _report(run: RobustnessRun) -> None:
+    """Print a finished study: rows, pass rates with their intervals, paired counts."""
+    s = run.summary
+    print(f"robustness {s['name']}: {s['rows']}/{s['tasks']} runs in "
+          f"{run.out}/runs.parquet ({run.sweep.n_run} run now, {run.sweep.n_skipped} "
+          f"already done, {run.sweep.n_failed} failed; {run.sweep.workers} workers; "
+          f"{run.elapsed_s:.1f} s)")
+    for name, st in s["stacks"].items():
+        lo, hi = st["ci95"]
+        rate = st["pass_rate"]
+        print(f"  {name:26s} pass {st['stable']}/{st['runs']} = "
+              f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]")
+    for p in s["paired"]:
+        print(f"  {p['a']} vs {p['b']}: both {p['both_pass']}, only {p['a']} "
+              f"{p['only_a']}, only {p['b']} {p['only_b']}, neither {p['neither']}; "
+              f"McNemar p = {p['mcnemar_p']:.3g}")
 
 
-def cli_main(argv: Sequence[str] | None = None) -> int:
-    """``python -m analysis.robustness SPEC --out DIR [...]``."""
-    ap = study_argparser("python -m analysis.robustness",
-                         "Monte Carlo robustness study on dask.", "no figures")
-    a = ap.parse_args(argv)
-    return main(a.spec, a.out, SweepRunOptions.from_args(a))
+#: ``qprover analyze robustness SPEC.toml --out DIR``: :func:`run_robustness`, then
+#: its outcome printed (``main``: the exit code; ``cli_main``: ``python -m``).
+COMMAND: StudyCommand[RobustnessRun] = StudyCommand(
+    "python -m analysis.robustness", "Monte Carlo robustness study on dask.", "no figures",
+    run_robustness, lambda run: (run.summary["rows"], run.summary["tasks"]), _report)
+main = COMMAND.main
+cli_main = COMMAND.cli_main
 
 
 if __name__ == "__main__":

@@ -72,7 +72,7 @@ from .sweep import (
     run_key,
     run_sweep,
 )
-from .sweep.command import study_argparser, study_exit_code
+from .sweep.command import StudyCommand
 
 __all__ = [
     "ROW_VERSION",
@@ -603,44 +603,25 @@ def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) ->
     return files
 
 
-def main(
-    spec_path: str | Path,
-    out: str | Path,
-    options: SweepRunOptions = SweepRunOptions(),
-) -> int:
-    """The ``qprover analyze stability-map SPEC.toml --out DIR`` command.
-
-    Runs :func:`run_stability_map` with the same arguments and prints its outcome.
-
-    Returns
-    -------
-    int
-        0 when every run of the grid has a row; 1 when some are missing (a run failed on
-        the cluster: run it again to complete it); 2 for an invalid SPEC, grid point or
-        option, or an unreachable scheduler (nothing run, nothing written); 130 when a
-        Ctrl-C stopped it (what finished is written; run it again to resume).
-    """
-    def report(run: MapRun) -> None:
-        where = f"{run.workers} workers" if run.workers else "nothing to run"
-        print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
-              f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
-              f"{where}; {run.elapsed_s:.1f} s)")
-        for c in json.loads((run.out / "summary.json").read_text())["cells"]:
-            print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
-                  + (f", {c['errors']} errors" if c["errors"] else ""))
-
-    return study_exit_code(
-        lambda: run_stability_map(spec_path, out, options),
-        lambda run: (len(run.table), run.n_tasks), report)
+def _report(run: MapRun) -> None:
+    """Print a finished map: rows, then each (stack, soil) cell's stable count."""
+    where = f"{run.workers} workers" if run.workers else "nothing to run"
+    print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
+          f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
+          f"{where}; {run.elapsed_s:.1f} s)")
+    for c in json.loads((run.out / "summary.json").read_text())["cells"]:
+        print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
+              + (f", {c['errors']} errors" if c["errors"] else ""))
 
 
-def cli_main(argv: Sequence[str] | None = None) -> int:
-    """``python -m analysis.stability_map SPEC --out DIR [...]``."""
-    ap = study_argparser("python -m analysis.stability_map",
-                         "Stability map of the closed loop on dask.distributed.",
-                         "no heat maps")
-    a = ap.parse_args(argv)
-    return main(a.spec, a.out, SweepRunOptions.from_args(a))
+#: ``qprover analyze stability-map SPEC.toml --out DIR``: :func:`run_stability_map`,
+#: then its outcome printed (``main``: the exit code; ``cli_main``: ``python -m``).
+COMMAND: StudyCommand[MapRun] = StudyCommand(
+    "python -m analysis.stability_map",
+    "Stability map of the closed loop on dask.distributed.", "no heat maps",
+    run_stability_map, lambda run: (len(run.table), run.n_tasks), _report)
+main = COMMAND.main
+cli_main = COMMAND.cli_main
 
 
 if __name__ == "__main__":

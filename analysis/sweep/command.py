@@ -1,21 +1,23 @@
 """What the sweep studies' commands share: the options of a run
-(:class:`SweepRunOptions`), the ``python -m`` argument parser, and the exit-code rule
-around a study run (``docs/user-guide.md``, *Exit codes*)."""
+(:class:`SweepRunOptions`), the ``python -m`` argument parser, the exit-code rule
+around a study run (``docs/user-guide.md``, *Exit codes*), and :class:`StudyCommand`,
+which gives a study its ``main`` and ``cli_main`` from its run and report functions."""
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import Any, Generic, TypeVar
 
 from planar_sim.scenario import ScenarioError
 from qprover.errors import ParameterError
 
 from .cluster import ClusterConnectionError, check_cluster_options
 
-__all__ = ["SweepRunOptions", "study_argparser", "study_exit_code"]
+__all__ = ["StudyCommand", "SweepRunOptions", "study_argparser", "study_exit_code"]
 
 R = TypeVar("R")
 
@@ -118,3 +120,50 @@ def study_exit_code(run_study: Callable[[], R], done: Callable[[R], tuple[int, i
         return 130
     report(run)
     return 0 if run.complete else 1
+
+
+@dataclass(frozen=True)
+class StudyCommand(Generic[R]):
+    """The command of a sweep study: ``main`` for the library and ``qprover analyze``,
+    ``cli_main`` for ``python -m``.
+
+    Attributes
+    ----------
+    prog, description, figures_help : str
+        The ``python -m`` program name, its description and the help of ``--no-figures``.
+    run : callable
+        ``run(spec_path, out, options) -> R``, the study's ``run_*`` function; ``R`` has
+        ``interrupted`` and ``complete``.
+    done : callable
+        ``done(run) -> (rows written, runs in all)``, for the Ctrl-C message.
+    report : callable
+        ``report(run)`` prints the outcome of a finished run.
+    """
+
+    prog: str
+    description: str
+    figures_help: str
+    run: Callable[[str | Path, str | Path, SweepRunOptions], R]
+    done: Callable[[R], tuple[int, int]]
+    report: Callable[[R], None]
+
+    def main(self, spec_path: str | Path, out: str | Path,
+             options: SweepRunOptions = SweepRunOptions()) -> int:
+        """Run the study on ``spec_path`` into ``out`` and print its outcome.
+
+        Returns
+        -------
+        int
+            0 when every run has a row; 1 when some are missing (a batch failed on the
+            cluster: run it again to complete it); 2 for an invalid SPEC, sample or
+            option, a missing extra, or an unreachable scheduler (nothing run, nothing
+            written); 130 after a Ctrl-C (what finished is written; run it again to
+            resume). See :func:`study_exit_code`.
+        """
+        return study_exit_code(lambda: self.run(spec_path, out, options), self.done,
+                               self.report)
+
+    def cli_main(self, argv: Sequence[str] | None = None) -> int:
+        """``python -m <study> SPEC --out DIR [...]`` (:func:`study_argparser`)."""
+        a = study_argparser(self.prog, self.description, self.figures_help).parse_args(argv)
+        return self.main(a.spec, a.out, SweepRunOptions.from_args(a))
