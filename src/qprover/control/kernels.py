@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled import Layout, jit
+from ..compiled import Layout, jit, put
 from ..physics import (
     ROLL_MAX,
     eq20_split,
@@ -380,19 +380,12 @@ def tracking_law(
     ip = out[TrackingOut.INT_E_PSI] + e_psi * dt
     lim = gains[TrackingPrm.INT_E_PSI_MAX]
     ip = lim if ip > lim else (-lim if ip < -lim else ip)
-    out[TrackingOut.INT_E_V] = iv
-    out[TrackingOut.INT_E_PSI] = ip
-    out[TrackingOut.F_X] = gains[TrackingPrm.K_PX] * e_v + gains[TrackingPrm.K_IX] * iv  # Eq. 11
-    out[TrackingOut.M_PSI] = (gains[TrackingPrm.K_PPSI] * e_psi  # Eq. 12
-                              + gains[TrackingPrm.K_IPSI] * ip
-                              + gains[TrackingPrm.K_DPSI] * e_psi_dot)
-    out[TrackingOut.E_V] = e_v
-    out[TrackingOut.E_PSI] = e_psi
-    out[TrackingOut.E_PSI_DOT] = e_psi_dot
-    out[TrackingOut.D] = d
-    out[TrackingOut.PSI_TILDE] = psi_tilde
-    out[TrackingOut.V_REF] = v_ref
-    out[TrackingOut.S_ARC] = s_arc
+    f_x = gains[TrackingPrm.K_PX] * e_v + gains[TrackingPrm.K_IX] * iv  # Eq. 11
+    m_psi = (gains[TrackingPrm.K_PPSI] * e_psi  # Eq. 12
+             + gains[TrackingPrm.K_IPSI] * ip
+             + gains[TrackingPrm.K_DPSI] * e_psi_dot)
+    put(out, TrackingOut.INT_E_V,
+        (iv, ip, f_x, m_psi, e_v, e_psi, e_psi_dot, d, psi_tilde, v_ref, s_arc))
 
 
 @jit

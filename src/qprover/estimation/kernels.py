@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled import Layout, jit
+from ..compiled import Layout, jit, put
 from ..physics import invert_shear_fraction, janosi_traction, shear_fraction, slip
 
 __all__ = ["EstAcc", "EstPrm", "RingCol", "accumulate", "slip_table_knots", "solve"]
@@ -441,11 +441,7 @@ def _drop(prm: Array, acc: Array, ring: Array, row: int) -> None:
             h11 += w * ja * ja
             h12 += w * ja * jb
             h22 += w * jb * jb
-    acc[EstAcc.HA11] = h11
-    acc[EstAcc.HA12] = h12
-    acc[EstAcc.HA22] = h22
-    acc[EstAcc.CA_A] = a
-    acc[EstAcc.CA_B] = b
+    put(acc, EstAcc.HA11, (h11, h12, h22, a, b))  # HA11, HA12, HA22, CA_A, CA_B
 
 
 @jit
