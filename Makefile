@@ -38,6 +38,7 @@ bench: $(STAMP)
 # after editing a kernel that others call (qprover.physics), drop the caches.
 clean-cache:
 	find src planar_sim analysis -name '*.nbi' -delete -o -name '*.nbc' -delete
+	find src planar_sim analysis -type d -path '*/__pycache__/numba' -prune -exec rm -rf {} +
 
 clean:
 	rm -rf $(VENV) site results .pytest_cache .hypothesis

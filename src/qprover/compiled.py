@@ -9,9 +9,14 @@ fresh process pays only the cache load after the first run (``docs/results.md``,
   the interpreted functions do, and ``tests/test_compiled_core.py`` checks that each
   compiled kernel returns the same values as its interpreted form (``kernel.py_func``).
 * numba checks a cached kernel against its own module's source only: a kernel that
-  calls a kernel of another module (every caller of :mod:`qprover.physics`) keeps its
-  cached machine code when only the callee changes. After editing a shared kernel,
-  drop the caches (``make clean-cache``); a fresh checkout has none.
+  calls a kernel of another module (every caller of :mod:`qprover.physics`) would keep
+  its cached machine code when only the callee changed, and a module constant is
+  frozen into the code that reads it. :func:`jit` therefore keys the cache on the
+  sources: each kernel's cache lives in a folder named by a hash of every ``.py`` file
+  of ``qprover`` and of the kernel's own top-level package (or module)
+  (:func:`source_fingerprint`), under ``<package>/__pycache__/numba/`` or under
+  ``NUMBA_CACHE_DIR`` when that is set. An edit anywhere in those sources starts a new
+  folder (one recompilation); ``make clean-cache`` removes the old ones.
 * ``NUMBA_DISABLE_JIT=1`` in the environment runs every kernel interpreted (slow,
   for debugging and line coverage). Checked: the simulator, stack, trajectory,
   allocation, compiled-core and golden regression tests pass that way too.
@@ -23,23 +28,90 @@ fresh process pays only the cache load after the first run (``docs/results.md``,
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+import sys
 from collections.abc import Callable
 from enum import IntEnum
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Layout", "entry_point", "jit", "monotonic_s", "put"]
+__all__ = ["Layout", "entry_point", "jit", "monotonic_s", "put", "source_fingerprint"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+#: numba's configuration (its options are set at run time: typed as Any).
+_NUMBA_CONFIG: Any = numba.config
+#: ``NUMBA_CACHE_DIR`` as numba read it at import (empty: none set).
+_USER_CACHE_DIR: str = _NUMBA_CONFIG.CACHE_DIR
+_QPROVER_DIR = Path(__file__).resolve().parent
+
+
+def _own_sources(module: str) -> Path:
+    """The folder of ``module``'s top-level package, or the module's file if it is in
+    none (a script or a test module)."""
+    top = sys.modules.get(module.partition(".")[0])
+    path = getattr(top, "__file__", None)
+    if path and hasattr(top, "__path__"):
+        return Path(path).resolve().parent
+    own = getattr(sys.modules.get(module), "__file__", None)
+    return Path(own).resolve() if own else _QPROVER_DIR
+
+
+@functools.cache
+def source_fingerprint(*sources: Path) -> str:
+    """A hash [hex, 16 digits] of the path and bytes of every ``.py`` file of ``sources``.
+
+    Parameters
+    ----------
+    *sources : Path
+        Source folders (every ``.py`` file below them) or files: ``qprover``'s folder and
+        a kernel's own package (or module).
+
+    Returns
+    -------
+    str
+        Changes whenever a file is edited, added, removed or renamed; computed once per
+        process and set of sources.
+    """
+    h = hashlib.sha1()
+    for src in sorted(set(sources)):
+        files = sorted(src.rglob("*.py")) if src.is_dir() else [src]
+        for f in files:
+            h.update(str(f.relative_to(src) if src.is_dir() else f.name).encode())
+            h.update(b"\0")
+            h.update(f.read_bytes())
+            h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+def _cache_dir(module: str) -> str:
+    """The cache folder of the kernels of ``module`` (module docstring)."""
+    own = _own_sources(module)
+    pkg = own if own.is_dir() else own.parent
+    base = Path(_USER_CACHE_DIR) if _USER_CACHE_DIR else pkg / "__pycache__" / "numba"
+    return str(base / source_fingerprint(_QPROVER_DIR, own))
+
+
 def jit(func: F) -> F:
-    """Compile ``func`` in nopython mode, cached on disk, without fastmath."""
-    return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
+    """Compile ``func`` in nopython mode, cached on disk, without fastmath.
+
+    The cache folder is keyed on the sources (module docstring): numba reads
+    ``numba.config.CACHE_DIR`` when the dispatcher is made, so it is set for that call
+    alone and restored.
+    """
+    saved = _NUMBA_CONFIG.CACHE_DIR
+    _NUMBA_CONFIG.CACHE_DIR = _cache_dir(func.__module__)
+    try:
+        return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
+    finally:
+        _NUMBA_CONFIG.CACHE_DIR = saved
 
 
 #: libc's ``clock_gettime(clk_id, struct timespec *)``, bound by name when a kernel that
