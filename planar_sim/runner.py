@@ -97,10 +97,11 @@ def _at(path: str, fn: Callable[[], Any], where: dict[str, str] | None = None) -
 
 
 def build_soil(spec: SoilSpec, path: str) -> Soil:
-    """The soil of a ``SoilSpec``: a preset plus field overrides."""
+    """The soil of a ``SoilSpec``: a preset plus field overrides (:meth:`Soil.override`:
+    unless given, ``mu_ls`` follows ``tan(phi)`` and ``d_ls`` follows ``K``)."""
     base = get_preset(spec.preset)
     over = spec.overrides()
-    return _at(path, lambda: base.replace(**over) if over else base)
+    return _at(path, lambda: base.override(**over) if over else base)
 
 
 def build_vehicle(sc: Scenario) -> VehicleParams:

@@ -170,6 +170,21 @@ def test_soil_estimate_mismatch_is_used() -> None:
     assert math.isfinite(loop.simulator.terrain.default.k_phi)
 
 
+def test_soil_overrides_carry_the_lateral_law() -> None:
+    """``terrain.soil.phi`` / ``K`` move mu_ls = tan(phi) and d_ls = K with them (the
+    preset's relation), for the plant and for the controller's ``estimate``; a given
+    ``mu_ls`` or ``d_ls`` wins."""
+    over = ["terrain.soil.phi=0.6", "terrain.soil.K=0.02", "estimate.preset='paper-dry-sand'",
+            "estimate.phi=0.5", "estimate.d_ls=0.004"]
+    loop = build_closed_loop(load_scenario("straight", over))
+    true = loop.simulator.terrain.default
+    assert true.mu_ls == pytest.approx(math.tan(0.6), rel=1e-14)
+    assert true.d_ls == pytest.approx(0.02, rel=1e-14)
+    est = loop.controller.soil  # type: ignore[attr-defined]
+    assert est.mu_ls == pytest.approx(math.tan(0.5), rel=1e-14)
+    assert (est.K, est.d_ls) == (Soil.paper_dry_sand().K, 0.004)
+
+
 def test_terrain_patches_from_the_scenario() -> None:
     sc = load_scenario("straight", [
         "duration_s=1.0",

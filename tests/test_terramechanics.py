@@ -373,3 +373,42 @@ def test_wong_dry_sand_units() -> None:
     s = get_preset("dry-sand-lll")
     assert (s.n, s.k_c, s.k_phi, s.c) == pytest.approx((1.1, 990.0, 1528430.0, 1040.0))
     assert s.phi == pytest.approx(math.radians(28.0))
+
+
+# -- Soil.override: the lateral law of Eq. 6 follows phi and K -----------------------
+
+_SOILS = soil_space(n=(0.3, 1.2), k_c=(0.0, 1e5), k_phi=(1e4, 5e6), c=(0.0, 5e3),
+                    phi_deg=(15.0, 45.0), K=(0.003, 0.05))
+
+
+@given(_SOILS, st.floats(0.2, 1.2), st.floats(0.002, 0.08))
+def test_override_keeps_a_from_bekker_soil_one(soil: Soil, phi: float, K: float) -> None:
+    """mu_ls = tan(phi) and d_ls = K still hold (to rounding) after phi and K change."""
+    out = soil.override(phi=phi, K=K)
+    assert out.mu_ls == pytest.approx(math.tan(phi), rel=1e-14)
+    assert out.d_ls == pytest.approx(K, rel=1e-14)
+    assert (out.n, out.k_c, out.k_phi, out.c) == (soil.n, soil.k_c, soil.k_phi, soil.c)
+    assert (out.phi, out.K) == (phi, K)
+
+
+@given(_SOILS, st.floats(0.2, 1.2), st.floats(0.002, 0.08), st.floats(0.1, 3.0),
+       st.floats(0.1, 3.0))
+def test_override_keeps_the_lateral_ratios(soil: Soil, phi: float, K: float, rm: float,
+                                           rd: float) -> None:
+    """A soil whose lateral law is not tan(phi), K keeps its ratios; given fields win."""
+    base = soil.replace(mu_ls=rm * math.tan(soil.phi), d_ls=rd * soil.K)
+    out = base.override(phi=phi, K=K)
+    assert out.mu_ls / math.tan(phi) == pytest.approx(rm, rel=1e-13)
+    assert out.d_ls / K == pytest.approx(rd, rel=1e-13)
+    given_too = base.override(phi=phi, K=K, mu_ls=0.25, d_ls=0.004)
+    assert (given_too.mu_ls, given_too.d_ls) == (0.25, 0.004)
+    assert base.override(c=123.0) == base.replace(c=123.0)  # no phi, no K: a replace
+    assert base.replace(phi=phi).mu_ls == base.mu_ls  # replace changes the named field alone
+
+
+@pytest.mark.parametrize(("changes", "field"), [({"phi": 0.0}, "phi"), ({"K": -1.0}, "K"),
+                                                ({"phi": float("nan")}, "phi"),
+                                                ({"K": 0.01, "nope": 1.0}, "nope")])
+def test_override_names_a_bad_field(changes: dict[str, float], field: str) -> None:
+    with pytest.raises(ParameterError, match=field):
+        Soil.paper_dry_sand().override(**changes)

@@ -163,8 +163,34 @@ class Soil:
         )
 
     def replace(self, **changes: Any) -> Soil:
-        """Return a copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again), the others as they
+        are: see :meth:`override` for the copy whose lateral law follows phi and K."""
         return replace_fields(self, changes)  # type: ignore[no-any-return]
+
+    def override(self, **changes: Any) -> Soil:
+        """A copy with some fields changed, the lateral law of Eq. 6 kept in step.
+
+        Unless they are given too, ``mu_ls`` keeps its ratio to ``tan(phi)`` and
+        ``d_ls`` its ratio to ``K`` (``docs/theory.md``, *Conventions*): a soil of
+        :meth:`from_bekker` (``mu_ls = tan(phi)``, ``d_ls = K``) stays one. This is what
+        a scenario's ``[terrain.soil]`` overrides and a robustness study's sampled soils
+        do, and the relation the online estimator keeps
+        (:func:`qprover.estimation.mapping.soil_from_contact`). :meth:`replace` changes
+        the named fields alone.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown field or a value out of its range (named).
+        """
+        if "phi" in changes and "mu_ls" not in changes:
+            phi = check_range("Soil", "phi", changes["phi"], gt=0.0, lt=math.pi / 2,
+                              unit="rad")
+            changes = {**changes, "mu_ls": self.mu_ls * (math.tan(phi) / math.tan(self.phi))}
+        if "K" in changes and "d_ls" not in changes:
+            K = check_range("Soil", "K", changes["K"], gt=0.0, unit="m")
+            changes = {**changes, "d_ls": self.d_ls * (K / self.K)}
+        return self.replace(**changes)
 
 
 @dataclass(frozen=True)
