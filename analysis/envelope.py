@@ -57,16 +57,18 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from qprover.terramechanics import ContactModel, Soil
+from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, ContactPatch, Soil
 from qprover.trajectory import RightBend
 from qprover.vehicle import VehicleParams
 
-__all__ = ["EnvelopeResult", "achievable_shares", "plot_achievable", "solve_bend"]
+__all__ = ["EnvelopeResult", "achievable_shares", "planar_dynamics", "plot_achievable",
+           "solve_bend"]
 
 EnvelopeResult = dict[str, Any]
 
@@ -82,46 +84,34 @@ def _casadi() -> Any:
     return casadi
 
 
-def solve_bend(
-    cruise_speed: float,
-    radius: float,
-    soil: Soil | None = None,
-    vehicle: VehicleParams | None = None,
-    *,
-    accel: float = 1.0,
-    clothoid_length: float = 0.3,
-    before_s: float = 0.3,
-    after_s: float = 2.0,
-    lag_max: float = 1.0,
-    max_dt: float = 0.05,
-    max_intervals: int = 150,
-    max_iter: int = 1500,
-) -> EnvelopeResult:
-    """The offline optimum of one bend (module docstring): a record with the verdict,
-    the optimum's largest and rms cross-track error [m] over the window, IPOPT's status,
-    the solve time and the optimal trajectory (``t``, ``s``, ``d``, ``x``, ``y``)."""
-    ca = _casadi()
-    v = vehicle or VehicleParams.paper()
-    soil = soil or Soil.paper_dry_sand()
-    p = ContactModel(soil, v.wheel).patch(v.normal_load)
-    vc = float(cruise_speed)
-    lead_in = vc * vc / (2.0 * accel) + vc * 0.33
-    run_out = vc * (after_s + 2.0) + 1.0
-    ref = RightBend(cruise_speed=vc, radius=radius, accel=accel, lead_in=lead_in,
-                    clothoid_length=clothoid_length, run_out=run_out)
-    s_b0 = lead_in
-    s_b1 = ref.length - run_out
-    t0 = ref.time_at(s_b0) - before_s
-    t1 = ref.time_at(s_b1) + after_s
-    T = t1 - t0
-    n_int = min(max_intervals, max(10, math.ceil(T / max_dt)))
-    h = T / n_int
-    s_start = float(ref.sample(t0).s_arc)
-    # curvature along the path, exact for straights, clothoids and arcs (piecewise linear)
-    grid = np.linspace(s_start - 1.0, s_start + vc * T + 3.0, 4000)
-    kap = np.array([ref.path.pose(float(s))[3] for s in grid])
-    kappa = ca.interpolant("kappa", "linear", [grid], kap)
+def planar_dynamics(vehicle: VehicleParams, patch: ContactPatch,
+                    kappa: Callable[[Any], Any]) -> tuple[Any, Any]:
+    """The smoothed planar model of the offline optimum, as CasADi functions.
 
+    The dynamics of the module docstring (the wheel spin and the body, Eqs. 1, 3, 5 and
+    6 corrected, the lateral relaxation by ``max(|R omega|, |v_x|)``, in the path frame
+    of curvature ``kappa(s)``), written symbolically because IPOPT needs them so; the
+    compiled kernels of :mod:`qprover.physics` are the same equations unsmoothed, and
+    ``tests/test_envelope.py`` checks the two against each other where the smoothing is
+    negligible.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The rover.
+    patch : ContactPatch
+        The contact of each wheel at its static load (F_m, l/K, R_r, l, mu_ls F_n, d_ls).
+    kappa : callable
+        Curvature [1/m] of the path at arc length s [m], on CasADi symbols.
+
+    Returns
+    -------
+    (casadi.Function, casadi.Function)
+        ``f(x, u)``, the time derivative of the 12 states for the two side torques
+        [N m], and ``slip(x)``, the right and the left slips [-].
+    """
+    ca = _casadi()
+    v, p = vehicle, patch
     m_tot = v.total_mass
     iz = v.yaw_inertia
     R = v.radius
@@ -134,7 +124,7 @@ def solve_bend(
     L = p.l
     mu_fn = p.mu_ls * p.Fn
     d_ls = p.d_ls
-    floor = 0.05
+    floor = SLIP_SPEED_FLOOR
     xs_w = [-a, a, a, -a]  # wheel x positions, wheels 1-4
     side = [0, 0, 1, 1]
 
@@ -194,6 +184,54 @@ def solve_bend(
         (W[j] - (u_ + r_ * b if j == 0 else u_ - r_ * b))
         / smax(smax(sabs(W[j]), sabs(u_ + r_ * b if j == 0 else u_ - r_ * b)), floor)
         for j in range(2)])])
+
+    return F, slip_fn
+
+
+def solve_bend(
+    cruise_speed: float,
+    radius: float,
+    soil: Soil | None = None,
+    vehicle: VehicleParams | None = None,
+    *,
+    accel: float = 1.0,
+    clothoid_length: float = 0.3,
+    before_s: float = 0.3,
+    after_s: float = 2.0,
+    lag_max: float = 1.0,
+    max_dt: float = 0.05,
+    max_intervals: int = 150,
+    max_iter: int = 1500,
+) -> EnvelopeResult:
+    """The offline optimum of one bend (module docstring): a record with the verdict,
+    the optimum's largest and rms cross-track error [m] over the window, IPOPT's status,
+    the solve time and the optimal trajectory (``t``, ``s``, ``d``, ``x``, ``y``)."""
+    ca = _casadi()
+    v = vehicle or VehicleParams.paper()
+    soil = soil or Soil.paper_dry_sand()
+    p = ContactModel(soil, v.wheel).patch(v.normal_load)
+    vc = float(cruise_speed)
+    lead_in = vc * vc / (2.0 * accel) + vc * 0.33
+    run_out = vc * (after_s + 2.0) + 1.0
+    ref = RightBend(cruise_speed=vc, radius=radius, accel=accel, lead_in=lead_in,
+                    clothoid_length=clothoid_length, run_out=run_out)
+    s_b0 = lead_in
+    s_b1 = ref.length - run_out
+    t0 = ref.time_at(s_b0) - before_s
+    t1 = ref.time_at(s_b1) + after_s
+    T = t1 - t0
+    n_int = min(max_intervals, max(10, math.ceil(T / max_dt)))
+    h = T / n_int
+    s_start = float(ref.sample(t0).s_arc)
+    # curvature along the path, exact for straights, clothoids and arcs (piecewise linear)
+    grid = np.linspace(s_start - 1.0, s_start + vc * T + 3.0, 4000)
+    kap = np.array([ref.path.pose(float(s))[3] for s in grid])
+    kappa = ca.interpolant("kappa", "linear", [grid], kap)
+
+    F, slip_fn = planar_dynamics(v, p, kappa)
+    d_ls = p.d_ls
+    R = v.radius
+    rr = p.R_r
 
     # Radau collocation, degree 3
     deg = 3
