@@ -17,7 +17,9 @@ runs every (sample, stack) closed loop on dask into ``OUT/runs.parquet``
   indices (with 95 % intervals) of the failure indicator and of ``rms_cross_track_m``,
   on the Saltelli design the study draws itself (``samples`` is its base size ``N``:
   ``N (D + 2)`` samples per stack); otherwise Spearman rank correlations and a one-line
-  ranking;
+  ranking. A stack with fewer than :data:`MIN_VERDICTS` runs of one verdict (passed or
+  failed) gets a note in place of its failure indices: a handful of events gives Sobol'
+  indices whose intervals span the whole range;
 * figures: ``pass_rate.png``, ``cdf_rms_cross_track.png``, ``verdict_scatter.png``
   (the verdict over the two most influential parameters), ``sensitivity.png``.
 
@@ -430,6 +432,10 @@ def _codes(df: Any, p: Parameter) -> Any:
     return col.to_numpy(dtype=float, na_value=np.nan)
 
 
+#: Fewest runs of each verdict (passed, failed) for the Sobol' indices of failure.
+MIN_VERDICTS = 10
+
+
 def bootstrap_seed(seed: int) -> int:
     """The seed of the Sobol indices' bootstrap intervals for the spec's ``seed``:
     ``seed + 1``, since SALib's ``sobol.analyze`` takes a seed of 0 as "no seed" (its
@@ -464,6 +470,12 @@ def sensitivity(df: Any, spec: RobustnessSpec, params: Sequence[Parameter]) -> d
                 if np.var(y) == 0.0:
                     res[name] = {"note": f"constant ({y[0]:g}) over every sample: "
                                          "no variance to apportion"}
+                    continue
+                n_fail = int(y.sum()) if name == "failure" else -1
+                if name == "failure" and min(n_fail, len(y) - n_fail) < MIN_VERDICTS:
+                    res[name] = {"note": f"{n_fail} failures in {len(y)} runs: fewer than "
+                                         f"{MIN_VERDICTS} of one verdict, too few to "
+                                         "apportion (no indices)", "failures": n_fail}
                     continue
                 si = salib_sobol.analyze(problem, y, calc_second_order=False,
                                          conf_level=0.95, num_resamples=1000,

@@ -345,3 +345,32 @@ def test_sobol_intervals_are_the_same_from_one_run_to_the_next(tmp_path: Path) -
     rms = one["stacks"][spec.stacks[0]]["rms_cross_track_m"]
     assert rms[params[0].path]["S1_ci95"] is not None
     assert one == two
+
+
+def test_too_few_failures_give_a_note_not_sobol_indices(tmp_path: Path) -> None:
+    """With fewer than MIN_VERDICTS failures the failure indices are noise (the bend's
+    model-based stacks: 2 of 768, ST intervals of +-1.6): the study writes a note in
+    their place, and still the indices of the rms. Enough failures give indices."""
+    spec, _base, _src, params = rb.load_spec(_spec(tmp_path, samples=16, sampler="sobol"))
+    d = len(params)
+    n = 16 * (d + 2)
+    u = np.random.default_rng(3).random((n, d))
+    df = pd.DataFrame({p.path: u[:, j] for j, p in enumerate(params)})
+    df["sample"] = np.arange(n)
+    df["stack"] = spec.stacks[0]
+    df["status"] = "ok"
+    df["rms_cross_track_m"] = u[:, 0] + 0.5 * u[:, 1] ** 2
+    stable = np.ones(n, dtype=bool)
+    stable[[3, 40]] = False
+    df["stable"] = stable
+    res = rb.sensitivity(df, spec, params)["stacks"][spec.stacks[0]]
+    assert res["failure"] == {"note": f"2 failures in {n} runs: fewer than "
+                                      f"{rb.MIN_VERDICTS} of one verdict, too few to "
+                                      "apportion (no indices)", "failures": 2}
+    assert "failure_ranking" not in res
+    assert res["rms_cross_track_m"][params[0].path]["ST"] is not None
+    df["stable"] = ~stable  # 2 passes: the same rule from the other side
+    assert "note" in rb.sensitivity(df, spec, params)["stacks"][spec.stacks[0]]["failure"]
+    df["stable"] = u[:, 0] > 0.4
+    many = rb.sensitivity(df, spec, params)["stacks"][spec.stacks[0]]
+    assert many["failure"][params[0].path]["ST"] > 0.5
