@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from importlib import import_module
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -86,45 +87,57 @@ _NO_FIGURES = typer.Option(False, "--no-figures", help="Skip the figures.")
 _QUIET = typer.Option(False, "--quiet", "-q", help="No progress bar.")
 
 
-@app.command()
-def run(
-    scenario: str = _SCENARIO,
-    controller: str | None = typer.Option(
-        None, "--controller", "-c",
-        help="Stack: baseline, model-based/pinv, model-based/closed-form, model-based/qp, "
-             "model-based/qp-exact (default: the scenario's)."),
-    set_: list[str] = _SET,
-    out: str = _OUT,
-    csv: bool = _CSV,
-    no_figures: bool = _NO_FIGURES,
-    quiet: bool = _QUIET,
-) -> None:
-    """Run one controller stack on a scenario: log, metrics and figures."""
-    out = _out(out, "run")  # type: ignore[assignment]
-    from planar_sim.jobs import run_job
+def _scenario_job_command(name: str, summary: str, stacks: Any, job: str,
+                          stacks_of: Callable[[str | None], Any]) -> None:
+    """Declare ``qprover NAME SCENARIO [stack option] [--set ...] --out DIR [...]``.
 
-    raise typer.Exit(run_job(scenario, controller, set_, Path(out), csv=csv,
-                             figures=not no_figures, show_progress=not quiet))
+    ``run`` and ``compare`` take the same options and run the same way: check ``--out``,
+    then ``planar_sim.jobs.<job>(scenario, stacks_of(option), overrides, out, csv=...,
+    figures=..., show_progress=...)``, whose exit code is the command's.
 
+    Parameters
+    ----------
+    name, summary : str
+        The command's name and help text.
+    stacks : typer option
+        The stack option (``--controller`` or ``--controllers``).
+    job : str
+        The function of :mod:`planar_sim.jobs` (imported when the command runs).
+    stacks_of : callable
+        The option's text to what ``job`` takes.
+    """
 
-@app.command()
-def compare(
-    scenario: str = _SCENARIO,
-    controllers: str | None = typer.Option(
-        None, "--controllers", help="Comma-separated stacks (default: every stack)."),
-    set_: list[str] = _SET,
-    out: str = _OUT,
-    csv: bool = _CSV,
-    no_figures: bool = _NO_FIGURES,
-    quiet: bool = _QUIET,
-) -> None:
-    """Run several stacks on one scenario: a metrics table, comparison.json, overlays."""
-    out = _out(out, "compare")  # type: ignore[assignment]
-    from planar_sim.jobs import compare_job
-
-    stacks = [s.strip() for s in controllers.split(",") if s.strip()] if controllers else None
-    raise typer.Exit(compare_job(scenario, stacks, set_, Path(out), csv=csv,
+    def command(
+        scenario: str = _SCENARIO,
+        stack: str | None = stacks,
+        set_: list[str] = _SET,
+        out: str = _OUT,
+        csv: bool = _CSV,
+        no_figures: bool = _NO_FIGURES,
+        quiet: bool = _QUIET,
+    ) -> None:
+        outp = _out(out, name)
+        run_job = getattr(import_module("planar_sim.jobs"), job)
+        raise typer.Exit(run_job(scenario, stacks_of(stack), set_, outp, csv=csv,
                                  figures=not no_figures, show_progress=not quiet))
+
+    command.__doc__ = summary
+    app.command(name)(command)
+
+
+_scenario_job_command(
+    "run", "Run one controller stack on a scenario: log, metrics and figures.",
+    typer.Option(None, "--controller", "-c",
+                 help="Stack: baseline, model-based/pinv, model-based/closed-form, "
+                      "model-based/qp, model-based/qp-exact (default: the scenario's)."),
+    "run_job", lambda text: text)
+_scenario_job_command(
+    "compare",
+    "Run several stacks on one scenario: a metrics table, comparison.json, overlays.",
+    typer.Option(None, "--controllers",
+                 help="Comma-separated stacks (default: every stack)."),
+    "compare_job",
+    lambda text: [s.strip() for s in text.split(",") if s.strip()] if text else None)
 
 
 @app.command()

@@ -326,20 +326,26 @@ def test_the_same_command_on_an_external_scheduler_with_two_workers(tmp_path: Pa
                 kill_group(p.pid)
 
 
-def test_sobol_intervals_are_the_same_from_one_run_to_the_next(tmp_path: Path) -> None:
-    """The bootstrap intervals of the Sobol indices are seeded from the spec's seed, a
-    seed of 0 included (SALib takes 0 as "no seed"): the same table gives the same
-    sensitivity.json twice."""
-    spec, _base, _src, params = rb.load_spec(_spec(tmp_path, samples=8, sampler="sobol"))
-    d = len(params)
-    n = 8 * (d + 2)
-    u = np.random.default_rng(1).random((n, d))
+def _saltelli_table(tmp_path: Path, samples: int, seed: int) -> tuple[Any, Any, Any, Any]:
+    """A Sobol spec and a made-up table of its ``samples (D + 2)`` runs of one stack:
+    uniform parameters ``u``, rms = u0 + u1^2 / 2 (``stable`` is the caller's)."""
+    spec, _base, _src, params = rb.load_spec(_spec(tmp_path, samples=samples, sampler="sobol"))
+    n = samples * (len(params) + 2)
+    u = np.random.default_rng(seed).random((n, len(params)))
     df = pd.DataFrame({p.path: u[:, j] for j, p in enumerate(params)})
     df["sample"] = np.arange(n)
     df["stack"] = spec.stacks[0]
     df["status"] = "ok"
-    df["stable"] = u[:, 0] > 0.4
     df["rms_cross_track_m"] = u[:, 0] + 0.5 * u[:, 1] ** 2
+    return spec, params, df, u
+
+
+def test_sobol_intervals_are_the_same_from_one_run_to_the_next(tmp_path: Path) -> None:
+    """The bootstrap intervals of the Sobol indices are seeded from the spec's seed, a
+    seed of 0 included (SALib takes 0 as "no seed"): the same table gives the same
+    sensitivity.json twice."""
+    spec, params, df, u = _saltelli_table(tmp_path, 8, seed=1)
+    df["stable"] = u[:, 0] > 0.4
     one = rb.sensitivity(df, spec.model_copy(update={"seed": 0}), params)
     two = rb.sensitivity(df, spec.model_copy(update={"seed": 0}), params)
     rms = one["stacks"][spec.stacks[0]]["rms_cross_track_m"]
@@ -351,15 +357,8 @@ def test_too_few_failures_give_a_note_not_sobol_indices(tmp_path: Path) -> None:
     """With fewer than MIN_VERDICTS failures the failure indices are noise (the bend's
     model-based stacks: 2 of 768, ST intervals of +-1.6): the study writes a note in
     their place, and still the indices of the rms. Enough failures give indices."""
-    spec, _base, _src, params = rb.load_spec(_spec(tmp_path, samples=16, sampler="sobol"))
-    d = len(params)
-    n = 16 * (d + 2)
-    u = np.random.default_rng(3).random((n, d))
-    df = pd.DataFrame({p.path: u[:, j] for j, p in enumerate(params)})
-    df["sample"] = np.arange(n)
-    df["stack"] = spec.stacks[0]
-    df["status"] = "ok"
-    df["rms_cross_track_m"] = u[:, 0] + 0.5 * u[:, 1] ** 2
+    spec, params, df, u = _saltelli_table(tmp_path, 16, seed=3)
+    n = len(df)
     stable = np.ones(n, dtype=bool)
     stable[[3, 40]] = False
     df["stable"] = stable
