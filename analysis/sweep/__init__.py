@@ -7,14 +7,15 @@ study's store (:mod:`.store`: crash-consistent Parquet or one JSON file per row)
 batches on dask (:mod:`.cluster`: a LocalCluster or ``--scheduler``), with progress and
 Ctrl-C handling; a run that fails is a row (``status``, ``error``), never a crash.
 The studies' commands share :mod:`.command`: the options of a run
-(:class:`SweepRunOptions`), the ``python -m`` parser and the exit-code rule.
+(:class:`SweepRunOptions`), the ``python -m`` parser, the exit-code rule and
+:class:`StudyCommand`, which gives a study its ``main`` and ``cli_main``.
 """
 
 from __future__ import annotations
 
 from .base import check_names, load_base, read_spec
 from .cluster import ClusterConnectionError, check_cluster_options, client, connect
-from .command import SweepRunOptions
+from .command import StudyCommand, SweepRunOptions
 from .engine import Interrupt, SweepRun, progress_bar, run_sweep
 from .samplers import (
     DISTRIBUTIONS,
@@ -57,6 +58,7 @@ __all__ = [
     "ParquetStore",
     "RowStore",
     "SamplerError",
+    "StudyCommand",
     "SweepRun",
     "SweepRunOptions",
     "SweepTask",
