@@ -70,8 +70,9 @@ def test_symbolic_model_is_the_compiled_physics(
     """Where the smoothing is negligible the CasADi model equals the kernels: one set of
     equations, two forms. Speeds of 0.5 m/s and more, rim and ground speeds 3 cm/s and
     more apart, and |d_l| of half d_ls and more, against the smoothing's 1e-3 m/s and
-    1e-6 m, keep its error below 2e-5 of each term; a wrong sign, term or constant is
-    off by far more."""
+    1e-6 m, keep its error within 1e-4 of each row, or 1e-4 absolute where a row is a
+    small sum of large terms (the forward acceleration of two opposed drawbar pulls); a
+    wrong sign, term or constant is off by 0.1 and more."""
     b = VEH.b
     vx = (vu + r * b, vu - r * b)
     W = (vx[0] * (1.0 + sr), vx[1] * (1.0 + sl))  # driving slips in [0.057, 0.44]
@@ -80,7 +81,7 @@ def test_symbolic_model_is_the_compiled_physics(
     u = np.array([u1, u2])
     got = np.asarray(F(x, u)).ravel()
     want = _reference(x, u)
-    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
     slips = np.asarray(SLIP(x)).ravel()
     ref = [physics.slip(vx[j], W[j], SLIP_SPEED_FLOOR) for j in range(2)]
     np.testing.assert_allclose(slips, ref, rtol=1e-4)
