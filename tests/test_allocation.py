@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_allocation_strategies import VEHICLE, Request, requests
 
@@ -229,6 +229,11 @@ def test_failing_backend_falls_back_to_clipped_pinv(
 ) -> None:
     alloc = get("qp", backend=backend, backend_options=options, interior_shortcut=False,
                 hot_start=False)
+    if backend == "osqp":
+        # OSQP's one iteration from x = 0 does solve a request whose target is ~0 (a
+        # fresh clone's run drew a 1e-45 wrench): only a real target must fail there.
+        t = alloc.problem.target(req[0], req[1])
+        assume(float(np.hypot(t[0], t[1])) > 1e-2)
     for k in (1, 2):
         res = alloc.allocate(*req)  # never raises
         assert res.fallback and res.status.startswith(status)
