@@ -322,6 +322,18 @@ def test_bad_input(s: float, Fn: float, match: str) -> None:
         WR.drawbar_pull(np.array([s, 0.0]), Fn)
 
 
+def test_a_soil_that_carries_no_load_in_deep_skid_says_so() -> None:
+    """snow-sweden at s = -1: W <= 0 at every sinkage up to z = R (the skid's shear pulls
+    the wheel down), so max_load is negative and no load has an equilibrium; the error
+    says that, not "expected Fn <= -16 N". At rest the same soil carries its 44 N."""
+    wr = WongReece(get_preset("snow-sweden"), WHEEL)
+    assert wr.max_load(-1.0) < 0.0 < wr.max_load(0.0)
+    with pytest.raises(ParameterError, match=r"carries no load at this slip \(W at z = R"):
+        wr.solve(-1.0, 10.0)
+    with pytest.raises(ParameterError, match="beyond its radius"):
+        wr.solve(0.0, 10.0 * wr.max_load(0.0))
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [

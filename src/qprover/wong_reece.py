@@ -197,7 +197,11 @@ class WongReece:
     # -- scalar core ------------------------------------------------------------------
 
     def max_load(self, slip: float) -> float:
-        """Largest load [N] the soil carries at slip s: W at z = R (theta1 = pi/2)."""
+        """Largest load [N] the soil carries at slip s: W at z = R (theta1 = pi/2).
+
+        It can be zero or negative in deep skid on a weak soil (``snow-sweden`` at
+        s = -1: -16 N), where the shear's downward pull outweighs the normal stress:
+        :meth:`solve` then says that the soil carries no load at that slip."""
         s = float(_check_slip(slip))
         return float(_k.wr_integrals(s, 0.5 * math.pi, self.params, self._us, self._ws)[0])
 
@@ -223,6 +227,14 @@ class WongReece:
             s, Fn, -1.0, self.params, self._us, self._ws
         )
         R = self.wheel.radius
+        if status != _k.WR_STATUS_OK and Fn > 0.0:
+            w_max = self.max_load(s)
+            if w_max <= 0.0:  # the solve then stops sunk or unconverged
+                raise ParameterError(
+                    f"Fn = {Fn!r} N at s = {s!r}: this soil carries no load at this slip "
+                    f"(W at z = R = {R:g} m is {w_max:.6g} N: the skidding wheel's shear "
+                    "pulls it down more than the normal stress holds it up)"
+                )
         if status == _k.WR_STATUS_SUNK:
             raise ParameterError(
                 f"Fn = {Fn!r} N sinks the wheel beyond its radius at s = {s!r}: expected "
