@@ -471,7 +471,7 @@ def sensitivity(df: Any, spec: RobustnessSpec, params: Sequence[Parameter]) -> d
                     res[name] = {"note": f"constant ({y[0]:g}) over every sample: "
                                          "no variance to apportion"}
                     continue
-                n_fail = int(y.sum()) if name == "failure" else -1
+                n_fail = int(y.sum())
                 if name == "failure" and min(n_fail, len(y) - n_fail) < MIN_VERDICTS:
                     res[name] = {"note": f"{n_fail} failures in {len(y)} runs: fewer than "
                                          f"{MIN_VERDICTS} of one verdict, too few to "

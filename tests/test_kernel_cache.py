@@ -85,10 +85,6 @@ def test_kernels_cache_under_the_fingerprint() -> None:
         pytest.skip("interpreted kernels (NUMBA_DISABLE_JIT)")
     path = Path(kernel._cache._cache_path)
     assert compiled.source_fingerprint(compiled._QPROVER_DIR, compiled._QPROVER_DIR) in path.parts
-    assert numba_config_restored()
-
-
-def numba_config_restored() -> bool:
     import numba
 
-    return bool(numba.config.CACHE_DIR == compiled._USER_CACHE_DIR)
+    assert numba.config.CACHE_DIR == compiled._USER_CACHE_DIR  # restored after each jit

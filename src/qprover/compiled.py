@@ -82,9 +82,9 @@ def source_fingerprint(*sources: Path) -> str:
     """
     h = hashlib.sha1()
     for src in sorted(set(sources)):
-        files = sorted(src.rglob("*.py")) if src.is_dir() else [src]
-        for f in files:
-            h.update(str(f.relative_to(src) if src.is_dir() else f.name).encode())
+        root = src if src.is_dir() else src.parent
+        for f in sorted(src.rglob("*.py")) if src.is_dir() else [src]:
+            h.update(str(f.relative_to(root)).encode())
             h.update(b"\0")
             h.update(f.read_bytes())
             h.update(b"\0")

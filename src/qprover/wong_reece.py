@@ -227,18 +227,17 @@ class WongReece:
             s, Fn, -1.0, self.params, self._us, self._ws
         )
         R = self.wheel.radius
-        if status != _k.WR_STATUS_OK and Fn > 0.0:
-            w_max = self.max_load(s)
-            if w_max <= 0.0:  # the solve then stops sunk or unconverged
-                raise ParameterError(
-                    f"Fn = {Fn!r} N at s = {s!r}: this soil carries no load at this slip "
-                    f"(W at z = R = {R:g} m is {w_max:.6g} N: the skidding wheel's shear "
-                    "pulls it down more than the normal stress holds it up)"
-                )
+        w_max = self.max_load(s) if status != _k.WR_STATUS_OK else math.inf
+        if w_max <= 0.0 and Fn > 0.0:  # the solve then stops sunk or unconverged
+            raise ParameterError(
+                f"Fn = {Fn!r} N at s = {s!r}: this soil carries no load at this slip "
+                f"(W at z = R = {R:g} m is {w_max:.6g} N: the skidding wheel's shear "
+                "pulls it down more than the normal stress holds it up)"
+            )
         if status == _k.WR_STATUS_SUNK:
             raise ParameterError(
                 f"Fn = {Fn!r} N sinks the wheel beyond its radius at s = {s!r}: expected "
-                f"Fn <= {self.max_load(s):.6g} N (the load at z = R = {R:g} m)"
+                f"Fn <= {w_max:.6g} N (the load at z = R = {R:g} m)"
             )
         if status != _k.WR_STATUS_OK:  # pragma: no cover - not seen in the tests
             raise ParameterError(
