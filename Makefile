@@ -34,8 +34,8 @@ docs: $(STAMP)
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-# numba caches each kernel beside its module and checks only that module's own source:
-# after editing a kernel that others call (qprover.physics), drop the caches.
+# The kernels' caches are keyed on the sources (qprover.compiled): each edit leaves the
+# folder of the old sources behind. This removes the in-tree ones (and numba's loose files).
 clean-cache:
 	find src planar_sim analysis -name '*.nbi' -delete -o -name '*.nbc' -delete
 	find src planar_sim analysis -type d -path '*/__pycache__/numba' -prune -exec rm -rf {} +

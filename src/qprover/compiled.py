@@ -14,9 +14,12 @@ fresh process pays only the cache load after the first run (``docs/results.md``,
   frozen into the code that reads it. :func:`jit` therefore keys the cache on the
   sources: each kernel's cache lives in a folder named by a hash of every ``.py`` file
   of ``qprover`` and of the kernel's own top-level package (or module)
-  (:func:`source_fingerprint`), under ``<package>/__pycache__/numba/`` or under
-  ``NUMBA_CACHE_DIR`` when that is set. An edit anywhere in those sources starts a new
-  folder (one recompilation); ``make clean-cache`` removes the old ones.
+  (:func:`source_fingerprint`). The folder is under the first writable one of
+  ``NUMBA_CACHE_DIR`` (when set), ``<package>/__pycache__/numba/`` and the user's
+  cache, ``$XDG_CACHE_HOME/qprover/numba`` (default ``~/.cache``), so that an install
+  the user cannot write to keeps the keying; with none writable the kernels compile
+  in every process, with one warning per package. An edit anywhere in those sources starts a new
+  folder (one recompilation); ``make clean-cache`` removes the old in-tree ones.
 * ``NUMBA_DISABLE_JIT=1`` in the environment runs every kernel interpreted (slow,
   for debugging and line coverage). Checked: the simulator, stack, trajectory,
   allocation, compiled-core and golden regression tests pass that way too.
@@ -32,6 +35,7 @@ import functools
 import hashlib
 import os
 import sys
+import warnings
 from collections.abc import Callable
 from enum import IntEnum
 from pathlib import Path
@@ -41,7 +45,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Layout", "entry_point", "jit", "monotonic_s", "put", "source_fingerprint"]
+__all__ = [
+    "Layout", "cache_folders", "entry_point", "jit", "monotonic_s", "put", "source_fingerprint",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -91,12 +97,52 @@ def source_fingerprint(*sources: Path) -> str:
     return h.hexdigest()[:16]
 
 
-def _cache_dir(module: str) -> str:
-    """The cache folder of the kernels of ``module`` (module docstring)."""
+@functools.cache
+def _writable(folder: Path) -> bool:
+    """Whether ``folder`` could hold the cache: its nearest existing part is a folder
+    the process may write to (numba makes the rest; this writes nothing)."""
+    part = folder
+    while not part.exists() and part != part.parent:
+        part = part.parent
+    return part.is_dir() and os.access(part, os.W_OK | os.X_OK)
+
+
+def _user_cache() -> Path | None:
+    """``$XDG_CACHE_HOME/qprover/numba`` (default ``~/.cache``); None without a home."""
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    try:
+        root = Path(xdg) if xdg else Path.home() / ".cache"
+    except RuntimeError:  # no HOME and no passwd entry
+        return None
+    return root / "qprover" / "numba"
+
+
+def cache_folders(module: str) -> list[Path]:
+    """The folders, in order of preference, under which ``module``'s kernels may cache.
+
+    ``NUMBA_CACHE_DIR`` when set, then ``<package>/__pycache__/numba`` of the module's
+    top-level package (or of its own folder), then the user's cache (module
+    docstring).
+    """
     own = _own_sources(module)
     pkg = own if own.is_dir() else own.parent
-    base = Path(_USER_CACHE_DIR) if _USER_CACHE_DIR else pkg / "__pycache__" / "numba"
-    return str(base / source_fingerprint(_QPROVER_DIR, own))
+    found = [Path(_USER_CACHE_DIR)] if _USER_CACHE_DIR else []
+    found.append(pkg / "__pycache__" / "numba")
+    user = _user_cache()
+    return found + ([user] if user is not None else [])
+
+
+def _cache_dir(module: str) -> str | None:
+    """The cache folder of the kernels of ``module``: under the first writable one of
+    :func:`cache_folders`, named by the sources' fingerprint; None if none is writable."""
+    base = next((f for f in cache_folders(module) if _writable(f)), None)
+    if base is None:
+        return None
+    return str(base / source_fingerprint(_QPROVER_DIR, _own_sources(module)))
+
+
+#: The packages (or modules) already warned of compiling without a cache.
+_warned_no_cache: set[Path] = set()
 
 
 def jit(func: F) -> F:
@@ -104,10 +150,21 @@ def jit(func: F) -> F:
 
     The cache folder is keyed on the sources (module docstring): numba reads
     ``numba.config.CACHE_DIR`` when the dispatcher is made, so it is set for that call
-    alone and restored.
+    alone and restored. Where no cache folder is writable the kernel is compiled
+    without a cache (each process compiles it), with one ``RuntimeWarning`` per package.
     """
+    folder = _cache_dir(func.__module__)
+    if folder is None:
+        own = _own_sources(func.__module__)
+        if own not in _warned_no_cache:
+            _warned_no_cache.add(own)
+            tried = ", ".join(str(f) for f in cache_folders(func.__module__))
+            warnings.warn(f"qprover: no writable folder for the kernels' cache (tried "
+                          f"{tried}): they are compiled in every process",
+                          RuntimeWarning, stacklevel=2)
+        return cast(F, numba.njit(cache=False, fastmath=False, nogil=True)(func))
     saved = _NUMBA_CONFIG.CACHE_DIR
-    _NUMBA_CONFIG.CACHE_DIR = _cache_dir(func.__module__)
+    _NUMBA_CONFIG.CACHE_DIR = folder
     try:
         return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
     finally:
