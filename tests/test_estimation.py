@@ -63,6 +63,18 @@ def test_soil_from_contact_reproduces_the_contact_exactly(name):
         assert getattr(p, f) == pytest.approx(getattr(q, f), rel=1e-10), f
 
 
+@pytest.mark.parametrize("name", CARRYING)
+def test_soil_from_contact_keeps_the_priors_lateral_ratios(name):
+    """mu_ls / tan(phi) and d_ls / K of the prior, also off the rule mu_ls = tan(phi),
+    d_ls = K (the prior here has ratios 0.5 and 1.7)."""
+    prior = PRIOR.replace(mu_ls=0.5 * math.tan(PRIOR.phi), d_ls=1.7 * PRIOR.K)
+    soil = soil_from_contact(prior, V, contact_of(get_preset(name), V))
+    assert soil.mu_ls / math.tan(soil.phi) == pytest.approx(0.5, rel=1e-12)
+    assert soil.d_ls / soil.K == pytest.approx(1.7, rel=1e-12)
+    assert soil == prior.override(k_c=soil.k_c, k_phi=soil.k_phi, c=soil.c, phi=soil.phi,
+                                  K=soil.K)
+
+
 def test_the_slip_table_kernel_equals_slip_table():
     p = ContactModel(get_preset(TRUTH), V.wheel).patch(V.normal_load)
     ref = SlipTable(p)

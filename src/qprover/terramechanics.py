@@ -174,7 +174,7 @@ class Soil:
         ``d_ls`` its ratio to ``K`` (``docs/theory.md``, *Conventions*): a soil of
         :meth:`from_bekker` (``mu_ls = tan(phi)``, ``d_ls = K``) stays one. This is what
         a scenario's ``[terrain.soil]`` overrides and a robustness study's sampled soils
-        do, and the relation the online estimator keeps
+        do, and what the online estimator's mapping calls
         (:func:`qprover.estimation.mapping.soil_from_contact`). :meth:`replace` changes
         the named fields alone.
 

@@ -134,10 +134,9 @@ def soil_from_contact(prior: Soil, vehicle: VehicleParams, contact: Contact) -> 
     beta = F_m / max_shear_force(l, vehicle.width, prior.c, prior.phi, Fn)
     phi = math.atan(beta * math.tan(prior.phi))
     K = l / lam
-    return Soil(
-        n=prior.n, k_c=alpha * prior.k_c, k_phi=alpha * prior.k_phi, c=beta * prior.c,
-        phi=phi, K=K, mu_ls=prior.mu_ls * beta, d_ls=prior.d_ls * K / prior.K,
-    )
+    # Soil.override keeps mu_ls / tan(phi) and d_ls / K of the prior.
+    return prior.override(k_c=alpha * prior.k_c, k_phi=alpha * prior.k_phi, c=beta * prior.c,
+                          phi=phi, K=K)
 
 
 def prior_rr(prior: Soil, vehicle: VehicleParams) -> float:
