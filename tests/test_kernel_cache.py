@@ -109,6 +109,22 @@ def test_no_writable_cache_folder_compiles_without_a_cache(tmp_path: Path) -> No
     assert not list(tmp_path.rglob("*.nbi"))
 
 
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")), reason="no cache without jit")
+def test_a_kernel_without_a_source_file_compiles_without_a_cache(tmp_path: Path) -> None:
+    """``python -c`` code has no file to cache against: numba alone raises "cannot cache
+    function ... '<string>'"; jit compiles it without a cache, silently."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    code = ("from qprover.compiled import jit\n"
+            "@jit\ndef f(x):\n    return 2.0 * x\n"
+            "print(f(3.0))")
+    out = subprocess.run([sys.executable, "-W", "error", "-c", code], env=env,
+                         capture_output=True, text=True, check=False, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "6.0"
+    assert not list(tmp_path.rglob("*.nbi"))
+
+
 def test_cache_folders_in_order(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     folders = compiled.cache_folders("qprover.physics.bekker_janosi")

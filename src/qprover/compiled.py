@@ -152,7 +152,13 @@ def jit(func: F) -> F:
     ``numba.config.CACHE_DIR`` when the dispatcher is made, so it is set for that call
     alone and restored. Where no cache folder is writable the kernel is compiled
     without a cache (each process compiles it), with one ``RuntimeWarning`` per package.
+    A function with no source file (``python -c``, ``exec``) is compiled without a cache
+    too, silently: there is no file to check a cache against (numba alone raises
+    "cannot cache function"). A notebook's cell is cached by numba's own IPython cache.
     """
+    source = func.__code__.co_filename
+    if not (os.path.exists(source) or source.startswith("<ipython-")):
+        return cast(F, numba.njit(cache=False, fastmath=False, nogil=True)(func))
     folder = _cache_dir(func.__module__)
     if folder is None:
         own = _own_sources(func.__module__)
