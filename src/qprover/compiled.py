@@ -221,7 +221,8 @@ def entry_point(kernel: F, *example: Any) -> F:
     """``kernel``'s compiled entry for the numba types of the ``example`` arguments.
 
     numba's dispatcher types every argument of every call to choose a compiled version
-    (about 0.3 us for a kernel of a dozen arguments). A call site whose argument types
+    (what skipping it saves in closed loop: ``docs/results.md``, *Compiled entry
+    points*). A call site whose argument types
     never change can call the entry of its version directly: this compiles the version
     now (or loads it from the cache) and returns that callable.
 
