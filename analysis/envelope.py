@@ -405,9 +405,9 @@ def plot_achievable(env: list[EnvelopeResult], table: Any, path: Path) -> Path:
         ax.set_ylabel("minimum radius [m]")
         ax.set_title(f"{stack}\n(black outline: achievable, offline optimum)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from planar_sim.plots import save_figure
+
+    return save_figure(fig, path, dpi=110)
 
 
 def plot_bend_overlay(opt: EnvelopeResult, runs: dict[str, Any], path: Path) -> Path:
@@ -429,9 +429,9 @@ def plot_bend_overlay(opt: EnvelopeResult, runs: dict[str, Any], path: Path) -> 
     ax.legend(fontsize=8)
     ax.set_title("paper's bend: stacks and the offline optimum")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from planar_sim.plots import save_figure
+
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -449,6 +449,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replot", action="store_true",
                     help="only the map figure and shares, from OUT/envelope.json and --map")
     args = ap.parse_args(argv)
+    from planar_sim.runner import write_text_atomic
+
     args.out.mkdir(parents=True, exist_ok=True)
     if args.pace:
         rows = []
@@ -459,21 +461,21 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(rec)
             print(f"lag <= {lag:g} m: {e['status']}, max |d| {e['max_cross_track_m']:.3f} m, "
                   f"rms {e['rms_cross_track_m']:.3f} m", flush=True)
-        (args.out / "bend_pace.json").write_text(json.dumps(rows, indent=1) + "\n")
+        write_text_atomic(args.out / "bend_pace.json", json.dumps(rows, indent=1) + "\n")
         return 0
     if args.replot:
         import pandas as pd
 
-        saved = json.loads((args.out / "envelope.json").read_text())
+        saved = json.loads((args.out / "envelope.json").read_text(encoding="utf-8"))
         grid = [e for e in saved["records"] if e["case"] == "map"]
         table = pd.read_parquet(args.map / "map.parquet")
         table = table[table["soil"] == "paper-dry-sand"]
         saved["shares"] = achievable_shares(grid, table)
         plot_achievable(grid, table, args.out / "map_achievable.png")
-        (args.out / "envelope.json").write_text(json.dumps(saved, indent=1) + "\n")
+        write_text_atomic(args.out / "envelope.json", json.dumps(saved, indent=1) + "\n")
         return 0
     if args.overlay_only:
-        overlay(json.loads((args.out / "bend_optimum.json").read_text()),
+        overlay(json.loads((args.out / "bend_optimum.json").read_text(encoding="utf-8")),
                 args.out / "bend_overlay.png")
         return 0
     records: list[EnvelopeResult] = []
@@ -510,8 +512,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{stack}: stable on {sh['stable_on_achievable']}/{sh['achievable_points']} "
                   f"achievable points ({sh['share']:.0%}); {sh['stable_points']}/"
                   f"{sh['points']} stable in all", flush=True)
-    (args.out / "envelope.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (args.out / "bend_optimum.json").write_text(json.dumps(bend) + "\n")
+    write_text_atomic(args.out / "envelope.json", json.dumps(summary, indent=1) + "\n")
+    write_text_atomic(args.out / "bend_optimum.json", json.dumps(bend) + "\n")
     overlay(bend, args.out / "bend_overlay.png")
     return 0
 

@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from planar_sim.plots import save_figure
 from planar_sim.runner import run_scenario
 from planar_sim.scenario import load_scenario
 from qprover.estimation import Contact, contact_of, rank_report, sensitivity
@@ -82,9 +83,7 @@ def figures(out: Path, soil_name: str = "lete-sand", seed: int = 1) -> list[Path
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    paths.append(out / "traction_curve.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "traction_curve.png", dpi=120))
 
     t = r["t"]
     ft, sd, rr = r["ctrl_est_F_tmax"], r["ctrl_est_F_tmax_std"], r["ctrl_est_R_r"]
@@ -103,9 +102,7 @@ def figures(out: Path, soil_name: str = "lete-sand", seed: int = 1) -> list[Path
     for a in axes:
         a.grid(True, alpha=0.3)
     fig.tight_layout()
-    paths.append(out / "estimate_vs_time.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "estimate_vs_time.png", dpi=120))
     return paths
 
 

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planar_sim import OneWheelSimulator
-from planar_sim.runner import write_atomic
+from planar_sim.runner import write_atomic, write_text_atomic
 from qprover.control import SlipPI
 from qprover.errors import ParameterError
 from qprover.physics import slip
@@ -635,22 +635,20 @@ def fig10_study(
     lin = pd.concat([pd.DataFrame({"label": p.label, "v0": p.v0, "t": p.t, "slip": p.slip})
                      for p in predictions], ignore_index=True)
     summary = json.dumps(study.summary_dict(), indent=2, allow_nan=True) + "\n"
-    def write_summary(p: Path) -> None:
-        p.write_text(summary)
-
     study.files += [
-        write_atomic(outp / "fig10.json", write_summary),
+        write_text_atomic(outp / "fig10.json", summary),
         write_atomic(outp / "fig10_nonlinear.parquet",
                      lambda p: nl.to_parquet(p, index=False, engine="pyarrow")),
         write_atomic(outp / "fig10_linear.parquet",
                      lambda p: lin.to_parquet(p, index=False, engine="pyarrow")),
     ]
     if figures:
+        from planar_sim.plots import save_figure
+
         from .plots import fig10_plot
 
         fig = fig10_plot(study)
-        study.files.append(write_atomic(outp / "fig10.png",
-                                        lambda p: fig.savefig(p, dpi=130, format="png")))
+        study.files.append(save_figure(fig, outp / "fig10.png", dpi=130))
     step("done", total)
     return study
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from rich.console import Console
 
 from planar_sim.jobs import metrics_table
-from planar_sim.runner import run_scenario, write_atomic
+from planar_sim.runner import run_scenario, write_text_atomic
 from planar_sim.scenario import load_scenario
 
 STACKS = ("model-based/pinv", "model-based/qp")
@@ -31,7 +31,7 @@ def main(out: Path) -> None:
         for stack in STACKS:
             rows[f"{stack} ({label})"] = run_scenario(sc, stack).metrics.to_dict()
     Console().print(metrics_table("paper-right-bend: slip PI gains", rows))
-    write_atomic(out / "comparison.json", lambda p: p.write_text(json.dumps(rows, indent=2)))
+    write_text_atomic(out / "comparison.json", json.dumps(rows, indent=2))
 
 
 def cli(argv: list[str] | None = None) -> int:

@@ -45,7 +45,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from planar_sim.runner import write_atomic
+from planar_sim.runner import write_text_atomic
 from planar_sim.scenario import ScenarioError, apply_overrides, parse_scenario
 from qprover import control
 
@@ -543,10 +543,11 @@ def figures(df: Any, spec: RobustnessSpec, params: Sequence[Parameter],
     files: list[Path] = []
     stacks = spec.stacks
 
+    from planar_sim.plots import save_figure
+
     def save(fig: Any, name: str) -> None:
         fig.tight_layout()
-        files.append(write_atomic(out / name, lambda p: fig.savefig(p, dpi=110,
-                                                                    format="png")))
+        files.append(save_figure(fig, out / name, dpi=110))
 
     # pass rate with its Wilson interval
     fig = Figure(figsize=(1.6 + 1.3 * len(stacks), 3.6))
@@ -749,9 +750,8 @@ def run_robustness(
     store = ParquetStore(outp / "runs.parquet", columns(spec, params))
 
     def prepare() -> None:
-        text = Path(spec_path).read_text(encoding="utf-8")
-        write_atomic(outp / "robustness-spec.toml",
-                     lambda p: p.write_text(text, encoding="utf-8"))
+        write_text_atomic(outp / "robustness-spec.toml",
+                          Path(spec_path).read_text(encoding="utf-8"))
 
     with Interrupt() as stop:  # a Ctrl-C while the outputs are written waits for them
         sweep = run_sweep(tasks, store, scheduler=options.scheduler, workers=options.workers,
@@ -771,11 +771,10 @@ def run_robustness(
             "note": "the study is incomplete: rerun the same command to complete it"}
         summary["elapsed_s"] = round(time.perf_counter() - t0, 3)
 
-        def dump(obj: dict[str, Any]) -> Any:
-            return lambda p: p.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
-
-        files.append(write_atomic(outp / "summary.json", dump(summary)))
-        files.append(write_atomic(outp / "sensitivity.json", dump(sens)))
+        files.append(write_text_atomic(outp / "summary.json",
+                                       json.dumps(summary, indent=2) + "\n"))
+        files.append(write_text_atomic(outp / "sensitivity.json",
+                                       json.dumps(sens, indent=2) + "\n"))
         if options.figures and summary["complete"] and not df.empty:
             files += figures(df, spec, params, summary, sens, outp)
         return RobustnessRun(out=outp, sweep=sweep, table=df, summary=summary, files=files,

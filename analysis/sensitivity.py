@@ -40,7 +40,7 @@ from typing import Any
 
 import pandas as pd
 
-from planar_sim.runner import run_scenario, write_atomic
+from planar_sim.runner import run_scenario, write_atomic, write_text_atomic
 from planar_sim.scenario import load_scenario
 
 K_DPSI = (4.0, 8.0, 16.0, 25.0)
@@ -150,8 +150,7 @@ def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,
     df = pd.DataFrame(rows)
     summary = summarise(df)
     write_atomic(out / "runs.parquet", lambda p: df.to_parquet(p, index=False))
-    write_atomic(out / "summary.json",
-                 lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     for study in studies:
         print(f"\n== {study}")
         print(pd.DataFrame(summary[study]).to_string(index=False))

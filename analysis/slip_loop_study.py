@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from planar_sim.runner import write_atomic
+from planar_sim.runner import write_text_atomic
 from qprover.slip_loop import SlipLoopStudy, slip_loop_study
 from qprover.terramechanics import preset_names
 
@@ -31,22 +31,14 @@ def write_study(study: SlipLoopStudy, out: str | Path, *, figures: bool = True,
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
 
-    def text(payload: dict[str, Any]) -> Callable[[Path], None]:
-        body = json.dumps(payload, indent=1)
-
-        def write(p: Path) -> None:
-            p.write_text(body)
-
-        return write
-
-    files = [write_atomic(outp / "margins.json", text(study.margins_record())),
-             write_atomic(outp / "loopshaped.json", text(study.loopshaped_record()))]
+    files = [write_text_atomic(outp / "margins.json", json.dumps(study.margins_record(), indent=1)),
+             write_text_atomic(outp / "loopshaped.json",
+                               json.dumps(study.loopshaped_record(), indent=1))]
     if figures:
-        for name, fig in study.figures(progress):
-            def save(p: Path, fig: Any = fig) -> None:
-                fig.savefig(p, dpi=110, format="png")
+        from planar_sim.plots import save_figure
 
-            files.append(write_atomic(outp / name, save))
+        for name, fig in study.figures(progress):
+            files.append(save_figure(fig, outp / name, dpi=110))
     return files
 
 

@@ -43,7 +43,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from planar_sim.runner import write_atomic
+from planar_sim.runner import write_atomic, write_text_atomic
 from planar_sim.scenario import (
     Scenario,
     ScenarioError,
@@ -523,7 +523,7 @@ def run_stability_map(
     validate_tasks([t for t in tasks if t.key not in done])
 
     def prepare() -> None:  # only once the cluster is there: an error leaves nothing
-        write_atomic(outp / "spec.toml", lambda p: _copy_text(Path(spec_path), p))
+        write_text_atomic(outp / "spec.toml", Path(spec_path).read_text(encoding="utf-8"))
 
     with Interrupt() as stop:
         sweep = run_sweep(tasks, store, fn=run_task, scheduler=options.scheduler,
@@ -538,10 +538,6 @@ def run_stability_map(
         run.files = _write_outputs(run, spec, options.figures and not run.interrupted,
                                    t_start)
     return run
-
-
-def _copy_text(src: Path, dst: Path) -> None:
-    dst.write_text(src.read_text(encoding="utf-8"), encoding="utf-8")
 
 
 def _safe(name: str) -> str:
@@ -580,11 +576,10 @@ def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) ->
         "cells": cells,
     }
 
-    def write_summary(p: Path) -> None:
-        p.write_text(json.dumps(summary, indent=2) + "\n")
-
-    files.append(write_atomic(out / "summary.json", write_summary))
+    files.append(write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
     if figures and not df.empty:
+        from planar_sim.plots import save_figure
+
         from .plots import stability_heatmap
 
         for soil in spec.soils:
@@ -594,12 +589,8 @@ def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) ->
                     continue
                 fig = stability_heatmap(df, stack=stack, soil=soil,
                                         lateral_limit_mps2=_lateral_limit(soil))
-
-                def save(p: Path, fig: Any = fig) -> None:
-                    fig.savefig(p, dpi=110, format="png")
-
-                files.append(write_atomic(
-                    out / f"heatmap_{_safe(soil)}__{_safe(stack)}.png", save))
+                files.append(save_figure(
+                    fig, out / f"heatmap_{_safe(soil)}__{_safe(stack)}.png", dpi=110))
     return files
 
 
@@ -609,7 +600,7 @@ def _report(run: MapRun) -> None:
     print(f"stability map: {len(run.table)}/{run.n_tasks} runs in {run.out}/map.parquet "
           f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
           f"{where}; {run.elapsed_s:.1f} s)")
-    for c in json.loads((run.out / "summary.json").read_text())["cells"]:
+    for c in json.loads((run.out / "summary.json").read_text(encoding="utf-8"))["cells"]:
         print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
               + (f", {c['errors']} errors" if c["errors"] else ""))
 

@@ -28,6 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from planar_sim.plots import save_figure
 from qprover.physics import wong_reece as k
 from qprover.terramechanics import ContactModel, Soil, Wheel, WongReece, get_preset
 
@@ -208,8 +209,7 @@ def _style(ax: Any, xlabel: str, ylabel: str, title: str, grid_which: str = "maj
 def _save(fig: Any, path: Path) -> None:
     """Write a figure (90 dpi, tight layout) and free it."""
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)
 
 
 def plot_models(data: dict[str, Any], path: Path) -> None:
@@ -270,6 +270,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/figures/wong_reece"))
     args = ap.parse_args(argv)
+    from planar_sim.runner import write_text_atomic
+
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     wheel = Wheel.paper()
@@ -295,7 +297,7 @@ def main(argv: list[str] | None = None) -> None:
         "ishigami_2007_parameters": ish,
         "timing": timing(wheel),
     }
-    (out / "wong_reece.json").write_text(json.dumps(summary, indent=1))
+    write_text_atomic(out / "wong_reece.json", json.dumps(summary, indent=1))
     for name, d in data.items():
         print(f"{name}: z_bj = {d['bj']['z'] * 1e3:.3f} mm, z_wr(0) = "
               f"{d['wr_s0']['z'] * 1e3:.3f} mm, R_r = {d['bj']['R_r']:.3f} N, "

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from planar_sim.runner import build_soil, run_scenario, write_atomic
+from planar_sim.runner import build_soil, run_scenario, write_text_atomic
 from planar_sim.scenario import load_scenario
 from qprover.terramechanics import ContactModel, WongReece
 from qprover.vehicle import VehicleParams
@@ -121,11 +121,13 @@ def main(out: Path, scenario: str, stack: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from planar_sim.plots import save_figure
+
     data = mismatch(scenario, stack)
     fig = mismatch_plot(data)
     record = {k: v for k, v in data.items() if not k.startswith("_")}
-    write_atomic(out / "mismatch.json", lambda p: p.write_text(json.dumps(record, indent=2)))
-    write_atomic(out / "mismatch.png", lambda p: fig.savefig(p, dpi=110, format="png"))
+    write_text_atomic(out / "mismatch.json", json.dumps(record, indent=2))
+    save_figure(fig, out / "mismatch.png", dpi=110)
     print(json.dumps({k: record[k] for k in ("stable", "longitudinal", "sinkage", "lateral")},
                      indent=1)[:3000])
 

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planar_sim.runner import write_atomic
+from planar_sim.runner import write_text_atomic
 from qprover.terramechanics import ContactModel, Soil, Wheel, WongReece
 
 __all__ = [
@@ -260,6 +260,8 @@ def plot_published(comp: PublishedComparison, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from planar_sim.plots import save_figure
+
     c = comp.curve
     fig, ax = plt.subplots(1, 3, figsize=(14, 4.0))
     s = np.asarray(c.slip)
@@ -285,9 +287,7 @@ def plot_published(comp: PublishedComparison, path: Path) -> Path:
     fig.suptitle(f"{c.citation}; W = {c.load:g} N, R = {c.wheel.radius} m, "
                  f"b = {c.wheel.width} m", fontsize=8)
     fig.tight_layout()
-    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -297,8 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     comp = published_response()
-    write_atomic(a.out / "published.json",
-                 lambda p: p.write_text(json.dumps(comp.to_dict(), indent=1) + "\n"))
+    write_text_atomic(a.out / "published.json", json.dumps(comp.to_dict(), indent=1) + "\n")
     plot_published(comp, a.out / "published.png")
     for label, m in comp.models.items():
         print(f"{label}: DP rmse {m['rmse_dp_N']:.2f} N (max {m['max_abs_dp_N']:.2f} N), "

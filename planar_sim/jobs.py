@@ -33,7 +33,7 @@ from qprover import control
 from qprover.errors import QproverError
 
 from .errors import SimulationError
-from .runner import ClosedLoop, RunResult, build_closed_loop, write_atomic
+from .runner import ClosedLoop, RunResult, build_closed_loop, write_text_atomic
 from .scenario import ScenarioError, builtin_names, builtin_text, load_scenario
 
 __all__ = ["METRIC_COLUMNS", "compare_job", "metrics_table", "run_job", "scenarios_job",
@@ -310,8 +310,7 @@ def compare_job(
     record = {"scenario": sc.name, "complete": not interrupted and not not_run,
               "interrupted": interrupted, "stacks": rows, "not_run": not_run,
               "failed_at_start": failed}
-    write_atomic(out / "comparison.json",
-                 lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+    write_text_atomic(out / "comparison.json", json.dumps(record, indent=2) + "\n")
     if figures and results and not interrupted:
         save_comparison_figures(results, out)
     if rows:

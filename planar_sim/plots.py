@@ -35,11 +35,12 @@ __all__ = [
     "save_run_figures",
 ]
 
-def save_figure(fig: Figure, path: Path) -> Path:
-    """Write a figure atomically (temporary file, then rename; mode per the umask), close it."""
+def save_figure(fig: Figure, path: Path, *, dpi: float = 120) -> Path:
+    """Write a figure atomically (temporary file, then rename; mode per the umask) at
+    ``dpi``, in the format of ``path``'s suffix (default PNG), and close it."""
     fmt = path.suffix.lstrip(".") or "png"
     try:
-        return write_atomic(path, lambda p: fig.savefig(p, dpi=120, format=fmt))
+        return write_atomic(path, lambda p: fig.savefig(p, dpi=dpi, format=fmt))
     finally:
         plt.close(fig)
 

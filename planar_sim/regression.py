@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .runner import run_scenario, write_atomic
+from .runner import run_scenario, write_text_atomic
 from .scenario import ScenarioError, builtin_names, load_scenario
 
 __all__ = [
@@ -225,7 +225,7 @@ def update(
     """Recompute every case of :data:`CASES` and rewrite the golden file atomically."""
     data = compute(CASES, progress)
     text = json.dumps(data, indent=2, sort_keys=True) + "\n"
-    write_atomic(Path(golden_path), lambda p: p.write_text(text))
+    write_text_atomic(Path(golden_path), text)
     return data
 
 

@@ -63,6 +63,7 @@ __all__ = [
     "build_closed_loop",
     "run_scenario",
     "write_atomic",
+    "write_text_atomic",
 ]
 
 _W = (1, 2, 3, 4)
@@ -235,6 +236,12 @@ def write_atomic(path: Path, write: Callable[[Path], object]) -> Path:
     return path
 
 
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` as UTF-8 (what TOML requires, and JSON's default),
+    whatever the locale, through :func:`write_atomic`."""
+    return write_atomic(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
 def _umask() -> int:
     """The process's umask (read by setting it and putting it back)."""
     mask = os.umask(0o022)
@@ -320,10 +327,8 @@ class RunResult:
                 "error": self.error, **self.metrics.to_dict(),
                 **(self.estimation or {}), "compile_time_s": self.compile_time_s}
         written = [
-            write_atomic(out / "metrics.json",
-                         lambda p: p.write_text(json.dumps(meta, indent=2) + "\n")),
-            write_atomic(out / "scenario.toml",
-                         lambda p: p.write_text(scenario_to_toml(self.scenario))),
+            write_text_atomic(out / "metrics.json", json.dumps(meta, indent=2) + "\n"),
+            write_text_atomic(out / "scenario.toml", scenario_to_toml(self.scenario)),
         ]
         df = self.to_pandas()
         if csv:

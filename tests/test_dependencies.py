@@ -14,6 +14,7 @@ import ast
 from pathlib import Path
 
 import pytest
+from _source_rules import named_calls
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,13 +124,9 @@ _WRITERS = {"write_text", "write_bytes", "savefig", "to_parquet", "to_csv", "mkd
 def _file_writes(path: Path) -> list[str]:
     """``name@line`` of every call of a writer, and of ``open`` in a write mode (except
     ``os.devnull``, where a back end's output is silenced)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     found = []
-    for node in ast.walk(tree):
-        if not isinstance(node, ast.Call):
-            continue
+    for node, name in named_calls(path):
         f = node.func
-        name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
         if name == "replace" and isinstance(f, ast.Attribute) and not node.args:
             continue  # dataclasses' / str's replace(...) with keywords only
         if name in _WRITERS - {"replace"} or (name == "replace" and len(node.args) == 1

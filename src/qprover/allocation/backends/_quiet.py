@@ -41,7 +41,7 @@ def fd_stdout_silenced() -> Iterator[None]:
     saved_fd = os.dup(1)
     saved_py = sys.stdout
     try:
-        with open(os.devnull, "w") as null:
+        with open(os.devnull, "w", encoding="utf-8") as null:
             os.dup2(null.fileno(), 1)
             sys.stdout = NULL_STREAM  # type: ignore[assignment]
             try:
