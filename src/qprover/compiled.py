@@ -2,8 +2,8 @@
 
 The hot loops (the plant's wheel law, the controller's per-wheel layer) are written
 as plain-float Python functions decorated with :func:`jit`. numba compiles each on
-its first call and caches the machine code next to the module (``__pycache__``), so a
-fresh process pays only the cache load after the first run (``docs/results.md``, *Speed*).
+its first call and caches the machine code on disk (where: below), so a fresh process
+pays only the cache load after the first run (``docs/results.md``, *Speed*).
 
 * ``fastmath`` is off: the kernels follow IEEE arithmetic in the order written, as
   the interpreted functions do, and ``tests/test_compiled_core.py`` checks that each
