@@ -253,11 +253,13 @@ def test_one_sample_rerun_with_qprover_run_set_is_bit_identical(tiny_study,
 
 @pytest.mark.slow
 def test_ctrl_c_then_rerun_loses_no_row_and_duplicates_none(tmp_path: Path) -> None:
-    # 240 runs: enough that the study cannot finish in the moment between its first part
-    # file and the Ctrl-C (48 runs once did, on a quiet machine)
+    # 240 runs of 6 s of the bend: the study lasts several times the store's 1 s flush
+    # interval, so that it cannot finish between its first part file and the Ctrl-C. With
+    # 48 runs, and later with 240 runs of 1.5 s (about 1.2 s of work on 2 workers, on
+    # Python 3.13), it once did.
     samples = 120
     n = 2 * samples
-    spec = _spec(tmp_path, samples=samples, sampler="random", duration=1.5)
+    spec = _spec(tmp_path, samples=samples, sampler="random", duration=6.0)
     out = tmp_path / "out"
     with study_process("analysis.robustness", spec, out) as proc:
         wait_for_first(proc, out / "runs.parquet.parts", "part-*.parquet", 180.0)
@@ -267,6 +269,7 @@ def test_ctrl_c_then_rerun_loses_no_row_and_duplicates_none(tmp_path: Path) -> N
     assert proc.returncode == 130, stdout + stderr
     assert "Traceback" not in stderr, stderr
     df1 = pd.read_parquet(out / "runs.parquet")
+    print(f"rows before the Ctrl-C: {len(df1)} of {n}")
     assert 1 <= len(df1) < n and df1["key"].is_unique
     s1 = json.loads((out / "summary.json").read_text())
     assert not s1["complete"] and s1["interrupted"] and s1["rows"] == len(df1)
