@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from _studies import cli_text, study_process, wait_for_first
-from stability_specs import write_spec
+from stability_specs import cheap_spec, write_spec
 from typer.testing import CliRunner
 
 import qprover
@@ -121,7 +121,15 @@ def test_unreachable_scheduler_exit_2_and_nothing_left(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path: Path) -> None:
-    spec = write_spec(tmp_path)
+    # a 5 x 5 grid (not the cheap 3 x 3): about 0.02 s a run, and 1 to 3 of 9 runs were
+    # done at the Ctrl-C, too little left for the rest not to finish first on a faster host
+    grid = ("cruise_speed = [1.0, 1.25, 1.5, 1.75, 2.0]\n"
+            "radius = [0.5, 0.75, 1.0, 1.25, 1.5]\n")
+    text = cheap_spec().replace("cruise_speed = [1.0, 1.5, 2.0]\nradius = [0.5, 1.0, 1.5]\n",
+                                grid)
+    assert grid in text
+    spec = write_spec(tmp_path, text)
+    total = 25
     out = tmp_path / "out"
     with study_process("analysis.stability_map", spec, out) as proc:
         wait_for_first(proc, out / "runs", "*.json", 120.0)
@@ -132,13 +140,14 @@ def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path: Path) -> None:
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     df = pd.read_parquet(out / "map.parquet")
     n = len(df)
-    assert 1 <= n < 9
-    assert f"interrupted: {n} of 9 runs done, rerun the same command to resume" in stderr
+    print(f"rows before the Ctrl-C: {n} of {total}")
+    assert 1 <= n < total
+    assert f"interrupted: {n} of {total} runs done, rerun the same command to resume" in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] and not summary["complete"]
     # the re-run resumes
     assert sm.main(spec, out, sm.SweepRunOptions(workers=2, progress=False, figures=False)) == 0
-    assert len(pd.read_parquet(out / "map.parquet")) == 9
+    assert len(pd.read_parquet(out / "map.parquet")) == total
 
 
 # --- item 14: progress ---------------------------------------------------------------------
