@@ -18,8 +18,9 @@ pays only the cache load after the first run (``docs/results.md``, *Speed*).
   ``NUMBA_CACHE_DIR`` (when set), ``<package>/__pycache__/numba/`` and the user's
   cache, ``$XDG_CACHE_HOME/qprover/numba`` (default ``~/.cache``), so that an install
   the user cannot write to keeps the keying; with none writable the kernels compile
-  in every process, with one warning per package. An edit anywhere in those sources starts a new
-  folder (one recompilation); ``make clean-cache`` removes the old in-tree ones.
+  in every process, with one warning per package. An edit anywhere in those sources
+  starts a new folder (one recompilation); ``make clean-cache`` removes the old in-tree
+  ones.
 * ``NUMBA_DISABLE_JIT=1`` in the environment runs every kernel interpreted (slow,
   for debugging and line coverage). Checked: the simulator, stack, trajectory,
   allocation, compiled-core and golden regression tests pass that way too.
@@ -132,17 +133,29 @@ def cache_folders(module: str) -> list[Path]:
     return found + ([user] if user is not None else [])
 
 
-def _cache_dir(module: str) -> str | None:
-    """The cache folder of the kernels of ``module``: under the first writable one of
-    :func:`cache_folders`, named by the sources' fingerprint; None if none is writable."""
-    base = next((f for f in cache_folders(module) if _writable(f)), None)
-    if base is None:
-        return None
-    return str(base / source_fingerprint(_QPROVER_DIR, _own_sources(module)))
-
-
 #: The packages (or modules) already warned of compiling without a cache.
 _warned_no_cache: set[Path] = set()
+
+
+def _cache_dir(func: Callable[..., Any]) -> str | None:
+    """The cache folder of ``func``: under the first writable one of
+    :func:`cache_folders`, named by the sources' fingerprint. None for a function with
+    no source file (nothing to check a cache against) and where no folder is writable
+    (then with one ``RuntimeWarning`` per package)."""
+    source = func.__code__.co_filename
+    if not (os.path.exists(source) or source.startswith("<ipython-")):
+        return None
+    folders = cache_folders(func.__module__)
+    own = _own_sources(func.__module__)
+    base = next((f for f in folders if _writable(f)), None)
+    if base is not None:
+        return str(base / source_fingerprint(_QPROVER_DIR, own))
+    if own not in _warned_no_cache:
+        _warned_no_cache.add(own)
+        warnings.warn(f"qprover: no writable folder for the kernels' cache (tried "
+                      f"{', '.join(map(str, folders))}): they are compiled in every "
+                      "process", RuntimeWarning, stacklevel=3)
+    return None
 
 
 def jit(func: F) -> F:
@@ -156,23 +169,11 @@ def jit(func: F) -> F:
     too, silently: there is no file to check a cache against (numba alone raises
     "cannot cache function"). A notebook's cell is cached by numba's own IPython cache.
     """
-    source = func.__code__.co_filename
-    if not (os.path.exists(source) or source.startswith("<ipython-")):
-        return cast(F, numba.njit(cache=False, fastmath=False, nogil=True)(func))
-    folder = _cache_dir(func.__module__)
-    if folder is None:
-        own = _own_sources(func.__module__)
-        if own not in _warned_no_cache:
-            _warned_no_cache.add(own)
-            tried = ", ".join(str(f) for f in cache_folders(func.__module__))
-            warnings.warn(f"qprover: no writable folder for the kernels' cache (tried "
-                          f"{tried}): they are compiled in every process",
-                          RuntimeWarning, stacklevel=2)
-        return cast(F, numba.njit(cache=False, fastmath=False, nogil=True)(func))
+    folder = _cache_dir(func)
     saved = _NUMBA_CONFIG.CACHE_DIR
-    _NUMBA_CONFIG.CACHE_DIR = folder
+    _NUMBA_CONFIG.CACHE_DIR = folder or saved
     try:
-        return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(func))
+        return cast(F, numba.njit(cache=folder is not None, fastmath=False, nogil=True)(func))
     finally:
         _NUMBA_CONFIG.CACHE_DIR = saved
 
