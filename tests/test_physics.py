@@ -68,6 +68,18 @@ def test_slip_hand_values() -> None:
     assert physics.slip(1.0, -1.0, 0.05) == -1.0  # clipped
 
 
+def test_slip_partials_at_pure_spin_and_locked_wheel() -> None:
+    # s = +-1 exactly is inside the closed range, not clipped: the partials are the
+    # formula's (one-sided: the side that stays in [-1, 1]), not the clip's zeros.
+    # Pure spin from rest (v = 0, R w = 1.2): s = 1 - v / (R w).
+    assert physics.slip_partials(0.0, 1.2, 0.05) == (1.0, 0.0, -1.0 / 1.2)
+    # Locked wheel (R w = 0, v = 0.8): s = R w / |v| - 1.
+    assert physics.slip_partials(0.8, 0.0, 0.05) == (-1.0, 1.0 / 0.8, 0.0)
+    # Beyond them the clip holds s and zeroes the partials.
+    assert physics.slip_partials(-0.1, 1.2, 0.05) == (1.0, 0.0, 0.0)
+    assert physics.slip_partials(0.8, -0.1, 0.05) == (-1.0, 0.0, 0.0)
+
+
 # -- Eqs. 2-5 -----------------------------------------------------------------------------
 
 
@@ -86,8 +98,12 @@ def test_bekker_kernels_against_the_closed_forms(z: float, n: float, kc: float, 
     assert fn == pytest.approx(width * k * (3 - n) * math.sqrt(D) * z ** (n + 0.5) / 3,
                                rel=1e-12)  # Eq. 2
     assert rr == pytest.approx(width * k * z ** (n + 1) / (n + 1), rel=1e-12)  # Eq. 4
-    assert physics.bekker_normal_force(0.0, D, width, n, kc, kphi) == 0.0
-    assert physics.compaction_resistance(-1e-3, D, width, n, kc, kphi) == 0.0
+    # no contact at and above the surface (z = 0 would divide by r = l(0) = 0)
+    for z0 in (0.0, -1e-3):
+        assert physics.bekker_normal_force(z0, D, width, n, kc, kphi) == 0.0
+        assert physics.compaction_resistance(z0, D, width, n, kc, kphi) == 0.0
+        assert physics.contact_length(z0, D) == 0.0
+    assert physics.contact_length(D, D) == 0.0  # sunk to the axle's far side: no chord
 
 
 @settings(max_examples=300, deadline=None)

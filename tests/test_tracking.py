@@ -170,6 +170,22 @@ def test_integrators_are_clamped_and_unwind_at_once():
     assert g.k_ipsi * tc.int_e_psi == pytest.approx(-3.0)
 
 
+@pytest.mark.parametrize("k_i", [0.0, 0.05])
+def test_a_zero_or_small_integral_gain(k_i):
+    # k_iX = k_ipsi = 0 is a P (PD) controller: no integral action and no division by
+    # the zero gain in the clamp; a small positive gain still integrates (its clamp on
+    # the state is i_limit / k_i, large).
+    g = TrackingGains(k_iX=k_i, k_ipsi=k_i, k_f=0.0, k_dpsi=0.0)
+    ref = trajectory.get("straight", cruise_speed=1.0)
+    tc = TrajectoryController(g)
+    for k in range(1000):  # 1 s at rest, asked for 1 m/s with a heading error of 0.1 rad
+        F_X, M = tc.step(2.0 + k * 1e-3, meas(psi=0.1), ref)
+    assert tc.int_e_v == pytest.approx(1.0 if k_i else 0.0, rel=1e-2)
+    assert tc.int_e_psi == pytest.approx(-0.1 if k_i else 0.0, rel=1e-2)
+    assert F_X == pytest.approx(g.k_pX * 1.0 + k_i * tc.int_e_v)
+    assert M == pytest.approx(g.k_ppsi * -0.1 + k_i * tc.int_e_psi)
+
+
 def test_hold_freezes_the_integrators():
     ref = trajectory.get("straight", cruise_speed=1.0)
     tc = TrajectoryController()

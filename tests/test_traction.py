@@ -84,6 +84,36 @@ def test_static_resistance_at_rest_takes_the_side_of_the_push():
 
 
 @settings(max_examples=300, deadline=None)
+@given(vx=st.floats(-0.5, 0.5), dp=st.floats(-20.0, 20.0), band=st.floats(0.25, 8.0))
+def test_travel_sign_is_the_module_docstring_law(vx, dp, band):
+    # sigma = r + (1 - |r|) clip(DP*_prev / static_band), r = clip(v_x / sign_speed):
+    # a band other than 1 N tells DP / band from DP * band, and speeds up to 10 sign
+    # speeds test the clip of r on both sides of 1.
+    t = tc(static_band=band, sign_speed=0.05)
+    sigma = t.travel_sign(vx, dp)
+    r = min(1.0, max(-1.0, vx / 0.05))
+    q = min(1.0, max(-1.0, dp / band))
+    assert sigma == pytest.approx(r + (1.0 - abs(r)) * q, abs=1e-15)
+    assert -1.0 <= sigma <= 1.0
+    if abs(vx) >= 0.05:
+        assert sigma == math.copysign(1.0, vx)  # moving: the side of travel, whatever DP
+
+
+def test_measured_wheel_slips_use_each_wheel_centre_speed():
+    # v_x,i = v_x - r y_i: turning left (r > 0) the right wheels (y = -b) are the outer,
+    # faster ones; each slip is Eq. 1 at its own wheel-centre speed.
+    from qprover import physics
+    from qprover.control import kernels
+
+    ys = np.array([-V.b, -V.b, V.b, V.b])
+    w = np.array([12.0, 12.5, 9.0, 8.5])  # wheel spin rates [rad/s]
+    v_x, s = np.zeros(4), np.zeros(4)
+    kernels.wheel_slips(1.0, 0.8, w, V.radius, ys, 0.05, v_x, s)
+    np.testing.assert_allclose(v_x, [1.0 + 0.8 * V.b] * 2 + [1.0 - 0.8 * V.b] * 2, rtol=1e-15)
+    assert s.tolist() == [physics.slip(v_x[i], V.radius * w[i], 0.05) for i in range(4)]
+
+
+@settings(max_examples=300, deadline=None)
 @given(dp=st.lists(st.floats(-40.0, 30.0), min_size=4, max_size=4),
        vx=st.floats(-2.0, 2.0))
 def test_force_to_slip_round_trip(dp, vx):
