@@ -229,3 +229,19 @@ def test_controller_rejects_bad_options():
         TrajectoryController(heading="compass")
     with pytest.raises(ParameterError, match="rate_hz"):
         TrajectoryController(rate_hz=0.0)
+
+
+@pytest.mark.parametrize("heading", ["path", "time"])
+def test_path_and_time_heading_differ_for_a_lagging_vehicle(heading):
+    # The time-law reference point is in the bend while the vehicle is still on the
+    # lead-in straight, on the path, heading along it: the path heading asks for no
+    # turn, the time heading for the reference point's heading.
+    ref = trajectory.get("right-bend")
+    s_ref = ref.params.lead_in + 1.0  # the reference point: past the first clothoid
+    t = ref.time_at(s_ref)
+    psi_ref = ref.path.pose(s_ref)[2]
+    assert psi_ref < -0.3  # it has turned right
+    tc = TrajectoryController(TrackingGains(k_f=0.0), heading=heading)
+    tc.step(t, meas(x=1.0, vx=1.0), ref)
+    assert tc.d == pytest.approx(0.0, abs=1e-12)
+    assert tc.e_psi == pytest.approx(0.0 if heading == "path" else psi_ref, abs=1e-12)
