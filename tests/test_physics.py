@@ -174,6 +174,7 @@ def test_relaxation_is_the_implicit_euler_step(d: float, v_lat: float, v_roll: f
 
 def test_rolling_speed_laws() -> None:
     assert physics.rolling_speed(physics.ROLL_MAX, -0.3, 0.5, 0.4) == 0.5
+    assert physics.rolling_speed(physics.ROLL_MAX, 0.1, -0.5, 0.0) == 0.5  # in reverse: |v_x|
     assert physics.rolling_speed(physics.ROLL_RIM, -0.3, 0.5, 0.4) == 0.3
     assert physics.rolling_speed(physics.ROLL_GROUND, -0.3, 0.3, 0.4) == pytest.approx(0.5)
     for law in (physics.ROLL_MAX, physics.ROLL_RIM, physics.ROLL_GROUND):
