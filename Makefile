@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check src planar_sim analysis tests benchmarks
+	$(BIN)/ruff check src planar_sim analysis tests benchmarks tools
 	$(BIN)/mypy
 
 docs: $(STAMP)

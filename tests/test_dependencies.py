@@ -66,7 +66,8 @@ LIB_FILES = sorted((ROOT / "src" / "qprover").rglob("*.py"))
 SIM_FILES = sorted((ROOT / "planar_sim").rglob("*.py"))
 ANALYSIS_FILES = sorted((ROOT / "analysis").rglob("*.py"))
 OUTSIDE_FILES = sorted(
-    p for d in ("planar_sim", "analysis", "tests", "benchmarks") for p in (ROOT / d).rglob("*.py")
+    p for d in ("planar_sim", "analysis", "tests", "benchmarks", "tools")
+    for p in (ROOT / d).rglob("*.py")
 )
 #: What the core install does not have (the extras); src/qprover imports them on demand.
 OPTIONAL = {"pandas", "pyarrow", "matplotlib", "typer", "rich", "pydantic", "cvxpy",
