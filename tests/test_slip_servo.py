@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from qprover.control import SlipPI
 from qprover.errors import ParameterError
-from qprover.terramechanics import ContactModel, Soil, Wheel, slip_scalar
+from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, Wheel, slip_scalar
 from qprover.vehicle import VehicleParams
 
 V = VehicleParams.paper()
@@ -108,6 +108,90 @@ def test_no_overshoot_from_windup_after_a_long_saturation(disc):
     naive = WindupPI(300.0, 1000.0, V.torque_limit)
     t2, s2, _ = treadmill(naive, lambda t: s_ref, v, 3.0, locked_until=2.0)
     assert s2[t2 >= 2.0].max() > 0.9  # the same scenario, wound up: the wheel spins up
+
+
+def reference_pi_step(s_ref, v, w, integral, *, implicit, kp=300.0, ki=1000.0, dt=1e-3,
+                      lim=V.torque_limit):
+    """The slip PI as docs/control.md states it, written again here: the torques and the
+    new integrators. Implicit: Gamma = (K_p e + K_p g R F_t(s) + I) / (1 + K_p g) with
+    g = dt |ds/domega| / J. Anti-windup: while saturated, integrate only an error that
+    unwinds; the integral is clamped at the torque limit."""
+    from qprover import physics
+
+    torques, new = [], []
+    for i in range(4):
+        s, ds_drw, _ = physics.slip_partials(v[i], R * w[i], SLIP_SPEED_FLOOR)
+        e = s_ref[i] - s
+        if implicit:
+            kg = kp * dt * R * abs(ds_drw) / J
+            u = (kp * e + kg * R * PATCH.traction(s) + integral[i]) / (1.0 + kg)
+        else:
+            u = kp * e + integral[i]
+        if u > lim:
+            out, grow = lim, e < 0.0
+        elif u < -lim:
+            out, grow = -lim, e > 0.0
+        else:
+            out, grow = u, True
+        integ = integral[i] + (ki * dt * e if grow else 0.0)
+        torques.append(out)
+        new.append(min(lim, max(-lim, integ)))
+    return torques, new
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    s_ref=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+    v=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
+    w=st.lists(st.floats(-60.0, 60.0), min_size=4, max_size=4),
+    i0=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+    disc=st.sampled_from(["forward", "implicit"]),
+    lim=st.sampled_from([V.torque_limit, 1.0]),
+)
+def test_the_servo_is_the_documented_pi_with_conditional_integration(s_ref, v, w, i0, disc,
+                                                                     lim):
+    # Three steps from a random integrator state: saturated and unsaturated wheels,
+    # errors that wind up and that unwind, both clamps. A torque limit of 1 N m, below
+    # R F_tmax = 2.2 N m, lets the implicit form's traction term saturate the output
+    # against the error, where only an unwinding error may be integrated.
+    c = servo(discretisation=disc, torque_limit=lim)
+    c.integral = [lim * x for x in i0]
+    state = c.integral.tolist()
+    for _ in range(3):
+        tq = c.step(s_ref, v, w)
+        ref_tq, state = reference_pi_step(s_ref, v, w, state, implicit=disc == "implicit",
+                                          lim=lim)
+        assert list(tq) == pytest.approx(ref_tq, rel=1e-12, abs=1e-12)
+        assert c.integral.tolist() == pytest.approx(state, rel=1e-12, abs=1e-12)
+
+
+def test_anti_windup_holds_the_integral_while_saturated_the_way_of_the_error():
+    # s* = 0.05 above a rolling wheel (s = 0): K_p e = 15 N m > 5 N m, saturated, and the
+    # error pushes further into the limit: the integral does not move. Driven backward
+    # (s* = -0.05), the same at the other limit.
+    for s_star in (0.05, -0.05):
+        c = servo(discretisation="forward")
+        for _ in range(20):
+            tq = c.step([s_star] * 4, [1.0] * 4, [1.0 / R] * 4)
+        assert tq[0] == pytest.approx(V.torque_limit if s_star > 0 else -V.torque_limit)
+        assert c.integral.tolist() == [0.0] * 4
+    # Saturated against the error: a 1 N m motor, below R F_tmax, on a wheel under the
+    # speed floor (v = 0.02 m/s, R omega = 0.04 m/s: s = 0.4, ds/d(R omega) = 1 / floor),
+    # asked for s* = 0.39. The implicit form's traction term holds the output at the
+    # limit although the error is negative: that error unwinds the integral, so it is
+    # integrated (1 - 1000 * 1e-3 * 0.01). The same mirrored at the lower limit.
+    for sign in (1.0, -1.0):
+        c = servo(discretisation="implicit", torque_limit=1.0)
+        c.integral = [sign] * 4
+        tq = c.step([0.39 * sign] * 4, [0.02 * sign] * 4, [0.04 * sign / R] * 4)
+        assert c.s[0] == pytest.approx(0.4 * sign, rel=1e-12)
+        assert tq[0] == sign  # saturated
+        assert c.integral.tolist() == pytest.approx([0.99 * sign] * 4, rel=1e-12)
+    # A negative integral beyond the limit is clamped at -limit, not +limit.
+    c = servo(discretisation="forward", kp=0.0)
+    c.integral = [-V.torque_limit] * 4
+    c.step([-0.5] * 4, [1.0] * 4, [1.0 / R] * 4)
+    assert c.integral.tolist() == [-V.torque_limit] * 4
 
 
 # ---------------------------------------------------------------------------------------
