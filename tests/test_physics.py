@@ -106,6 +106,31 @@ def test_bekker_kernels_against_the_closed_forms(z: float, n: float, kc: float, 
     assert physics.contact_length(D, D) == 0.0  # sunk to the axle's far side: no chord
 
 
+def _shear_fraction_reference(x: float) -> tuple[float, float]:
+    """g(x) = 1 - (1 - e^-x) / x and g'(x) = (1 - e^-x - x e^-x) / x^2 in 60-digit
+    decimal arithmetic: free of the cancellation that the float forms suffer near 0."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 60
+        X = Decimal(x)
+        e = (-X).exp()
+        return float(1 - (1 - e) / X), float((1 - e - X * e) / (X * X))
+
+
+@pytest.mark.parametrize("x", [1e-12, 1e-8, 1e-5, 1e-4, 5e-4, 9.99e-4, 1e-3, 1.001e-3,
+                               2e-3, 1e-2, 0.1, 1.0, 10.0, 40.0])
+def test_shear_fraction_against_exact_arithmetic(x: float) -> None:
+    # Below SERIES_X the Taylor series is exact to a few ulps (its truncation is
+    # x^4/360 for g and x^4/72 for g'); above it the expm1 form loses up to about
+    # 1.4e-13 relative just past the threshold, to cancellation (docs/results.md).
+    g, gd = _same(physics.shear_fraction, x)
+    ref_g, ref_gd = _shear_fraction_reference(x)
+    series = x < physics.SERIES_X
+    assert g == pytest.approx(ref_g, rel=5e-15 if series else 2e-13)
+    assert gd == pytest.approx(ref_gd, rel=3e-14 if series else 2e-13)
+
+
 @settings(max_examples=300, deadline=None)
 @given(s=slip_value, fm=st.floats(0.0, 200.0), lk=st.floats(0.01, 40.0))
 def test_janosi_traction_is_odd_bounded_and_its_slope_matches(s: float, fm: float,
