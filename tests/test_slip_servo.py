@@ -260,11 +260,21 @@ def test_implicit_form_reduces_to_the_forward_form_when_sampling_fast():
     assert a.step(*args)[0] == pytest.approx(b.step(*args)[0], rel=1e-4)
 
 
+def test_the_defaults_are_the_paper_rover_and_table_i():
+    c = SlipPI()
+    assert (c.kp, c.ki) == (300.0, 1000.0)  # Table I's slip gains
+    assert (c.radius, c.inertia, c.torque_limit) == (V.radius, V.J, V.torque_limit)
+    assert SlipPI(kp=0.0, ki=0.0).kp == 0.0  # a zero gain is a servo without that term
+
+
 def test_reset_and_validation():
     c = servo()
     c.step([0.5] * 4, [1.0] * 4, [5.0] * 4)
+    assert any(c.saturated) and c.torque.any() and c.s.any()
     c.reset()
     assert c.integral.tolist() == [0.0] * 4
+    assert c.s.tolist() == [0.0] * 4 and c.torque.tolist() == [0.0] * 4
+    assert c.saturated == [False] * 4
     with pytest.raises(ParameterError, match=r"SlipPI\.integral"):
         c.integral = [1.0, 2.0]
     with pytest.raises(ParameterError, match="s_ref"):
