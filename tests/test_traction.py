@@ -233,9 +233,26 @@ def test_lateral_displacement_is_held_at_the_plastic_limit():
 
 def test_reset_clears_the_estimates():
     t = tc()
-    t.update(1.0, 0.1, 0.2, [10.0] * 4)
+    t.update(-1.0, 0.1, 0.2, [10.0] * 4)
+    t.slip_targets([5.0, -5.0, 5.0, -5.0])
     t.reset()
     assert t.d_l.tolist() == [0.0] * 4 and t.F_l.tolist() == [0.0] * 4
+    # and every other block: as built, forward-travel bounds on the side of R_r
+    Rr = t.patch.R_r
+    for block in (t.sigma, t.v_x, t.dp_prev, t.s_ref):
+        assert block.tolist() == [0.0] * 4
+    assert t.lower.tolist() == [-t.force_cap - Rr] * 4
+    assert t.upper.tolist() == [t.force_cap - Rr] * 4
+    assert not t.capped
+
+
+def test_the_static_band_reaches_the_compiled_update():
+    # At rest the side of R_r is the last pull over the band, clip(DP / band): a band of
+    # 4 N and pulls of +-2 N give +-0.5 through update() (the kernel's 1 / band).
+    t = tc(static_band=4.0)
+    t.slip_targets([2.0, 2.0, -2.0, -2.0])
+    t.update(0.0, 0.0, 0.0, [0.0] * 4)
+    assert t.sigma == pytest.approx([0.5, 0.5, -0.5, -0.5], abs=1e-15)
 
 
 def test_bad_arguments_raise():
