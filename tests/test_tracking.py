@@ -164,6 +164,12 @@ def test_integrators_are_clamped_and_unwind_at_once():
     # The rover now overshoots to 1.5 m/s: without wind-up the force reverses at once.
     F_X, _ = tc.step(30.0, meas(vx=1.5), ref)
     assert F_X == pytest.approx(g.k_pX * -0.5 + 20.0 - g.k_iX * 0.5e-3)
+    # and the other way: a rover held at 3 m/s while asked for 1 m/s winds the speed
+    # integral down to -i_limit_X, not up to +i_limit_X
+    for k in range(20000):
+        tc.step(30.0 + k * 1e-3, meas(vx=3.0), ref)
+    assert g.k_iX * tc.int_e_v == pytest.approx(-20.0)
+    tc.reset()
     # heading: a constant error saturates the integral term at i_limit_psi
     for k in range(20000):
         tc.step(30.0 + k * 1e-3, meas(vx=1.0, psi=0.5), ref)
