@@ -224,6 +224,25 @@ def test_wrench_maps_against_the_paper_matrices(fl: list[float], t: tuple[float,
     np.testing.assert_allclose(v.A_t @ x, t, rtol=1e-12, atol=1e-10)  # it is exact
 
 
+def test_the_matrices_of_eqs_17_and_18_are_written_once() -> None:
+    # The paper's Eq. 17 and the corrected Eq. 18, written out by hand for a = 0.35 m,
+    # b = 0.23 m; the vehicle's and the allocation problem's maps are those of
+    # physics.wrench (one implementation), and A_l's moment row is lateral_moment's.
+    from qprover.allocation.problem import AllocationQP
+
+    v = VehicleParams.paper()
+    assert (v.a, v.b) == (0.35, 0.23)
+    a_t = np.array([[1.0, 1.0, 1.0, 1.0], [0.23, 0.23, -0.23, -0.23]])
+    a_l = np.array([[0.0, 0.0, 0.0, 0.0], [-0.35, 0.35, 0.35, -0.35]])
+    qp = AllocationQP.for_vehicle(v)
+    for got_t, got_l in ((v.A_t, v.A_l), (qp.A_t, qp.A_l),
+                         (physics.traction_map(v.b), physics.lateral_map(v.a))):
+        assert np.array_equal(got_t, a_t) and np.array_equal(got_l, a_l)
+    fl = np.array([1.0, -2.0, 4.0, 8.0])
+    assert physics.lateral_moment(v.a, *fl) == pytest.approx((a_l @ fl)[1], rel=1e-15)
+    assert (a_l @ fl)[1] == pytest.approx(0.35 * (-2.0 + 4.0 - 1.0 - 8.0), rel=1e-15)
+
+
 def test_contact_model_uses_the_kernels() -> None:
     """The public API's numbers are the kernels' (one implementation)."""
     from qprover.terramechanics import ContactModel

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ParameterError
+from .physics.wrench import lateral_map, traction_map
 from .terramechanics import Wheel
 from .validation import check_fields, replace_fields
 
@@ -137,8 +138,7 @@ class VehicleParams:
     @cached_property
     def A_t(self) -> NDArray[np.float64]:
         """(2, 4) map from the wheels' longitudinal forces to (F_X, M_psi) (Eq. 17)."""
-        b = self.b
-        return _readonly(np.array([[1.0, 1.0, 1.0, 1.0], [b, b, -b, -b]]))
+        return _readonly(traction_map(self.b))
 
     @cached_property
     def A_l(self) -> NDArray[np.float64]:
@@ -146,5 +146,4 @@ class VehicleParams:
 
         The paper prints it as a second ``A_t``; it is ``[[0,0,0,0],[-a,a,a,-a]]``.
         """
-        a = self.a
-        return _readonly(np.array([[0.0, 0.0, 0.0, 0.0], [-a, a, a, -a]]))
+        return _readonly(lateral_map(self.a))

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
-from ..physics import lateral_moment
+from ..physics import lateral_map, lateral_moment, traction_map
 from ..validation import check_range
 from ..vehicle import VehicleParams
 
@@ -215,15 +215,13 @@ class AllocationQP:
 
     @property
     def A_t(self) -> NDArray[np.float64]:
-        """(2, 4) Eq. 17."""
-        b = self.b
-        return np.array([[1.0, 1.0, 1.0, 1.0], [b, b, -b, -b]])
+        """(2, 4) Eq. 17 (:func:`~qprover.physics.wrench.traction_map`)."""
+        return traction_map(self.b)
 
     @property
     def A_l(self) -> NDArray[np.float64]:
-        """(2, 4) Eq. 18 as corrected in ``docs/theory.md``, *Conventions*."""
-        a = self.a
-        return np.array([[0.0, 0.0, 0.0, 0.0], [-a, a, a, -a]])
+        """(2, 4) Eq. 18 as corrected (:func:`~qprover.physics.wrench.lateral_map`)."""
+        return lateral_map(self.a)
 
     @property
     def W(self) -> NDArray[np.float64]:

@@ -1,4 +1,5 @@
-"""The wheel-to-body maps of the allocation (Eqs. 17-20), each once, as compiled kernels.
+"""The wheel-to-body maps of the allocation (Eqs. 17-20), each once: the matrices of
+Eqs. 17 and 18 and, as compiled kernels, the lateral moment and the Eq. 20 split.
 
 Wheels are numbered 1 rear right, 2 front right, 3 front left, 4 rear left, at
 ``(-a, -b)``, ``(+a, -b)``, ``(+a, +b)``, ``(-a, +b)`` in the body frame (x forward,
@@ -9,9 +10,27 @@ pseudo-inverse allocators, the model-based stack's fallback and the baseline sta
 
 from __future__ import annotations
 
+import numpy as np
+from numpy.typing import NDArray
+
 from ..compiled import jit
 
-__all__ = ["eq20_split", "lateral_moment"]
+__all__ = ["eq20_split", "lateral_map", "lateral_moment", "traction_map"]
+
+
+def traction_map(b: float) -> NDArray[np.float64]:
+    """``A_t`` (Eq. 17): the (2, 4) map from the wheels' longitudinal forces [N] to
+    ``(F_X [N], M_psi [N m])``, ``[[1, 1, 1, 1], [b, b, -b, -b]]`` for the half track b [m]
+    (wheels 1, 2 on the right, at y = -b, push the nose left)."""
+    return np.array([[1.0, 1.0, 1.0, 1.0], [b, b, -b, -b]])
+
+
+def lateral_map(a: float) -> NDArray[np.float64]:
+    """``A_l`` (Eq. 18 as corrected, ``docs/theory.md``): the (2, 4) map from the wheels'
+    lateral forces [N] to ``(F_X [N], M_psi [N m])``, ``[[0, 0, 0, 0], [-a, a, a, -a]]``
+    for the half wheelbase a [m]. The paper prints it as a second ``A_t``; its moment
+    row is :func:`lateral_moment`."""
+    return np.array([[0.0, 0.0, 0.0, 0.0], [-a, a, a, -a]])
 
 
 @jit
