@@ -29,6 +29,7 @@ import argparse
 import ast
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -159,6 +160,10 @@ def _pytest(tree: Path, tests: list[str], deselect: list[str], jit: bool,
     return r.returncode == 0, first
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def run(files: list[str], tests: list[str], *, deselect: list[str], only: set[str],
         jit: bool, timeout: float) -> list[Outcome]:
     """Run every mutant of ``files`` (or those named in ``only``) against ``tests``.
@@ -169,6 +174,9 @@ def run(files: list[str], tests: list[str], *, deselect: list[str], only: set[st
         When the tests fail on the unmutated tree (nothing to compare with).
     """
     commit = _git("stash", "create") or _git("rev-parse", "HEAD")  # the working tree
+    # A SIGTERM ends the run as a Ctrl-C does: through the finally below, which removes
+    # the worktree (Python's default for SIGTERM would leave it registered).
+    signal.signal(signal.SIGTERM, _terminate)
     with tempfile.TemporaryDirectory(prefix="qprover-mutants-") as tmp:
         tree = Path(tmp) / "tree"
         _git("worktree", "add", "--detach", str(tree), commit)
