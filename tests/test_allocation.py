@@ -534,3 +534,14 @@ def test_allocate_into_is_allocate_bit_for_bit(name: str, stream: list[Request])
         assert (sat, status, fallback) == (ref.saturated, ref.status, ref.fallback)
     counters = ("calls", "fallbacks", "interior", "hot_starts", "exhaustive_calls")
     assert all(getattr(a, c, None) == getattr(b, c, None) for c in counters)
+
+
+@pytest.mark.parametrize("name", available())
+def test_the_reported_solve_time_is_a_duration_within_the_call(name: str) -> None:
+    import time
+
+    alloc = get(name)
+    t0 = time.perf_counter()
+    res = alloc.allocate((30.0, 4.0), np.zeros(4), np.full(4, -20.0), np.full(4, 20.0))
+    wall = time.perf_counter() - t0
+    assert 0.0 <= res.solve_time_s <= wall

@@ -109,6 +109,11 @@ def test_baseline_saturates_at_the_torque_limit_only():
     tq = c.step(1.0, meas(vx=0.0, w=(0, 0, 0, 0)))  # 1 m/s of speed error: 1000 N
     assert tq == pytest.approx([5.0] * 4)
     assert c.diagnostics["saturated"]
+    # and at the other limit: 2 m/s too fast, -2000 N, every torque at -5 N m
+    c.reset()
+    tq = c.step(1.0, meas(vx=3.0, w=(30, 30, 30, 30)))
+    assert tq == pytest.approx([-5.0] * 4)
+    assert c.diagnostics["saturated"]
 
 
 # ---------------------------------------------------------------------------------------
