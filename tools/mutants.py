@@ -111,15 +111,6 @@ def mutants(file: str, source: str) -> list[Mutant]:
     return out
 
 
-class _DropMinus(ast.NodeTransformer):
-    def __init__(self, target: ast.AST) -> None:
-        self.target = target
-
-    def visit_UnaryOp(self, node: ast.UnaryOp) -> ast.AST:
-        self.generic_visit(node)
-        return node.operand if node is self.target else node
-
-
 def mutated_source(source: str, m: Mutant) -> str:
     """``source`` with the one change ``m``."""
     tree = ast.parse(source)
@@ -129,7 +120,7 @@ def mutated_source(source: str, m: Mutant) -> str:
     elif isinstance(node, ast.Compare):
         node.ops[0] = _CMP[type(node.ops[0])]()
     elif isinstance(node, ast.UnaryOp):
-        tree = _DropMinus(node).visit(tree)
+        node.op = ast.UAdd()  # -x made +x: the minus dropped
     elif isinstance(node, ast.Constant) and isinstance(node.value, float):
         node.value = _scaled(node.value)
     return ast.unparse(tree)

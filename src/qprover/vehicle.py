@@ -137,13 +137,12 @@ class VehicleParams:
 
     @cached_property
     def A_t(self) -> NDArray[np.float64]:
-        """(2, 4) map from the wheels' longitudinal forces to (F_X, M_psi) (Eq. 17)."""
+        """(2, 4) map from the wheels' longitudinal forces to (F_X, M_psi) (Eq. 17,
+        :func:`~qprover.physics.wrench.traction_map`)."""
         return _readonly(traction_map(self.b))
 
     @cached_property
     def A_l(self) -> NDArray[np.float64]:
-        """(2, 4) map from the wheels' lateral forces to (F_X, M_psi) (Eq. 18 corrected).
-
-        The paper prints it as a second ``A_t``; it is ``[[0,0,0,0],[-a,a,a,-a]]``.
-        """
+        """(2, 4) map from the wheels' lateral forces to (F_X, M_psi) (Eq. 18 corrected,
+        :func:`~qprover.physics.wrench.lateral_map`)."""
         return _readonly(lateral_map(self.a))
