@@ -296,6 +296,8 @@ _ARGV_STUDIES = {
                              "published single-wheel curve (Ding et al. 2011, Fig. 9)."),
     "wong-reece-mismatch": ("wong_reece_mismatch", "cli", "Where the stacks' soil model is "
                             "wrong on the Wong-Reece plant (slip, sinkage, lateral)."),
+    "wong-reece-estimation": ("wong_reece_estimation", "cli", "The soil estimator and the "
+                              "adaptive stack on the Wong-Reece plant."),
     "envelope": ("envelope", "main", "The predictive stack against the physically "
                  "achievable envelope of the bend."),
     "estimation": ("estimation_study", "main", "The soil estimator: identifiability and "
