@@ -198,8 +198,9 @@ def _ring_on_a_curve(rng, rows: int, F_m: float, lam: float, R_r: float, noise: 
     return ring
 
 
-def _estimator(iterations: int = 60, **kw) -> SoilEstimator:
-    return SoilEstimator(V, PRIOR, iterations=iterations, **kw)
+def _estimator(iterations: int = 60, prior_sigma: float = 0.7, **kw) -> SoilEstimator:
+    # prior_sigma not 2, where sigma^2 = 2 sigma would hide a wrong power
+    return SoilEstimator(V, PRIOR, iterations=iterations, prior_sigma=prior_sigma, **kw)
 
 
 def _samples(prm, rows, a, b):
@@ -305,7 +306,8 @@ def test_a_solve_is_the_documented_weighted_least_squares(seed, truth, noise, ar
     if noise == 0.0:  # exact data, weak prior: the truth
         assert math.exp(acc[EstAcc.LNFM]) == pytest.approx(truth[0], rel=1e-3)
         assert math.exp(acc[EstAcc.LNLAM]) == pytest.approx(truth[1], rel=1e-3)
-    assert acc[EstAcc.CHI] == pytest.approx(chi / (nd - 2), rel=1e-6, abs=1e-12)
+    # (the kernel's chi^2 is the cost less the quadratic terms: rounding of 1e-11 absolute)
+    assert acc[EstAcc.CHI] == pytest.approx(chi / (nd - 2), rel=1e-6, abs=1e-9)
     Q = np.diag([1.0 / prm[EstPrm.SIG_LNFM0] ** 2, 1.0 / prm[EstPrm.SIG_LNLAM0] ** 2]) + Ha
     P = max(1.0, chi / (nd - 2)) * np.linalg.inv(Hd + Q)
     np.testing.assert_allclose(acc[[EstAcc.P11, EstAcc.P12, EstAcc.P22]],
@@ -389,6 +391,15 @@ def test_the_r_r_estimate_is_clipped_to_its_bounds_and_needs_a_moving_window():
         acc[EstAcc.COUNT] = 20
         kernels.solve(prm, acc, ring)
         assert acc[EstAcc.RR] == want
+    # one window in which every wheel clearly moves is enough
+    acc = est._acc.copy()
+    ring = _ring_on_a_curve(rng, 20, 60.0, 12.0, 3.0, 0.0)
+    ring[:, RingCol.SB] = 0.9 * ring[:, RingCol.T]
+    ring[1, RingCol.SB] = ring[1, RingCol.T]
+    acc[EstAcc.COUNT] = 20
+    kernels.solve(prm, acc, ring)
+    assert acc[EstAcc.RR] == pytest.approx(_documented_rr(prm, ring, 20)[0], rel=1e-12)
+    assert acc[EstAcc.RR] != est._acc[EstAcc.RR]
     # no window in which every wheel clearly moves: R_r and its variance stay
     acc = est._acc.copy()
     ring = _ring_on_a_curve(rng, 20, 60.0, 12.0, 3.0, 0.0)
