@@ -7,7 +7,9 @@ is wrong in its structure, not only in its numbers. This study measures three th
 
 1. the Wong-Reece wheel's torque (as a force, T / R) and drawbar pull against slip at
    the static load, next to the paper's model on the same soil: where the torque is
-   zero (a towed wheel) and how it differs between driving and braking;
+   zero (a towed wheel) and how it differs between driving and braking; and how well
+   curves of Eq. 5's family (odd, shifted to the towed slip, with a braking branch)
+   take that shape;
 2. the batch fit (:func:`qprover.estimation.fit_log`, the online estimator's oracle)
    of the log of ``model-based/qp`` over segments of the run: what effective contact
    the data of each phase give;
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +40,8 @@ from qprover.estimation import Contact, SoilEstimator, contact_of, fit_log
 from qprover.terramechanics import Soil, WongReece
 from qprover.vehicle import VehicleParams
 
-__all__ = ["WongReeceEstimation", "estimation_plot", "torque_curve", "wong_reece_estimation"]
+__all__ = ["WongReeceEstimation", "estimation_plot", "shape_fits", "torque_curve",
+           "wong_reece_estimation"]
 
 SCENARIO = "paper-right-bend-wong-reece"
 #: Segments [s] of the run that the batch fit is applied to: before the bend, the bend
@@ -72,6 +76,61 @@ def torque_curve(soil: Soil, vehicle: VehicleParams,
             "wong_reece_T_over_R_at_zero_slip_N": float(wr.torque(0.0, Fn) / R)}
 
 
+def _eq5(s: NDArray[np.float64], F_m: float, l_over_K: float) -> NDArray[np.float64]:
+    """Eq. 5, odd in s: sign(s) F_m g(|s| l/K), g(x) = 1 - (1 - exp(-x)) / x."""
+    x = np.maximum(np.abs(s) * l_over_K, 1e-12)
+    return np.asarray(np.sign(s) * F_m * (1.0 - (1.0 - np.exp(-x)) / x))
+
+
+def shape_fits(soil: Soil, vehicle: VehicleParams,
+               slips: NDArray[np.float64] | None = None) -> list[dict[str, Any]]:
+    """How well curves of Eq. 5's family take the Wong-Reece torque curve's shape.
+
+    Least squares on ``T / R`` [N] of the Wong-Reece wheel at the static load, over the
+    driving side (s in [0, 1]) and over s in [-0.6, 1], of three curves: Eq. 5 as the
+    paper writes it (odd in s); Eq. 5 about a shifted origin s0 (``F(s - s0)``, s0
+    fitted: the towed wheel's slip); and, over the whole range, the shifted curve with
+    its own (F_m, l/K) on each side of s0 (driving, braking). Each fit starts from the
+    soil's own contact. Returns, per curve and range, the rms error [N] and the fitted
+    parameters (a branch that the data make linear has F_m large and l/K small)."""
+    from scipy.optimize import least_squares
+
+    s_all = np.linspace(-0.6, 1.0, 33) if slips is None else np.asarray(slips, dtype=float)
+    wr = WongReece(soil, vehicle.wheel)
+    y_all = np.array([wr.torque(float(x), vehicle.normal_load) / vehicle.radius
+                      for x in s_all])
+    c = contact_of(soil, vehicle)
+    p0 = [math.log(c.F_m), math.log(c.l_over_K)]
+
+    def odd(p: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+        return _eq5(s, math.exp(p[0]), math.exp(p[1]))
+
+    def shifted(p: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+        return _eq5(s - p[2], math.exp(p[0]), math.exp(p[1]))
+
+    def two_branches(p: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.where(s >= p[4], _eq5(s - p[4], math.exp(p[0]), math.exp(p[1])),
+                        _eq5(s - p[4], math.exp(p[2]), math.exp(p[3])))
+
+    curves = (("odd (Eq. 5)", odd, p0), ("shifted to s0", shifted, [*p0, 0.0]),
+              ("shifted, driving and braking branches", two_branches, [*p0, *p0, 0.0]))
+    out = []
+    for label, keep, n in (("driving, s in [0, 1]", s_all >= 0.0, 2),  # no braking data
+                           ("s in [-0.6, 1]", np.ones_like(s_all, dtype=bool), 3)):
+        s, y = s_all[keep], y_all[keep]
+        for name, f, start in curves[:n]:
+            sol = least_squares(lambda p, f=f, s=s, y=y: f(p, s) - y, start)
+            params = {"F_m_N": math.exp(sol.x[0]), "l_over_K": math.exp(sol.x[1])}
+            if len(sol.x) == 3:
+                params["s0"] = float(sol.x[2])
+            if len(sol.x) == 5:
+                params.update(braking_F_m_N=math.exp(sol.x[2]),
+                              braking_l_over_K=math.exp(sol.x[3]), s0=float(sol.x[4]))
+            out.append({"range": label, "curve": name,
+                        "rms_N": float(np.sqrt(np.mean(sol.fun**2))), **params})
+    return out
+
+
 @dataclass(frozen=True)
 class WongReeceEstimation:
     """What :func:`wong_reece_estimation` measured (SI units).
@@ -80,6 +139,8 @@ class WongReeceEstimation:
     ----------
     curve : dict
         :func:`torque_curve` on the scenario's soil.
+    shapes : list of dict
+        :func:`shape_fits` on the scenario's soil.
     prior : Contact
         The estimator's prior: the scenario's soil in the paper's model.
     fits : list of dict
@@ -96,6 +157,7 @@ class WongReeceEstimation:
     """
 
     curve: dict[str, Any]
+    shapes: list[dict[str, Any]]
     prior: Contact
     fits: list[dict[str, Any]]
     runs: dict[str, dict[str, Any]]
@@ -105,7 +167,7 @@ class WongReeceEstimation:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the time series left out)."""
-        return {"scenario": SCENARIO, "curve": self.curve,
+        return {"scenario": SCENARIO, "curve": self.curve, "shape_fits": self.shapes,
                 "prior": {"F_m": self.prior.F_m, "l_over_K": self.prior.l_over_K,
                           "R_r": self.prior.R_r, "F_tmax": self.prior.F_tmax},
                 "batch_fits": self.fits, "runs": self.runs,
@@ -144,7 +206,8 @@ def wong_reece_estimation(scenario: str = SCENARIO) -> WongReeceEstimation:
     dt = float(np.median(np.diff(t)))
     at_bound = float(np.count_nonzero(est["F_m"] >= f_hi * (1.0 - 1e-9)) * dt)
     return WongReeceEstimation(
-        curve=torque_curve(soil, v), prior=contact_of(prior, v), fits=fits,
+        curve=torque_curve(soil, v), shapes=shape_fits(soil, v), prior=contact_of(prior, v),
+        fits=fits,
         runs={"model-based/qp": _run_summary(fixed), "adaptive/qp": _run_summary(adaptive)},
         t=t, estimate=est, at_bound_s=at_bound)
 

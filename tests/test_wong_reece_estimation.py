@@ -11,7 +11,12 @@ import json
 import numpy as np
 import pytest
 
-from analysis.wong_reece_estimation import SEGMENTS, torque_curve, wong_reece_estimation
+from analysis.wong_reece_estimation import (
+    SEGMENTS,
+    shape_fits,
+    torque_curve,
+    wong_reece_estimation,
+)
 from qprover.estimation import SoilEstimator
 from qprover.terramechanics import Soil, get_preset
 from qprover.vehicle import VehicleParams
@@ -38,6 +43,25 @@ def test_a_towed_wong_reece_wheel_skids(soil):
     # driving and braking differ: at |s| = 0.6 braking needs more torque than driving
     t = dict(zip(c["slip"], c["wong_reece_T_over_R_N"], strict=True))
     assert -t[-0.6] > 1.3 * t[0.6]
+
+
+@pytest.mark.parametrize("soil", [Soil.paper_dry_sand(), get_preset("lete-sand")])
+def test_eq5_about_the_towed_slip_takes_the_wong_reece_shape(soil):
+    """Eq. 5 shifted to the towed wheel's slip takes the driving side of the Wong-Reece
+    torque curve to 0.01 N rms; with a braking branch, s in [-0.6, 1] to 0.25 N. The
+    odd Eq. 5 cannot: more than 2 N rms over the range (this commit: 3.6 N on the
+    paper's sand, 2.4 N on LETE sand)."""
+    fits = {(f["range"], f["curve"]): f for f in shape_fits(soil, V)}
+    drive, full = "driving, s in [0, 1]", "s in [-0.6, 1]"
+    assert fits[(drive, "shifted to s0")]["rms_N"] < 0.01
+    assert fits[(drive, "shifted to s0")]["s0"] < 0.0  # the towed slip
+    assert fits[(drive, "odd (Eq. 5)")]["rms_N"] > 10.0 * fits[(drive, "shifted to s0")][
+        "rms_N"]
+    assert fits[(full, "shifted, driving and braking branches")]["rms_N"] < 0.25
+    assert fits[(full, "odd (Eq. 5)")]["rms_N"] > 2.0
+    # the shifted curve's origin is the towed slip of torque_curve (to 1e-2 in slip)
+    towed = torque_curve(soil, V)["wong_reece_zero_torque_slip"]
+    assert fits[(drive, "shifted to s0")]["s0"] == pytest.approx(towed, abs=1e-2)
 
 
 @pytest.fixture(scope="module")
