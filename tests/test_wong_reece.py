@@ -334,6 +334,18 @@ def test_a_soil_that_carries_no_load_in_deep_skid_says_so() -> None:
         wr.solve(0.0, 10.0 * wr.max_load(0.0))
 
 
+@pytest.mark.parametrize("s", [-0.5, 0.0, 0.4, 1.0])
+def test_max_load_is_the_edge_of_carrying(s: float) -> None:
+    """Just below max_load(s) the wheel sinks to nearly its radius (theta1 just under
+    pi/2); just above it the solve says the wheel sinks past its radius."""
+    w = WR.max_load(s)
+    R = WHEEL.radius
+    z = WR.solve(s, 0.99 * w).sinkage
+    assert 0.8 * R < z < R
+    with pytest.raises(ParameterError, match="beyond its radius"):
+        WR.solve(s, 1.01 * w)
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [
