@@ -88,23 +88,46 @@ def reference_windows(t, vx, vy, r, w, tau, n_win, J, R, M):
     return np.array(rows), np.array(useful)
 
 
-def synthetic_log(seed: int, n: int, *, slow: bool = False, gap_at: int | None = None):
-    """A log of the rover's sensors and torques: speeds that vary, slips of both signs,
-    a yaw rate, and (``slow``) a stretch near rest where wheels turn back and forth."""
+TAILS = ("drive", "slow", "spin", "roll", "pivot")
+
+
+def synthetic_log(seed: int, n: int, *, tail: str = "drive",
+                  gap: tuple[int, float] | None = None):
+    """A log of the rover's sensors and torques: speeds that vary, slips of both signs
+    and a yaw rate; then, over the second half, ``tail``:
+
+    - ``"drive"``: more of the same;
+    - ``"slow"``: near rest, wheels turning back and forth (no excitation);
+    - ``"spin"``: at rest with the wheels spinning (slip 1: excitation by traction only);
+    - ``"roll"``: straight at 1 m/s without slip (excitation by the body equation only);
+    - ``"pivot"``: turning on the spot at slips of 0.005 (no excitation: the wheels move
+      but below ``s_min``, and the sides' travel signs cancel).
+
+    ``gap = (k, extra)``: from sample k on, time is shifted by ``extra`` periods."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * TC
-    if gap_at is not None:
-        t[gap_at:] += 7.3 * TC
+    if gap is not None:
+        t[gap[0]:] += gap[1] * TC
     ph = rng.uniform(0, 2 * np.pi, 6)
+    late = np.arange(n) >= n // 2
     vx = 0.8 + 0.5 * np.sin(3.0 * t + ph[0])
-    if slow:
-        vx = np.where(t > 0.5 * t[-1], 0.06 * np.sin(40.0 * t + ph[1]), vx)
     vy = 0.05 * np.sin(5.0 * t + ph[2])
     r = 0.4 * np.sin(2.0 * t + ph[3])
-    v = vx[:, None] - r[:, None] * Y[None, :]
     slips = 0.3 * np.sin(7.0 * t[:, None] + ph[4] + np.arange(4)[None, :]) + 0.02 * \
         rng.standard_normal((n, 4))
-    w = v * (1.0 + slips) / V.radius + 0.01 * rng.standard_normal((n, 4))
+    noise = 0.01 * rng.standard_normal((n, 4))
+    if tail == "slow":
+        vx = np.where(late, 0.06 * np.sin(40.0 * t + ph[1]), vx)
+    elif tail in ("roll", "pivot", "spin"):
+        vx = np.where(late, {"roll": 1.0, "pivot": 0.0, "spin": 0.0}[tail], vx)
+        vy = np.where(late, 0.0, vy)
+        r = np.where(late, 1.0 if tail == "pivot" else 0.0, r)
+        slips[late] = {"roll": 0.0, "pivot": 0.005, "spin": 0.0}[tail]
+        noise[late] = 0.0
+    v = vx[:, None] - r[:, None] * Y[None, :]
+    w = v * (1.0 + slips) / V.radius + noise
+    if tail == "spin":
+        w[late] = 3.0  # [rad/s]
     tau = 2.0 + 1.5 * np.sin(11.0 * t[:, None] + ph[5]) + 0.3 * rng.standard_normal((n, 4))
     return t, vx, vy, r, w, tau
 
@@ -123,15 +146,17 @@ def fed(est: SoilEstimator, log) -> SoilEstimator:
 # ---------------------------------------------------------------------------------------
 
 
-@settings(max_examples=12, deadline=None)
-@given(seed=st.integers(0, 2**16), n_win=st.integers(1, 23), slow=st.booleans(),
-       gap=st.one_of(st.none(), st.integers(3, 600)))
-def test_windows_are_the_integrals_of_the_log(seed, n_win, slow, gap):
+@pytest.mark.parametrize("tail", TAILS)
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**16), n_win=st.integers(1, 23),
+       gap=st.one_of(st.none(), st.tuples(st.integers(3, 600), st.sampled_from([0.6, 7.3]))))
+def test_windows_are_the_integrals_of_the_log(tail, seed, n_win, gap):
     """The ring holds, for each closed window with excitation and in order, the mean
     traction of the wheel-spin equation, the mean slip and speed of each wheel, and the
     body equation's two integrals; windows without excitation are not stored, and a
-    gap in time drops the open window."""
-    log = synthetic_log(seed, 700, slow=slow, gap_at=gap)
+    step in time more than half a period off (here 0.6 or 7.3 periods late) drops the
+    open window."""
+    log = synthetic_log(seed, 700, tail=tail, gap=gap)
     est = fed(SoilEstimator(V, PRIOR, window_s=n_win * TC, horizon_s=5.0, frozen=True), log)
     want, useful = reference_windows(*log, n_win, V.J, V.radius, V.total_mass)
     want = want[useful]
@@ -380,6 +405,36 @@ def test_three_traction_samples_make_a_fit(samples):
     assert acc[EstAcc.RR] != est._acc[EstAcc.RR]  # R_r is refitted either way
 
 
+@pytest.mark.parametrize(("ha", "change"), [(0.0, False), (1e-3, True)])
+def test_a_change_needs_an_arrival_cost_to_contradict(ha, change):
+    """A horizon that no Eq. 5 curve fits (chi^2 per degree of freedom far above
+    ``change_chi``): with no arrival cost there is nothing to forget and no change is
+    counted; with any arrival cost, however weak, the change is counted."""
+    rng = np.random.default_rng(13)
+    est = _estimator(change_chi=0.5)
+    prm, acc = est._prm, est._acc.copy()
+    ring = _ring_on_a_curve(rng, 30, 60.0, 12.0, 3.0, 5.0)  # 5 N of noise: chi^2 >> 1
+    acc[EstAcc.COUNT] = 30
+    acc[[EstAcc.HA11, EstAcc.HA22]] = ha
+    acc[[EstAcc.CA_A, EstAcc.CA_B]] = prm[EstPrm.LNFM0], prm[EstPrm.LNLAM0]
+    assert kernels.solve(prm, acc, ring)
+    assert acc[EstAcc.CHI] > 0.5
+    assert acc[EstAcc.CHANGES] == (1.0 if change else 0.0)
+
+
+def test_an_estimator_that_is_not_frozen_refits_at_every_stored_window():
+    """Each window that closes with excitation is stored and refitted at once (one
+    solve per stored window), and the windows are those a frozen estimator stores."""
+    est = SoilEstimator(V, PRIOR, window_s=0.01, horizon_s=5.0)
+    log = synthetic_log(21, 400)
+    fed(est, log)
+    assert est.windows > 10
+    assert est.solves == est.windows
+    frozen = fed(SoilEstimator(V, PRIOR, window_s=0.01, horizon_s=5.0, frozen=True), log)
+    np.testing.assert_array_equal(est._ring, frozen._ring)  # the same windows
+    assert frozen.solves == 0
+
+
 def test_the_r_r_estimate_is_clipped_to_its_bounds_and_needs_a_moving_window():
     rng = np.random.default_rng(5)
     est = _estimator(rr_prior_sigma=1e3)
@@ -427,11 +482,13 @@ def _directional_forgetting(Ha, Hd, lam):
     return Ha if uhu <= 0.0 else Ha - (1.0 - lam) * np.outer(hu, hu) / uhu
 
 
-@pytest.mark.parametrize("hd", [
-    ((5.0, 2.0, 1.0)), ((1.0, -3.0, 20.0)), ((7.0, 0.0, 2.0)), ((2.0, 0.0, 9.0)),
-    ((0.0, 0.0, 0.0)),
+@pytest.mark.parametrize(("hd", "ha_scale"), [
+    ((5.0, 2.0, 1.0), 1.0), ((1.0, -3.0, 20.0), 1.0), ((7.0, 0.0, 2.0), 1.0),
+    ((2.0, 0.0, 9.0), 1.0), ((0.0, 0.0, 0.0), 1.0),
+    ((0.05, 0.01, 0.02), 1.0),  # weak data: the dominant eigenvalue below 0.1
+    ((5.0, 2.0, 1.0), 0.01),  # a weak arrival cost: u^T Ha u below 0.1
 ])
-def test_a_window_leaving_the_horizon_joins_the_arrival_cost(hd):
+def test_a_window_leaving_the_horizon_joins_the_arrival_cost(hd, ha_scale):
     """A dropped window: the arrival cost is first forgotten along the data's dominant
     direction (by the factor exp(-window_s / forget_s)), then gains the window's
     Gauss-Newton information at the current estimate, and is re-centred there."""
@@ -440,7 +497,7 @@ def test_a_window_leaving_the_horizon_joins_the_arrival_cost(hd):
     prm, acc = est._prm.copy(), est._acc.copy()
     ring = _ring_on_a_curve(rng, 6, 60.0, 12.0, 3.0, 0.2)
     A = rng.standard_normal((2, 2))
-    Ha = A @ A.T + 0.5 * np.eye(2)
+    Ha = ha_scale * (A @ A.T + 0.5 * np.eye(2))
     acc[[EstAcc.HA11, EstAcc.HA12, EstAcc.HA22]] = Ha[0, 0], Ha[0, 1], Ha[1, 1]
     acc[[EstAcc.HD11, EstAcc.HD12, EstAcc.HD22]] = hd
     a, b = math.log(50.0), math.log(9.0)
