@@ -290,3 +290,28 @@ def test_degenerate_box_is_respected() -> None:
     )
     assert res.forces[0] == 3.0
     assert math.isfinite(float(np.sum(res.forces)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(cell=st.tuples(*[st.sampled_from([-1, 0, 1])] * 4),
+       alpha=st.floats(0.5, 4.0), ratio=st.floats(-0.99, 0.99), eps=st.floats(1e-6, 1.0),
+       c=st.tuples(st.floats(-200.0, 200.0), st.floats(-200.0, 200.0)),
+       lo=st.tuples(*[st.floats(-30.0, -1.0)] * 4), width=st.tuples(*[st.floats(0.0, 40.0)] * 4))
+def test_cell_levels_solve_the_cells_side_equations(cell, alpha, ratio, eps, c, lo, width):
+    """On a cell, each side's level lambda and the side's total S (its free wheels at
+    lambda, its pinned ones at their bounds) satisfy
+    ``eps lambda_R + alpha S_R + beta S_L = c_R`` and
+    ``eps lambda_L + beta S_R + alpha S_L = c_L`` (``docs/allocation.md``); the totals
+    are what the kernel returns."""
+    beta = ratio * alpha
+    lo_a = np.array(lo)
+    hi_a = lo_a + np.array(width)
+    lam_r, lam_l, s_r, s_l = cells.cell_levels(*cell, alpha, beta, eps, c[0], c[1], lo_a, hi_a)
+    force = [lam_r if cell[i] == 0 and i < 2 else lam_l if cell[i] == 0 else
+             (lo_a[i] if cell[i] < 0 else hi_a[i]) for i in range(4)]
+    S_r, S_l = force[0] + force[1], force[2] + force[3]
+    scale = 1.0 + abs(c[0]) + abs(c[1]) + alpha * (abs(S_r) + abs(S_l)) + abs(lam_r) + abs(lam_l)
+    assert s_r == pytest.approx(S_r, rel=1e-12, abs=1e-12 * scale)
+    assert s_l == pytest.approx(S_l, rel=1e-12, abs=1e-12 * scale)
+    assert eps * lam_r + alpha * S_r + beta * S_l == pytest.approx(c[0], abs=1e-9 * scale)
+    assert eps * lam_l + beta * S_r + alpha * S_l == pytest.approx(c[1], abs=1e-9 * scale)
