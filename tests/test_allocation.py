@@ -545,3 +545,23 @@ def test_the_reported_solve_time_is_a_duration_within_the_call(name: str) -> Non
     res = alloc.allocate((30.0, 4.0), np.zeros(4), np.full(4, -20.0), np.full(4, 20.0))
     wall = time.perf_counter() - t0
     assert 0.0 <= res.solve_time_s <= wall
+
+
+@pytest.mark.parametrize("form", ["compiled", "interpreted"])
+def test_at_bound_is_the_one_rule_of_saturation(form):
+    """A wheel is saturated within SAT_TOL of a bound or beyond it, and not 2 SAT_TOL
+    inside; the compiled kernel (what the cells and the compiled pseudo-inverse call)
+    and its interpreted form (what ``is_saturated`` calls) agree."""
+    from qprover.allocation.base import SAT_TOL, at_bound, is_saturated
+
+    f = at_bound if form == "compiled" else getattr(at_bound, "py_func", at_bound)
+    lo, hi = -10.0, 25.0
+    for x, want in [(lo - 1.0, True), (lo, True), (lo + 0.5 * SAT_TOL, True),
+                    (lo + 2 * SAT_TOL, False), (0.0, False), (hi - 2 * SAT_TOL, False),
+                    (hi - 0.5 * SAT_TOL, True), (hi, True), (hi + 1.0, True)]:
+        assert bool(f(x, lo, hi)) is want, x
+        four = [0.0, 0.0, 0.0, 0.0]
+        for i in range(4):
+            four[i] = x
+            assert is_saturated(four, [lo] * 4, [hi] * 4) is want
+            four[i] = 0.0

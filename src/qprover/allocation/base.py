@@ -14,10 +14,25 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["SAT_TOL", "AllocationResult", "Allocator", "is_saturated", "make_result"]
+from ..compiled import jit
+
+__all__ = ["SAT_TOL", "AllocationResult", "Allocator", "at_bound", "is_saturated",
+           "make_result"]
 
 #: Distance to a bound [N] at which a wheel counts as saturated.
 SAT_TOL = 1e-9
+
+
+@jit
+def at_bound(x: float, lo: float, hi: float) -> bool:
+    """True when a wheel force ``x`` [N] is within :data:`SAT_TOL` of, or beyond, a bound
+    of its box ``[lo, hi]`` [N]: the one rule of saturation, which the compiled cells,
+    the compiled pseudo-inverse and :func:`is_saturated` all call."""
+    return x <= lo + SAT_TOL or x >= hi - SAT_TOL
+
+
+# The interpreted form, for Python callers (a compiled call from Python costs a dispatch).
+_at_bound = getattr(at_bound, "py_func", at_bound)
 
 
 class AllocationResult(NamedTuple):
@@ -80,15 +95,8 @@ def make_result(
 
 
 def is_saturated(x: Sequence[float], lo: Sequence[float], hi: Sequence[float]) -> bool:
-    """True when a wheel force ``x_i`` [N] is within :data:`SAT_TOL` of, or beyond, a bound."""
-    return (
-        x[0] <= lo[0] + SAT_TOL
-        or x[0] >= hi[0] - SAT_TOL
-        or x[1] <= lo[1] + SAT_TOL
-        or x[1] >= hi[1] - SAT_TOL
-        or x[2] <= lo[2] + SAT_TOL
-        or x[2] >= hi[2] - SAT_TOL
-        or x[3] <= lo[3] + SAT_TOL
-        or x[3] >= hi[3] - SAT_TOL
-    )
+    """True when a wheel force ``x_i`` [N] is within :data:`SAT_TOL` of, or beyond, a bound
+    (:func:`at_bound` of some wheel)."""
+    return (_at_bound(x[0], lo[0], hi[0]) or _at_bound(x[1], lo[1], hi[1])
+            or _at_bound(x[2], lo[2], hi[2]) or _at_bound(x[3], lo[3], hi[3]))
 

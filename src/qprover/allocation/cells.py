@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from ..compiled import jit
 from ..physics import lateral_moment
-from .base import SAT_TOL
+from .base import at_bound
 from .problem import AllocationQP, unpack_request
 
 __all__ = [
@@ -226,7 +226,7 @@ def _write_forces(
     x[3] = lo[3] if s4 < 0 else hi[3] if s4 > 0 else min(max(lam_l, lo[3]), hi[3])
     sat = s1 != 0 or s2 != 0 or s3 != 0 or s4 != 0
     for i in range(4):
-        if x[i] <= lo[i] + SAT_TOL or x[i] >= hi[i] - SAT_TOL:
+        if at_bound(x[i], lo[i], hi[i]):
             sat = True
     return sat
 
@@ -350,7 +350,7 @@ def pinv_on_request(f_x: float, m_psi: float, f_l: Vector4, lo: Vector4, hi: Vec
     for i in range(4):
         v = rows[i, 0] * f_x + rows[i, 1] * t_psi
         x[i] = v
-        if v <= lo[i] + SAT_TOL or v >= hi[i] - SAT_TOL:
+        if at_bound(v, lo[i], hi[i]):
             sat = True
     return 2 if sat else 1
 
