@@ -549,16 +549,16 @@ def test_the_reported_solve_time_is_a_duration_within_the_call(name: str) -> Non
 
 @pytest.mark.parametrize("form", ["compiled", "interpreted"])
 def test_at_bound_is_the_one_rule_of_saturation(form):
-    """A wheel is saturated within SAT_TOL of a bound or beyond it, and not 2 SAT_TOL
-    inside; the compiled kernel (what the cells and the compiled pseudo-inverse call)
-    and its interpreted form (what ``is_saturated`` calls) agree."""
-    from qprover.allocation.base import SAT_TOL, at_bound, is_saturated
+    """A wheel is saturated within 1e-9 N of a bound (``docs/allocation.md``) or beyond
+    it, and not 1.2e-9 N inside; the compiled kernel (what the cells and the compiled
+    pseudo-inverse call) and its interpreted form (what ``is_saturated`` calls) agree."""
+    from qprover.allocation.base import at_bound, is_saturated
 
     f = at_bound if form == "compiled" else getattr(at_bound, "py_func", at_bound)
     lo, hi = -10.0, 25.0
-    for x, want in [(lo - 1.0, True), (lo, True), (lo + 0.5 * SAT_TOL, True),
-                    (lo + 2 * SAT_TOL, False), (0.0, False), (hi - 2 * SAT_TOL, False),
-                    (hi - 0.5 * SAT_TOL, True), (hi, True), (hi + 1.0, True)]:
+    for x, want in [(lo - 1.0, True), (lo, True), (lo + 0.8e-9, True),
+                    (lo + 1.2e-9, False), (0.0, False), (hi - 1.2e-9, False),
+                    (hi - 0.8e-9, True), (hi, True), (hi + 1.0, True)]:
         assert bool(f(x, lo, hi)) is want, x
         four = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
