@@ -37,6 +37,7 @@ from scipy.optimize import brentq
 from planar_sim.runner import RunResult, build_soil, run_scenario, write_text_atomic
 from planar_sim.scenario import load_scenario
 from qprover.estimation import Contact, SoilEstimator, contact_of, fit_log
+from qprover.physics import janosi_traction
 from qprover.terramechanics import Soil, WongReece
 from qprover.vehicle import VehicleParams
 
@@ -76,10 +77,14 @@ def torque_curve(soil: Soil, vehicle: VehicleParams,
             "wong_reece_T_over_R_at_zero_slip_N": float(wr.torque(0.0, Fn) / R)}
 
 
+#: Eq. 5's traction [N] over an array of slips: the physics kernel, vectorised.
+_EQ5 = np.vectorize(lambda s, F_m, l_over_K: janosi_traction(s, F_m, l_over_K)[0],
+                    otypes=[float])
+
+
 def _eq5(s: NDArray[np.float64], F_m: float, l_over_K: float) -> NDArray[np.float64]:
-    """Eq. 5, odd in s: sign(s) F_m g(|s| l/K), g(x) = 1 - (1 - exp(-x)) / x."""
-    x = np.maximum(np.abs(s) * l_over_K, 1e-12)
-    return np.asarray(np.sign(s) * F_m * (1.0 - (1.0 - np.exp(-x)) / x))
+    """Eq. 5, odd in s (:func:`qprover.physics.janosi_traction`)."""
+    return np.asarray(_EQ5(s, F_m, l_over_K))
 
 
 def shape_fits(soil: Soil, vehicle: VehicleParams,
