@@ -727,8 +727,7 @@ def run_robustness(
     out : path
         Output folder; rows already there for the same samples are kept and skipped.
     options : SweepRunOptions
-        The cluster (default a LocalCluster with a worker per core), the progress bar
-        and the figures.
+        How the sweep runs (default ``SweepRunOptions()``).
     batch_size : int, optional
         Runs per dask task (default: the engine's choice).
 

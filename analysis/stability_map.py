@@ -492,8 +492,7 @@ def run_stability_map(
     out : path
         Output directory; results already there for the same grid are kept and skipped.
     options : SweepRunOptions
-        The cluster (default a LocalCluster with a worker per core), the progress bar
-        and the heat maps (``figures``).
+        How the sweep runs (default ``SweepRunOptions()``); its ``figures`` are the heat maps.
 
     Raises
     ------

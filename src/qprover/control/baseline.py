@@ -40,18 +40,9 @@ class BaselineStack(StackBase):
 
     Parameters
     ----------
-    vehicle : VehicleParams, optional
-        The rover (default :meth:`VehicleParams.paper`).
-    reference : Reference, optional
-        The path (default: the paper's right bend).
-    gains : TrackingGains, optional
-        Trajectory-controller gains.
-    heading : str
-        ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
-    rate_hz : float
-        Control rate [Hz].
-    integrator_hold : bool
-        Hold the trajectory integrators while the torques were clipped (default False).
+    vehicle, reference, gains, heading, rate_hz, integrator_hold
+        Those of :class:`StackBase` (this stack adds none); here the output counts as
+        saturated while a torque was clipped.
 
     Attributes
     ----------

@@ -78,25 +78,17 @@ class ModelBasedStack(StackBase):
 
     Parameters
     ----------
-    vehicle : VehicleParams, optional
-        The rover (default :meth:`VehicleParams.paper`).
+    vehicle, reference
+        As for :class:`StackBase` (default the paper's rover and right bend).
     soil : Soil, optional
         The controller's estimate of the soil (default the paper's dry sand).
-    reference : Reference, optional
-        The path (default: the paper's right bend).
     allocator : str
         A name from :func:`qprover.allocation.available` (default ``"pinv"``).
     allocator_options : dict, optional
         Options of the allocator (e.g. ``{"weights": (1.0, 4.0)}`` for ``qp``).
-    gains : TrackingGains, optional
-        Trajectory-controller gains.
-    heading : str
-        ``"path"`` or ``"time"`` (see :class:`TrajectoryController`).
-    rate_hz : float
-        Control rate [Hz] (default 1 kHz).
-    integrator_hold : bool
-        Hold the trajectory integrators while the allocation was saturated (default
-        False).
+    gains, heading, rate_hz, integrator_hold
+        As for :class:`StackBase`; here the output counts as saturated while the
+        allocation was.
     s_max : float
         Cap on the desired slip (default 0.9, see :mod:`qprover.control.traction`).
     slip_kp, slip_ki : float
