@@ -137,3 +137,61 @@ def test_the_scenario_key_selects_the_plant() -> None:
 
     with pytest.raises(ScenarioError, match=r"terrain\.model"):
         load_scenario("straight", ["terrain.model='wong'"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(s=st.floats(-0.95, 1.0), load=st.floats(0.3, 1.6))
+def test_the_plant_slopes_are_the_partial_derivatives_at_the_solved_sinkage(
+        s: float, load: float) -> None:
+    """``wr_wheel_slopes``' dT/ds and dH/ds are the partial slopes of T and H in s at the
+    solved sinkage (``docs/wong-reece.md``): against central differences of the stress
+    integrals at the same entry angle, to the one-sided step's truncation error (near
+    s = 1 the step is taken backwards)."""
+    from qprover.physics.wong_reece import WR_NODES, WR_R, gauss_nodes, wr_integrals
+
+    p = wong_reece_row(SAND, VEH.wheel)
+    fn = load * VEH.normal_load
+    z, H, _rs, T, dT, dH, _fy = wr_wheel_slopes(s, fn, 0.0, p)
+    th = float(np.arccos(1.0 - z / p[WR_R]))
+    u, w = gauss_nodes(WR_NODES)
+    h = 1e-6
+    lo, hi = max(-1.0, s - h), min(1.0, s + h)
+    a = wr_integrals(lo, th, p, u, w)
+    b = wr_integrals(hi, th, p, u, w)
+    dT_ref = (b[3] - a[3]) / (hi - lo)
+    dH_ref = (b[4] - a[4]) / (hi - lo)
+    # the one-sided step of 1e-4 errs by about 1e-4 |T''| / 2: a few 1e-3 of the slope
+    assert dT == pytest.approx(dT_ref, rel=2e-2, abs=2e-3)
+    assert dH == pytest.approx(dH_ref, rel=2e-2, abs=2e-2)
+    assert dT > 0.0  # the torque grows with slip at a fixed sinkage
+    # the forces themselves are the integrals' at that angle
+    c = wr_integrals(s, th, p, u, w)
+    assert T == pytest.approx(c[3], rel=1e-12, abs=1e-12)
+    assert H == pytest.approx(c[4], rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("torque", [0.2, 0.5, 1.0])
+@pytest.mark.parametrize("speed", [0.0, 0.02, 0.05, 0.2])
+def test_the_spin_settles_monotonically_at_low_speed(speed: float, torque: float) -> None:
+    """``docs/simulator.md``: the linearly implicit spin step multiplies the error by
+    1 / (1 + h lambda), so the spin approaches its steady state without overshoot at any
+    speed. Here on the Wong-Reece wheel at rest, below, at and above the slip floor, where
+    h lambda reaches about 10 at the plant's 1 ms sub-step (an explicit step would
+    oscillate). The body's speed is held; the motor torque [N m] is a step, below the
+    torque at zero slip (0.38 N m: the wheel slows) and above it. At the end the wheel's
+    torque balances the motor's."""
+    sim = Simulator(VEH, SAND, wheel_model="wong-reece")
+    ws = sim._wheels
+    gam = (torque,) * 4
+    state = np.zeros((len(WheelState), 4))
+    state[WheelState.OMEGA] = speed / VEH.radius  # rolling: s = 0
+    nxt = np.zeros_like(state)
+    spins = []
+    for _ in range(400):
+        advance_wheels(ws.consts, ws.geo, ws.prm, speed, 0.0, 0.0, gam, state, nxt)
+        state, nxt = nxt, state
+        spins.append(state[WheelState.OMEGA, 0])
+    step = np.diff(np.array(spins))
+    assert np.all(step >= -1e-12) or np.all(step <= 1e-12)  # monotone: no overshoot
+    # settled: the wheel's torque balances the motor's (F_t = T / R = Gamma / R)
+    assert state[WheelState.F_T, 0] * VEH.radius == pytest.approx(torque, rel=1e-6)
