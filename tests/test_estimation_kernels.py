@@ -513,3 +513,31 @@ def test_a_window_leaving_the_horizon_joins_the_arrival_cost(hd, ha_scale):
     np.testing.assert_allclose(acc[[EstAcc.HA11, EstAcc.HA12, EstAcc.HA22]],
                                [want[0, 0], want[0, 1], want[1, 1]], rtol=1e-10)
     assert (acc[EstAcc.CA_A], acc[EstAcc.CA_B]) == (a, b)
+
+
+def test_isotropic_data_information_still_forgets_along_one_of_its_eigenvectors():
+    """Data information d I (d11 = d22, d12 = 0, a tie of measure zero): every direction
+    is an eigenvector of the largest eigenvalue, and the arrival cost is forgotten along
+    one of them (here x, ln F_m), not along none."""
+    rng = np.random.default_rng(12)
+    est = _estimator(forget_s=0.1, window_s=0.05)
+    prm, acc = est._prm.copy(), est._acc.copy()
+    ring = _ring_on_a_curve(rng, 6, 60.0, 12.0, 3.0, 0.2)
+    A = rng.standard_normal((2, 2))
+    Ha = A @ A.T + 0.5 * np.eye(2)
+    acc[[EstAcc.HA11, EstAcc.HA12, EstAcc.HA22]] = Ha[0, 0], Ha[0, 1], Ha[1, 1]
+    acc[[EstAcc.HD11, EstAcc.HD12, EstAcc.HD22]] = 3.0, 0.0, 3.0
+    a, b = math.log(50.0), math.log(9.0)
+    acc[EstAcc.LNFM], acc[EstAcc.LNLAM] = a, b
+    kernels._drop(prm, acc, ring, 2)
+    s_, _, wt = _samples(prm, ring[2:3], a, b)
+    got = np.array([[acc[EstAcc.HA11], acc[EstAcc.HA12]],
+                    [acc[EstAcc.HA12], acc[EstAcc.HA22]]]) - _information(s_, wt, a, b)
+    lam = math.exp(-0.05 / 0.1)
+    for u in (np.array([1.0, 0.0]), np.array([0.0, 1.0])):
+        hu = Ha @ u
+        if np.allclose(got, Ha - (1.0 - lam) * np.outer(hu, hu) / (u @ hu), rtol=1e-10):
+            break
+    else:
+        raise AssertionError(f"not forgotten along an eigenvector: {got} from {Ha}")
+    assert not np.allclose(got, Ha, rtol=1e-6)  # forgotten

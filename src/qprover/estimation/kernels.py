@@ -417,6 +417,10 @@ def _drop(prm: Array, acc: Array, ring: Array, row: int) -> None:
         u1 = l1 - d22
         u2 = d12
     nu = math.sqrt(u1 * u1 + u2 * u2)
+    if nu == 0.0 and l1 > 0.0:
+        # isotropic data (d11 = d22, d12 = 0): every direction is dominant; take x
+        u1 = 1.0
+        nu = 1.0
     if nu > 0.0 and l1 > 0.0:
         u1 /= nu
         u2 /= nu
