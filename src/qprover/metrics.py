@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
-from .validation import check_range
+from .validation import check_finite, check_range
 
 __all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]
 
@@ -124,6 +124,29 @@ def _first_sustained(mask: NDArray[np.bool_], t: NDArray[np.float64], hold: floa
     return None
 
 
+def _column(name: str, value: ArrayLike, t: NDArray[np.float64], *, wheels: bool = False,
+            nan_ok: bool = False) -> NDArray[np.float64]:
+    """``value`` as float samples, one row per sample of ``t``: shape (N,), or (N, k)
+    with ``wheels``; finite unless ``nan_ok``. Raises :class:`ParameterError` naming the
+    argument, what it holds and what was expected."""
+    a = np.asarray(value, dtype=float)
+    n = t.size
+    if wheels:
+        if a.ndim != 2 or a.shape[0] != n or a.shape[1] < 1:
+            raise ParameterError(f"compute_metrics: {name} has shape {a.shape}: expected "
+                                 f"({n}, wheels), a row per sample of t")
+    elif a.shape != (n,):
+        raise ParameterError(f"compute_metrics: {name} has shape {a.shape}: expected "
+                             f"({n},), one value per sample of t")
+    if not nan_ok:
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.flatnonzero(bad.reshape(n, -1).any(axis=1))[0])
+            raise ParameterError(f"compute_metrics: {name} is not finite at sample {i} "
+                                 f"(t = {t[i]:g} s): expected finite values")
+    return a
+
+
 def compute_metrics(
     *,
     t: ArrayLike,
@@ -183,28 +206,61 @@ def compute_metrics(
         True when the run stopped early (divergence or interruption).
     criterion : StabilityCriterion, optional
         Thresholds of ``stable`` and ``recovered``; default :class:`StabilityCriterion`.
+
+    Raises
+    ------
+    ParameterError
+        Fewer than two samples, a ``t`` that does not increase, an array that is not one
+        row per sample of ``t``, a NaN or infinite sample (naming the array and the
+        sample; ``allocation_time_s`` alone may be NaN), a non-finite reference point or
+        a negative wall time.
     """
     crit = criterion if criterion is not None else StabilityCriterion()
+    if not isinstance(crit, StabilityCriterion):
+        raise ParameterError(f"compute_metrics: criterion = {crit!r}: expected a "
+                             "StabilityCriterion")
     tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1:
+        raise ParameterError(f"compute_metrics: t has shape {tt.shape}: expected (N,)")
     n = tt.size
     if n < 2:
         raise ParameterError(f"t has {n} samples: expected at least 2 to compute metrics")
-    dt = float(np.median(np.diff(tt)))
-    d = np.asarray(cross_track, dtype=float)
-    he = np.abs(wrap_angle(heading_error))
-    s = np.asarray(slips, dtype=float).reshape(n, -1)
-    rim = np.abs(np.asarray(rim_speeds, dtype=float).reshape(n, -1))
-    vs = np.asarray(vx, dtype=float)
-    vref = np.asarray(ref_speed, dtype=float)
-    vpath = np.asarray(path_speed, dtype=float)
-    power = np.sum(
-        np.abs(np.asarray(torques, dtype=float) * np.asarray(wheel_speeds, dtype=float)), axis=1
-    )
-    at = np.asarray(allocation_time_s, dtype=float) * 1e6
+    tt = _column("t", tt, tt)
+    step = np.diff(tt)
+    if not np.all(step > 0.0):
+        i = int(np.flatnonzero(~(step > 0.0))[0]) + 1
+        raise ParameterError(f"compute_metrics: t is not increasing at sample {i} "
+                             f"(t = {tt[i]:g} s after {tt[i - 1]:g} s)")
+    dt = float(np.median(step))
+    xs = _column("x", x, tt)
+    ys = _column("y", y, tt)
+    d = _column("cross_track", cross_track, tt)
+    he = np.abs(wrap_angle(_column("heading_error", heading_error, tt)))
+    s = _column("slips", slips, tt, wheels=True)
+    rim = np.abs(_column("rim_speeds", rim_speeds, tt, wheels=True))
+    vs = _column("vx", vx, tt)
+    vref = _column("ref_speed", ref_speed, tt)
+    vpath = _column("path_speed", path_speed, tt)
+    tq = _column("torques", torques, tt, wheels=True)
+    om = _column("wheel_speeds", wheel_speeds, tt, wheels=True)
+    if tq.shape != om.shape:
+        raise ParameterError(f"compute_metrics: torques {tq.shape} and wheel_speeds "
+                             f"{om.shape}: expected the same shape")
+    power = np.sum(np.abs(tq * om), axis=1)
+    at = _column("allocation_time_s", allocation_time_s, tt, nan_ok=True) * 1e6
     at = at[np.isfinite(at)]
+    fb = np.asarray(fallback, dtype=bool)
+    sat = np.asarray(saturated, dtype=bool)
+    for name, flags in (("fallback", fb), ("saturated", sat)):
+        if flags.shape != (n,):
+            raise ParameterError(f"compute_metrics: {name} has shape {flags.shape}: "
+                                 f"expected ({n},), one flag per sample of t")
+    x_f = check_finite("compute_metrics", "ref_x_final", ref_x_final)
+    y_f = check_finite("compute_metrics", "ref_y_final", ref_y_final)
+    wall = check_range("compute_metrics", "wall_time_s", wall_time_s, ge=0.0, unit="s")
 
     # --- outcome ---------------------------------------------------------------------
-    max_rim = float(np.max(rim)) if rim.size else 0.0
+    max_rim = float(np.max(rim))
     runaway_limit = max(
         crit.runaway_rim_speed_factor * float(np.max(vref)), crit.runaway_rim_speed_floor_mps
     )
@@ -243,22 +299,21 @@ def compute_metrics(
         max_cross_track_m=float(np.max(np.abs(d))),
         rms_heading_error_rad=float(np.sqrt(np.mean(he * he))),
         max_heading_error_rad=float(np.max(he)),
-        final_position_error_m=float(math.hypot(float(np.asarray(x)[-1]) - ref_x_final,
-                                                float(np.asarray(y)[-1]) - ref_y_final)),
+        final_position_error_m=float(math.hypot(float(xs[-1]) - x_f, float(ys[-1]) - y_f)),
         slip_saturated_fraction=float(np.mean(np.any(np.abs(s) >= 0.95, axis=1))),
         negative_speed_time_s=float(np.count_nonzero(vs < 0.0) * dt),
         energy_J=float(np.sum(power) * dt),
         allocation_time_us_median=float(np.median(at)) if at.size else 0.0,
         allocation_time_us_p99=float(np.percentile(at, 99)) if at.size else 0.0,
-        fallback_count=int(np.count_nonzero(np.asarray(fallback, dtype=bool))),
-        saturated_fraction=float(np.mean(np.asarray(saturated, dtype=bool))),
+        fallback_count=int(np.count_nonzero(fb)),
+        saturated_fraction=float(np.mean(sat)),
         max_rim_speed_mps=max_rim,
         stable=stable,
         diverged_at_s=diverged_at,
         failure=failure,
         recovered=recovered,
         duration_s=duration,
-        wall_time_s=float(wall_time_s),
-        realtime_factor=float(duration / wall_time_s) if wall_time_s > 0 else math.inf,
+        wall_time_s=wall,
+        realtime_factor=float(duration / wall) if wall > 0 else math.inf,
         partial=bool(partial),
     )
