@@ -13,12 +13,13 @@ anything with a ``pose(s)`` method: :func:`project_local` runs it compiled on a 
 interpreted on a path with a segment of another type (:func:`compile_path` returns None
 for it).
 
-Table layout: ``segs`` (n, 11) holds per segment ``(kind, s_start, s_end, x0, y0,
-psi0, p1 .. p5)`` with kind 0 a straight (p1, p2 = cos, sin psi0), 1 an arc (p1 = k,
-p2 = 1/k, p3, p4 = the centre) and 2 a clothoid (p1 = k0, p2 = dk, p3 = knot spacing,
-p4 = knot count, p5 = offset of its knots in ``knots``); ``knots`` (2, m) the
-clothoids' knot positions; ``ends`` the total length and the start and end poses with
-their cosines and sines; ``gl`` (2, 6) the Gauss-Legendre nodes and weights.
+Table layout, by name on both sides (:class:`~qprover.compiled.Layout`): ``segs`` (n,
+11) holds a row per segment, its columns :class:`SegCol` (the kind, the arc-length
+span, the start pose, then the kind's own parameters: a straight's cos and sin of its
+heading, an arc's curvature, radius and centre, a clothoid's k0, dk, knot spacing,
+knot count and the offset of its knots in ``knots``); ``knots`` (2, m) the clothoids'
+knot positions; ``ends`` (:class:`EndRow`) the total length and the start and end poses
+with their cosines and sines; ``gl`` (2, 6) the Gauss-Legendre nodes and weights.
 """
 
 from __future__ import annotations
@@ -32,12 +33,15 @@ from numba import types
 from numba.extending import overload_method, register_jitable
 from numpy.typing import NDArray
 
-from ..compiled import jit, put
+from ..compiled import Layout, jit, put
 from .geometry import _GL_NODES, _GL_WEIGHTS, Arc, Clothoid, Pose, Straight
 from .path import Path
 
 __all__ = [
+    "EndRow",
     "PathTable",
+    "SegCol",
+    "SegKind",
     "compile_path",
     "local_projection",
     "path_pose",
@@ -56,6 +60,61 @@ _MAX_NEWTON = 12
 _MAX_STEP = 0.25  # [m] largest Newton step
 _TOL = 1e-10  # [m] convergence of the arc position
 _SCAN_STEP = 0.01  # [m] grid of the fallback scan
+
+
+class SegKind(Layout):
+    """The segment kinds of :attr:`SegCol.KIND` (stored as floats)."""
+
+    STRAIGHT = 0
+    ARC = 1
+    CLOTHOID = 2
+
+
+class SegCol(Layout):
+    """The columns of ``PathTable.segs``: shared ones, then each kind's own (one column
+    has a name per kind)."""
+
+    KIND = 0  # SegKind
+    S_START = 1  # arc length at the segment's start [m]
+    S_END = 2  # ... and at its end [m]
+    X0 = 3  # start pose [m, m, rad]
+    Y0 = 4
+    PSI0 = 5
+    LINE_COS = 6  # straight: cos, sin of PSI0
+    LINE_SIN = 7
+    ARC_K = 6  # arc: curvature [1/m], its inverse [m], centre [m]
+    ARC_R = 7
+    ARC_CX = 8
+    ARC_CY = 9
+    CLO_K0 = 6  # clothoid: curvature at the start [1/m], its rate [1/m^2],
+    CLO_DK = 7
+    CLO_H = 8  # knot spacing [m],
+    CLO_N = 9  # knot count (float) and
+    CLO_OFF = 10  # the offset of its knots in ``knots``
+
+
+class EndRow(Layout):
+    """The rows of ``PathTable.ends``: the length, the start and end poses and their
+    heading's cosine and sine (the straight continuations before 0 and after the end)."""
+
+    LENGTH = 0  # [m]
+    X_START = 1
+    Y_START = 2
+    PSI_START = 3
+    COS_START = 4
+    SIN_START = 5
+    X_END = 6
+    Y_END = 7
+    PSI_END = 8
+    COS_END = 9
+    SIN_END = 10
+
+
+_SEG_COLUMNS = max(SegCol) + 1  # 11
+# The kinds as the floats the table holds (numba compares a float with these constants).
+_STRAIGHT = float(SegKind.STRAIGHT)
+_ARC = float(SegKind.ARC)
+_CLOTHOID = float(SegKind.CLOTHOID)
 
 
 class _Posed(Protocol):
@@ -86,26 +145,27 @@ def compile_path(path: Path) -> PathTable | None:
     kx: list[float] = []
     ky: list[float] = []
     s0 = 0.0
+    C = SegCol
     for seg in path.segments:
         t = type(seg)
-        row = [0.0] * 11
-        row[1] = s0
-        row[2] = s0 + seg.length
-        row[3], row[4], row[5] = seg.x0, seg.y0, seg.psi0
+        row = [0.0] * _SEG_COLUMNS
+        row[C.S_START] = s0
+        row[C.S_END] = s0 + seg.length
+        row[C.X0], row[C.Y0], row[C.PSI0] = seg.x0, seg.y0, seg.psi0
         if t is Straight:
-            row[0] = 0.0
-            row[6], row[7] = seg._c, seg._s  # type: ignore[attr-defined]
+            row[C.KIND] = _STRAIGHT
+            row[C.LINE_COS], row[C.LINE_SIN] = seg._c, seg._s  # type: ignore[attr-defined]
         elif t is Arc:
-            row[0] = 1.0
-            row[6] = seg.curvature  # type: ignore[attr-defined]
-            row[7] = seg._r  # type: ignore[attr-defined]
-            row[8], row[9] = seg._cx, seg._cy  # type: ignore[attr-defined]
+            row[C.KIND] = _ARC
+            row[C.ARC_K] = seg.curvature  # type: ignore[attr-defined]
+            row[C.ARC_R] = seg._r  # type: ignore[attr-defined]
+            row[C.ARC_CX], row[C.ARC_CY] = seg._cx, seg._cy  # type: ignore[attr-defined]
         elif t is Clothoid:
-            row[0] = 2.0
-            row[6], row[7] = seg.k0, seg.dk  # type: ignore[attr-defined]
-            row[8] = seg._h  # type: ignore[attr-defined]
-            row[9] = float(seg._n)  # type: ignore[attr-defined]
-            row[10] = float(len(kx))
+            row[C.KIND] = _CLOTHOID
+            row[C.CLO_K0], row[C.CLO_DK] = seg.k0, seg.dk  # type: ignore[attr-defined]
+            row[C.CLO_H] = seg._h  # type: ignore[attr-defined]
+            row[C.CLO_N] = float(seg._n)  # type: ignore[attr-defined]
+            row[C.CLO_OFF] = float(len(kx))
             kx += seg._kx  # type: ignore[attr-defined]
             ky += seg._ky  # type: ignore[attr-defined]
         else:
@@ -114,10 +174,11 @@ def compile_path(path: Path) -> PathTable | None:
         s0 = path._starts[len(rows)]
     first = path.segments[0]
     xe, ye, pe, _ = path.end_pose
-    ends = np.array([
-        path.length, first.x0, first.y0, first.psi0, path._cos_start, path._sin_start,
-        xe, ye, pe, path._cos_end, path._sin_end,
-    ])
+    ends = EndRow.pack(
+        length=path.length, x_start=first.x0, y_start=first.y0, psi_start=first.psi0,
+        cos_start=path._cos_start, sin_start=path._sin_start,
+        x_end=xe, y_end=ye, psi_end=pe, cos_end=path._cos_end, sin_end=path._sin_end,
+    )
     knots = np.array([kx, ky]) if kx else np.zeros((2, 1))
     gl = np.array([_GL_NODES, _GL_WEIGHTS])
     return PathTable(np.array(rows), knots, ends, gl)
@@ -127,21 +188,24 @@ def compile_path(path: Path) -> PathTable | None:
 def _segment_pose(
     segs: Array, knots: Array, gl: Array, i: int, u: float
 ) -> tuple[float, float, float, float]:
-    kind = segs[i, 0]
-    if kind == 0.0:  # Straight.pose
-        return (segs[i, 3] + u * segs[i, 6], segs[i, 4] + u * segs[i, 7], segs[i, 5], 0.0)
-    if kind == 1.0:  # Arc.pose
-        k = segs[i, 6]
-        r = segs[i, 7]
-        psi = segs[i, 5] + k * u
-        return (segs[i, 8] + r * math.sin(psi), segs[i, 9] - r * math.cos(psi), psi, k)
+    C = SegCol
+    kind = segs[i, C.KIND]
+    if kind == _STRAIGHT:  # Straight.pose
+        return (segs[i, C.X0] + u * segs[i, C.LINE_COS], segs[i, C.Y0] + u * segs[i, C.LINE_SIN],
+                segs[i, C.PSI0], 0.0)
+    if kind == _ARC:  # Arc.pose
+        k = segs[i, C.ARC_K]
+        r = segs[i, C.ARC_R]
+        psi = segs[i, C.PSI0] + k * u
+        return (segs[i, C.ARC_CX] + r * math.sin(psi), segs[i, C.ARC_CY] - r * math.cos(psi),
+                psi, k)
     # Clothoid.pose: from the nearest knot, 6-point Gauss-Legendre.
-    k0 = segs[i, 6]
-    dk = segs[i, 7]
-    h = segs[i, 8]
-    n = int(segs[i, 9])
-    off = int(segs[i, 10])
-    p0 = segs[i, 5]
+    k0 = segs[i, C.CLO_K0]
+    dk = segs[i, C.CLO_DK]
+    h = segs[i, C.CLO_H]
+    n = int(segs[i, C.CLO_N])
+    off = int(segs[i, C.CLO_OFF])
+    p0 = segs[i, C.PSI0]
     j = int(u / h + 0.5)
     if j < 0:
         j = 0
@@ -170,17 +234,20 @@ def path_pose(
     segs: Array, knots: Array, ends: Array, gl: Array, s: float
 ) -> tuple[float, float, float, float]:
     """:meth:`Path.pose`: (x [m], y [m], psi [rad], curvature [1/m]) at arc length s [m]."""
+    E = EndRow
     if s < 0.0:
-        return (ends[1] + s * ends[4], ends[2] + s * ends[5], ends[3], 0.0)
-    if s > ends[0]:
-        e = s - ends[0]
-        return (ends[6] + e * ends[9], ends[7] + e * ends[10], ends[8], 0.0)
+        return (ends[E.X_START] + s * ends[E.COS_START], ends[E.Y_START] + s * ends[E.SIN_START],
+                ends[E.PSI_START], 0.0)
+    if s > ends[E.LENGTH]:
+        e = s - ends[E.LENGTH]
+        return (ends[E.X_END] + e * ends[E.COS_END], ends[E.Y_END] + e * ends[E.SIN_END],
+                ends[E.PSI_END], 0.0)
     n = segs.shape[0]
     lo = 0
     hi = n  # bisect_right on the segment starts
     while lo < hi:
         mid = (lo + hi) // 2
-        if s < segs[mid, 1]:
+        if s < segs[mid, SegCol.S_START]:
             hi = mid
         else:
             lo = mid + 1
@@ -189,7 +256,7 @@ def path_pose(
         i = 0
     elif i >= n:
         i = n - 1
-    return _segment_pose(segs, knots, gl, i, s - segs[i, 1])
+    return _segment_pose(segs, knots, gl, i, s - segs[i, SegCol.S_START])
 
 
 @overload_method(types.BaseNamedTuple, "pose", inline="always")
