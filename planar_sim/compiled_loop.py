@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 
 from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED, NEEDS_SOLVER
 from qprover.compiled import jit, put
-from qprover.control.kernels import SERVO_ROWS
+from qprover.control.kernels import ServoRow
 from qprover.control.period import (
     AdaptiveArgsType,
     BaselineArgsType,
@@ -130,7 +130,7 @@ class State(enum.IntEnum):
     ALLOC_TIME = 13  #: the last period's allocation time [s]
 
 
-_TORQUE = SERVO_ROWS.index("torque")
+_TORQUE = ServoRow.TORQUE
 #: The model-based stack's log fields (``StackBase.LOG_FIELDS``): the adaptive stack's
 #: estimate follows them.
 _N_STACK_LOG = len(StackBase.LOG_FIELDS)
@@ -281,7 +281,7 @@ def run_periods(
     stopped at (``k1`` when all ran, :attr:`Phase.DONE`).
 
     Per period k, at t = k Tc [s], as the runner's Python loop does it: the ideal
-    measurement (the body's state ``f`` and the wheel speeds ``st[0]``, copied into
+    measurement (the body's state ``f`` and the wheel speeds ``st[WheelState.OMEGA]``, copied into
     ``ws``); :func:`~qprover.control.period.stack_period` on the stack's arguments
     ``pa``; the log row ``buf[k]`` (:func:`log_io`, the plant's
     :func:`~planar_sim.wheel_kernel.plant_log` at ``first + 6``, the stack's

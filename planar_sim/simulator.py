@@ -93,6 +93,8 @@ _tuple_new = tuple.__new__  # builds a named tuple without its Python-level __ne
 #: The methods a host's compiled loop stands in for (Simulator.plant_parts).
 _LOOP_METHODS = frozenset({"step", "measure", "log_into"})
 
+_OMEGA = int(WheelState.OMEGA)  # the wheel speeds' row (an int: cheaper to index)
+
 
 class PlantParts(NamedTuple):
     """:meth:`Simulator.plant_parts`: the sub-step's fixed arguments, the pymunk space's
@@ -805,7 +807,8 @@ class Simulator:
         X, Y, psi, u, w, r = self._bs
         if self._ideal_sensors:  # SensorModel.read's ideal branch, without the call
             return _tuple_new(  # type: ignore[no-any-return]
-                Measurement, (self.t, X, Y, psi, u, w, r, self._wheels.st[0].copy())
+                Measurement,
+                (self.t, X, Y, psi, u, w, r, self._wheels.st[_OMEGA].copy()),
             )
         return self.sensors.read(
             self._rng,
@@ -816,5 +819,5 @@ class Simulator:
             u,
             w,
             r,
-            self._wheels.st[0],
+            self._wheels.st[_OMEGA],
         )

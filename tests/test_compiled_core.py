@@ -394,8 +394,9 @@ def test_fused_stack_front_equals_the_layers_called_one_by_one(stack: str) -> No
 
 def test_state_blocks_hold_the_named_arrays() -> None:
     """TractionControl.state and SlipPI.state: each named array is a view of the row
-    that kernels.TRACTION_ROWS / SERVO_ROWS give it (the fused kernels rely on it), and
-    stays so after reset()."""
+    that kernels.TRACTION_ROWS / SERVO_ROWS give it, the row the kernels' layouts
+    TractionRow / ServoRow name (the fused kernels rely on it), and stays so after
+    reset()."""
     def address(a: np.ndarray) -> int:
         return int(a.__array_interface__["data"][0])
 
@@ -403,9 +404,11 @@ def test_state_blocks_hold_the_named_arrays() -> None:
     servo = SlipPI()
     for _ in range(2):
         for k, name in enumerate(kernels.TRACTION_ROWS):
+            assert kernels.TractionRow[name.upper()] == k  # the layout names the same row
             arr = getattr(tc, name)
             assert arr.base is tc.state and address(arr) == address(tc.state[k]), name
         for k, name in enumerate(kernels.SERVO_ROWS):
+            assert kernels.ServoRow[name.upper()] == k
             arr = servo._sat if name == "saturated" else getattr(servo, name)
             assert arr.base is servo.state and address(arr) == address(servo.state[k]), name
         tc.reset()

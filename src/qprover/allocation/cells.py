@@ -33,7 +33,7 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
-from ..compiled import jit
+from ..compiled import Layout, jit
 from ..physics import lateral_moment
 from .base import at_bound
 from .problem import AllocationQP, unpack_request
@@ -46,6 +46,7 @@ __all__ = [
     "NEEDS_SOLVER",
     "NO_CELL",
     "REL_TOL",
+    "CellPrm",
     "allocate_on_cells",
     "as_floats",
     "cell_levels",
@@ -80,12 +81,25 @@ _F8 = np.dtype(np.float64)
 Vector4 = NDArray[np.float64] | tuple[float, float, float, float]
 
 
+class CellPrm(Layout):
+    """The rows of the ``consts`` array of :func:`solve_on_cells` (:func:`qp_constants`
+    fills them from an :class:`~qprover.allocation.problem.AllocationQP`)."""
+
+    A = 0  # Eq. 18's A_l: the lateral forces' moment arm [m]
+    WX2 = 1  # w_X^2
+    WPSI2_B = 2  # w_psi^2 b
+    ALPHA = 3
+    BETA = 4
+    EPS = 5  # the regularization
+
+
 def qp_constants(problem: AllocationQP) -> NDArray[np.float64]:
-    """The ``consts`` array of :func:`solve_on_cells` for one QP: ``a`` [m] (Eq. 18's
-    ``A_l``), the weights' ``w_X^2``, ``w_psi^2 b``, ``alpha``, ``beta`` and the
-    regularization."""
+    """The ``consts`` array of :func:`solve_on_cells` for one QP (rows :class:`CellPrm`):
+    ``a`` [m] (Eq. 18's ``A_l``), the weights' ``w_X^2``, ``w_psi^2 b``, ``alpha``,
+    ``beta`` and the regularization."""
     p = problem
-    return np.array([p.a, p.wx2, p.wpsi2_b, p.alpha, p.beta, p.regularization], dtype=float)
+    return CellPrm.pack(a=p.a, wx2=p.wx2, wpsi2_b=p.wpsi2_b, alpha=p.alpha, beta=p.beta,
+                        eps=p.regularization)
 
 
 def as_floats(v: Any) -> tuple[float, float, float, float]:
@@ -97,6 +111,7 @@ def as_floats(v: Any) -> tuple[float, float, float, float]:
     return float(a + 0.0), float(b + 0.0), float(c + 0.0), float(d + 0.0)
 
 
+_A = int(CellPrm.A)  # an int: cheaper to index from Python than the enum member
 _SEQUENCES = (list, tuple)
 _NO_LATERAL = np.zeros(4)  # F_l of a request whose t = F* - A_l F_l is already formed
 
@@ -115,7 +130,7 @@ def allocate_on_cells(
     hands the kernel its checked form. The code can still be :data:`BAD_REQUEST` for
     a request the check accepts: numbers whose float sums overflow (near 1e308).
     """
-    f_x, m_psi, f_l, lo, hi = request_on(wrench, lateral, lower, upper, float(consts[0]))
+    f_x, m_psi, f_l, lo, hi = request_on(wrench, lateral, lower, upper, float(consts[_A]))
     return solve_on_cells(f_x, m_psi, f_l, lo, hi, consts, hot_start, free_walk,
                           enumerate_all, cell, x)
 
@@ -393,8 +408,9 @@ def solve_on_cells(
 
     The request is ``F* = (f_x [N], m_psi [N m])``, the lateral forces ``f_l`` (4,)
     [N] and the bounds ``lo``, ``hi`` (4,) [N]; ``t = F* - A_l F_l`` (Eq. 19).
-    ``consts`` holds the QP's constants ``(a [m], w_X^2, w_psi^2 b, alpha, beta, eps)``
-    (:func:`qp_constants`; one array, since each kernel argument costs time to pass). Then,
+    ``consts`` holds the QP's constants (rows :class:`CellPrm`: a [m], w_X^2, w_psi^2 b,
+    alpha, beta, eps; :func:`qp_constants`; one array, since each kernel argument costs
+    time to pass). Then,
     each answer certified by :func:`walk_cells` (exact to rounding when accepted):
 
     1. ``hot_start``: the cell held in ``cell`` (the previous call's active set)
@@ -413,14 +429,14 @@ def solve_on_cells(
         hold the answer); the cells the walk visited (``-1``: it enumerated); and
         whether the answer is saturated.
     """
-    ok, t_psi = request_target(f_x, m_psi, f_l, lo, hi, consts[0])
+    ok, t_psi = request_target(f_x, m_psi, f_l, lo, hi, consts[CellPrm.A])
     if not ok:
         return BAD_REQUEST, 0, False
-    wx2 = consts[1]
-    wpsi2_b = consts[2]
-    alpha = consts[3]
-    beta = consts[4]
-    eps = consts[5]
+    wx2 = consts[CellPrm.WX2]
+    wpsi2_b = consts[CellPrm.WPSI2_B]
+    alpha = consts[CellPrm.ALPHA]
+    beta = consts[CellPrm.BETA]
+    eps = consts[CellPrm.EPS]
     c_r = wx2 * f_x + wpsi2_b * t_psi
     c_l = wx2 * f_x - wpsi2_b * t_psi
     tried_free = False

@@ -50,7 +50,7 @@ from ..vehicle import VehicleParams
 from . import kernels
 from .base import LoopPlan
 from .model_based import ModelBasedStack
-from .period import adaptive_args
+from .period import RebuildClock, adaptive_args
 
 __all__ = ["EST_FIELDS", "AdaptiveStack"]
 
@@ -149,7 +149,7 @@ class AdaptiveStack(ModelBasedStack):
         self._est = np.array(self.estimator.values)  # the log's EST_FIELDS
         # The rebuild clock as a compiled loop reads it (period.ADAPTIVE_FIELDS), and its
         # argument struct for the current PeriodArgs.
-        self._loop_clock = np.zeros(3, dtype=np.int64)
+        self._loop_clock = np.zeros(len(RebuildClock), dtype=np.int64)
         self._loop_args: Any = None
 
     def reset(self) -> None:
@@ -259,9 +259,9 @@ class AdaptiveStack(ModelBasedStack):
         if plan is None:
             return None
         clock = self._loop_clock
-        clock[0] = self._since
-        clock[1] = int(self._pending)
-        clock[2] = self._rebuild_every
+        clock[RebuildClock.SINCE] = self._since
+        clock[RebuildClock.PENDING] = int(self._pending)
+        clock[RebuildClock.EVERY] = self._rebuild_every
         cached = self._loop_args
         if cached is None or cached[0] is not plan.args:
             args = adaptive_args(period=plan.args, servo=self.slip_servo.state,
@@ -273,7 +273,7 @@ class AdaptiveStack(ModelBasedStack):
     def record_loop(self, **report: Any) -> None:
         """:meth:`StackBase.record_loop`, and the rebuild clock the loop advanced."""
         super().record_loop(**report)
-        self._since = int(self._loop_clock[0])
+        self._since = int(self._loop_clock[RebuildClock.SINCE])
 
     def finish_period(self, t: float, measurement: Measurement, code: int
                       ) -> NDArray[np.float64]:

@@ -31,8 +31,8 @@ from .stack import StackBase
 
 __all__ = ["BaselineStack"]
 
-_ROW = {name: i for i, name in enumerate(kernels.TRACTION_ROWS)}
-_SERVO = {name: i for i, name in enumerate(kernels.SERVO_ROWS)}
+_ROW = kernels.TractionRow
+_SERVO = kernels.ServoRow
 
 
 class BaselineStack(StackBase):
@@ -63,21 +63,21 @@ class BaselineStack(StackBase):
         self._b = v.b
         self._tmax = v.torque_limit
         f = v.torque_limit / v.radius  # the DP a saturated motor gives [N]
-        # The logged blocks in the model-based stack's layouts (kernels.TRACTION_ROWS and
-        # SERVO_ROWS), so that one log kernel writes both: no lateral estimate (0), the
+        # The logged blocks in the model-based stack's layouts (kernels.TractionRow and
+        # ServoRow), so that one log kernel writes both: no lateral estimate (0), the
         # motor's bounds +-f, no desired slip (NaN); the measured slips and the torques.
-        blocks = np.zeros((len(kernels.TRACTION_ROWS), 4))
-        blocks[_ROW["lower"]] = -f
-        blocks[_ROW["upper"]] = f
-        blocks[_ROW["s_ref"]] = math.nan
+        blocks = np.zeros((len(_ROW), 4))
+        blocks[_ROW.LOWER] = -f
+        blocks[_ROW.UPPER] = f
+        blocks[_ROW.S_REF] = math.nan
         self._blocks = blocks
-        self._F_l = blocks[_ROW["F_l"]]
-        self._lower = blocks[_ROW["lower"]]
-        self._upper = blocks[_ROW["upper"]]
-        self._s_ref = blocks[_ROW["s_ref"]]
-        self._servo = np.zeros((len(kernels.SERVO_ROWS), 4))
-        self._s = self._servo[_SERVO["s"]]
-        self._tq: NDArray[np.float64] = self._servo[_SERVO["torque"]]
+        self._F_l = blocks[_ROW.F_L]
+        self._lower = blocks[_ROW.LOWER]
+        self._upper = blocks[_ROW.UPPER]
+        self._s_ref = blocks[_ROW.S_REF]
+        self._servo = np.zeros((len(_SERVO), 4))
+        self._s = self._servo[_SERVO.S]
+        self._tq: NDArray[np.float64] = self._servo[_SERVO.TORQUE]
         self._torques = self._tq
         self._v_x = np.zeros(4)
         self._dp_a = np.zeros(4)  # DP* [N]

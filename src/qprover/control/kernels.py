@@ -38,15 +38,17 @@ from ..physics import (
     slip,
     slip_partials,
 )
-from ..trajectory.path_kernel import path_pose, project_local, speed_law
+from ..trajectory.path_kernel import ProfileRow, path_pose, project_local, speed_law
 
 __all__ = [
     "SERVO_ROWS",
     "TRACTION_ROWS",
+    "ServoRow",
     "SlipPIPrm",
     "TrackingOut",
     "TrackingPrm",
     "TractionPrm",
+    "TractionRow",
     "baseline_torques",
     "hermite_slip",
     "slip_pi",
@@ -63,11 +65,35 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: The rows of :attr:`TractionControl.state <qprover.control.traction.TractionControl.state>`,
-#: a (8, 4) block: the first seven in the order of :func:`traction_update`'s arguments.
+class TractionRow(Layout):
+    """The rows of :attr:`TractionControl.state
+    <qprover.control.traction.TractionControl.state>`, a (8, 4) block (one column per
+    wheel): the first seven in the order of :func:`traction_update`'s arguments."""
+
+    D_L = 0  # lateral patch displacement estimates [m]
+    F_L = 1  # lateral force estimates [N]
+    SIGMA = 2  # side of the rolling resistance [-]
+    LOWER = 3  # drawbar-pull bounds [N]
+    UPPER = 4
+    V_X = 5  # wheel-centre forward speeds [m/s]
+    DP_PREV = 6  # the last commanded DP* [N]
+    S_REF = 7  # desired slips [-]
+
+
+class ServoRow(Layout):
+    """The rows of :attr:`SlipPI.state <qprover.control.slip_servo.SlipPI.state>`, a
+    (4, 4) block in the order of :func:`slip_pi`'s state arguments."""
+
+    INTEGRAL = 0  # the PI's integral [N m]
+    S = 1  # measured slips [-]
+    TORQUE = 2  # commanded torques [N m]
+    SATURATED = 3  # 1.0 where the torque was clipped
+
+
+#: The attribute names of :class:`TractionRow`'s rows on ``TractionControl``.
 TRACTION_ROWS = ("d_l", "F_l", "sigma", "lower", "upper", "v_x", "dp_prev", "s_ref")
-#: The rows of :attr:`SlipPI.state <qprover.control.slip_servo.SlipPI.state>`, a (4, 4)
-#: block in the order of :func:`slip_pi`'s state arguments.
+#: The attribute names of :class:`ServoRow`'s rows on ``SlipPI`` (``saturated``:
+#: ``SlipPI._sat``).
 SERVO_ROWS = ("integral", "s", "torque", "saturated")
 
 
@@ -406,7 +432,8 @@ def tracking_step(
     v_ref, s_ref, _ = speed_law(profile, t)  # PathReference.sample
     _, _, r_psi, r_k = path_pose(segs, knots, ends, gl, s_ref)
     s_arc, d, _, _, p_psi, p_k, scanned = project_local(  # PathReference.project
-        segs, knots, ends, gl, mx, my, s_proj, s_proj - profile[4], s_proj + profile[5]
+        segs, knots, ends, gl, mx, my, s_proj, s_proj - profile[ProfileRow.WINDOW_BACK],
+        s_proj + profile[ProfileRow.WINDOW_AHEAD]
     )
     tracking_law(mpsi, mvx, mvy, myaw, hold, v_ref, r_psi, r_k, p_psi, p_k, d, s_arc,
                  gains, out)
@@ -425,8 +452,10 @@ def stack_front(
     layers above the allocation); returns what :func:`tracking_step` returns."""
     s_arc, scanned = tracking_step(t, mx, my, mpsi, mvx, mvy, myaw, hold, s_proj, gains,
                                    profile, segs, knots, ends, gl, out)
-    traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, traction[0], traction[1],
-                    traction[2], traction[3], traction[4], traction[5], traction[6])
+    T = TractionRow
+    traction_update(mvx, mvy, myaw, wheel_speeds, geo, prm, traction[T.D_L],
+                    traction[T.F_L], traction[T.SIGMA], traction[T.LOWER], traction[T.UPPER],
+                    traction[T.V_X], traction[T.DP_PREV])
     return s_arc, scanned
 
 
@@ -464,10 +493,12 @@ def wheel_torques(
     layer below the allocation), on the rows of the traction block ``traction``
     (:data:`TRACTION_ROWS`) and of the slip servo's block ``servo``
     (:data:`SERVO_ROWS`); returns "capped"."""
-    capped = slip_targets(dp, traction[2], Rr, s_max, f_max, inv_h, knots_s, knots_ds,
-                          traction[6], traction[7])
-    slip_pi(traction[7], traction[5], wheel_speeds, pi_prm, servo[0], servo[1], servo[2],
-            servo[3])
+    T = TractionRow
+    S = ServoRow
+    capped = slip_targets(dp, traction[T.SIGMA], Rr, s_max, f_max, inv_h, knots_s, knots_ds,
+                          traction[T.DP_PREV], traction[T.S_REF])
+    slip_pi(traction[T.S_REF], traction[T.V_X], wheel_speeds, pi_prm, servo[S.INTEGRAL],
+            servo[S.S], servo[S.TORQUE], servo[S.SATURATED])
     return capped
 
 

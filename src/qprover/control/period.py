@@ -50,10 +50,10 @@ from numba.experimental import structref
 from numpy.typing import NDArray
 
 from ..allocation.cells import BAD_REQUEST, NEEDS_SOLVER, pinv_on_request, solve_on_cells
-from ..compiled import jit, monotonic_s
+from ..compiled import Layout, jit, monotonic_s
 from ..estimation.kernels import accumulate
 from .kernels import (
-    SERVO_ROWS,
+    ServoRow,
     TrackingOut,
     baseline_torques,
     stack_front,
@@ -64,7 +64,8 @@ from .kernels import (
 )
 
 __all__ = ["ADAPTIVE_FIELDS", "BASELINE_FIELDS", "FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED",
-           "PERIOD_FIELDS", "AdaptiveArgs", "BaselineArgs", "PeriodArgs", "adaptive_args",
+           "PERIOD_FIELDS", "AdaptiveArgs", "BaselineArgs", "PeriodArgs", "RebuildClock",
+           "adaptive_args",
            "adaptive_tail", "baseline_args", "baseline_period", "period_args", "period_log",
            "stack_period"]
 
@@ -151,9 +152,9 @@ _V_REF = TrackingOut.V_REF
 #: The fields of :class:`BaselineArgs`: the trajectory controller's gains and in/out
 #: block and the compiled reference's arrays (as :data:`PERIOD_FIELDS`), the wheels'
 #: lateral positions y_i [m], the wheel-centre speeds [m/s] (written), DP* [N] (written),
-#: a (8, 4) block in the rows of ``kernels.TRACTION_ROWS`` holding what the baseline
+#: a (8, 4) block in the rows of ``kernels.TractionRow`` holding what the baseline
 #: logs as its lateral estimates (0), bounds (the motor's +-DP) and desired slips (NaN),
-#: a (4, 4) block in the rows of ``kernels.SERVO_ROWS`` whose ``s`` and ``torque`` rows
+#: a (4, 4) block in the rows of ``kernels.ServoRow`` whose ``s`` and ``torque`` rows
 #: are the measured slips and the torques [N m] (written), the clock's scratch array,
 #: the wheel radius R [m], the half track b [m], the torque limit [N m] and the slip
 #: speed floor [m/s].
@@ -211,9 +212,16 @@ def _new_baseline_args(gains: Any, out: Any, profile: Any, segs: Any, knots: Any
 #: slip servo's block (the same array as the period's ``servo``: the torques), the
 #: estimator's parameters, accumulators and ring (``SoilEstimator``'s arrays, updated in
 #: place), the logged estimate (``EST_FIELDS``), and the rebuild clock, an int64 (3,)
-#: array: periods since the last rebuild, 1 when a rebuild is pending, the periods
-#: between rebuilds.
+#: array (:class:`RebuildClock`).
 ADAPTIVE_FIELDS = ("period", "servo", "e_prm", "e_acc", "e_ring", "est", "clock")
+
+
+class RebuildClock(Layout):
+    """The entries of :class:`AdaptiveArgs`' ``clock``, an int64 (3,) array."""
+
+    SINCE = 0  # periods since the last rebuild
+    PENDING = 1  # 1 when a rebuild is pending
+    EVERY = 2  # periods between rebuilds
 
 
 @structref.register
@@ -259,14 +267,15 @@ def adaptive_tail(a: Any, t: float, mvx: float, mvy: float, myaw: float,
     clock = a.clock
     code = accumulate(a.e_prm, a.e_acc, a.e_ring, t, mvx, mvy, myaw, wheel_speeds,
                       a.servo[_TORQUE])
-    if code != 0 or (clock[1] != 0 and clock[0] + 1 >= clock[2]):
+    C = RebuildClock
+    if code != 0 or (clock[C.PENDING] != 0 and clock[C.SINCE] + 1 >= clock[C.EVERY]):
         return True, code
-    clock[0] += 1
+    clock[C.SINCE] += 1
     return False, 0
 
 
-_S = SERVO_ROWS.index("s")  # the measured slips' row of a servo block
-_TORQUE = SERVO_ROWS.index("torque")  # the torques' row
+_S = ServoRow.S  # the measured slips' row of a servo block
+_TORQUE = ServoRow.TORQUE  # the torques' row
 
 
 @jit

@@ -148,9 +148,11 @@ class SlipPI(Rebuilt):
             implicit=1.0 if self._implicit else 0.0, g0=self._g0,
             f_m=patch.F_m if patch is not None else 0.0,
             l_over_k=patch.l_over_K if patch is not None else 0.0)
-        # Rows of one (4, 4) block (kernels.SERVO_ROWS), one array for the fused kernels.
-        self.state = np.zeros((len(kernels.SERVO_ROWS), 4))
-        self._integral, self.s, self.torque, self._sat = self.state
+        # Rows of one (4, 4) block (kernels.ServoRow), one array for the fused kernels.
+        self.state = np.zeros((len(kernels.ServoRow), 4))
+        S = kernels.ServoRow
+        self._integral, self.s = self.state[S.INTEGRAL], self.state[S.S]
+        self.torque, self._sat = self.state[S.TORQUE], self.state[S.SATURATED]
         self.reset()
 
     def kernel_constants(self) -> NDArray[np.float64]:

@@ -199,9 +199,12 @@ class TractionControl(Rebuilt):
             inv_band=1.0 / self.static_band)
         # The estimates and outputs: rows of one (8, 4) block (kernels.TRACTION_ROWS), so
         # that the fused kernels of the model-based stack take one array for all eight.
-        self.state = np.zeros((len(kernels.TRACTION_ROWS), 4))
-        (self.d_l, self.F_l, self.sigma, self.lower, self.upper, self.v_x,
-         self.dp_prev, self.s_ref) = self.state  # dp_prev: the last commanded DP* [N]
+        self.state = np.zeros((len(kernels.TractionRow), 4))
+        T = kernels.TractionRow
+        self.d_l, self.F_l, self.sigma = self.state[T.D_L], self.state[T.F_L], self.state[T.SIGMA]
+        self.lower, self.upper = self.state[T.LOWER], self.state[T.UPPER]
+        self.v_x, self.s_ref = self.state[T.V_X], self.state[T.S_REF]
+        self.dp_prev = self.state[T.DP_PREV]  # the last commanded DP* [N]
         self.reset()
 
     def reset(self) -> None:

@@ -162,12 +162,12 @@ def model_step(prm: Array, geo: Array, h: float, n_sub: int, x: Array, s_tgt: Ar
     f_m = prm[ModelPrm.F_M]
     lk = prm[ModelPrm.L_OVER_K]
     rr = prm[ModelPrm.R_R]
-    X = x[0]
-    Y = x[1]
-    psi = x[2]
-    u = x[3]
-    w = x[4]
-    r = x[5]
+    X = x[IX_X]
+    Y = x[IX_Y]
+    psi = x[IX_PSI]
+    u = x[IX_U]
+    w = x[IX_W]
+    r = x[IX_R]
     q = np.empty(4)
     for i in range(4):
         q[i] = x[IX_Q + i]
@@ -217,12 +217,12 @@ def model_step(prm: Array, geo: Array, h: float, n_sub: int, x: Array, s_tgt: Ar
         sn = math.sin(psi)
         X += hs * (u * c - w * sn)
         Y += hs * (u * sn + w * c)
-    out[0] = X
-    out[1] = Y
-    out[2] = psi
-    out[3] = u
-    out[4] = w
-    out[5] = r
+    out[IX_X] = X
+    out[IX_Y] = Y
+    out[IX_PSI] = psi
+    out[IX_U] = u
+    out[IX_W] = w
+    out[IX_R] = r
     for i in range(4):
         out[IX_Q + i] = q[i]
     out[IX_WR] = W[0]

@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..compiled import jit, put
-from ..trajectory.path_kernel import project_local, speed_law
+from ..trajectory.path_kernel import ProfileRow, project_local, speed_law
 from .model import EPS_U, EPS_X, IX_PSI, IX_U, IX_X, IX_Y, NU, NX, step_jacobians
 
 __all__ = [
@@ -106,8 +106,8 @@ def linearise(
                        As[k], Bs[k])
     s = s0
     scans = 0
-    wb = profile[4]
-    wa = profile[5]
+    wb = profile[ProfileRow.WINDOW_BACK]
+    wa = profile[ProfileRow.WINDOW_AHEAD]
     plan = wts[W_PLAN] > 0.5
     for k in range(N + 1):
         s, d, _, _, psi_p, kap, scanned = project_local(

@@ -40,6 +40,7 @@ from .path import Path
 __all__ = [
     "EndRow",
     "PathTable",
+    "ProfileRow",
     "SegCol",
     "SegKind",
     "compile_path",
@@ -108,6 +109,18 @@ class EndRow(Layout):
     PSI_END = 8
     COS_END = 9
     SIN_END = 10
+
+
+class ProfileRow(Layout):
+    """The rows of ``CompiledReference.profile``: the speed law of
+    :class:`~qprover.trajectory.speed_profile.SpeedProfile` and the projector's window."""
+
+    ACCEL = 0  # [m/s^2]
+    CRUISE_SPEED = 1  # [m/s]
+    RAMP_TIME = 2  # [s]
+    RAMP_DISTANCE = 3  # [m]
+    WINDOW_BACK = 4  # [m] behind the previous arc position
+    WINDOW_AHEAD = 5  # [m] ahead of it
 
 
 _SEG_COLUMNS = max(SegCol) + 1  # 11
@@ -428,9 +441,11 @@ def speed_state(
 
 @jit
 def speed_law(profile: Array, t: float) -> tuple[float, float, float]:
-    """:func:`speed_state` with ``profile = (accel, cruise speed, ramp time, ramp
-    distance, ...)`` (``CompiledReference.profile``)."""
-    return speed_state(profile[0], profile[1], profile[2], profile[3], t)
+    """:func:`speed_state` of ``profile`` (``CompiledReference.profile``, rows
+    :class:`ProfileRow`)."""
+    P = ProfileRow
+    return speed_state(profile[P.ACCEL], profile[P.CRUISE_SPEED], profile[P.RAMP_TIME],
+                       profile[P.RAMP_DISTANCE], t)
 
 
 @jit

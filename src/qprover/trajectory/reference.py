@@ -21,7 +21,7 @@ from ..errors import ParameterError
 from ._params import SpeedLawParams, make_params
 from .base import Projection, ReferencePoint
 from .path import Path
-from .path_kernel import path_pose, project_track, sample_track, speed_state
+from .path_kernel import ProfileRow, path_pose, project_track, sample_track, speed_state
 from .projection import LocalProjector
 from .speed_profile import SpeedProfile
 
@@ -34,8 +34,8 @@ P = TypeVar("P", bound=SpeedLawParams)
 class CompiledReference(NamedTuple):
     """A :class:`PathReference` as the arrays of the compiled kernels.
 
-    ``profile`` is ``(accel [m/s^2], cruise speed [m/s], ramp time [s], ramp distance
-    [m], window back [m], window ahead [m])``; the other fields are the path's
+    ``profile`` holds the speed law and the projector's window (rows
+    :class:`~qprover.trajectory.path_kernel.ProfileRow`); the other fields are the path's
     :class:`~qprover.trajectory.path_kernel.PathTable`.
     """
 
@@ -84,8 +84,10 @@ class PathReference:
             None
             if tab is None
             else CompiledReference(
-                np.array([self._accel, self._v_cruise, self._t_ramp, self._s_ramp,
-                          self.projector.window_back, self.projector.window_ahead]),
+                ProfileRow.pack(accel=self._accel, cruise_speed=self._v_cruise,
+                                ramp_time=self._t_ramp, ramp_distance=self._s_ramp,
+                                window_back=self.projector.window_back,
+                                window_ahead=self.projector.window_ahead),
                 tab.segs, tab.knots, tab.ends, tab.gl,
             )
         )
