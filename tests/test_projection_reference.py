@@ -34,7 +34,7 @@ def _nearest_in_window(path, x: float, y: float, lo: float, hi: float) -> float:
         px, py, _, _ = path.pose(s)
         return (x - px) ** 2 + (y - py) ** 2
 
-    ss = np.linspace(lo, hi, max(3, int(math.ceil((hi - lo) / 5e-4)) + 1))
+    ss = np.linspace(lo, hi, max(3, math.ceil((hi - lo) / 5e-4) + 1))
     dist = np.array([d2(float(s)) for s in ss])
     i = int(np.argmin(dist))
     a, b = float(ss[max(i - 1, 0)]), float(ss[min(i + 1, ss.size - 1)])
