@@ -120,3 +120,24 @@ def test_the_excitation_shifts_drawbar_pull_front_to_rear_and_keeps_the_wrench()
     assert not np.allclose(da, db)
     assert V.A_t @ da == pytest.approx(V.A_t @ db, abs=1e-9)  # the same (F_X, M_psi)
     assert np.all(da <= ad.traction.upper + 1e-9) and np.all(da >= ad.traction.lower - 1e-9)
+
+
+def test_the_default_six_iterations_track_the_converged_fit():
+    """The online fit takes 6 Levenberg-Marquardt iterations per window, warm-started
+    (``docs/estimation.md``). On the bend on Lete sand from the paper's sand as prior,
+    its estimate stays within 2e-3 of the fit with 60 iterations at every sample
+    (2.2e-4 measured; 1 and 2 iterations are 0.14 and 0.099 off), and the run's tracking
+    with it (the damping constants change the path to the fit, not where it ends)."""
+    runs = {}
+    for it in (6, 60):
+        sc = load_scenario("paper-right-bend-lete-sand",
+                           ["duration_s=4.0", f"controller.estimator.iterations={it}"])
+        runs[it] = run_scenario(sc, "adaptive/qp")
+    a, b = runs[6], runs[60]
+    for f in ("est_F_m", "est_l_over_K", "est_F_tmax"):
+        x, y = np.asarray(a[f"ctrl_{f}"]), np.asarray(b[f"ctrl_{f}"])
+        assert np.max(np.abs(x / y - 1.0)) < 2e-3, f
+    moved = np.asarray(a["ctrl_est_F_m"])
+    assert np.ptp(moved) > 0.05 * moved[0]  # the estimate did move from the prior
+    assert a.metrics.rms_cross_track_m == pytest.approx(b.metrics.rms_cross_track_m,
+                                                        rel=1e-4)
