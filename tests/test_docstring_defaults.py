@@ -2,8 +2,10 @@
 
 A docstring's Parameters entry that says ``(default 0.05)``, ``(default 1 kHz)`` or
 ``(defaults 0.05, 0.02)`` for ``a, b`` is read, its unit converted to SI, and compared
-with the signature's default. (The mutation runs found defaults that no test read: a
-changed default then changed behaviour silently, and the documentation went stale.)
+with the signature's default; so is one that is a word, ``(default "pinv")``,
+``(default False)``, ``"implicit"`` (default). (The mutation runs found defaults that
+no test read: a changed default then changed behaviour silently, and the documentation
+went stale.)
 """
 
 from __future__ import annotations
@@ -97,6 +99,40 @@ def _documented_defaults() -> list[tuple[str, str, float, float, str]]:
 
 DOCUMENTED = _documented_defaults()
 
+#: A documented default that is a word: a quoted string, True, False or None.
+_WORD_DEFAULT = re.compile(r"\b[Dd]efaults?:?\s+(?:is\s+)?(?:``)?"
+                           r"(\"[^\"]*\"|'[^']*'|True|False|None)(?:``)?")
+#: ... or a quoted choice followed by "(default)".
+_WORD_THEN_DEFAULT = re.compile(r"(?:``)?(\"[^\"]*\"|'[^']*')(?:``)?\s+\(default\)")
+
+
+def _documented_word_defaults() -> list[tuple[str, str, str, str]]:
+    """(callable, parameter, the code's default as written, the docstring's)."""
+    rows = []
+    for qual, fn, doc in _public_callables():
+        try:
+            sig = inspect.signature(fn)
+        except (TypeError, ValueError):
+            continue
+        entries = _parameters(doc) if doc else {}
+        for p in sig.parameters.values():
+            d = p.default
+            if p.name not in entries or not (d is None or isinstance(d, (bool, str))):
+                continue
+            names, text = entries[p.name]
+            if len(names) != 1:
+                continue
+            m = _WORD_DEFAULT.search(text) or _WORD_THEN_DEFAULT.search(text)
+            if m is None:
+                continue
+            word = m.group(1)
+            doc_value = word[1:-1] if word[0] in "\"'" else word
+            rows.append((qual, p.name, d if isinstance(d, str) else repr(d), doc_value))
+    return rows
+
+
+DOCUMENTED_WORDS = _documented_word_defaults()
+
 
 def test_the_reader_finds_the_documented_defaults() -> None:
     """The parser must keep finding them (a broken parser would check nothing)."""
@@ -113,3 +149,17 @@ def test_a_documented_default_is_the_code_default(qual: str, param: str, code: f
     assert unit in UNITS, f"{qual}({param}): unit {unit!r} of the documented default"
     assert math.isclose(doc * UNITS[unit], code, rel_tol=1e-12), (
         f"{qual}({param}): the docstring says {doc:g} {unit}, the signature {code!r}")
+
+
+def test_the_reader_finds_the_documented_word_defaults() -> None:
+    assert len(DOCUMENTED_WORDS) >= 10
+    found = {(q.rsplit(".", 1)[-1], p) for q, p, *_ in DOCUMENTED_WORDS}
+    assert ("ModelBasedStack", "allocator") in found
+
+
+@pytest.mark.parametrize(("qual", "param", "code", "doc"), DOCUMENTED_WORDS,
+                         ids=[f"{q.rsplit('.', 1)[-1]}.{p}" for q, p, *_ in DOCUMENTED_WORDS])
+def test_a_documented_word_default_is_the_code_default(qual: str, param: str, code: str,
+                                                       doc: str) -> None:
+    """The same for defaults that are strings, booleans or None."""
+    assert doc == code, f"{qual}({param}): the docstring says {doc!r}, the signature {code!r}"
