@@ -42,7 +42,14 @@ from .physics import (
     max_shear_force,
     slip,
 )
-from .validation import as_finite_array, check_fields, check_instance, check_range, replace_fields
+from .validation import (
+    FieldSpec,
+    as_finite_array,
+    check_fields,
+    check_instance,
+    check_range,
+    replace_fields,
+)
 
 __all__ = [
     "SLIP_SPEED_FLOOR",
@@ -69,6 +76,20 @@ FloatOrArray = float | NDArray[np.float64]
 # ---------------------------------------------------------------------------------------
 # Parameters
 # ---------------------------------------------------------------------------------------
+
+
+#: The bounds and units of :class:`Soil`'s fields (its check, and the checks of phi and
+#: K that come before tan(phi) and the ratios are formed).
+_SOIL_FIELDS: FieldSpec = {
+    "n": dict(gt=0.0, unit="-"),
+    "k_c": dict(ge=0.0, unit="N/m^(n+1)"),
+    "k_phi": dict(gt=0.0, unit="N/m^(n+2)"),
+    "c": dict(ge=0.0, unit="Pa"),
+    "phi": dict(gt=0.0, lt=math.pi / 2, unit="rad"),
+    "K": dict(gt=0.0, unit="m"),
+    "mu_ls": dict(ge=0.0, unit="-"),
+    "d_ls": dict(gt=0.0, unit="m"),
+}
 
 
 @dataclass(frozen=True)
@@ -110,16 +131,7 @@ class Soil:
     d_ls: float
 
     def __post_init__(self) -> None:
-        check_fields(self, {
-            "n": dict(gt=0.0, unit="-"),
-            "k_c": dict(ge=0.0, unit="N/m^(n+1)"),
-            "k_phi": dict(gt=0.0, unit="N/m^(n+2)"),
-            "c": dict(ge=0.0, unit="Pa"),
-            "phi": dict(gt=0.0, lt=math.pi / 2, unit="rad"),
-            "K": dict(gt=0.0, unit="m"),
-            "mu_ls": dict(ge=0.0, unit="-"),
-            "d_ls": dict(gt=0.0, unit="m"),
-        })
+        check_fields(self, _SOIL_FIELDS)
 
     @classmethod
     def from_bekker(
@@ -139,7 +151,7 @@ class Soil:
         Parameters are as in :class:`Soil`; ``mu_ls`` and ``d_ls`` default to the
         assumptions of ``docs/theory.md``, *Conventions* (the same shear law sideways).
         """
-        phi_ok = check_range("Soil", "phi", phi, gt=0.0, lt=math.pi / 2, unit="rad")
+        phi_ok = check_range("Soil", "phi", phi, **_SOIL_FIELDS["phi"])  # before tan(phi)
         return cls(
             n=n,
             k_c=k_c,
@@ -184,11 +196,10 @@ class Soil:
             For an unknown field or a value out of its range (named).
         """
         if "phi" in changes and "mu_ls" not in changes:
-            phi = check_range("Soil", "phi", changes["phi"], gt=0.0, lt=math.pi / 2,
-                              unit="rad")
+            phi = check_range("Soil", "phi", changes["phi"], **_SOIL_FIELDS["phi"])
             changes = {**changes, "mu_ls": self.mu_ls * (math.tan(phi) / math.tan(self.phi))}
         if "K" in changes and "d_ls" not in changes:
-            K = check_range("Soil", "K", changes["K"], gt=0.0, unit="m")
+            K = check_range("Soil", "K", changes["K"], **_SOIL_FIELDS["K"])
             changes = {**changes, "d_ls": self.d_ls * (K / self.K)}
         return self.replace(**changes)
 
