@@ -135,7 +135,7 @@ def _pytest(tree: Path, tests: list[str], deselect: list[str], jit: bool,
             timeout: float) -> tuple[bool, str]:
     """(passed, first failure line) of the tests in ``tree``."""
     env = dict(os.environ, PYTHONPATH=f"{tree / 'src'}{os.pathsep}{tree}",
-               HYPOTHESIS_PROFILE="ci")
+               HYPOTHESIS_PROFILE="mutants")  # the ci examples, no shrinking
     if not jit:
         env["NUMBA_DISABLE_JIT"] = "1"
     cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests]
