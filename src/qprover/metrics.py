@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .angles import wrap_angles
 from .errors import ParameterError
 from .validation import check_finite, check_range
 
@@ -20,10 +21,8 @@ __all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]
 
 
 def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
-    """Wrap angles [rad] to (-pi, pi]."""
-    x = np.asarray(a, dtype=float)
-    w = np.mod(x + math.pi, 2.0 * math.pi) - math.pi
-    return np.where(w == -math.pi, math.pi, w)
+    """Wrap angles [rad] to (-pi, pi]: :func:`qprover.angles.wrap_angles`."""
+    return wrap_angles(a)
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from ..angles import wrap_angle
 from ..compiled import Layout, jit, put
 from ..physics import (
     ROLL_MAX,
@@ -396,7 +397,7 @@ def tracking_law(
     kd = k_f * d
     psi_tilde = psi_ref - math.atan(kd)  # Eq. 10
     psi_tilde_dot = psi_ref_dot - k_f * d_dot / (1.0 + kd * kd)
-    e_psi = math.pi - (math.pi - (psi_tilde - mpsi)) % (2.0 * math.pi)  # Eq. 9, wrapped
+    e_psi = wrap_angle(psi_tilde - mpsi)  # Eq. 9, wrapped to (-pi, pi]
     e_psi_dot = psi_tilde_dot - myaw
     e_v = v_ref - mvx  # Eq. 8
     dt = 0.0 if hold else gains[TrackingPrm.DT]

@@ -41,13 +41,13 @@ Anti-windup, two mechanisms:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..angles import wrap_angle
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..trajectory.base import Reference
@@ -57,12 +57,6 @@ from .kernels import TrackingOut, TrackingPrm
 
 __all__ = ["TrackingGains", "TrajectoryController", "wrap_angle"]
 
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi] (pi maps to pi, -pi to pi)."""
-    return math.pi - (math.pi - angle) % _TWO_PI
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq, minimize_scalar
 
+from ..angles import wrap_angle
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..validation import as_finite_array
@@ -104,13 +105,8 @@ def _refine(f: Any, a: float, b: float) -> float:
 
 
 def _wrap_pm(angle_rad: float) -> float:
-    """Phase margin [deg] from arg L [rad]: 180 + arg, wrapped to (-180, 180]."""
-    pm = 180.0 + math.degrees(angle_rad)
-    while pm > 180.0:
-        pm -= 360.0
-    while pm <= -180.0:
-        pm += 360.0
-    return pm
+    """Phase margin [deg] from arg L [rad]: 180 deg + arg, wrapped to (-180, 180]."""
+    return math.degrees(wrap_angle(math.pi + angle_rad))
 
 
 def loop_margins(
