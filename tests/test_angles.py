@@ -53,3 +53,13 @@ def test_the_array_form_is_the_scalar_form_element_by_element() -> None:
     x = np.r_[rng.normal(0.0, 20.0, 2000), [math.pi, -math.pi, -0.0, 7 * math.pi]]
     assert np.array_equal(wrap_angles(x), np.array([wrap_angle(float(v)) for v in x]))
     assert wrap_angles(x.reshape(4, -1)).shape == (4, 501)
+
+
+@settings(max_examples=200, deadline=None)
+@given(a=st.floats(-math.pi, math.pi, allow_nan=False))
+def test_an_angle_in_the_interval_is_returned_to_the_bit(a: float) -> None:
+    if a == -math.pi:
+        a = math.pi
+    assert wrap_angle(a) == a
+    assert _compiled(a) == a
+    assert wrap_angles(np.array([a]))[0] == a

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ..angles import wrap_angle
 from ..compiled import jit, put
 from ..trajectory.path_kernel import ProfileRow, project_local, speed_law
 from .model import EPS_U, EPS_X, IX_PSI, IX_U, IX_X, IX_Y, NU, NX, step_jacobians
@@ -119,8 +120,7 @@ def linearise(
             v_cap = math.sqrt(wts[W_ALAT] / abs(kap))
             if v_cap < v_ref:
                 v_ref = v_cap
-        e_psi = xs[k, IX_PSI] - psi_p
-        e_psi -= 2.0 * math.pi * math.floor((e_psi + math.pi) / (2.0 * math.pi))
+        e_psi = wrap_angle(xs[k, IX_PSI] - psi_p)
         put(nodes[k], 0, (s, d, psi_p, kap, v_ref, d, e_psi, xs[k, IX_U] - v_ref, s - s_ref))
     return scans
 

@@ -41,6 +41,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
+from ..angles import wrap_angles
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..validation import as_finite_array, check_range
@@ -424,9 +425,8 @@ class _Family:
         lw = np.log(w)
         t = lm[:, :-1] / np.where(cross, lm[:, :-1] - lm[:, 1:], 1.0)
         wx = np.exp(lw[:-1] + t * (lw[1:] - lw[:-1]))
-        ang = np.degrees(np.angle(self.loop(wx, kp, ki)))
-        pm = np.mod(ang + 180.0, 360.0)  # 180 + arg wrapped to [0, 360) ...
-        pm = np.where(pm > 180.0, pm - 360.0, pm)  # ... then to (-180, 180]
+        # 180 deg + arg L, wrapped to (-180, 180] (qprover.angles)
+        pm = np.degrees(wrap_angles(np.pi + np.angle(self.loop(wx, kp, ki))))
         pm = np.where(cross, pm, np.inf).min(axis=1)
         ok = (pm >= targets.min_phase_margin_deg + _PM_ALLOWANCE) & (
             ms <= targets.max_sensitivity - _MS_ALLOWANCE
