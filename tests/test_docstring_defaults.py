@@ -73,8 +73,9 @@ def _public_callables() -> Iterator[tuple[str, Any, str]]:
                     yield f"{info.name}.{name}", obj, obj.__doc__ or ""
 
 
-def _documented_defaults() -> list[tuple[str, str, float, float, str]]:
-    rows = []
+def _entries() -> Iterator[tuple[str, str, Any, list[str], str]]:
+    """(callable, parameter, its default, the names of its docstring entry, the entry's
+    text) for every documented parameter with a default of a public callable."""
     for qual, fn, doc in _public_callables():
         try:
             sig = inspect.signature(fn)
@@ -82,18 +83,24 @@ def _documented_defaults() -> list[tuple[str, str, float, float, str]]:
             continue
         entries = _parameters(doc) if doc else {}
         for p in sig.parameters.values():
-            d = p.default
-            if p.name not in entries or isinstance(d, bool) or not isinstance(d, (int, float)):
-                continue
-            names, text = entries[p.name]
-            m = _DEFAULT.search(text + ")")
-            if m is None:
-                continue
-            values = [float(x) for x in re.split(r"\s*,\s*", m.group(1))]
-            if len(values) not in (1, len(names)):
-                continue
-            value = values[names.index(p.name)] if len(values) == len(names) else values[0]
-            rows.append((qual, p.name, float(d), value, m.group(2).strip().lower()))
+            if p.name in entries and p.default is not inspect.Parameter.empty:
+                names, text = entries[p.name]
+                yield qual, p.name, p.default, names, text
+
+
+def _documented_defaults() -> list[tuple[str, str, float, float, str]]:
+    rows = []
+    for qual, name, d, names, text in _entries():
+        if isinstance(d, bool) or not isinstance(d, (int, float)):
+            continue
+        m = _DEFAULT.search(text + ")")
+        if m is None:
+            continue
+        values = [float(x) for x in re.split(r"\s*,\s*", m.group(1))]
+        if len(values) not in (1, len(names)):
+            continue
+        value = values[names.index(name)] if len(values) == len(names) else values[0]
+        rows.append((qual, name, float(d), value, m.group(2).strip().lower()))
     return rows
 
 
@@ -109,25 +116,15 @@ _WORD_THEN_DEFAULT = re.compile(r"(?:``)?(\"[^\"]*\"|'[^']*')(?:``)?\s+\(default
 def _documented_word_defaults() -> list[tuple[str, str, str, str]]:
     """(callable, parameter, the code's default as written, the docstring's)."""
     rows = []
-    for qual, fn, doc in _public_callables():
-        try:
-            sig = inspect.signature(fn)
-        except (TypeError, ValueError):
+    for qual, name, d, names, text in _entries():
+        if len(names) != 1 or not (d is None or isinstance(d, (bool, str))):
             continue
-        entries = _parameters(doc) if doc else {}
-        for p in sig.parameters.values():
-            d = p.default
-            if p.name not in entries or not (d is None or isinstance(d, (bool, str))):
-                continue
-            names, text = entries[p.name]
-            if len(names) != 1:
-                continue
-            m = _WORD_DEFAULT.search(text) or _WORD_THEN_DEFAULT.search(text)
-            if m is None:
-                continue
-            word = m.group(1)
-            doc_value = word[1:-1] if word[0] in "\"'" else word
-            rows.append((qual, p.name, d if isinstance(d, str) else repr(d), doc_value))
+        m = _WORD_DEFAULT.search(text) or _WORD_THEN_DEFAULT.search(text)
+        if m is None:
+            continue
+        word = m.group(1)
+        doc_value = word[1:-1] if word[0] in "\"'" else word
+        rows.append((qual, name, d if isinstance(d, str) else repr(d), doc_value))
     return rows
 
 
