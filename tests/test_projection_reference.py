@@ -166,3 +166,30 @@ def test_the_compiled_speed_law_is_the_profiles_closed_form(v, a, t):
     prof = ProfileRow.pack(accel=a, cruise_speed=v, ramp_time=p.ramp_time,
                            ramp_distance=p.ramp_distance, window_back=0.5, window_ahead=1.5)
     assert speed_law(prof, t) == (vt, st_, at)
+
+
+@pytest.mark.parametrize("nearer", ["first", "second"])
+def test_the_scan_finds_the_nearer_of_two_minima_in_the_window(nearer):
+    """A hairpin: 1 m straight, a half turn of radius 0.3 m, 1 m back. A point between
+    the straights, 0.29 m from one and 0.31 m from the other, has two local minima of
+    the distance in one window of 2.2 m (1.94 m of arc apart), and lies beyond the turn's centre
+    of curvature, so Newton from the turn gives up and the scan decides: it must return
+    the nearer foot (a scan too coarse to see both would refine into either)."""
+    from qprover.trajectory import PathBuilder
+    from qprover.trajectory.path_kernel import compile_path
+
+    path = PathBuilder().straight(1.0).arc_angle(math.pi, 0.3).straight(1.0).build()
+    tab = compile_path(path)
+    assert tab is not None
+    # the straights: y = 0 (out, +x) and y = 0.6 (back, -x); the turn's centre (1, 0.3)
+    y = 0.29 if nearer == "first" else 0.31
+    x = 0.5
+    s0 = 1.0 + 0.5 * math.pi * 0.3  # the middle of the turn
+    lo, hi = 0.4, 2.6
+    s, d, px, py, *_rest, scanned = local_projection(tab, x, y, s0, lo, hi)
+    s_ref = _nearest_in_window(path, x, y, lo, hi)
+    assert scanned
+    assert s == pytest.approx(s_ref, abs=1e-9)
+    want = 0.5 if nearer == "first" else 1.0 + math.pi * 0.3 + 0.5
+    assert s == pytest.approx(want, abs=1e-9)
+    assert abs(d) == pytest.approx(0.29, abs=1e-9)
