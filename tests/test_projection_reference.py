@@ -186,7 +186,7 @@ def test_the_scan_finds_the_nearer_of_two_minima_in_the_window(nearer):
     x = 0.5
     s0 = 1.0 + 0.5 * math.pi * 0.3  # the middle of the turn
     lo, hi = 0.4, 2.6
-    s, d, px, py, *_rest, scanned = local_projection(tab, x, y, s0, lo, hi)
+    s, d, *_rest, scanned = local_projection(tab, x, y, s0, lo, hi)
     s_ref = _nearest_in_window(path, x, y, lo, hi)
     assert scanned
     assert s == pytest.approx(s_ref, abs=1e-9)
