@@ -49,6 +49,11 @@ __all__ = [
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 
+def _db(ratio: float) -> float:
+    """A gain ratio in dB, 20 log10; inf stays inf."""
+    return 20.0 * math.log10(ratio) if math.isfinite(ratio) else math.inf
+
+
 @dataclass(frozen=True)
 class LoopMargins:
     """Margins of one open loop L (frequencies in rad/s).
@@ -72,8 +77,9 @@ class LoopMargins:
         frequency (``|S| -> 1`` for a strictly proper continuous L); None when ``ms`` is
         infinite.
     bandwidth : float or None
-        Closed-loop -3 dB bandwidth [rad/s]; None when |T| stays above -3 dB up to the
-        end of the grid (the Nyquist frequency of a discrete loop).
+        Closed-loop bandwidth [rad/s]: the first frequency where |T| falls to half power
+        (1 / sqrt 2, -3.01 dB) of its DC gain; None when it stays above up to the end of
+        the grid (the Nyquist frequency of a discrete loop).
     stable : bool
         All closed-loop poles in the open left half plane (inside the unit circle).
     """
@@ -90,7 +96,7 @@ class LoopMargins:
     @property
     def gm_db(self) -> float:
         """Gain margin in dB (``inf`` when infinite)."""
-        return 20.0 * math.log10(self.gm) if math.isfinite(self.gm) else math.inf
+        return _db(self.gm)
 
 
 def _refine(f: Any, a: float, b: float) -> float:
@@ -102,6 +108,17 @@ def _refine(f: Any, a: float, b: float) -> float:
     if fb == 0.0:
         return b
     return math.exp(brentq(f, la, lb, xtol=1e-13, rtol=1e-14, maxiter=200))
+
+
+def _dc_closed_loop_gain(L: Rational, lowest: float) -> float:
+    """|T| = |L / (1 + L)| at DC (s = 0, z = 1): 1 when L has a pole there; ``lowest``
+    (|T| at the grid's lowest frequency) when L is 0 / 0 there."""
+    x = 1.0 if L.discrete else 0.0
+    num, den = float(np.polyval(L.num, x)), float(np.polyval(L.den, x))
+    if den == 0.0:
+        return 1.0 if num != 0.0 else lowest
+    l0 = num / den
+    return abs(l0 / (1.0 + l0)) if l0 != -1.0 else math.inf
 
 
 def _wrap_pm(angle_rad: float) -> float:
@@ -203,9 +220,9 @@ def loop_margins(
         if s_inf > ms:
             ms, w_ms = s_inf, math.inf
 
-    # closed-loop bandwidth (-3 dB of T)
+    # closed-loop bandwidth: |T| at half power (1 / sqrt 2, -3.01 dB) of its DC gain
     t_mag = mag / np.abs(1.0 + Lw)
-    t_ref = float(t_mag[0]) * _INV_SQRT2
+    t_ref = _dc_closed_loop_gain(L, float(t_mag[0])) * _INV_SQRT2
     below = np.flatnonzero(t_mag < t_ref)
     bandwidth = None
     if below.size and below[0] > 0:
@@ -257,7 +274,7 @@ class MarginRow:
     ms : float
         Sensitivity peak [-] (inf: unstable closed loop).
     bandwidth : float or None
-        Closed-loop -3 dB bandwidth [rad/s].
+        Closed-loop half-power bandwidth [rad/s] (:class:`LoopMargins`).
     stable : bool
         Closed-loop poles stable.
     """
@@ -277,7 +294,7 @@ class MarginRow:
     @property
     def gm_db(self) -> float:
         """Gain margin in dB (inf when infinite)."""
-        return 20.0 * math.log10(self.gm) if math.isfinite(self.gm) else math.inf
+        return _db(self.gm)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict; infinite or undefined values are ``None`` (JSON null)."""
