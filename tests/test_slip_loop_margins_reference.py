@@ -32,6 +32,15 @@ def test_the_bandwidth_of_an_integrator_loop_is_its_gain(k: float) -> None:
     assert m.wc == pytest.approx(k, rel=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(k=st.floats(0.01, 100.0), a=st.floats(0.01, 100.0))
+def test_the_bandwidth_of_a_loop_without_integrator(k: float, a: float) -> None:
+    """L = k / (s + a): T = k / (s + a + k), |T(0)| = k / (a + k) < 1, and |T| falls to
+    half power of that at w = a + k exactly."""
+    m = loop_margins(control.tf([k], [1.0, a]))
+    assert m.bandwidth == pytest.approx(a + k, rel=1e-9)
+
+
 @pytest.mark.parametrize(("v0", "s0", "kp", "ki"), [
     (1.0, 0.2, 300.0, 1000.0), (0.3, -0.3, 100.0, 100.0), (2.5, 0.6, 50.0, 400.0),
 ])
@@ -49,7 +58,7 @@ def test_the_slip_loops_bandwidth_is_python_controls(v0, s0, kp, ki) -> None:
 def test_a_biproper_loop_peaks_at_infinite_frequency() -> None:
     """L = -0.5 (s + 1) / (s + 2): 1 + L = 0.5 (s + 3) / (s + 2), stable; |S| rises
     from 1 / 0.75 at w = 0 to 1 / (1 - 0.5) = 2 at w -> inf."""
-    m = loop_margins(control.tf([-0.5, -0.5], [1.0, 2.0]))
+    m = loop_margins(control.tf([-1.0, -1.0], [2.0, 4.0]))  # leading coefficients -1, 2
     assert m.stable
     assert m.ms == pytest.approx(2.0, rel=1e-12)
     assert m.w_ms == math.inf
@@ -80,3 +89,20 @@ def test_a_margin_rows_gain_margin_in_db() -> None:
     inf = analyze(VEH, SAND, 1.0, 0.2, PIGains(300.0, 1000.0))  # continuous: no crossover
     assert inf.gm == math.inf and inf.gm_db == math.inf and inf.to_dict()["gm_db"] is None
     assert np.isfinite(inf.pm_deg)
+
+
+def test_a_frequency_grid_is_checked_at_its_bounds() -> None:
+    """Three increasing frequencies > 0 are a grid; two, a zero or a repeat are not; a
+    discrete loop's grid may end at pi / T, not beyond."""
+    from qprover.errors import ParameterError
+
+    L = control.tf([1.0], [1.0, 1.0, 0.0])
+    assert loop_margins(L, omega=np.array([0.1, 1.0, 10.0])).stable
+    for bad in ([0.1, 1.0], [0.0, 1.0, 10.0], [0.1, 1.0, 1.0, 10.0]):
+        with pytest.raises(ParameterError, match="omega"):
+            loop_margins(L, omega=np.array(bad))
+    Ld = control.tf([0.3], [1.0, 0.5], 0.01)
+    ny = math.pi / 0.01
+    assert loop_margins(Ld, omega=np.array([1.0, 10.0, ny])).gm == pytest.approx(0.5 / 0.3)
+    with pytest.raises(ParameterError, match="pi / T"):
+        loop_margins(Ld, omega=np.array([1.0, 10.0, ny * (1.0 + 1e-9)]))
