@@ -281,9 +281,9 @@ def run_periods(
     stopped at (``k1`` when all ran, :attr:`Phase.DONE`).
 
     Per period k, at t = k Tc [s], as the runner's Python loop does it: the ideal
-    measurement (the body's state ``f`` and the wheel speeds ``st[WheelState.OMEGA]``, copied into
-    ``ws``); :func:`~qprover.control.period.stack_period` on the stack's arguments
-    ``pa``; the log row ``buf[k]`` (:func:`log_io`, the plant's
+    measurement (the body's state ``f`` and the wheel speeds ``st[WheelState.OMEGA]``,
+    copied into ``ws``); :func:`~qprover.control.period.stack_period` on the stack's
+    arguments ``pa``; the log row ``buf[k]`` (:func:`log_io`, the plant's
     :func:`~planar_sim.wheel_kernel.plant_log` at ``first + 6``, the stack's
     :func:`~qprover.control.period.period_log` at ``first + 14 + nsim``); the torques
     saturated at ``+-torque_limit`` [N m] and ``nsub`` physics steps of h [s]

@@ -13,16 +13,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .angles import wrap_angles
+from .angles import wrap_angles as wrap_angle  # the array form, under the old name
 from .errors import ParameterError
 from .validation import check_finite, check_range
 
 __all__ = ["RunMetrics", "StabilityCriterion", "compute_metrics", "wrap_angle"]
-
-
-def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
-    """Wrap angles [rad] to (-pi, pi]: :func:`qprover.angles.wrap_angles`."""
-    return wrap_angles(a)
 
 
 @dataclass(frozen=True)

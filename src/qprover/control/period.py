@@ -65,9 +65,8 @@ from .kernels import (
 
 __all__ = ["ADAPTIVE_FIELDS", "BASELINE_FIELDS", "FUSED_PERIOD", "LOW_SPEED", "NO_LOW_SPEED",
            "PERIOD_FIELDS", "AdaptiveArgs", "BaselineArgs", "PeriodArgs", "RebuildClock",
-           "adaptive_args",
-           "adaptive_tail", "baseline_args", "baseline_period", "period_args", "period_log",
-           "stack_period"]
+           "adaptive_args", "adaptive_tail", "baseline_args", "baseline_period",
+           "period_args", "period_log", "stack_period"]
 
 #: :func:`stack_period`'s code when the low-speed allocator's condition holds: the
 #: stack allocates with that allocator in Python (no cell code is negative but

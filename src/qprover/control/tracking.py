@@ -58,7 +58,6 @@ from .kernels import TrackingOut, TrackingPrm
 __all__ = ["TrackingGains", "TrajectoryController", "wrap_angle"]
 
 
-
 @dataclass(frozen=True)
 class TrackingGains:
     """Gains of the trajectory controller (Eqs. 10-12), SI units.
