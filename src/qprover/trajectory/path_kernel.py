@@ -14,8 +14,8 @@ interpreted on a path with a segment of another type (:func:`compile_path` retur
 for it).
 
 Table layout, by name on both sides (:class:`~qprover.compiled.Layout`): ``segs`` (n,
-11) holds a row per segment, its columns :class:`SegCol` (the kind, the arc-length
-span, the start pose, then the kind's own parameters: a straight's cos and sin of its
+10) holds a row per segment, its columns :class:`SegCol` (the kind, the arc length at
+its start, the start pose, then the kind's own parameters: a straight's cos and sin of its
 heading, an arc's curvature, radius and centre, a clothoid's k0, dk, knot spacing,
 knot count and the offset of its knots in ``knots``); ``knots`` (2, m) the clothoids'
 knot positions; ``ends`` (:class:`EndRow`) the total length and the start and end poses
@@ -77,21 +77,20 @@ class SegCol(Layout):
 
     KIND = 0  # SegKind
     S_START = 1  # arc length at the segment's start [m]
-    S_END = 2  # ... and at its end [m]
-    X0 = 3  # start pose [m, m, rad]
-    Y0 = 4
-    PSI0 = 5
-    LINE_COS = 6  # straight: cos, sin of PSI0
-    LINE_SIN = 7
-    ARC_K = 6  # arc: curvature [1/m], its inverse [m], centre [m]
-    ARC_R = 7
-    ARC_CX = 8
-    ARC_CY = 9
-    CLO_K0 = 6  # clothoid: curvature at the start [1/m], its rate [1/m^2],
-    CLO_DK = 7
-    CLO_H = 8  # knot spacing [m],
-    CLO_N = 9  # knot count (float) and
-    CLO_OFF = 10  # the offset of its knots in ``knots``
+    X0 = 2  # start pose [m, m, rad]
+    Y0 = 3
+    PSI0 = 4
+    LINE_COS = 5  # straight: cos, sin of PSI0
+    LINE_SIN = 6
+    ARC_K = 5  # arc: curvature [1/m], its inverse [m], centre [m]
+    ARC_R = 6
+    ARC_CX = 7
+    ARC_CY = 8
+    CLO_K0 = 5  # clothoid: curvature at the start [1/m], its rate [1/m^2],
+    CLO_DK = 6
+    CLO_H = 7  # knot spacing [m],
+    CLO_N = 8  # knot count (float) and
+    CLO_OFF = 9  # the offset of its knots in ``knots``
 
 
 class EndRow(Layout):
@@ -123,7 +122,7 @@ class ProfileRow(Layout):
     WINDOW_AHEAD = 5  # [m] ahead of it
 
 
-_SEG_COLUMNS = max(SegCol) + 1  # 11
+_SEG_COLUMNS = max(SegCol) + 1  # 10
 # The kinds as the floats the table holds (numba compares a float with these constants).
 _STRAIGHT = float(SegKind.STRAIGHT)
 _ARC = float(SegKind.ARC)
@@ -163,7 +162,6 @@ def compile_path(path: Path) -> PathTable | None:
         t = type(seg)
         row = [0.0] * _SEG_COLUMNS
         row[C.S_START] = s0
-        row[C.S_END] = s0 + seg.length
         row[C.X0], row[C.Y0], row[C.PSI0] = seg.x0, seg.y0, seg.psi0
         if t is Straight:
             row[C.KIND] = _STRAIGHT
