@@ -306,6 +306,8 @@ _ARGV_STUDIES = {
                     "claim (and its other studies) on the bend."),
     "loopshaped-vs-table1": ("loopshaped_vs_table1", "cli", "Loop-shaped slip gains "
                              "against Table I in closed loop."),
+    "predictive-spread": ("predictive_spread", "cli", "How far each stack's metrics move "
+                          "when the start moves sideways by 1e-12 or 1e-9 m."),
 }
 
 

@@ -1,0 +1,270 @@
+"""How far a stack's metrics move when the start moves sideways by a hair.
+
+Each (scenario, stack) is run once as built and once per *nudge*: the initial position
+moved sideways (``initial.y``) by a distance far below anything physical (default 1e-12
+and 1e-9 m). A closed loop that contracts perturbations gives the same metrics to many
+digits; one that amplifies them gives a spread, and its figures are a sample of a range,
+not a value. For each nudged run the study reports:
+
+* the metrics (those the regression stores, :data:`planar_sim.regression.STORED`);
+* the *tolerance fraction* of each metric the regression compares: ``|nudged - base| /
+  (abs + rel |base|)`` with the regression's own tolerances
+  (:data:`planar_sim.regression.TOLERANCES`). Above 1, a golden value recorded on one
+  machine could fail on another whose rounding differs by as little;
+* when the two runs part: the first time [s] the distance between their positions
+  exceeds 1e-9, 1e-6 and 1e-3 m (None: never).
+
+Prints a table and writes ``spread.json`` (atomically)::
+
+    .venv/bin/python -m analysis.predictive_spread --out results/predictive-spread
+    qprover analyze predictive-spread --scenario figure-eight --stack predictive/qp
+
+``docs/results.md`` (*The predictive stacks' spread*) gives the measured table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planar_sim.regression import STORED, TOLERANCES
+from planar_sim.runner import run_scenario, write_text_atomic
+from planar_sim.scenario import load_scenario
+from qprover.errors import ParameterError, QproverError
+
+__all__ = [
+    "DEFAULT_NUDGES",
+    "DEFAULT_SCENARIOS",
+    "DEFAULT_STACKS",
+    "PART_THRESHOLDS",
+    "SpreadRow",
+    "SpreadStudy",
+    "cli",
+    "first_exceedance",
+    "nudge_spread",
+    "spread_study",
+    "tolerance_fraction",
+]
+
+#: Sideways moves of the start [m].
+DEFAULT_NUDGES = (1e-12, 1e-9)
+#: Distances [m] between the two runs' positions whose first crossing is reported.
+PART_THRESHOLDS = (1e-9, 1e-6, 1e-3)
+#: The study's default cases: the regression's predictive cases and the curved scenarios.
+DEFAULT_SCENARIOS = ("paper-right-bend", "lane-change", "circle", "s-curve", "figure-eight",
+                     "paper-right-bend-lete-sand", "paper-right-bend-wong-reece")
+DEFAULT_STACKS = ("model-based/qp", "predictive/qp", "predictive/pinv")
+
+
+@dataclass(frozen=True)
+class SpreadRow:
+    """One nudged run against the run as built.
+
+    Attributes
+    ----------
+    scenario, stack : str
+        The case.
+    nudge_m : float
+        Sideways move of the start [m].
+    base, nudged : dict
+        The stored metrics of the run as built and of the nudged run.
+    tolerance_fraction : dict
+        Per compared metric, ``|nudged - base| / (abs + rel |base|)`` [-]
+        (:func:`tolerance_fraction`).
+    parted_at_s : dict
+        Per threshold of :data:`PART_THRESHOLDS` [m] (as a string key), the first time
+        [s] the two positions are farther apart, or None.
+    """
+
+    scenario: str
+    stack: str
+    nudge_m: float
+    base: dict[str, Any]
+    nudged: dict[str, Any]
+    tolerance_fraction: dict[str, float]
+    parted_at_s: dict[str, float | None]
+
+    @property
+    def worst_fraction(self) -> float:
+        """The largest tolerance fraction over the compared metrics [-]."""
+        return max(self.tolerance_fraction.values())
+
+
+@dataclass(frozen=True)
+class SpreadStudy:
+    """The rows of a study, in (scenario, stack, nudge) order."""
+
+    rows: tuple[SpreadRow, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the rows, the tolerances and the thresholds used."""
+        return {
+            "tolerances": {k: {"abs": a, "rel": r} for k, (a, r) in TOLERANCES.items()},
+            "part_thresholds_m": list(PART_THRESHOLDS),
+            "rows": [asdict(r) for r in self.rows],
+        }
+
+    def to_pandas(self) -> Any:
+        """One row per nudged run: the case, the fractions and the parting times."""
+        import pandas as pd
+
+        return pd.DataFrame([
+            {"scenario": r.scenario, "stack": r.stack, "nudge_m": r.nudge_m,
+             **{f"frac_{k}": v for k, v in r.tolerance_fraction.items()},
+             **{f"parted_{k}_m_s": v for k, v in r.parted_at_s.items()}}
+            for r in self.rows
+        ])
+
+
+def tolerance_fraction(base: dict[str, Any], nudged: dict[str, Any]) -> dict[str, float]:
+    """``|nudged - base| / (abs + rel |base|)`` for each metric of the regression's
+    :data:`~planar_sim.regression.TOLERANCES` [-].
+
+    Raises
+    ------
+    ParameterError
+        When a metric is missing or not finite in either dict.
+    """
+    out = {}
+    for key, (a, r) in TOLERANCES.items():
+        try:
+            b, n = float(base[key]), float(nudged[key])
+        except (KeyError, TypeError):
+            raise ParameterError(f"metric {key!r}: expected a number in both runs, got "
+                                 f"{base.get(key)!r} and {nudged.get(key)!r}") from None
+        if not (math.isfinite(b) and math.isfinite(n)):
+            raise ParameterError(f"metric {key!r} = {b!r} / {n!r}: expected finite values")
+        out[key] = abs(n - b) / (a + r * abs(b))
+    return out
+
+
+def first_exceedance(
+    t: NDArray[np.float64], distance: NDArray[np.float64],
+    thresholds: Sequence[float] = PART_THRESHOLDS,
+) -> dict[str, float | None]:
+    """The first time [s] ``distance`` [m] exceeds each threshold (None: never).
+
+    Raises
+    ------
+    ParameterError
+        When ``t`` and ``distance`` differ in shape.
+    """
+    t = np.asarray(t, dtype=float)
+    d = np.asarray(distance, dtype=float)
+    if t.shape != d.shape or t.ndim != 1:
+        raise ParameterError(f"t {t.shape} and distance {d.shape}: expected two 1-D arrays "
+                             "of one length")
+    out: dict[str, float | None] = {}
+    for thr in thresholds:
+        above = np.nonzero(d > thr)[0]
+        out[f"{thr:g}"] = float(t[above[0]]) if above.size else None
+    return out
+
+
+def _run(scenario: str, stack: str, dy: float, overrides: Sequence[str]) -> Any:
+    sc = load_scenario(scenario, [*overrides, f"initial.y={dy!r}"])
+    return run_scenario(sc, stack)
+
+
+def nudge_spread(
+    scenario: str, stack: str, nudges: Sequence[float] = DEFAULT_NUDGES,
+    overrides: Sequence[str] = (),
+) -> list[SpreadRow]:
+    """Run ``stack`` on ``scenario`` as built and once per nudge; compare.
+
+    Parameters
+    ----------
+    scenario : str
+        A built-in scenario or a TOML path.
+    stack : str
+        A controller stack.
+    nudges : sequence of float
+        Sideways moves of the start [m], each nonzero and at most 1e-3 m in size.
+    overrides : sequence of str
+        ``--set`` overrides applied to every run (``initial.y`` is the study's).
+    """
+    for dy in nudges:
+        if not (math.isfinite(dy) and 0.0 < abs(dy) <= 1e-3):
+            raise ParameterError(f"nudge = {dy!r}: expected a finite move with "
+                                 "0 < |nudge| <= 1e-3 m")
+    if any(o.strip().startswith("initial.y") for o in overrides):
+        raise ParameterError("overrides: initial.y is the study's nudge; leave it out")
+    base_run = _run(scenario, stack, 0.0, overrides)
+    base = {k: base_run.metrics.to_dict()[k] for k in STORED}
+    rows = []
+    for dy in nudges:
+        run = _run(scenario, stack, dy, overrides)
+        nudged = {k: run.metrics.to_dict()[k] for k in STORED}
+        n = min(len(base_run["t"]), len(run["t"]))  # a diverged run stops early
+        dist = np.hypot(run["x"][:n] - base_run["x"][:n], run["y"][:n] - base_run["y"][:n])
+        rows.append(SpreadRow(
+            scenario=scenario, stack=stack, nudge_m=float(dy), base=base, nudged=nudged,
+            tolerance_fraction=tolerance_fraction(base, nudged),
+            parted_at_s=first_exceedance(base_run["t"][:n], dist),
+        ))
+    return rows
+
+
+def spread_study(
+    scenarios: Sequence[str] = DEFAULT_SCENARIOS, stacks: Sequence[str] = DEFAULT_STACKS,
+    nudges: Sequence[float] = DEFAULT_NUDGES, overrides: Sequence[str] = (),
+) -> SpreadStudy:
+    """:func:`nudge_spread` over every (scenario, stack)."""
+    return SpreadStudy(tuple(
+        row for sc in scenarios for st in stacks
+        for row in nudge_spread(sc, st, nudges, overrides)
+    ))
+
+
+def format_table(study: SpreadStudy) -> str:
+    """The study as a text table: the worst fraction, its metric, the parting times."""
+    head = (f"{'scenario':<28} {'stack':<16} {'nudge m':>8} {'worst':>6} {'metric':<24} "
+            + " ".join(f"{'>' + k + ' m':>8}" for k in map("{:g}".format, PART_THRESHOLDS)))
+    lines = [head]
+    for r in study.rows:
+        key = max(r.tolerance_fraction, key=r.tolerance_fraction.__getitem__)
+        parts = " ".join(f"{'-' if v is None else f'{v:.2f}':>8}" for v in r.parted_at_s.values())
+        lines.append(f"{r.scenario:<28} {r.stack:<16} {r.nudge_m:>8.0e} "
+                     f"{r.worst_fraction:>6.2f} {key:<24} {parts}")
+    return "\n".join(lines)
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The study's command line (``--scenario``, ``--stack``, ``--nudge``, ``--set``,
+    ``--out``)."""
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", action="append", help="a scenario (repeatable; "
+                    f"default: {', '.join(DEFAULT_SCENARIOS)})")
+    ap.add_argument("--stack", action="append",
+                    help=f"a stack (repeatable; default: {', '.join(DEFAULT_STACKS)})")
+    ap.add_argument("--nudge", action="append", type=float,
+                    help="a sideways move of the start [m] (repeatable; default: 1e-12, 1e-9)")
+    ap.add_argument("--set", action="append", default=[], dest="overrides",
+                    help="a scenario override applied to every run (repeatable)")
+    ap.add_argument("--out", type=Path, default=Path("results/predictive-spread"))
+    args = ap.parse_args(argv)
+    try:
+        study = spread_study(args.scenario or DEFAULT_SCENARIOS, args.stack or DEFAULT_STACKS,
+                             args.nudge or DEFAULT_NUDGES, args.overrides)
+    except QproverError as exc:  # a bad scenario, stack, nudge or override
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(study))
+    path = write_text_atomic(args.out / "spread.json",
+                             json.dumps(study.to_dict(), indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())
