@@ -12,7 +12,7 @@ import pytest
 from qprover import control
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError
-from qprover.predictive.model import IX_WL, IX_WR, NU, NX, rollout
+from qprover.predictive.model import IX_U, IX_WL, IX_WR, NU, NX, model_step, rollout
 from qprover.predictive.mpc import (
     CondensedStructure,
     SparseStructure,
@@ -145,7 +145,7 @@ def bend_run():  # type: ignore[no-untyped-def]
 def test_prediction_model_against_the_plant(bend_run) -> None:  # type: ignore[no-untyped-def]
     """Over one horizon (1 s) from the plant's state, driven by the drawbar pulls the
     model-based stack commanded, the model stays within 0.10 m and 0.10 rad of the plant
-    through the paper's bend (measured: 0.08 m and 0.07 rad at worst, docs/control.md)."""
+    through the paper's bend (measured: 0.021 m and 0.063 rad at worst, docs/control.md)."""
     r = bend_run
     stack = PredictiveStack()
     h, N = stack.model_dt, stack.N
@@ -171,6 +171,30 @@ def test_prediction_model_against_the_plant(bend_run) -> None:  # type: ignore[n
         worst_psi = max(worst_psi, float(np.max(np.abs(xs[:, 2] - r["psi"][idx]))))
     assert worst_pos < 0.10
     assert worst_psi < 0.10
+
+
+@pytest.mark.parametrize("u", [0.5, 1.0, 1.7])
+def test_model_step_is_continuous_at_the_torque_limit(u: float) -> None:
+    """The ideal servo's step and the torque-limited one meet where the torque the ideal
+    step needs reaches the limit: the rim speed after one sub-step is continuous in the
+    target slip (docs/control.md). The torque of the ideal step once left out the change
+    of traction over the step, and the rim speed then fell by about half of its step
+    where the limit was reached."""
+    stack = PredictiveStack()
+    x = np.zeros(NX)
+    x[IX_U] = u
+    x[IX_WR] = x[IX_WL] = u  # rolling
+    s_grid = np.linspace(0.0, 0.9, 9001)
+    w_next = np.empty(s_grid.size)
+    out = np.empty(NX)
+    h = stack.model_dt / stack.substeps
+    for i, s in enumerate(s_grid):
+        model_step(stack.prm, stack.geo, h, 1, x, np.array([s, s]), np.ones(2), out)
+        w_next[i] = out[IX_WR]
+    steps = np.abs(np.diff(w_next))
+    assert np.ptp(w_next) > 0.05  # the scan reaches the limit: the step saturates
+    assert w_next[-1] == pytest.approx(w_next[-2], abs=1e-12)  # at the limit, flat
+    assert steps.max() < 10.0 * np.median(steps[steps > 0]) + 1e-9
 
 
 # ---------------------------------------------------------------------------------------

@@ -17,12 +17,14 @@ servo on the rim speed:
 * the target slip of a side is the one that gives its traction, ``s* = F_t^-1(DP* +
   sigma R_r)`` (Eq. 5 inverted, :func:`~qprover.physics.invert_shear_fraction`), capped
   at ``s_max``, and its target rim speed ``W*`` follows from the corrected Eq. 1;
-* the rim speed approaches ``W*`` with the time constant ``tau`` of the servo when the
-  torque this needs, ``R F_t(s) + J (W* - W) / (R (tau + h))``, is within the motor
-  limit, and otherwise spins at the limit, ``J dW/dt = R (+-T_max - R F_t(s))``
-  (linearly implicit, as in the plant). So a wheel asked for a high slip takes time to
-  spin up (about 0.5 s from rolling to s = 0.9 at 1.7 m/s on the paper's rover): the
-  lag that the MPC must see;
+* the rim speed approaches ``W*`` with the time constant ``tau`` of the servo,
+  ``dW = (W* - W) h / (tau + h)``, when the torque this needs in the plant's linearly
+  implicit step, ``R F_t(s) + (J / (R h) + R dF_t/dW) dW``, is within the motor limit,
+  and otherwise spins at the limit, ``J dW/dt = R (+-T_max - R F_t(s))`` (linearly
+  implicit, as in the plant). The two branches meet at the limit: the step is
+  continuous, so its forward-difference Jacobians stay finite there. So a wheel asked
+  for a high slip takes time to spin up (about 0.5 s from rolling to s = 0.9 at 1.7 m/s
+  on the paper's rover): the lag that the MPC must see;
 * the traction is that of the actual slip, ``DP = F_t(s(W, v_x)) - sigma R_r``;
 * each patch displacement relaxes as in the plant (:func:`~qprover.physics.relax_lateral`
   with the rolling speed ``max(|W|, |v_x|)``, plastic limit ``d_max``) and its lateral
@@ -183,9 +185,13 @@ def model_step(prm: Array, geo: Array, h: float, n_sub: int, x: Array, s_tgt: Ar
             ft, dft = janosi_traction(sj, f_m, lk)
             k = dft * dsd  # dF_t/dW [N s/m]
             w_tgt = rim_for_slip(vx, s_tgt[j], floor)
-            g_req = R * ft + J * (w_tgt - W[j]) / (R * (tau + hs))
+            dw = (w_tgt - W[j]) * hs / (tau + hs)  # the ideal servo's step
+            # The torque that makes the plant's linearly implicit step equal dw:
+            # (J / R) dw / hs = g - R (F_t + k dw). With it the two branches meet at the
+            # limit, so the step is continuous in the state and the input.
+            g_req = R * ft + (J / (R * hs) + R * k) * dw
             if -t_max <= g_req <= t_max:
-                W[j] += (w_tgt - W[j]) * hs / (tau + hs)
+                W[j] += dw
             else:
                 g = t_max if g_req > 0.0 else -t_max
                 W[j] += hs * R * (g - R * ft) / (J + hs * R * R * k)
