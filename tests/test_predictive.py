@@ -262,6 +262,19 @@ def test_fallback_on_an_exception() -> None:
     assert "solver exploded" in stack.diagnostics["mpc_status"]
 
 
+def test_a_failed_osqp_set_up_is_counted_named_and_silent(capfd) -> None:  # type: ignore[no-untyped-def]
+    """OSQP refuses the settings at every set-up: each MPC period falls back to the
+    paper's law, is counted, and names OSQP's error; nothing reaches the terminal (OSQP
+    itself prints "ERROR in validate_settings")."""
+    loop, res = _run("predictive/qp", duration=0.2, osqp_settings={"rho": -1.0})
+    c = loop.controller
+    assert not res.partial
+    assert c.mpc_fallback_count == 10  # every 20 ms for 0.2 s
+    assert c.diagnostics["mpc_status"] == "exception: OSQPException OSQP_SETTINGS_VALIDATION_ERROR"
+    out, err = capfd.readouterr()
+    assert "ERROR" not in out + err
+
+
 def test_deterministic_and_reset() -> None:
     """Two runs, and a run after reset, give bit-identical logs."""
     loop, a = _run("predictive/qp", 2.5)

@@ -38,6 +38,7 @@ faster, the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -45,6 +46,7 @@ import numpy as np
 import osqp
 from numpy.typing import NDArray
 
+from ..allocation.backends._quiet import NULL_STREAM
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..physics import lateral_moment
@@ -80,6 +82,17 @@ _SOLVED = (1, 2)  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
 
 #: Allocators with priority weights: for them the stall guard's recovery is on by default.
 _WEIGHTED = ("qp", "qp-exact")
+
+
+def _describe(exc: Exception) -> str:
+    """An exception as the MPC's status; OSQP's error code by its name
+    (``OSQPException(4)`` is ``OSQP_NONCVX_ERROR``)."""
+    if isinstance(exc, osqp.OSQPException) and exc.args and isinstance(exc.args[0], int):
+        try:
+            return f"OSQPException {osqp.SolverError(exc.args[0]).name}"
+        except ValueError:  # a code this osqp does not name
+            pass
+    return f"{type(exc).__name__}: {exc}"
 
 
 class PredictiveStack(ModelBasedStack):
@@ -339,16 +352,24 @@ class PredictiveStack(ModelBasedStack):
                            self._w, self._S, self._G, self._H, self._Pv, self._q, self._lo,
                            self._hi)
         fresh = self._solver is None
-        if fresh:
-            self._setup()
-        else:
-            self._solver.update(q=self._q, l=self._lo, u=self._hi,
-                                Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
-        self._solver.warm_start(x=np.zeros(st.n))
         if self.qp_log is not None:
             self.qp_log.append((self._Pv[st.P_perm].copy(), self._q.copy(), self._lo.copy(),
                                 self._hi.copy(), fresh))
-        res = self._solver.solve(raise_error=False)
+        # OSQP prints what it has to say ("non-convex" at a failed set-up, "Polishing not
+        # needed"): the failure is counted and its status kept, so the caller's stdout
+        # stays clean, as with the allocators' back ends.
+        old = sys.stdout
+        sys.stdout = NULL_STREAM  # type: ignore[assignment]
+        try:
+            if fresh:
+                self._setup()
+            else:
+                self._solver.update(q=self._q, l=self._lo, u=self._hi,
+                                    Px=self._Pv[st.P_perm], Ax=self._Av[st.A_perm])
+            self._solver.warm_start(x=np.zeros(st.n))
+            res = self._solver.solve(raise_error=False)
+        finally:
+            sys.stdout = old
         info = res.info
         self._mpc_status = str(info.status)
         self._mpc_iter = int(info.iter)
@@ -425,7 +446,7 @@ class PredictiveStack(ModelBasedStack):
                 self._clipped_pinv(F_X, M)  # the paper's law, allocated: the first seed
                 ok, plan = self.solve_mpc(t, m, self._dp_a.copy())
             except Exception as exc:  # the loop must never stop on a solver failure
-                self._mpc_status = f"exception: {type(exc).__name__}: {exc}"
+                self._mpc_status = f"exception: {_describe(exc)}"
             if ok and plan is not None:
                 self._plan = plan
                 self._plan_rows = plan.tolist()
