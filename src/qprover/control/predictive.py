@@ -46,7 +46,7 @@ import numpy as np
 import osqp
 from numpy.typing import NDArray
 
-from ..allocation.backends._quiet import NULL_STREAM
+from .._quiet import NULL_STREAM
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..physics import lateral_moment

@@ -59,11 +59,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._quiet import NULL_STREAM
 from ...compiled import jit
 from ...errors import ParameterError, SolverNotFoundError
 from ...rebuild import Rebuilt
 from ..problem import AllocationQP
-from ._quiet import NULL_STREAM
 from .base import SOLVED, BackendSolution
 
 __all__ = ["DEFAULT_SETTINGS", "STRICT_SETTINGS", "OSQPBackend", "certify"]

@@ -4,7 +4,7 @@ The problem is handed to :func:`qpsolvers.solve_problem` as ``P``, ``q`` and the
 ``lb <= x <= ub`` on every call (qpsolvers has no persistent workspace): a reference
 and a comparison, not the fast path. ``P`` is dense for qpsolvers' dense solvers
 (daqp, quadprog, ...) and CSC for its sparse ones (osqp, clarabel, scs, highs, ...).
-Nothing reaches stdout (see ``_quiet.py``).
+Nothing reaches stdout (see ``qprover._quiet``).
 
 :data:`ACCURATE_OPTIONS` tightens the tolerances of the iterative solvers so that they
 meet the allocation's accuracy target (1e-3 N per wheel); ``backend_options`` override
@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._quiet import NULL_STREAM, fd_stdout_silenced
 from ...errors import ParameterError, SolverNotFoundError
 from ...rebuild import Rebuilt
 from ..problem import AllocationQP
-from ._quiet import NULL_STREAM, fd_stdout_silenced
 from .base import SOLVED, BackendSolution
 
 __all__ = ["ACCURATE_OPTIONS", "QpsolversBackend"]

@@ -1,4 +1,6 @@
-"""Keeping the back ends silent: nothing they print reaches the caller's stdout.
+"""Keeping the solvers silent: nothing they print reaches the caller's stdout.
+
+Used by the allocators' QP back ends and by the predictive stacks' OSQP workspace.
 
 Some solvers print through Python's ``sys.stdout`` on every call (OSQP's "Polishing
 not needed"): the hot path swaps in :data:`NULL_STREAM` around the call, which costs
