@@ -315,3 +315,20 @@ def test_cell_levels_solve_the_cells_side_equations(cell, alpha, ratio, eps, c, 
     assert s_l == pytest.approx(S_l, rel=1e-12, abs=1e-12 * scale)
     assert eps * lam_r + alpha * S_r + beta * S_l == pytest.approx(c[0], abs=1e-9 * scale)
     assert eps * lam_l + beta * S_r + alpha * S_l == pytest.approx(c[1], abs=1e-9 * scale)
+
+
+@pytest.mark.parametrize("code_type", [int, np.int64])
+def test_cell_levels_interpreted_equal_compiled_for_any_integer_codes(code_type) -> None:
+    """The interpreted form of the kernel gives the compiled one's levels on all 81
+    cells, whether the cell codes are Python ints or numpy int64 (a hot start reads them
+    from an int64 array). With ``(s1 == 0) + (s2 == 0)`` two numpy bools added to a
+    bool: True + True = True, so a side with two free wheels counted one, and the
+    interpreted hot start (NUMBA_DISABLE_JIT=1, the mutation tool's mode) gave twice
+    the forces."""
+    lo = np.array([-20.0, -18.0, -25.0, -22.0])
+    hi = np.array([12.0, 15.0, 11.0, 14.0])
+    args = (2.0, 0.7, 1e-3, 30.0, -12.0, lo, hi)
+    for cell in itertools.product((-1, 0, 1), repeat=4):
+        want = cells.cell_levels(*cell, *args)
+        got = cells.cell_levels.py_func(*(code_type(s) for s in cell), *args)
+        assert got == pytest.approx(want, rel=1e-14, abs=1e-12), cell

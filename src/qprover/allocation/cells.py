@@ -153,8 +153,10 @@ def cell_levels(
     sum of its pinned bounds [N]; the determinant
     ``eps^2 + eps alpha (k_R + k_L) + (alpha^2 - beta^2) k_R k_L`` is > 0.
     """
-    k_r = (s1 == 0) + (s2 == 0)
-    k_l = (s3 == 0) + (s4 == 0)
+    # int(): compiled, bool + bool is an int; interpreted, two numpy bools (the codes of a
+    # hot start come from an int64 array) would add to a bool, True + True = True.
+    k_r = int(s1 == 0) + int(s2 == 0)
+    k_l = int(s3 == 0) + int(s4 == 0)
     m_r = (lo[0] if s1 < 0 else hi[0] if s1 > 0 else 0.0) + (
         lo[1] if s2 < 0 else hi[1] if s2 > 0 else 0.0
     )
