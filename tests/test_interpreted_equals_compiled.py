@@ -1,0 +1,62 @@
+"""The readable form of the closed loop is the compiled one: every stack's log, run with
+numba off (``NUMBA_DISABLE_JIT=1``, a subprocess, so every kernel runs as the Python it
+is written in), equals the compiled run's.
+
+The one kernel body serves both forms, but Python and numba do not type everything
+alike. The allocator's hot start once counted a side's free wheels as ``(s1 == 0) +
+(s2 == 0)``: compiled an int, interpreted the sum of two numpy bools, True + True =
+True. Interpreted, ``model-based/qp`` then asked for twice the forces from its second
+step on, and the mutation tool (which runs numba off) tested that other loop. This test
+runs the whole loop both ways.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+STACKS = ("baseline", "model-based/pinv", "model-based/qp", "model-based/qp-exact",
+          "adaptive/qp", "predictive/qp")
+DURATION_S = 1.5  # the ramp and the bend's approach: the hot start, the estimator, the MPC
+
+SCRIPT = """
+import json, sys
+from planar_sim.runner import run_scenario
+from planar_sim.scenario import load_scenario
+out = {}
+for stack in sys.argv[2:]:
+    r = run_scenario(load_scenario("paper-right-bend", [f"duration_s={sys.argv[1]}"]), stack)
+    out[stack] = {c: r[c].tolist() for c in r.columns if not c.endswith("_time_s")}
+json.dump(out, sys.stdout)
+"""
+
+
+def _logs(disable_jit: bool) -> dict[str, dict[str, list[float]]]:
+    env = dict(os.environ)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    if disable_jit:
+        env["NUMBA_DISABLE_JIT"] = "1"
+    out = subprocess.run([sys.executable, "-c", SCRIPT, str(DURATION_S), *STACKS], env=env,
+                         capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout)  # type: ignore[no-any-return]
+
+
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")),
+                    reason="compares against the compiled run")
+def test_every_stack_logs_the_same_interpreted_as_compiled() -> None:
+    compiled, interpreted = _logs(False), _logs(True)
+    assert set(compiled) == set(interpreted) == set(STACKS)
+    for stack in STACKS:
+        a, b = compiled[stack], interpreted[stack]
+        assert a.keys() == b.keys(), stack
+        for column in a:
+            x, y = np.array(a[column], dtype=float), np.array(b[column], dtype=float)
+            assert x.shape == y.shape, (stack, column)
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12, equal_nan=True,
+                                       err_msg=f"{stack}: {column}")
