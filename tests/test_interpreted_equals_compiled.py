@@ -1,6 +1,6 @@
 """The readable form of the closed loop is the compiled one: every stack's log, run with
 numba off (``NUMBA_DISABLE_JIT=1``, a subprocess, so every kernel runs as the Python it
-is written in), equals the compiled run's.
+is written in), equals the compiled run's (to 1e-9; here, to the bit).
 
 The one kernel body serves both forms, but Python and numba do not type everything
 alike. The allocator's hot start once counted a side's free wheels as ``(s1 == 0) +
@@ -58,5 +58,7 @@ def test_every_stack_logs_the_same_interpreted_as_compiled() -> None:
         for column in a:
             x, y = np.array(a[column], dtype=float), np.array(b[column], dtype=float)
             assert x.shape == y.shape, (stack, column)
-            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12, equal_nan=True,
+            # 1e-9, not 0: they agree to the bit here, but a machine whose libm rounds
+            # one call otherwise must not fail the test (the predictive loop amplifies).
+            np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-9, equal_nan=True,
                                        err_msg=f"{stack}: {column}")
