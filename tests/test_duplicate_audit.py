@@ -42,6 +42,11 @@ def f(
 
 
 math.cos(0.0)
+TABLE = {
+    # a comment inside a statement
+    "a": 1,
+}
+# the end: a last line outside every statement
 '''
 
 EXPECTED = {
@@ -49,7 +54,7 @@ EXPECTED = {
     8: "doc", 9: "doc", 10: "doc", 11: "class", 12: "class", 13: "doc", 14: "doc",
     15: "field", 16: "field", 17: "doc", 18: "doc", 19: "signature", 20: "signature",
     21: "signature", 22: "doc", 23: "unpack", 24: "logic", 25: "logic", 26: "doc",
-    27: "doc", 28: "logic",
+    27: "doc", 28: "logic", 29: "table", 30: "doc", 31: "table", 32: "table", 33: "doc",
 }
 
 
@@ -74,10 +79,12 @@ def test_parse_listing_reads_rows_and_skips_the_rest() -> None:
 def test_a_pair_shares_logic_only_when_both_sides_hold_logic(tmp_path: Path) -> None:
     (tmp_path / "m.py").write_text(SOURCE)
     listing = ("D1 m.py:19-25 ~ m.py:23-28\n"   # logic on both sides
-               "D2 m.py:11-16 ~ m.py:19-25\n")  # a class body against a function
-    p1, p2 = da.audit(listing, tmp_path)
+               "D2 m.py:11-16 ~ m.py:19-25\n"   # a class body against a function
+               "D3 m.py:19-25 ~ m.py:11-16\n")  # and the other way round
+    p1, p2, p3 = da.audit(listing, tmp_path)
     assert p1.shares_logic and p1.kinds_a["logic"] == 2 and p1.kinds_b["logic"] == 3
     assert not p2.shares_logic and p2.kinds_a["field"] == 2
+    assert not p3.shares_logic and p3.kinds_b["field"] == 2
 
 
 def test_the_command_line_exits_1_on_shared_logic(tmp_path: Path, monkeypatch, capsys) -> None:
@@ -86,6 +93,9 @@ def test_the_command_line_exits_1_on_shared_logic(tmp_path: Path, monkeypatch, c
     (tmp_path / "m.py").write_text(SOURCE)
     monkeypatch.setattr("sys.stdin", io.StringIO("D1 m.py:19-25 ~ m.py:23-28\n"))
     assert da.main(["--root", str(tmp_path)]) == 1
-    assert "1 share logic" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # lines 19-25 and 23-28: signature 3, doc 1 + 2, unpack 1 + 1, logic 2 + 3
+    assert out.splitlines()[-1] == ("1 pairs: 1 share logic, 0 only declarations; lines by "
+                                    "category: doc:3 signature:3 unpack:2 logic:5")
     monkeypatch.setattr("sys.stdin", io.StringIO("D2 m.py:11-16 ~ m.py:1-7\n"))
     assert da.main(["--root", str(tmp_path)]) == 0

@@ -53,7 +53,12 @@ def test_first_exceedance_by_hand() -> None:
         ps.first_exceedance(t, d[:3])
 
 
-@pytest.mark.parametrize("nudge", [0.0, 2e-3, -1.0, math.nan])
+def test_the_documented_default_nudges() -> None:
+    # the module docstring, the CLI's help and docs/results.md give these
+    assert ps.DEFAULT_NUDGES == (1e-12, 1e-9)
+
+
+@pytest.mark.parametrize("nudge", [0.0, 1.2e-3, -1.0, math.nan])
 def test_a_nudge_out_of_range_is_refused(nudge: float) -> None:
     with pytest.raises(ParameterError, match="nudge"):
         ps.nudge_spread("straight", "model-based/qp", (nudge,))
