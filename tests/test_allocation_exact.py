@@ -330,5 +330,6 @@ def test_cell_levels_interpreted_equal_compiled_for_any_integer_codes(code_type)
     args = (2.0, 0.7, 1e-3, 30.0, -12.0, lo, hi)
     for cell in itertools.product((-1, 0, 1), repeat=4):
         want = cells.cell_levels(*cell, *args)
-        got = cells.cell_levels.py_func(*(code_type(s) for s in cell), *args)
+        interpreted = getattr(cells.cell_levels, "py_func", cells.cell_levels)  # numba off: itself
+        got = interpreted(*(code_type(s) for s in cell), *args)
         assert got == pytest.approx(want, rel=1e-14, abs=1e-12), cell
