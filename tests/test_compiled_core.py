@@ -4,6 +4,7 @@ Chipmunk handle equals pymunk's public API, bit for bit."""
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -316,7 +317,7 @@ def test_shear_fraction_matches_its_closed_form_and_its_interpreted_form(x: floa
     from qprover.physics import SERIES_X, shear_fraction
 
     g, gd = shear_fraction(x)
-    assert (g, gd) == shear_fraction.py_func(x)
+    assert (g, gd) == interpreted(shear_fraction)(x)
     if x >= 1e-2:
         e = math.exp(-x)
         assert g == pytest.approx(1.0 - (1.0 - e) / x, rel=1e-12)
@@ -420,6 +421,12 @@ def test_state_blocks_hold_the_named_arrays() -> None:
 # ---------------------------------------------------------------------------------------
 
 
+#: The entry-point tests are about compiled code; numba off there is none to check.
+needs_jit = pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")),
+                               reason="entry points of compiled kernels: numba is off")
+
+
+@needs_jit
 @pytest.mark.parametrize("stack, scenario", [("model-based/qp", "paper-right-bend"),
                                              ("predictive/qp", "paper-right-bend"),
                                              ("model-based/pinv", "lane-change-wong-reece")])
@@ -442,6 +449,7 @@ def test_entry_points_give_the_dispatchers_run_bit_for_bit(monkeypatch, stack, s
     assert np.array_equal(fast.data[:, keep], slow.data[:, keep], equal_nan=True)
 
 
+@needs_jit
 def test_entry_point_refuses_a_wrong_type_and_falls_back_without_numba():
     from planar_sim.wheel_kernel import log_pose
     from qprover.compiled import entry_point
@@ -455,7 +463,7 @@ def test_entry_point_refuses_a_wrong_type_and_falls_back_without_numba():
         ep(np.zeros(8, dtype=np.float32), 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     with pytest.raises(TypeError):
         ep(row, 0, "x", 0.0, 0.0, 0.0, 0.0, 0.0)
-    plain = log_pose.py_func  # no .compile (as under NUMBA_DISABLE_JIT): itself comes back
+    plain = interpreted(log_pose)  # no .compile (as under NUMBA_DISABLE_JIT): itself comes back
     assert entry_point(plain, row, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) is plain
 
 
@@ -524,7 +532,7 @@ def test_put_writes_a_record_at_its_offset() -> None:
     rest of the row untouched."""
     from qprover.compiled import put
 
-    for fn in (put, put.py_func):  # type: ignore[attr-defined]
+    for fn in (put, interpreted(put)):
         row = np.full(6, -1.0)
         fn(row, 2, (1.5, -2.0, 3.25))
         np.testing.assert_array_equal(row, [-1.0, -1.0, 1.5, -2.0, 3.25, -1.0])
