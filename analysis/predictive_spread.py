@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planar_sim.regression import STORED, TOLERANCES
+from planar_sim.regression import TOLERANCES, stored_metrics, tolerance
 from planar_sim.runner import run_scenario, write_text_atomic
 from planar_sim.scenario import load_scenario
 from qprover.errors import ParameterError, QproverError
@@ -135,7 +135,7 @@ def tolerance_fraction(base: dict[str, Any], nudged: dict[str, Any]) -> dict[str
         When a metric is missing or not finite in either dict.
     """
     out = {}
-    for key, (a, r) in TOLERANCES.items():
+    for key in TOLERANCES:
         try:
             b, n = float(base[key]), float(nudged[key])
         except (KeyError, TypeError):
@@ -143,7 +143,7 @@ def tolerance_fraction(base: dict[str, Any], nudged: dict[str, Any]) -> dict[str
                                  f"{base.get(key)!r} and {nudged.get(key)!r}") from None
         if not (math.isfinite(b) and math.isfinite(n)):
             raise ParameterError(f"metric {key!r} = {b!r} / {n!r}: expected finite values")
-        out[key] = abs(n - b) / (a + r * abs(b))
+        out[key] = abs(n - b) / tolerance(key, b)
     return out
 
 
@@ -199,11 +199,11 @@ def nudge_spread(
     if any(o.strip().startswith("initial.y") for o in overrides):
         raise ParameterError("overrides: initial.y is the study's nudge; leave it out")
     base_run = _run(scenario, stack, 0.0, overrides)
-    base = {k: base_run.metrics.to_dict()[k] for k in STORED}
+    base = stored_metrics(base_run)
     rows = []
     for dy in nudges:
         run = _run(scenario, stack, dy, overrides)
-        nudged = {k: run.metrics.to_dict()[k] for k in STORED}
+        nudged = stored_metrics(run)
         n = min(len(base_run["t"]), len(run["t"]))  # a diverged run stops early
         dist = np.hypot(run["x"][:n] - base_run["x"][:n], run["y"][:n] - base_run["y"][:n])
         rows.append(SpreadRow(

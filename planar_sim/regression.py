@@ -50,6 +50,8 @@ __all__ = [
     "load_golden",
     "missing_cases",
     "regress_job",
+    "stored_metrics",
+    "tolerance",
     "update",
 ]
 
@@ -86,6 +88,19 @@ DIVERGENCE_SLACK_S = 0.25
 #: Metrics stored in the golden file (the tracking ones, the verdict, and context).
 STORED = (*TOLERANCES, "stable", "diverged_at_s", "recovered", "slip_saturated_fraction",
           "energy_J")
+
+def tolerance(metric: str, golden: float) -> float:
+    """How far ``metric`` may worsen from its golden value before it is a finding:
+    ``abs + rel |golden|`` with the metric's row of :data:`TOLERANCES`."""
+    a, r = TOLERANCES[metric]
+    return a + r * abs(golden)
+
+
+def stored_metrics(run: Any) -> dict[str, Any]:
+    """The metrics of a run (a ``RunResult``) that the golden file keeps (:data:`STORED`)."""
+    m = run.metrics.to_dict()
+    return {k: m[k] for k in STORED}
+
 
 #: The golden file shipped with the package (the tests use the same file).
 DEFAULT_GOLDEN = Path(__file__).with_name("regression_golden.json")
@@ -125,8 +140,7 @@ def compute(
         for stack in stacks:
             if progress is not None:
                 progress(name, stack)
-            m = run_scenario(sc, stack).metrics.to_dict()
-            out.setdefault(name, {})[stack] = {k: m[k] for k in STORED}
+            out.setdefault(name, {})[stack] = stored_metrics(run_scenario(sc, stack))
     return out
 
 
@@ -150,8 +164,8 @@ def compare(
                 if t_g is not None and t_n is not None and t_n < t_g - DIVERGENCE_SLACK_S:
                     findings.append(Finding(name, stack, "diverged_at_s", t_g, t_n, None))
                 continue
-            for metric, (a, r) in TOLERANCES.items():
-                allowed = g[metric] + a + r * abs(g[metric])
+            for metric in TOLERANCES:
+                allowed = g[metric] + tolerance(metric, g[metric])
                 if n[metric] > allowed:
                     findings.append(Finding(name, stack, metric, g[metric], n[metric], allowed))
     return findings
