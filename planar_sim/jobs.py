@@ -54,6 +54,7 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("energy_J", "energy [J]", "{:.0f}"),
     ("allocation_time_us_median", "alloc med [us]", "{:.1f}"),
     ("fallback_count", "fallbacks", "{}"),
+    ("mpc_fallback_count", "MPC fallbacks", "{}"),
     ("realtime_factor", "x real time", "{:.1f}"),
 )
 
@@ -105,13 +106,16 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
     """Rich tables of :data:`METRIC_COLUMNS`: one row per metric, one column per stack.
 
     Stack families are abbreviated (``model-based/qp`` -> ``mb/qp``, said in the
-    caption), and the stacks are split over as many tables as it takes for each to fit
-    an 80-column terminal unclipped (:data:`TABLE_WIDTH`).
+    caption); the MPC fallbacks are shown where a predictive stack is. The stacks are
+    split over as many tables as it takes for each to fit an 80-column terminal
+    unclipped (:data:`TABLE_WIDTH`).
     """
     names, legend = _short_names(list(rows))
     records = list(rows.values())
+    predictive = any(name.startswith("predictive") for name in rows)
     shown = [(key, head, fmt) for key, head, fmt in METRIC_COLUMNS
-             if key != "status" or any("status" in m for m in records)]
+             if (key != "status" or any("status" in m for m in records))
+             and (key != "mpc_fallback_count" or predictive)]
     label_width = max(len(head) for _, head, _ in shown) + 4
     cell_width = max(max(len(n) for n in names),
                      *(len(fmt.format(m[key])) for m in records for key, _, fmt in shown

@@ -644,6 +644,9 @@ def _result(
         wall_time_s=wall,
         partial=error is not None,
         criterion=loop.criterion,
+        # a running count in the log: its last value is the run's
+        mpc_fallback_count=(int(col("ctrl_mpc_fallback_count")[-1])
+                            if "ctrl_mpc_fallback_count" in idx else 0),
     )
     if error is not None and error.startswith("interrupted"):
         # stopped by the user: neither a divergence nor a recovery

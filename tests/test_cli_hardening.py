@@ -295,6 +295,19 @@ def test_compare_table_fits_80_columns() -> None:
     assert all(len(line) <= 80 for line in text.splitlines())
 
 
+def test_the_table_gives_mpc_fallbacks_where_a_predictive_stack_is() -> None:
+    def text(rows: dict) -> str:  # type: ignore[type-arg]
+        console = Console(width=80, record=True, file=open(os.devnull, "w"))
+        console.print(metrics_table("t", rows))
+        return console.export_text()
+
+    row = {"stable": True, "fallback_count": 0, "mpc_fallback_count": 0}
+    assert "MPC fallbacks" not in text({"baseline": row, "model-based/qp": row})
+    shown = text({"model-based/qp": row, "predictive/qp": {**row, "mpc_fallback_count": 7}})
+    line = next(ln for ln in shown.splitlines() if "MPC fallbacks" in ln)
+    assert [c.strip() for c in line.split("│") if c.strip()][-2:] == ["0", "7"]
+
+
 def test_piped_stdout_starts_with_the_table(tmp_path: Path) -> None:
     res = cli.invoke(app, ["compare", "straight", "--controllers", "baseline,model-based/qp",
                            *SHORT, "--out", str(tmp_path), "--no-figures"])

@@ -107,6 +107,16 @@ def test_partial_run_is_never_stable_and_negative_speed_counted() -> None:
     assert m.negative_speed_time_s == pytest.approx(0.1)
 
 
+def test_mpc_fallback_count_is_passed_through_and_checked() -> None:
+    assert compute_metrics(**_log()).mpc_fallback_count == 0  # type: ignore[arg-type]
+    m = compute_metrics(**_log(), mpc_fallback_count=np.int64(3))  # type: ignore[arg-type]
+    assert m.mpc_fallback_count == 3 and type(m.mpc_fallback_count) is int
+    assert m.to_dict()["mpc_fallback_count"] == 3
+    for bad in (-1, 1.5, True, "2"):
+        with pytest.raises(ParameterError, match=r"mpc_fallback_count = .*expected an int >= 0"):
+            compute_metrics(**_log(), mpc_fallback_count=bad)  # type: ignore[arg-type]
+
+
 def test_criterion_validation() -> None:
     with pytest.raises(ValueError, match="max_cross_track_m"):
         StabilityCriterion(max_cross_track_m=-1.0)

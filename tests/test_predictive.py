@@ -270,6 +270,9 @@ def test_a_failed_osqp_set_up_is_counted_named_and_silent(capfd) -> None:  # typ
     c = loop.controller
     assert not res.partial
     assert c.mpc_fallback_count == 10  # every 20 ms for 0.2 s
+    # and the run's metrics say so (they once gave only the allocator's fallbacks, 0 here)
+    assert res.metrics.mpc_fallback_count == 10
+    assert res.metrics.fallback_count == 0
     assert c.diagnostics["mpc_status"] == "exception: OSQPException OSQP_SETTINGS_VALIDATION_ERROR"
     out, err = capfd.readouterr()
     assert "ERROR" not in out + err
@@ -284,6 +287,7 @@ def test_deterministic_and_reset() -> None:
     c = loop.run()
     np.testing.assert_array_equal(a.data[:, keep], c.data[:, keep])
     assert loop.controller.mpc_fallback_count == 0
+    assert a.metrics.mpc_fallback_count == 0
 
 
 # ---------------------------------------------------------------------------------------

@@ -96,6 +96,7 @@ class RunMetrics:
     wall_time_s: float
     realtime_factor: float
     partial: bool
+    mpc_fallback_count: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (floats, ints, bools, None)."""
@@ -163,6 +164,7 @@ def compute_metrics(
     wall_time_s: float,
     partial: bool = False,
     criterion: StabilityCriterion | None = None,
+    mpc_fallback_count: int = 0,
 ) -> RunMetrics:
     """Compute :class:`RunMetrics` from one sample per control step.
 
@@ -198,6 +200,9 @@ def compute_metrics(
         Wall time of the run [s].
     partial : bool
         True when the run stopped early (divergence or interruption).
+    mpc_fallback_count : int
+        Receding-horizon solves that failed and fell back to the paper's law (the
+        predictive stacks; 0 for the others). Passed through, checked to be >= 0.
     criterion : StabilityCriterion, optional
         Thresholds of ``stable`` and ``recovered``; default :class:`StabilityCriterion`.
 
@@ -213,6 +218,10 @@ def compute_metrics(
     if not isinstance(crit, StabilityCriterion):
         raise ParameterError(f"compute_metrics: criterion = {crit!r}: expected a "
                              "StabilityCriterion")
+    if (isinstance(mpc_fallback_count, bool) or not isinstance(mpc_fallback_count, int | np.integer)
+            or mpc_fallback_count < 0):
+        raise ParameterError(f"compute_metrics: mpc_fallback_count = {mpc_fallback_count!r}: "
+                             "expected an int >= 0")
     tt = np.asarray(t, dtype=float)
     if tt.ndim != 1:
         raise ParameterError(f"compute_metrics: t has shape {tt.shape}: expected (N,)")
@@ -310,4 +319,5 @@ def compute_metrics(
         wall_time_s=wall,
         realtime_factor=float(duration / wall) if wall > 0 else math.inf,
         partial=bool(partial),
+        mpc_fallback_count=int(mpc_fallback_count),
     )
