@@ -123,7 +123,10 @@ class PredictiveStack(ModelBasedStack):
     formulation : str
         ``"condensed"`` (default) or ``"sparse"`` (:mod:`qprover.predictive.mpc`).
     servo_tau : float
-        Time constant [s] of the model's ideal slip servo (below the torque limit).
+        Time constant [s] of the model's ideal slip servo (below the torque limit). Keep
+        it at 10 ms or below: the model's body step is explicit, and from 20 ms on the
+        first solves of a start from rest are ill-posed (``docs/results.md``, *The
+        prediction model's servo lag*).
     stall_guard : float
         Speed [m/s] below which, while the reference moves faster, the paper's law acts
         instead of the plan (default 0.4 m/s; 0: off), like the model-based stack's
