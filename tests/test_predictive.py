@@ -302,6 +302,29 @@ def test_stall_recovery_default() -> None:
     assert control.get("predictive/qp", low_speed_allocator_options=None
                        ).low_speed_allocator is None
     assert control.get("predictive/pinv").low_speed_allocator is None
+    # False says the same from a scenario file, which cannot write None
+    assert control.get("predictive/qp", low_speed_allocator_options=False
+                       ).low_speed_allocator is None
+    for bad in ([3.0, 1.0], "off", True):
+        with pytest.raises(ParameterError, match=r"low_speed_allocator_options = .*a dict"):
+            control.get("predictive/qp", low_speed_allocator_options=bad)
+
+
+def test_a_scenario_turns_the_stall_recovery_off_with_false() -> None:
+    """``controller.options.low_speed_allocator_options = false`` in a scenario runs the
+    stack as None does from Python: the same log to the bit."""
+    from planar_sim.runner import build_closed_loop
+    from planar_sim.scenario import load_scenario
+
+    sc = load_scenario("paper-right-bend", [
+        "duration_s=1.0", "controller.stack='predictive/qp'",
+        "controller.options.low_speed_allocator_options=false"])
+    a = build_closed_loop(sc)
+    assert a.controller.low_speed_allocator is None
+    _, b = _run("predictive/qp", 1.0, low_speed_allocator_options=None)
+    ra = a.run()
+    keep = [i for i, name in enumerate(ra.columns) if not name.endswith("time_s")]
+    np.testing.assert_array_equal(ra.data[:, keep], b.data[:, keep])
 
 
 def test_registered() -> None:

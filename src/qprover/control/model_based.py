@@ -20,7 +20,7 @@ counts it in :attr:`StackBase.fallback_count` and flags
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,7 +98,8 @@ class ModelBasedStack(StackBase):
         the rover is nearly stopped (``|vx| < low_speed`` [m/s]) although its reference
         moves faster than that: e.g. ``{"weights": (10.0, 1.0 / b)}`` gives the forward
         force priority when the rover has stalled in a bend (``docs/control.md``).
-        Default None: one allocator throughout.
+        Default None: one allocator throughout. ``False`` means the same as None, so
+        that a scenario file (TOML has no None) can switch off a stack's default.
     low_speed : float
         Speed [m/s] below which ``low_speed_allocator_options`` applies (default 0.15).
     slip_schedule : object, optional
@@ -150,7 +151,7 @@ class ModelBasedStack(StackBase):
         sign_speed: float = SLIP_SPEED_FLOOR,
         lateral_cap: float = 5.0,
         slip_schedule: Any = None,
-        low_speed_allocator_options: dict[str, Any] | None = None,
+        low_speed_allocator_options: dict[str, Any] | Literal[False] | None = None,
         low_speed: float = 0.15,
         static_band: float = 1.0,
     ) -> None:
@@ -159,10 +160,16 @@ class ModelBasedStack(StackBase):
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
         self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
+        slow_options = low_speed_allocator_options
+        if slow_options is not None and slow_options is not False \
+                and not isinstance(slow_options, dict):
+            raise ParameterError(
+                f"ModelBasedStack.low_speed_allocator_options = {slow_options!r}: expected a "
+                "dict of allocator options, or None / False for no low-speed allocator")
         self.low_speed_allocator = (
             None
-            if low_speed_allocator_options is None
-            else allocation.get(allocator, v, **low_speed_allocator_options)
+            if slow_options is None or slow_options is False
+            else allocation.get(allocator, v, **slow_options)
         )
         self.low_speed = check_range("ModelBasedStack", "low_speed", low_speed, gt=0.0,
                                      unit="m/s")

@@ -142,7 +142,8 @@ class PredictiveStack(ModelBasedStack):
         The options of :class:`ModelBasedStack` (``allocator`` included). With the
         ``qp`` and ``qp-exact`` allocators, ``low_speed_allocator_options`` defaults to
         the forward-force priority ``{"weights": (3, 1 / b)}`` below ``low_speed`` = 0.3
-        m/s (the model-based stack's stall recovery; pass None to turn it off).
+        m/s (the model-based stack's stall recovery; pass None, or False from a scenario
+        file, to turn it off).
     """
 
     def __init__(
