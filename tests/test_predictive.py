@@ -263,11 +263,19 @@ def test_fallback_on_an_exception() -> None:
 
 
 def test_a_failed_osqp_set_up_is_counted_named_and_silent(capfd) -> None:  # type: ignore[no-untyped-def]
-    """OSQP refuses the settings at every set-up: each MPC period falls back to the
-    paper's law, is counted, and names OSQP's error; nothing reaches the terminal (OSQP
-    itself prints "ERROR in validate_settings")."""
-    loop, res = _run("predictive/qp", duration=0.2, osqp_settings={"rho": -1.0})
+    """OSQP refuses the settings at every set-up during the run: each MPC period falls
+    back to the paper's law, is counted, and names OSQP's error; nothing reaches the
+    terminal (OSQP itself prints "ERROR in validate_settings"). (Given to the
+    constructor, such settings are refused there: the next test. Here they are put in
+    after it, to reach the run-time path.)"""
+    from planar_sim.runner import build_closed_loop
+    from planar_sim.scenario import load_scenario
+
+    loop = build_closed_loop(load_scenario("paper-right-bend", ["duration_s=0.2"]),
+                             "predictive/qp")
     c = loop.controller
+    c.osqp_settings["rho"] = -1.0
+    res = loop.run()
     assert not res.partial
     assert c.mpc_fallback_count == 10  # every 20 ms for 0.2 s
     # and the run's metrics say so (they once gave only the allocator's fallbacks, 0 here)
@@ -276,6 +284,25 @@ def test_a_failed_osqp_set_up_is_counted_named_and_silent(capfd) -> None:  # typ
     assert c.diagnostics["mpc_status"] == "exception: OSQPException OSQP_SETTINGS_VALIDATION_ERROR"
     out, err = capfd.readouterr()
     assert "ERROR" not in out + err
+
+
+@pytest.mark.parametrize(("settings", "why"), [
+    ({"eps_ab": 1e-4}, r"Unrecognized settings \['eps_ab'\]"),  # a typo
+    ({"rho": -1.0}, "OSQP_SETTINGS_VALIDATION_ERROR"),
+    ({"max_iter": 0}, "OSQP_SETTINGS_VALIDATION_ERROR"),
+    ({"eps_abs": "a"}, "a value of the wrong type"),
+])
+def test_osqp_settings_that_osqp_refuses_are_refused_at_construction(
+        capfd, settings: dict, why: str) -> None:  # type: ignore[no-untyped-def, type-arg]
+    """A misspelt or invalid OSQP setting is a ParameterError naming the field and the
+    settings, not 50 counted fallbacks per second of a run that then follows the
+    paper's law (what a typo gave before); OSQP's own message stays off the terminal."""
+    with pytest.raises(ParameterError, match=r"PredictiveStack\.osqp_settings = .*" + why):
+        control.get("predictive/qp", osqp_settings=settings)
+    out, err = capfd.readouterr()
+    assert "ERROR" not in out + err
+    assert control.get("predictive/qp", osqp_settings={"eps_abs": 1e-4}
+                       ).osqp_settings["eps_abs"] == 1e-4
 
 
 def test_deterministic_and_reset() -> None:

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 import osqp
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._quiet import NULL_STREAM
@@ -93,6 +94,30 @@ def _describe(exc: Exception) -> str:
         except ValueError:  # a code this osqp does not name
             pass
     return f"{type(exc).__name__}: {exc}"
+
+
+def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, Any]) -> None:
+    """Set up OSQP once on a one-variable QP with ``merged``, so that a misspelt or
+    refused setting is a :class:`ParameterError` at construction, not a failure of every
+    solve of the run (each of which would fall back to the paper's law)."""
+    probe = osqp.OSQP()
+    one = sp.csc_matrix(np.ones((1, 1)))
+    old = sys.stdout
+    sys.stdout = NULL_STREAM  # type: ignore[assignment]  # OSQP prints its refusal
+    try:
+        probe.setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **merged)
+    except (ValueError, TypeError, AssertionError, osqp.OSQPException) as exc:
+        if isinstance(exc, osqp.OSQPException):
+            why = _describe(exc)
+        elif isinstance(exc, TypeError):
+            why = "a value of the wrong type"
+        else:
+            why = str(exc) or f"{type(exc).__name__} on a value"
+        raise ParameterError(
+            f"{owner}.osqp_settings = {given!r}: OSQP refuses them ({why}); expected "
+            "settings of osqp.OSQP.setup with valid values") from None
+    finally:
+        sys.stdout = old
 
 
 class PredictiveStack(ModelBasedStack):
@@ -229,6 +254,7 @@ class PredictiveStack(ModelBasedStack):
         if osqp_settings is not None and not isinstance(osqp_settings, dict):
             raise ParameterError(f"{owner}.osqp_settings = {osqp_settings!r}: expected a dict")
         self.osqp_settings = {**mpc.DEFAULT_OSQP, **(osqp_settings or {})}
+        _check_osqp_settings(owner, osqp_settings or {}, self.osqp_settings)
         if formulation not in mpc.FORMULATIONS:
             raise ParameterError(f"{owner}.formulation = {formulation!r}: expected one of "
                                  f"{mpc.FORMULATIONS}")
