@@ -55,6 +55,11 @@ def test_unknown_backend_and_missing_qpsolvers_solver() -> None:
         get("qp", backend="qpsolvers:nosuch")
     with pytest.raises(ParameterError, match="bad OSQP setting"):
         get("qp", backend_options={"not_a_setting": 1})
+    # a known setting with a value OSQP's validation refuses: a ParameterError naming
+    # the setting and OSQP's code, not a bare OSQPException(2)
+    with pytest.raises(ParameterError,
+                       match=r"refuses the setting\(s\) \{'rho': -1.0\} .*SETTINGS_VALIDATION"):
+        get("qp", backend_options={"rho": -1.0})
     with pytest.raises(ParameterError, match=r"'qpsolvers:quadprog'.*set-up solve failed"):
         get("qp", backend="qpsolvers:quadprog", backend_options={"not_a_setting": 1})
     assert "osqp" in available_backends() and "qpsolvers:daqp" in available_backends()

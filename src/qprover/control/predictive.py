@@ -47,6 +47,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .._osqp import describe as _describe
 from .._quiet import NULL_STREAM
 from ..errors import ParameterError
 from ..measurement import Measurement
@@ -83,17 +84,6 @@ _SOLVED = (1, 2)  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
 
 #: Allocators with priority weights: for them the stall guard's recovery is on by default.
 _WEIGHTED = ("qp", "qp-exact")
-
-
-def _describe(exc: Exception) -> str:
-    """An exception as the MPC's status; OSQP's error code by its name
-    (``OSQPException(4)`` is ``OSQP_NONCVX_ERROR``)."""
-    if isinstance(exc, osqp.OSQPException) and exc.args and isinstance(exc.args[0], int):
-        try:
-            return f"OSQPException {osqp.SolverError(exc.args[0]).name}"
-        except ValueError:  # a code this osqp does not name
-            pass
-    return f"{type(exc).__name__}: {exc}"
 
 
 def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, Any]) -> None:

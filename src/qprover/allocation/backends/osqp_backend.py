@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._osqp import describe
 from ..._quiet import NULL_STREAM
 from ...compiled import jit
 from ...errors import ParameterError, SolverNotFoundError
@@ -171,6 +172,10 @@ class OSQPBackend(Rebuilt):
             raise ParameterError(
                 f"OSQPBackend: bad OSQP setting(s) {sorted(settings)}: {exc}"
             ) from exc
+        except osqp.OSQPException as exc:  # a value OSQP's own validation refuses
+            raise ParameterError(
+                f"OSQPBackend: OSQP refuses the setting(s) {settings!r} ({describe(exc)})"
+            ) from None
         finally:
             sys.stdout = old
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
