@@ -33,7 +33,10 @@ def test_one_adaptive_stack_per_allocator():
     assert isinstance(c, AdaptiveStack) and c.name == "adaptive/pinv"
     with pytest.raises(ParameterError, match="allocator 'nope' is unknown"):
         control.get("adaptive/nope")
-    with pytest.raises(ParameterError, match="bad option"):
+    # a misspelt estimator option is named, with the estimator's options (the generic
+    # message once listed every option of the stack instead)
+    with pytest.raises(ParameterError, match=r"estimator_options\.windoww_s = 0\.1 is not a "
+                       r"SoilEstimator option: expected one of \['window_s'"):
         control.get("adaptive/qp", estimator_options={"windoww_s": 0.1})
 
 

@@ -25,6 +25,23 @@ def test_build_turns_a_bad_option_into_a_named_error() -> None:
         reg.build("int", "7", colour="red")
 
 
+def test_the_bad_option_is_named_among_good_ones() -> None:
+    """Of several options, the one the factory does not take is named; when the error
+    does not name one of them (it came from deeper down), every option is listed."""
+    from qprover import control
+
+    with pytest.raises(ParameterError, match=r"stack 'model-based/qp': bad option\(s\) "
+                       r"\['colour'\]: .*unexpected keyword argument 'colour'"):
+        control.get("model-based/qp", s_max=0.8, slip_kp=300.0, colour="red")
+
+    def deep(**kw: object) -> None:
+        raise TypeError("inner() got an unexpected keyword argument 'x'")
+
+    reg = Registry("widget", {"deep": deep})
+    with pytest.raises(ParameterError, match=r"bad option\(s\) \['a', 'b'\]"):
+        reg.build("deep", b=1, a=2)
+
+
 def test_adding_an_entry_is_one_line() -> None:
     reg = Registry("widget", {})
     reg["new"] = str

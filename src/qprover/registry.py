@@ -9,12 +9,27 @@ Adding a part is one module and one line in its package's registry (or, from out
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
 from .errors import ParameterError
 
-__all__ = ["Registry"]
+__all__ = ["Registry", "options_error"]
+
+_UNEXPECTED = re.compile(r"unexpected keyword argument '([^']+)'")
+
+
+def options_error(what: str, options: Mapping[str, Any], exc: TypeError) -> ParameterError:
+    """The :class:`ParameterError` for a factory's ``TypeError`` on its options.
+
+    It names the option the factory does not take when the ``TypeError`` says which
+    and that option was given; otherwise every option given (the error may come from
+    deeper down).
+    """
+    m = _UNEXPECTED.search(str(exc))
+    names = [m.group(1)] if m is not None and m.group(1) in options else sorted(options)
+    return ParameterError(f"{what}: bad option(s) {names}: {exc}")
 
 T = TypeVar("T")
 
@@ -65,5 +80,4 @@ class Registry(dict[str, T]):
         try:
             return factory(*args, **options)
         except TypeError as exc:
-            raise ParameterError(
-                f"{self.kind} {name!r}: bad option(s) {sorted(options)}: {exc}") from exc
+            raise options_error(f"{self.kind} {name!r}", options, exc) from exc

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
-from ..registry import Registry
+from ..registry import Registry, options_error
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -147,4 +147,4 @@ def get(
     try:
         return entry.factory(vehicle, soil, reference, allocator, **options)
     except TypeError as exc:
-        raise ParameterError(f"stack {name!r}: bad option(s) {sorted(options)}: {exc}") from exc
+        raise options_error(f"stack {name!r}", options, exc) from exc

@@ -30,6 +30,7 @@ the estimate stays at the prior and the stack is the model-based stack, step for
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -123,6 +124,12 @@ class AdaptiveStack(ModelBasedStack):
         if "rate_hz" in opts:
             raise ParameterError("estimator_options.rate_hz: the estimator runs at the "
                                  "stack's rate_hz")
+        known = [p for p in inspect.signature(SoilEstimator).parameters
+                 if p not in ("vehicle", "prior", "rate_hz")]
+        for key in opts:
+            if key not in known:
+                raise ParameterError(f"AdaptiveStack.estimator_options.{key} = {opts[key]!r} "
+                                     f"is not a SoilEstimator option: expected one of {known}")
         self.estimator = SoilEstimator(self.vehicle, self.prior, rate_hz=self.rate_hz, **opts)
         est = self.estimator
         self._e_prm, self._e_acc, self._e_ring = est._prm, est._acc, est._ring
