@@ -268,3 +268,27 @@ def test_integrator_hold_option():
     assert c.tracking.int_e_v == pytest.approx(0.8e-3)  # only the first step integrated
     with pytest.raises(ParameterError, match="integrator_hold"):
         control.get("baseline", integrator_hold="yes")
+
+
+# -- a non-finite measurement is refused, not turned into torques ---------------------
+
+
+@pytest.mark.parametrize("name", ["baseline", "model-based/qp", "adaptive/qp", "predictive/qp"])
+@pytest.mark.parametrize(("field", "value"), [("x", math.nan), ("vx", math.inf),
+                                               ("yaw_rate", -math.inf), ("t", math.nan),
+                                               ("wheel_speeds", math.nan)])
+def test_a_non_finite_measurement_is_refused(name: str, field: str, value: float) -> None:
+    """A sensor's NaN or infinity is a ParameterError naming the stack and the field: it
+    once came out as four NaN torques."""
+    stack = control.get(name)
+    good = Measurement(t=0.0, x=0.0, y=0.0, psi=0.0, vx=0.5, vy=0.0, yaw_rate=0.0,
+                       wheel_speeds=np.full(4, 5.0))
+    assert np.all(np.isfinite(stack.step(0.0, good)))
+    if field == "wheel_speeds":
+        bad = good._replace(wheel_speeds=np.array([5.0, value, 5.0, 5.0]))
+        named = r"wheel_speeds = \[5\.0, nan, 5\.0, 5\.0\]"
+    else:
+        bad = good._replace(**{field: value})
+        named = rf"{field} = {value!r}"
+    with pytest.raises(ParameterError, match=rf"^{name}: measurement at t = .* has {named}"):
+        stack.step(0.001, bad)

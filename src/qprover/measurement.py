@@ -6,12 +6,16 @@ in the library so that the controller never imports the simulator.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Measurement"]
+from .errors import ParameterError
+from .validation import four
+
+__all__ = ["Measurement", "checked_wheel_speeds"]
 
 
 class Measurement(NamedTuple):
@@ -44,3 +48,33 @@ class Measurement(NamedTuple):
     vy: float
     yaw_rate: float
     wheel_speeds: NDArray[np.float64]
+
+
+_FIELDS = ("t", "x", "y", "psi", "vx", "vy", "yaw_rate")
+
+
+def checked_wheel_speeds(m: Measurement, owner: str) -> NDArray[np.float64]:
+    """The wheel speeds of ``m`` as a C-contiguous (4,) float64 array, once every field
+    of ``m`` is known to be finite.
+
+    A stack calls it first thing in each step: a NaN or an infinity from a sensor would
+    otherwise come out as NaN torques (or, through a clip, as finite wrong ones). The
+    check is one sum of the eleven numbers and one ``isfinite`` (a NaN or an infinity
+    anywhere makes the sum non-finite).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``owner`` and every non-finite field with its value.
+    """
+    t, x, y, psi, vx, vy, r, speeds = m  # one unpack: the cheapest read of a named tuple
+    w = four(speeds, "measurement.wheel_speeds")
+    a, b, c, d = w.tolist()
+    if math.isfinite(t + x + y + psi + vx + vy + r + a + b + c + d):
+        return w
+    bad = [f"{name} = {getattr(m, name)!r}" for name in _FIELDS
+           if not math.isfinite(getattr(m, name))]
+    if not np.isfinite(w).all():
+        bad.append(f"wheel_speeds = {w.tolist()!r}")
+    raise ParameterError(f"{owner}: measurement at t = {m.t!r} has {', '.join(bad)}: "
+                         "expected finite values (a sensor's NaN or infinity)")

@@ -22,8 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import entry_point
-from ..measurement import Measurement
-from ..validation import four
+from ..measurement import Measurement, checked_wheel_speeds
 from . import kernels
 from .base import LoopPlan
 from .period import FUSED_PERIOD, baseline_args, baseline_period, period_log
@@ -116,7 +115,7 @@ class BaselineStack(StackBase):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] (Eqs. 8-12, 22, 23)."""
         m = measurement
-        w = four(m.wheel_speeds, "wheel_speeds")
+        w = checked_wheel_speeds(m, self.name)
         hold = bool(self.integrator_hold and self._saturated)  # the previous period's
         period = self._period_for() if self.fused_period else None
         if period is not None:

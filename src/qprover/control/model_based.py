@@ -30,11 +30,11 @@ from ..allocation.cells import NEEDS_SOLVER
 from ..allocation.pseudo_inverse import clipped_pseudo_inverse
 from ..compiled import entry_point
 from ..errors import ParameterError
-from ..measurement import Measurement
+from ..measurement import Measurement, checked_wheel_speeds
 from ..physics import lateral_moment
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
-from ..validation import check_range, four
+from ..validation import check_range
 from ..vehicle import VehicleParams
 from . import kernels
 from .base import LoopPlan
@@ -262,7 +262,7 @@ class ModelBasedStack(StackBase):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period (Figs. 7, 9)."""
         m = measurement
-        w = four(m.wheel_speeds, "wheel_speeds")
+        w = checked_wheel_speeds(m, self.name)
         alloc = self.allocator
         slow = self.low_speed_allocator
         if self.fused_period and self.slip_schedule is None and type(alloc) in _PERIOD_PINV:
@@ -400,7 +400,7 @@ class ModelBasedStack(StackBase):
         loop stopped after its first layer (``stack_period``'s ``code``, not positive);
         return its torques [N m], as :meth:`step` would."""
         return self._finish_layered(t, measurement,
-                                    four(measurement.wheel_speeds, "wheel_speeds"), code)
+                                    checked_wheel_speeds(measurement, self.name), code)
 
     # The three layers of a control period, shared with the stacks built on this one
     # (control.predictive).

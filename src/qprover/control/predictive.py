@@ -50,13 +50,13 @@ from numpy.typing import NDArray
 from .._osqp import describe as _describe
 from .._quiet import NULL_STREAM
 from ..errors import ParameterError
-from ..measurement import Measurement
+from ..measurement import Measurement, checked_wheel_speeds
 from ..physics import lateral_moment
 from ..predictive import mpc
 from ..predictive.model import IX_Q, IX_WL, IX_WR, NU, NX, pack_prm
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
-from ..validation import check_range, four
+from ..validation import check_range
 from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
@@ -454,7 +454,7 @@ class PredictiveStack(ModelBasedStack):
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """Return the four motor torques [N m] for this control period."""
         m = measurement
-        w = four(m.wheel_speeds, "wheel_speeds")
+        w = checked_wheel_speeds(m, self.name)
         F_X, M = self._front(t, m, w)  # Eqs. 8-12: the fallback, and the first seed
         tc = self.traction
         tr = self.tracking
