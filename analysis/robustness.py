@@ -279,7 +279,9 @@ def validate_tasks(tasks: Sequence[Task]) -> None:
         try:
             build_closed_loop(parse_scenario(t.scenario, where), t.stack)
         except ScenarioError as exc:
-            raise ScenarioError(f"{where}: {exc}") from None
+            # the scenario's errors already start with its source, which is ``where``
+            msg = str(exc)
+            raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 def columns(spec: RobustnessSpec, params: Sequence[Parameter]) -> dict[str, str]:

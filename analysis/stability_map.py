@@ -346,7 +346,9 @@ def validate_tasks(tasks: Sequence[MapTask]) -> None:
             sc = parse_scenario(t.scenario, where)
             build_closed_loop(sc, t.stack)
         except ScenarioError as exc:
-            raise ScenarioError(f"{where}: {exc}") from None
+            # the scenario's errors already start with its source, which is ``where``
+            msg = str(exc)
+            raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
         except QproverError as exc:
             raise ScenarioError(f"{where}: {type(exc).__name__}: {exc}") from None
 

@@ -183,6 +183,19 @@ def test_a_sample_that_makes_an_invalid_scenario_is_named(tmp_path: Path) -> Non
     assert "sample " in cli_text(res) and "controller.s_max=1." in cli_text(res)
 
 
+def test_a_stack_option_a_stack_refuses_names_the_sample_once(tmp_path: Path) -> None:
+    """An override that a stack does not take fails before any run, naming the sample and
+    the stack once per line (the prefix was once written twice)."""
+    text = TINY.format(samples=4, sampler="lhs", duration=1.2).replace(
+        '"duration_s=1.2"]', '"duration_s=1.2", "controller.options.colour=1"]')
+    assert "colour" in text
+    res = runner.invoke(app, ["analyze", "robustness", str(_spec(tmp_path, text=text)),
+                              "--out", str(tmp_path / "o"), "--no-progress"])
+    assert res.exit_code == 2
+    lines = [ln for ln in cli_text(res).splitlines() if "colour" in ln]
+    assert lines and all(ln.count("sample ") == 1 for ln in lines), cli_text(res)
+
+
 # --- a study: outputs, --set rerun, resume ---------------------------------------------
 
 

@@ -74,6 +74,18 @@ def test_bad_grid_point_names_the_point(tmp_path):
         sm.build_tasks(spec, base, src)
 
 
+def test_a_stack_option_a_stack_refuses_names_the_grid_point_once(tmp_path):
+    """An override that one stack does not take fails before any run, naming the grid
+    point and the stack once (the prefix was once written twice)."""
+    text = cheap_spec(after=1.0).replace('"reference.accel=2.0"',
+                                           '"reference.accel=2.0", "controller.options.colour=1"')
+    spec, base, src = sm.load_spec(write_spec(tmp_path, text))
+    with pytest.raises(ScenarioError) as err:
+        sm.validate_tasks(sm.build_tasks(spec, base, src))
+    msg = str(err.value)
+    assert msg.count("grid point") == 1 and "colour" in msg, msg
+
+
 def test_relative_base_path_is_read_next_to_the_spec(tmp_path):
     from planar_sim.scenario import builtin_text
 
