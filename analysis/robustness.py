@@ -60,6 +60,7 @@ from .sweep import (
     Task,
     check_names,
     load_base,
+    located,
     parse_parameter,
     read_spec,
     run_key,
@@ -279,9 +280,7 @@ def validate_tasks(tasks: Sequence[Task]) -> None:
         try:
             build_closed_loop(parse_scenario(t.scenario, where), t.stack)
         except ScenarioError as exc:
-            # the scenario's errors already start with its source, which is ``where``
-            msg = str(exc)
-            raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+            raise located(where, exc) from None
 
 
 def columns(spec: RobustnessSpec, params: Sequence[Parameter]) -> dict[str, str]:

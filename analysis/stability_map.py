@@ -67,6 +67,7 @@ from .sweep import (
     closed_loop_row,
     grid_design,
     load_base,
+    located,
     progress_bar,
     read_spec,
     run_key,
@@ -346,9 +347,7 @@ def validate_tasks(tasks: Sequence[MapTask]) -> None:
             sc = parse_scenario(t.scenario, where)
             build_closed_loop(sc, t.stack)
         except ScenarioError as exc:
-            # the scenario's errors already start with its source, which is ``where``
-            msg = str(exc)
-            raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+            raise located(where, exc) from None
         except QproverError as exc:
             raise ScenarioError(f"{where}: {type(exc).__name__}: {exc}") from None
 

@@ -645,8 +645,7 @@ def _result(
         partial=error is not None,
         criterion=loop.criterion,
         # a running count in the log: its last value is the run's
-        mpc_fallback_count=(int(col("ctrl_mpc_fallback_count")[-1])
-                            if "ctrl_mpc_fallback_count" in idx else 0),
+        mpc_fallback_count=int(opt("ctrl_mpc_fallback_count", 0.0)[-1]),
     )
     if error is not None and error.startswith("interrupted"):
         # stopped by the user: neither a divergence nor a recovery

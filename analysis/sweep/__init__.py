@@ -13,7 +13,7 @@ The studies' commands share :mod:`.command`: the options of a run
 
 from __future__ import annotations
 
-from .base import check_names, load_base, read_spec
+from .base import check_names, load_base, located, read_spec
 from .cluster import ClusterConnectionError, check_cluster_options, client, connect
 from .command import StudyCommand, SweepRunOptions
 from .engine import Interrupt, SweepRun, progress_bar, run_sweep
@@ -72,6 +72,7 @@ __all__ = [
     "connect",
     "grid_design",
     "load_base",
+    "located",
     "parse_parameter",
     "progress_bar",
     "read_spec",

@@ -8,7 +8,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["check_names", "load_base", "read_spec"]
+__all__ = ["check_names", "load_base", "located", "read_spec"]
+
+
+def located(where: str, exc: Exception) -> Exception:
+    """A ``ScenarioError`` whose message starts with ``where`` (a grid point, a sample)
+    once: a scenario parsed with ``where`` as its source already says it."""
+    from planar_sim.scenario import ScenarioError
+
+    msg = str(exc)
+    return ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}")
 
 
 def read_spec(path: str | Path, model: Any, what: str) -> Any:

@@ -65,6 +65,12 @@ _P = kernels.TractionPrm
 _S = kernels.SlipPIPrm
 
 
+#: The options ``estimator_options`` may give: SoilEstimator's keywords but the three the
+#: stack sets itself.
+_ESTIMATOR_OPTIONS = tuple(p for p in inspect.signature(SoilEstimator).parameters
+                           if p not in ("vehicle", "prior", "rate_hz"))
+
+
 class AdaptiveStack(ModelBasedStack):
     """The model-based stack whose contact model follows an online soil estimate.
 
@@ -124,12 +130,11 @@ class AdaptiveStack(ModelBasedStack):
         if "rate_hz" in opts:
             raise ParameterError("estimator_options.rate_hz: the estimator runs at the "
                                  "stack's rate_hz")
-        known = [p for p in inspect.signature(SoilEstimator).parameters
-                 if p not in ("vehicle", "prior", "rate_hz")]
         for key in opts:
-            if key not in known:
+            if key not in _ESTIMATOR_OPTIONS:
                 raise ParameterError(f"AdaptiveStack.estimator_options.{key} = {opts[key]!r} "
-                                     f"is not a SoilEstimator option: expected one of {known}")
+                                     "is not a SoilEstimator option: expected one of "
+                                     f"{list(_ESTIMATOR_OPTIONS)}")
         self.estimator = SoilEstimator(self.vehicle, self.prior, rate_hz=self.rate_hz, **opts)
         est = self.estimator
         self._e_prm, self._e_acc, self._e_ring = est._prm, est._acc, est._ring

@@ -160,17 +160,14 @@ class ModelBasedStack(StackBase):
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
         self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
-        slow_options = low_speed_allocator_options
-        if slow_options is not None and slow_options is not False \
-                and not isinstance(slow_options, dict):
+        slow_options = None if low_speed_allocator_options is False \
+            else low_speed_allocator_options
+        if slow_options is not None and not isinstance(slow_options, dict):
             raise ParameterError(
                 f"ModelBasedStack.low_speed_allocator_options = {slow_options!r}: expected a "
                 "dict of allocator options, or None / False for no low-speed allocator")
         self.low_speed_allocator = (
-            None
-            if slow_options is None or slow_options is False
-            else allocation.get(allocator, v, **slow_options)
-        )
+            None if slow_options is None else allocation.get(allocator, v, **slow_options))
         self.low_speed = check_range("ModelBasedStack", "low_speed", low_speed, gt=0.0,
                                      unit="m/s")
         self.name = f"model-based/{allocator}"

@@ -38,6 +38,7 @@ faster, the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from typing import Any
@@ -90,24 +91,15 @@ def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, An
     """Set up OSQP once on a one-variable QP with ``merged``, so that a misspelt or
     refused setting is a :class:`ParameterError` at construction, not a failure of every
     solve of the run (each of which would fall back to the paper's law)."""
-    probe = osqp.OSQP()
     one = sp.csc_matrix(np.ones((1, 1)))
-    old = sys.stdout
-    sys.stdout = NULL_STREAM  # type: ignore[assignment]  # OSQP prints its refusal
     try:
-        probe.setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **merged)
+        with contextlib.redirect_stdout(NULL_STREAM):  # type: ignore[type-var]  # OSQP prints its refusal
+            osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **merged)
     except (ValueError, TypeError, AssertionError, osqp.OSQPException) as exc:
-        if isinstance(exc, osqp.OSQPException):
-            why = _describe(exc)
-        elif isinstance(exc, TypeError):
-            why = "a value of the wrong type"
-        else:
-            why = str(exc) or f"{type(exc).__name__} on a value"
+        why = "a value of the wrong type" if isinstance(exc, TypeError) else _describe(exc)
         raise ParameterError(
             f"{owner}.osqp_settings = {given!r}: OSQP refuses them ({why}); expected "
             "settings of osqp.OSQP.setup with valid values") from None
-    finally:
-        sys.stdout = old
 
 
 class PredictiveStack(ModelBasedStack):
