@@ -384,11 +384,78 @@ def test_registered() -> None:
         ({"speed_planning": "yes"}, "speed_planning"),
         ({"servo_tau": 0.0}, "servo_tau"),
         ({"stall_guard": -0.1}, "stall_guard"),
+        ({"stall_guard_release": 0.3}, "stall_guard_release"),  # below stall_guard
+        ({"stall_guard_release": math.nan}, "stall_guard_release"),
+        ({"stall_guard": 0.5, "stall_guard_release": 0.45}, "stall_guard_release"),
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:
     with pytest.raises(ParameterError, match=named.replace(".", r"\.")):
         control.get("predictive/qp", **options)
+
+
+@pytest.mark.parametrize(
+    ("release", "expected", "engagements"),
+    [
+        # no hysteresis (the default): the guard follows the speed across 0.4 m/s
+        (None, [1, 0, 1, 0, 0, 0, 0, 1, 0], 3),
+        # released only above 0.45 m/s, engaged again only below 0.4 m/s
+        (0.45, [1, 1, 1, 1, 1, 0, 0, 1, 1], 2),
+    ],
+)
+def test_stall_guard_hysteresis(release: float | None, expected: list[int],
+                                engagements: int) -> None:
+    """The guard engages below ``stall_guard`` and, with ``stall_guard_release``, lets go
+    only above it; while engaged the wheels are asked the paper's law's wrench; the log
+    and the diagnostics say so, and ``reset`` clears the counts."""
+    from qprover.measurement import Measurement
+
+    stack = control.get("predictive/qp", stall_guard_release=release)
+    assert stack.stall_guard_release == (0.4 if release is None else release)
+    speeds = [0.39, 0.41, 0.39, 0.42, 0.44, 0.46, 0.41, 0.39, 0.449]
+    col = stack.LOG_FIELDS.index("mpc_guarded")
+    row = np.zeros(len(stack.LOG_FIELDS))
+    got = []
+    for i, v in enumerate(speeds):
+        m = Measurement(t=0.0, x=0.0, y=0.0, psi=0.0, vx=v, vy=0.0, yaw_rate=0.0,
+                        wheel_speeds=np.full(4, v / 0.1))
+        stack.step(1.0 + i * 1e-3, m)  # the reference moves at 1 m/s by then
+        d = stack.diagnostics
+        got.append(int(d["mpc_guarded"]))
+        stack.log_into(row, 0)
+        assert row[col] == float(d["mpc_guarded"])
+        assert d["mpc_active"]  # a plan exists: only the guard decides
+        acting = (d["F_X"], d["M_psi"]) == (d["law_F_X"], d["law_M_psi"])
+        assert acting == bool(d["mpc_guarded"])
+    assert got == expected
+    assert stack.guard_engagements == engagements
+    assert stack.guard_steps == sum(expected)
+    stack.reset()
+    assert stack.guard_engagements == 0 and stack.guard_steps == 0
+
+
+def test_stall_guard_release_stops_the_chatter_on_the_wong_reece_bend() -> None:
+    """On the Wong-Reece bend the plan slows the rover and the paper's law speeds it up,
+    so without hysteresis the guard switches on and off at 0.4 m/s every few periods;
+    a release at 0.45 m/s engages it far less often (docs/results.md, *The stall guard's
+    chatter*)."""
+    from planar_sim.runner import build_closed_loop
+    from planar_sim.scenario import load_scenario
+
+    counts = {}
+    for release in (None, 0.45):
+        sets = ["duration_s=4.5"]
+        if release is not None:
+            sets.append(f"controller.options.stall_guard_release={release}")
+        loop = build_closed_loop(load_scenario("paper-right-bend-wong-reece", sets),
+                                 "predictive/qp")
+        res = loop.run()
+        c = loop.controller
+        g = res["ctrl_mpc_guarded"]
+        assert c.guard_steps == int(g.sum())
+        assert c.guard_engagements == int(np.count_nonzero(np.diff(np.r_[0.0, g]) > 0))
+        counts[release] = c.guard_engagements
+    assert counts[None] > 5 * max(counts[0.45], 1)
 
 
 def test_low_speed_allocator_is_honoured() -> None:

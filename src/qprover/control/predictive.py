@@ -29,9 +29,11 @@ Options (keywords of :func:`qprover.control.get`; every bad value raises
 ``rate_hz``), ``weights`` (a dict of ``cross_track`` [1/m^2], ``heading`` [1/rad^2],
 ``speed`` [s^2/m^2], ``along_track`` [1/m^2], ``force`` [1/N^2], ``rate`` [1/N^2],
 ``terminal`` [-]), ``stall_guard`` (0.4 m/s: below it, while the reference moves
-faster, the paper's law acts), ``speed_planning`` (False), ``lateral_accel_limit`` (m/s^2, default
-0.9 of the soil's 4 mu_ls F_n / m), ``merge_allocation`` (False), ``formulation``
-(``"condensed"``), ``servo_tau`` (0.005 s), ``osqp_settings`` (a dict merged into
+faster, the paper's law acts), ``stall_guard_release`` (m/s, default ``stall_guard``:
+the speed above which the plan acts again), ``speed_planning`` (False),
+``lateral_accel_limit`` (m/s^2, default 0.9 of the soil's 4 mu_ls F_n / m),
+``merge_allocation`` (False), ``formulation`` (``"condensed"``), ``servo_tau``
+(0.005 s), ``osqp_settings`` (a dict merged into
 :data:`~qprover.predictive.mpc.DEFAULT_OSQP`), plus every option of
 :class:`~qprover.control.model_based.ModelBasedStack`.
 """
@@ -139,7 +141,13 @@ class PredictiveStack(ModelBasedStack):
         instead of the plan (default 0.4 m/s; 0: off), like the model-based stack's
         ``low_speed``: a guard against the stall at low speed in tight bends, where the
         rover cannot pivot (``docs/control.md``). Periods under the guard are counted
-        (:attr:`guard_steps`).
+        (:attr:`guard_steps`), and so are its engagements (:attr:`guard_engagements`).
+    stall_guard_release : float, optional
+        Speed [m/s] above which an engaged guard lets the plan act again, at least
+        ``stall_guard`` (default: ``stall_guard``, no hysteresis). Without hysteresis a
+        rover that the plan slows and the paper's law speeds up rides the guard's speed,
+        and the guard can switch every period (``docs/results.md``, *The stall guard's
+        chatter*).
     iterations : int
         Linearisations per solve (1: LTV-MPC about the shifted plan; more: SQP
         iterations, each about the previous iterate).
@@ -171,6 +179,7 @@ class PredictiveStack(ModelBasedStack):
         servo_tau: float = 0.005,
         iterations: int = 1,
         stall_guard: float = 0.4,
+        stall_guard_release: float | None = None,
         osqp_settings: dict[str, Any] | None = None,
         **options: Any,
     ) -> None:
@@ -248,6 +257,9 @@ class PredictiveStack(ModelBasedStack):
         self.iterations = iterations
         self.stall_guard = check_range(owner, "stall_guard", stall_guard, ge=0.0, le=5.0,
                                        unit="m/s")
+        release = self.stall_guard if stall_guard_release is None else stall_guard_release
+        self.stall_guard_release = check_range(owner, "stall_guard_release", release,
+                                               ge=self.stall_guard, le=5.0, unit="m/s")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
         c = getattr(self.reference, "compiled", None)
         if c is None:
@@ -307,6 +319,7 @@ class PredictiveStack(ModelBasedStack):
         self._count = 0
         self._guarded = False
         self.guard_steps = 0
+        self.guard_engagements = 0
         self.mpc_fallback_count = 0
         self.mpc_solves = 0
         self._mpc_status = ""
@@ -472,7 +485,14 @@ class PredictiveStack(ModelBasedStack):
         self._count += 1
 
         guard = self.stall_guard
-        self._guarded = guard > 0.0 and abs(m.vx) < guard < tr.v_ref
+        if guard > 0.0 and guard < tr.v_ref:
+            # hysteresis: engage below stall_guard, let go only above stall_guard_release
+            below = abs(m.vx) < (self.stall_guard_release if self._guarded else guard)
+            if below and not self._guarded:
+                self.guard_engagements += 1
+            self._guarded = below
+        else:
+            self._guarded = False
         if self._guarded:
             self.guard_steps += 1
         law = (F_X, M)
@@ -513,7 +533,7 @@ class PredictiveStack(ModelBasedStack):
 
     LOG_FIELDS: tuple[str, ...] = (
         *ModelBasedStack.LOG_FIELDS, "mpc_active", "mpc_fallback_count", "mpc_iter",
-        "mpc_time_s", "law_F_X", "law_M_psi",
+        "mpc_time_s", "law_F_X", "law_M_psi", "mpc_guarded",
     )
 
     def log_into(self, row: NDArray[np.float64], start: int) -> None:
@@ -527,6 +547,7 @@ class PredictiveStack(ModelBasedStack):
         row[j + 2] = float(self._mpc_iter)
         row[j + 3] = self._mpc_time
         row[j + 4], row[j + 5] = self._law
+        row[j + 6] = float(self._guarded)
 
     @property
     def diagnostics(self) -> dict[str, Any]:
@@ -537,5 +558,6 @@ class PredictiveStack(ModelBasedStack):
         d.update(mpc_active=self._use_plan, mpc_fallback_count=self.mpc_fallback_count,
                  mpc_status=self._mpc_status, mpc_iter=self._mpc_iter,
                  mpc_time_s=self._mpc_time, mpc_solves=self.mpc_solves,
-                 mpc_guarded=self._guarded, mpc_guard_steps=self.guard_steps)
+                 mpc_guarded=self._guarded, mpc_guard_steps=self.guard_steps,
+                 mpc_guard_engagements=self.guard_engagements)
         return d
