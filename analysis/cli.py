@@ -308,6 +308,8 @@ _ARGV_STUDIES = {
                              "against Table I in closed loop."),
     "predictive-spread": ("predictive_spread", "cli", "How far each stack's metrics move "
                           "when the start moves sideways by 1e-12 or 1e-9 m."),
+    "stall-guard": ("stall_guard", "cli", "The predictive stacks' stall guard: how often "
+                    "it switches, per release speed, and the plan at its bounds."),
 }
 
 

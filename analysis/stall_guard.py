@@ -1,0 +1,298 @@
+"""The predictive stacks' stall guard: how often it switches, and the plan at its bounds.
+
+A predictive stack hands over to the paper's law while the rover runs below
+``stall_guard`` and its reference moves faster. Without hysteresis, a rover that the plan
+slows and the paper's law speeds up rides the guard's speed, and the guard can switch
+every period. ``stall_guard_release`` lets an engaged guard go only above that speed.
+For each (scenario, stack, release) the study runs the closed loop once, and reads from
+its log:
+
+* the periods under the guard and its engagements (``ctrl_mpc_guarded``), and the time
+  of its first engagement [s];
+* the rms change of the four motor torques from one period to the next [N m]: the
+  chatter;
+* the rms change of the plan's ``F_X`` [N] and ``M_psi`` [N m] from one solve to the
+  next, over pairs of solves at which the plan acted (no guard, no fallback);
+* the share of the periods in which the plan acts where a wheel's pull is within
+  :data:`NEAR_BOUND` of its bound, and, at the upper and at the lower bound, the pull
+  the wheels delivered as a share of the pull asked (``force_x / ctrl_DP``, over
+  wheel-periods with ``|DP| > 1 N``);
+* the run's tracking metrics; with ``--spread``, the worst tolerance share of nudged
+  starts (:func:`analysis.predictive_spread.nudge_spread`).
+
+Prints a table and writes ``guard.json`` (atomically)::
+
+    .venv/bin/python -m analysis.stall_guard --out results/stall-guard
+    qprover analyze stall-guard --release 0.45 --spread
+
+``docs/results.md`` (*The stall guard's chatter*) gives the measured table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planar_sim.runner import build_closed_loop, write_text_atomic
+from planar_sim.scenario import load_scenario
+from qprover.control.predictive import PredictiveStack
+from qprover.errors import ParameterError, QproverError
+
+__all__ = [
+    "DEFAULT_RELEASES",
+    "DEFAULT_SCENARIOS",
+    "DEFAULT_STACKS",
+    "NEAR_BOUND",
+    "GuardRow",
+    "cli",
+    "guard_metrics",
+    "guard_row",
+]
+
+#: Release speeds [m/s] of the default study; None: the stack's default (no hysteresis).
+DEFAULT_RELEASES: tuple[float | None, ...] = (None, 0.45, 0.6)
+DEFAULT_SCENARIOS = ("paper-right-bend-wong-reece",)
+DEFAULT_STACKS = ("predictive/qp", "predictive/pinv")
+#: A pull within this share of its bound's size counts as at the bound [-].
+NEAR_BOUND = 0.05
+#: Smallest |asked pull| [N] over which the delivered share is averaged.
+_MIN_PULL = 1.0
+
+_WHEELS = (1, 2, 3, 4)
+
+
+def _wheels(log: Mapping[str, NDArray[np.float64]], name: str) -> NDArray[np.float64]:
+    return np.column_stack([np.asarray(log[f"{name}_{i}"], dtype=float) for i in _WHEELS])
+
+
+def _rms(x: NDArray[np.float64]) -> float | None:
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else None
+
+
+def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[str, Any]:
+    """The guard's and the plan's figures from one predictive run's log.
+
+    Parameters
+    ----------
+    log : mapping of str to ndarray
+        The log's columns: ``t``, ``ctrl_mpc_guarded``, ``ctrl_mpc_active``,
+        ``ctrl_F_X``, ``ctrl_M_psi``, ``torque_i``, ``ctrl_DP_i``, ``ctrl_lower_i``,
+        ``ctrl_upper_i``, ``force_x_i`` (i = 1..4), one row per control period.
+    every : int
+        Control periods per MPC solve (a solve at rows 0, every, 2 every, ...).
+
+    Returns
+    -------
+    dict
+        ``guarded_periods``, ``engagements``, ``first_engaged_s`` (None: never),
+        ``torque_change_rms_Nm``, ``plan_F_X_change_rms_N``,
+        ``plan_M_psi_change_rms_Nm`` (None: no two consecutive solves with the plan
+        acting), ``near_bound_share`` (None: the plan never acts), and
+        ``delivered_share_at_upper`` and ``_at_lower`` (None: no pull of more than 1 N
+        at that bound).
+
+    Raises
+    ------
+    ParameterError
+        When ``every`` is not a positive int, or a column is missing.
+    """
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ParameterError(f"every = {every!r}: expected an int >= 1 (control periods "
+                             "per MPC solve)")
+    try:
+        t = np.asarray(log["t"], dtype=float)
+        guarded = np.asarray(log["ctrl_mpc_guarded"], dtype=float) > 0.0
+        active = np.asarray(log["ctrl_mpc_active"], dtype=float) > 0.0
+        F = np.asarray(log["ctrl_F_X"], dtype=float)
+        M = np.asarray(log["ctrl_M_psi"], dtype=float)
+        torque, dp = _wheels(log, "torque"), _wheels(log, "ctrl_DP")
+        lo, up, fx = _wheels(log, "ctrl_lower"), _wheels(log, "ctrl_upper"), _wheels(log, "force_x")
+    except KeyError as exc:
+        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a predictive "
+                             "stack's log") from None
+    starts = np.flatnonzero(np.diff(np.r_[False, guarded].astype(int)) > 0)
+    plan = active & ~guarded
+    solves = np.arange(0, t.size, every)
+    pair = solves[:-1][plan[solves[:-1]] & plan[solves[1:]]]
+    at_up = plan[:, None] & (up - dp < NEAR_BOUND * np.abs(up))
+    at_lo = plan[:, None] & (dp - lo < NEAR_BOUND * np.abs(lo))
+    near = at_up | at_lo
+    return {
+        "guarded_periods": int(guarded.sum()),
+        "engagements": int(starts.size),
+        "first_engaged_s": float(t[starts[0]]) if starts.size else None,
+        "torque_change_rms_Nm": _rms(np.diff(torque, axis=0)),
+        "plan_F_X_change_rms_N": _rms(F[pair + every] - F[pair]),
+        "plan_M_psi_change_rms_Nm": _rms(M[pair + every] - M[pair]),
+        "near_bound_share": float(near[plan].any(axis=1).mean()) if plan.any() else None,
+        "delivered_share_at_upper": _delivered(fx, dp, at_up),
+        "delivered_share_at_lower": _delivered(fx, dp, at_lo),
+    }
+
+
+def _delivered(fx: NDArray[np.float64], dp: NDArray[np.float64],
+               at: NDArray[np.bool_]) -> float | None:
+    """Mean delivered / asked pull over the wheel-periods ``at`` with ``|DP| > 1 N``."""
+    asked = at & (np.abs(dp) > _MIN_PULL)
+    return float(np.mean(fx[asked] / dp[asked])) if asked.any() else None
+
+
+@dataclass(frozen=True)
+class GuardRow:
+    """One (scenario, stack, release) run.
+
+    Attributes
+    ----------
+    scenario, stack : str
+        The case.
+    release_mps : float or None
+        ``stall_guard_release`` [m/s] (None: the stack's default).
+    guard : dict
+        :func:`guard_metrics` of the run.
+    metrics : dict
+        The run's :class:`~qprover.metrics.RunMetrics` (``to_dict``).
+    worst_shares : list of float
+        With ``spread``, the worst tolerance share per nudge [-]; else empty.
+    """
+
+    scenario: str
+    stack: str
+    release_mps: float | None
+    guard: dict[str, Any]
+    metrics: dict[str, Any]
+    worst_shares: list[float]
+
+
+def _overrides(release: float | None, overrides: Sequence[str]) -> list[str]:
+    if any(o.strip().startswith("controller.options.stall_guard_release")
+           for o in overrides):
+        raise ParameterError("overrides: stall_guard_release is the study's --release; "
+                             "leave it out")
+    if release is None:
+        return list(overrides)
+    if not (isinstance(release, (int, float)) and math.isfinite(release)):
+        raise ParameterError(f"release = {release!r}: expected a finite speed [m/s]")
+    return [*overrides, f"controller.options.stall_guard_release={float(release)!r}"]
+
+
+def guard_row(
+    scenario: str, stack: str, release: float | None = None,
+    overrides: Sequence[str] = (), spread: bool = False,
+) -> GuardRow:
+    """Run ``stack`` on ``scenario`` with ``stall_guard_release = release``.
+
+    Parameters
+    ----------
+    scenario : str
+        A built-in scenario or a TOML path.
+    stack : str
+        A predictive stack (``predictive/<allocator>``).
+    release : float, optional
+        ``stall_guard_release`` [m/s]; None: the stack's default.
+    overrides : sequence of str
+        ``--set`` overrides applied to the run (not ``stall_guard_release``).
+    spread : bool
+        Also run nudged starts and give their worst tolerance shares.
+
+    Raises
+    ------
+    ParameterError
+        When the stack is not predictive, the release is not finite, or the overrides
+        set ``stall_guard_release``.
+    ScenarioError
+        When the scenario, an override or the release is refused by the scenario or the
+        stack (a release below ``stall_guard``, say).
+    """
+    sets = _overrides(release, overrides)
+    loop = build_closed_loop(load_scenario(scenario, sets), stack)
+    c = loop.controller
+    if not isinstance(c, PredictiveStack):
+        raise ParameterError(f"stack = {stack!r}: expected a predictive stack "
+                             "(predictive/<allocator>)")
+    res = loop.run()
+    every = round(c.rate_hz / c.mpc_rate_hz)
+    log = {k: res[k] for k in res.columns}
+    shares: list[float] = []
+    if spread:
+        from .predictive_spread import nudge_spread
+
+        shares = [r.worst_fraction for r in nudge_spread(scenario, stack, overrides=sets)]
+    return GuardRow(scenario=scenario, stack=stack, release_mps=release,
+                    guard=guard_metrics(log, every), metrics=res.metrics.to_dict(),
+                    worst_shares=shares)
+
+
+def _fmt(v: Any, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def format_table(rows: Sequence[GuardRow]) -> str:
+    """The rows as a text table."""
+    head = (f"{'scenario':<28} {'stack':<16} {'release':>7} {'guarded':>7} {'engaged':>7} "
+            f"{'dT rms':>6} {'dF plan':>7} {'at bound':>8} {'up/lo':>9} {'rms m':>6} "
+            f"{'max m':>6} {'final m':>7} shares")
+    lines = [head]
+    for r in rows:
+        g, m = r.guard, r.metrics
+        lines.append(
+            f"{r.scenario:<28} {r.stack:<16} {_fmt(r.release_mps, '.2f'):>7} "
+            f"{g['guarded_periods']:>7d} {g['engagements']:>7d} "
+            f"{_fmt(g['torque_change_rms_Nm'], '.2f'):>6} "
+            f"{_fmt(g['plan_F_X_change_rms_N'], '.1f'):>7} "
+            f"{_fmt(g['near_bound_share'], '.3f'):>8} "
+            f"{_fmt(g['delivered_share_at_upper'], '.2f'):>4}/"
+            f"{_fmt(g['delivered_share_at_lower'], '.2f'):<4} "
+            f"{m['rms_cross_track_m']:>6.3f} {m['max_cross_track_m']:>6.3f} "
+            f"{m['final_position_error_m']:>7.2f} "
+            + ", ".join(f"{s:.2f}" for s in r.worst_shares))
+    return "\n".join(lines)
+
+
+def _release(text: str) -> float | None:
+    return None if text.strip().lower() in ("none", "default") else float(text)
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The study's command line (``--scenario``, ``--stack``, ``--release``, ``--spread``,
+    ``--set``, ``--out``)."""
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", action="append", help="a scenario (repeatable; "
+                    f"default: {', '.join(DEFAULT_SCENARIOS)})")
+    ap.add_argument("--stack", action="append",
+                    help=f"a predictive stack (repeatable; default: {', '.join(DEFAULT_STACKS)})")
+    ap.add_argument("--release", action="append", type=_release,
+                    help="a stall_guard_release [m/s], or 'none' for the stack's default "
+                         "(repeatable; default: none, 0.45, 0.6)")
+    ap.add_argument("--spread", action="store_true",
+                    help="also run nudged starts (1e-12, 1e-9 m) and give the worst shares")
+    ap.add_argument("--set", action="append", default=[], dest="overrides",
+                    help="a scenario override applied to every run (repeatable)")
+    ap.add_argument("--out", type=Path, default=Path("results/stall-guard"))
+    args = ap.parse_args(argv)
+    try:
+        rows = [guard_row(sc, st, rel, args.overrides, args.spread)
+                for sc in args.scenario or DEFAULT_SCENARIOS
+                for st in args.stack or DEFAULT_STACKS
+                for rel in (args.release or DEFAULT_RELEASES)]
+    except QproverError as exc:  # a bad scenario, stack, release or override
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(rows))
+    path = write_text_atomic(args.out / "guard.json", json.dumps(
+        {"near_bound": NEAR_BOUND, "rows": [asdict(r) for r in rows]}, indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())
