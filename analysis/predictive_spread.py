@@ -24,22 +24,20 @@ Prints a table and writes ``spread.json`` (atomically)::
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planar_sim.regression import TOLERANCES, stored_metrics, tolerance
-from planar_sim.runner import run_scenario, write_text_atomic
+from planar_sim.runner import run_scenario
 from planar_sim.scenario import load_scenario
 from qprover.errors import ParameterError, QproverError
+
+from .study_cli import case_parser, refused, report
 
 __all__ = [
     "DEFAULT_NUDGES",
@@ -241,30 +239,16 @@ def format_table(study: SpreadStudy) -> str:
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--scenario``, ``--stack``, ``--nudge``, ``--set``,
     ``--out``)."""
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", action="append", help="a scenario (repeatable; "
-                    f"default: {', '.join(DEFAULT_SCENARIOS)})")
-    ap.add_argument("--stack", action="append",
-                    help=f"a stack (repeatable; default: {', '.join(DEFAULT_STACKS)})")
+    ap = case_parser(__doc__, DEFAULT_SCENARIOS, DEFAULT_STACKS, "results/predictive-spread")
     ap.add_argument("--nudge", action="append", type=float,
                     help="a sideways move of the start [m] (repeatable; default: 1e-12, 1e-9)")
-    ap.add_argument("--set", action="append", default=[], dest="overrides",
-                    help="a scenario override applied to every run (repeatable)")
-    ap.add_argument("--out", type=Path, default=Path("results/predictive-spread"))
     args = ap.parse_args(argv)
     try:
         study = spread_study(args.scenario or DEFAULT_SCENARIOS, args.stack or DEFAULT_STACKS,
                              args.nudge or DEFAULT_NUDGES, args.overrides)
     except QproverError as exc:  # a bad scenario, stack, nudge or override
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(format_table(study))
-    path = write_text_atomic(args.out / "spread.json",
-                             json.dumps(study.to_dict(), indent=2) + "\n")
-    print(f"wrote {path}")
-    return 0
-
+        return refused(exc)
+    return report(format_table(study), args.out / "spread.json", study.to_dict())
 
 if __name__ == "__main__":
     raise SystemExit(cli())

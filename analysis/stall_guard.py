@@ -30,22 +30,20 @@ Prints a table and writes ``guard.json`` (atomically)::
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planar_sim.runner import build_closed_loop, write_text_atomic
+from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError, QproverError
+
+from .study_cli import case_parser, refused, report
 
 __all__ = [
     "DEFAULT_RELEASES",
@@ -264,20 +262,13 @@ def _release(text: str) -> float | None:
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--scenario``, ``--stack``, ``--release``, ``--spread``,
     ``--set``, ``--out``)."""
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", action="append", help="a scenario (repeatable; "
-                    f"default: {', '.join(DEFAULT_SCENARIOS)})")
-    ap.add_argument("--stack", action="append",
-                    help=f"a predictive stack (repeatable; default: {', '.join(DEFAULT_STACKS)})")
+    ap = case_parser(__doc__, DEFAULT_SCENARIOS, DEFAULT_STACKS, "results/stall-guard",
+                     stack_kind="a predictive stack")
     ap.add_argument("--release", action="append", type=_release,
                     help="a stall_guard_release [m/s], or 'none' for the stack's default "
                          "(repeatable; default: none, 0.45, 0.6)")
     ap.add_argument("--spread", action="store_true",
                     help="also run nudged starts (1e-12, 1e-9 m) and give the worst shares")
-    ap.add_argument("--set", action="append", default=[], dest="overrides",
-                    help="a scenario override applied to every run (repeatable)")
-    ap.add_argument("--out", type=Path, default=Path("results/stall-guard"))
     args = ap.parse_args(argv)
     try:
         rows = [guard_row(sc, st, rel, args.overrides, args.spread)
@@ -285,14 +276,9 @@ def cli(argv: list[str] | None = None) -> int:
                 for st in args.stack or DEFAULT_STACKS
                 for rel in (args.release or DEFAULT_RELEASES)]
     except QproverError as exc:  # a bad scenario, stack, release or override
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(format_table(rows))
-    path = write_text_atomic(args.out / "guard.json", json.dumps(
-        {"near_bound": NEAR_BOUND, "rows": [asdict(r) for r in rows]}, indent=2) + "\n")
-    print(f"wrote {path}")
-    return 0
-
+        return refused(exc)
+    return report(format_table(rows), args.out / "guard.json",
+                  {"near_bound": NEAR_BOUND, "rows": [asdict(r) for r in rows]})
 
 if __name__ == "__main__":
     raise SystemExit(cli())
