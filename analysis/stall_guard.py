@@ -3,14 +3,18 @@
 A predictive stack hands over to the paper's law while the rover runs below
 ``stall_guard`` and its reference moves faster. Without hysteresis, a rover that the plan
 slows and the paper's law speeds up rides the guard's speed, and the guard can switch
-every period. ``stall_guard_release`` lets an engaged guard go only above that speed.
+every period. ``stall_guard_release`` lets an engaged guard go only above that speed
+(by default 0.05 m/s above ``stall_guard``; equal to it, no hysteresis).
 For each (scenario, stack, release) the study runs the closed loop once, and reads from
 its log:
 
 * the periods under the guard and its engagements (``ctrl_mpc_guarded``), and the time
   of its first engagement [s];
 * the rms change of the four motor torques from one period to the next [N m]: the
-  chatter;
+  chatter (:func:`torque_change_rms`);
+* the periods under the stall recovery's low-speed allocator and how often it is
+  switched in (:func:`low_speed_metrics`; any model-based stack with
+  ``low_speed_allocator_options``);
 * the rms change of the plan's ``F_X`` [N] and ``M_psi`` [N m] from one solve to the
   next, over pairs of solves at which the plan acted (no guard, no fallback);
 * the share of the periods in which the plan acts where a wheel's pull is within
@@ -23,7 +27,7 @@ its log:
 Prints a table and writes ``guard.json`` (atomically)::
 
     .venv/bin/python -m analysis.stall_guard --out results/stall-guard
-    qprover analyze stall-guard --release 0.45 --spread
+    qprover analyze stall-guard --release 0.4 --release 0.45 --spread
 
 ``docs/results.md`` (*The stall guard's chatter*) gives the measured table.
 """
@@ -40,6 +44,7 @@ from numpy.typing import NDArray
 
 from planar_sim.runner import build_closed_loop
 from planar_sim.scenario import load_scenario
+from qprover.control.model_based import ModelBasedStack
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError, QproverError
 
@@ -54,10 +59,13 @@ __all__ = [
     "cli",
     "guard_metrics",
     "guard_row",
+    "low_speed_metrics",
+    "torque_change_rms",
 ]
 
-#: Release speeds [m/s] of the default study; None: the stack's default (no hysteresis).
-DEFAULT_RELEASES: tuple[float | None, ...] = (None, 0.45, 0.6)
+#: Release speeds [m/s] of the default study: 0.4 (the guard's speed: no hysteresis),
+#: None (the stack's default, 0.45 m/s) and 0.6.
+DEFAULT_RELEASES: tuple[float | None, ...] = (0.4, None, 0.6)
 DEFAULT_SCENARIOS = ("paper-right-bend-wong-reece",)
 DEFAULT_STACKS = ("predictive/qp", "predictive/pinv")
 #: A pull within this share of its bound's size counts as at the bound [-].
@@ -83,8 +91,8 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
     ----------
     log : mapping of str to ndarray
         The log's columns: ``t``, ``ctrl_mpc_guarded``, ``ctrl_mpc_active``,
-        ``ctrl_F_X``, ``ctrl_M_psi``, ``torque_i``, ``ctrl_DP_i``, ``ctrl_lower_i``,
-        ``ctrl_upper_i``, ``force_x_i`` (i = 1..4), one row per control period.
+        ``ctrl_F_X``, ``ctrl_M_psi``, ``ctrl_DP_i``, ``ctrl_lower_i``, ``ctrl_upper_i``,
+        ``force_x_i`` (i = 1..4), one row per control period.
     every : int
         Control periods per MPC solve (a solve at rows 0, every, 2 every, ...).
 
@@ -92,7 +100,7 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
     -------
     dict
         ``guarded_periods``, ``engagements``, ``first_engaged_s`` (None: never),
-        ``torque_change_rms_Nm``, ``plan_F_X_change_rms_N``,
+        ``plan_F_X_change_rms_N``,
         ``plan_M_psi_change_rms_Nm`` (None: no two consecutive solves with the plan
         acting), ``near_bound_share`` (None: the plan never acts), and
         ``delivered_share_at_upper`` and ``_at_lower`` (None: no pull of more than 1 N
@@ -112,7 +120,7 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
         active = np.asarray(log["ctrl_mpc_active"], dtype=float) > 0.0
         F = np.asarray(log["ctrl_F_X"], dtype=float)
         M = np.asarray(log["ctrl_M_psi"], dtype=float)
-        torque, dp = _wheels(log, "torque"), _wheels(log, "ctrl_DP")
+        dp = _wheels(log, "ctrl_DP")
         lo, up, fx = _wheels(log, "ctrl_lower"), _wheels(log, "ctrl_upper"), _wheels(log, "force_x")
     except KeyError as exc:
         raise ParameterError(f"log: no column {exc.args[0]!r}: expected a predictive "
@@ -128,7 +136,6 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
         "guarded_periods": int(guarded.sum()),
         "engagements": int(starts.size),
         "first_engaged_s": float(t[starts[0]]) if starts.size else None,
-        "torque_change_rms_Nm": _rms(np.diff(torque, axis=0)),
         "plan_F_X_change_rms_N": _rms(F[pair + every] - F[pair]),
         "plan_M_psi_change_rms_Nm": _rms(M[pair + every] - M[pair]),
         "near_bound_share": float(near[plan].any(axis=1).mean()) if plan.any() else None,
@@ -144,6 +151,62 @@ def _delivered(fx: NDArray[np.float64], dp: NDArray[np.float64],
     return float(np.mean(fx[asked] / dp[asked])) if asked.any() else None
 
 
+def torque_change_rms(log: Mapping[str, NDArray[np.float64]]) -> float | None:
+    """The rms change of the four motor torques from one period to the next [N m]
+    (None: fewer than two periods).
+
+    Raises
+    ------
+    ParameterError
+        When a ``torque_i`` column is missing.
+    """
+    try:
+        torque = _wheels(log, "torque")
+    except KeyError as exc:
+        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a stack's log") \
+            from None
+    return _rms(np.diff(torque, axis=0))
+
+
+def low_speed_metrics(log: Mapping[str, NDArray[np.float64]],
+                      low_speed: float | None) -> dict[str, Any]:
+    """How often a stack's stall recovery switches its allocator, from its log.
+
+    The recovery (``low_speed_allocator_options``) applies in the periods with
+    ``|meas_vx| < low_speed < ctrl_v_ref`` (:class:`~qprover.control.model_based.
+    ModelBasedStack`).
+
+    Parameters
+    ----------
+    log : mapping of str to ndarray
+        The log's columns ``meas_vx`` and ``ctrl_v_ref``.
+    low_speed : float or None
+        The stack's ``low_speed`` [m/s]; None: it has no low-speed allocator.
+
+    Returns
+    -------
+    dict
+        ``low_speed_periods`` and ``low_speed_switches`` (the periods that enter the
+        recovery); both 0 without a low-speed allocator.
+
+    Raises
+    ------
+    ParameterError
+        When a column is missing.
+    """
+    try:
+        vx = np.abs(np.asarray(log["meas_vx"], dtype=float))
+        v_ref = np.asarray(log["ctrl_v_ref"], dtype=float)
+    except KeyError as exc:
+        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a stack's log") \
+            from None
+    if low_speed is None:
+        return {"low_speed_periods": 0, "low_speed_switches": 0}
+    slow = (vx < low_speed) & (low_speed < v_ref)
+    return {"low_speed_periods": int(slow.sum()),
+            "low_speed_switches": int(np.count_nonzero(np.diff(np.r_[0, slow.astype(int)]) > 0))}
+
+
 @dataclass(frozen=True)
 class GuardRow:
     """One (scenario, stack, release) run.
@@ -154,8 +217,13 @@ class GuardRow:
         The case.
     release_mps : float or None
         ``stall_guard_release`` [m/s] (None: the stack's default).
-    guard : dict
-        :func:`guard_metrics` of the run.
+    guard : dict or None
+        :func:`guard_metrics` of the run (None: not a predictive stack).
+    low_speed : dict
+        :func:`low_speed_metrics` of the run, and the stack's ``low_speed`` [m/s]
+        (``low_speed_mps``, None without a low-speed allocator).
+    torque_change_rms_Nm : float or None
+        :func:`torque_change_rms` of the run [N m].
     metrics : dict
         The run's :class:`~qprover.metrics.RunMetrics` (``to_dict``).
     worst_shares : list of float
@@ -165,7 +233,9 @@ class GuardRow:
     scenario: str
     stack: str
     release_mps: float | None
-    guard: dict[str, Any]
+    guard: dict[str, Any] | None
+    low_speed: dict[str, Any]
+    torque_change_rms_Nm: float | None
     metrics: dict[str, Any]
     worst_shares: list[float]
 
@@ -193,7 +263,8 @@ def guard_row(
     scenario : str
         A built-in scenario or a TOML path.
     stack : str
-        A predictive stack (``predictive/<allocator>``).
+        A predictive stack (``predictive/<allocator>``), or a model-based or adaptive
+        one (then only its stall recovery's figures; no ``release``).
     release : float, optional
         ``stall_guard_release`` [m/s]; None: the stack's default.
     overrides : sequence of str
@@ -204,29 +275,36 @@ def guard_row(
     Raises
     ------
     ParameterError
-        When the stack is not predictive, the release is not finite, or the overrides
-        set ``stall_guard_release``.
+        When the stack has no stall guard and a release is given (or is not a
+        model-based stack at all), the release is not finite, or the overrides set
+        ``stall_guard_release``.
     ScenarioError
         When the scenario, an override or the release is refused by the scenario or the
         stack (a release below ``stall_guard``, say).
     """
+    if release is not None and not stack.startswith("predictive/"):
+        raise ParameterError(f"release = {release!r}: stack {stack!r} has no stall guard "
+                             "(a predictive stack has)")
     sets = _overrides(release, overrides)
     loop = build_closed_loop(load_scenario(scenario, sets), stack)
     c = loop.controller
-    if not isinstance(c, PredictiveStack):
-        raise ParameterError(f"stack = {stack!r}: expected a predictive stack "
-                             "(predictive/<allocator>)")
+    if not isinstance(c, ModelBasedStack):
+        raise ParameterError(f"stack = {stack!r}: expected a model-based, adaptive or "
+                             "predictive stack")
     res = loop.run()
-    every = round(c.rate_hz / c.mpc_rate_hz)
     log = {k: res[k] for k in res.columns}
+    low = c.low_speed if c.low_speed_allocator is not None else None
+    guard = guard_metrics(log, round(c.rate_hz / c.mpc_rate_hz)) if isinstance(
+        c, PredictiveStack) else None
     shares: list[float] = []
     if spread:
         from .predictive_spread import nudge_spread
 
         shares = [r.worst_fraction for r in nudge_spread(scenario, stack, overrides=sets)]
-    return GuardRow(scenario=scenario, stack=stack, release_mps=release,
-                    guard=guard_metrics(log, every), metrics=res.metrics.to_dict(),
-                    worst_shares=shares)
+    return GuardRow(scenario=scenario, stack=stack, release_mps=release, guard=guard,
+                    low_speed={"low_speed_mps": low, **low_speed_metrics(log, low)},
+                    torque_change_rms_Nm=torque_change_rms(log),
+                    metrics=res.metrics.to_dict(), worst_shares=shares)
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -234,24 +312,25 @@ def _fmt(v: Any, spec: str) -> str:
 
 
 def format_table(rows: Sequence[GuardRow]) -> str:
-    """The rows as a text table."""
+    """The rows as a text table ("-": not measured, or no such stack part)."""
     head = (f"{'scenario':<28} {'stack':<16} {'release':>7} {'guarded':>7} {'engaged':>7} "
-            f"{'dT rms':>6} {'dF plan':>7} {'at bound':>8} {'up/lo':>9} {'rms m':>6} "
-            f"{'max m':>6} {'final m':>7} shares")
+            f"{'slow':>5} {'slow on':>7} {'dT rms':>6} {'dF plan':>7} {'at bound':>8} "
+            f"{'up/lo':>9} {'rms m':>6} {'max m':>6} {'final m':>7} shares")
     lines = [head]
     for r in rows:
-        g, m = r.guard, r.metrics
+        g, m, low = r.guard or {}, r.metrics, r.low_speed
         lines.append(
             f"{r.scenario:<28} {r.stack:<16} {_fmt(r.release_mps, '.2f'):>7} "
-            f"{g['guarded_periods']:>7d} {g['engagements']:>7d} "
-            f"{_fmt(g['torque_change_rms_Nm'], '.2f'):>6} "
-            f"{_fmt(g['plan_F_X_change_rms_N'], '.1f'):>7} "
-            f"{_fmt(g['near_bound_share'], '.3f'):>8} "
-            f"{_fmt(g['delivered_share_at_upper'], '.2f'):>4}/"
-            f"{_fmt(g['delivered_share_at_lower'], '.2f'):<4} "
+            f"{_fmt(g.get('guarded_periods'), 'd'):>7} {_fmt(g.get('engagements'), 'd'):>7} "
+            f"{low['low_speed_periods']:>5d} {low['low_speed_switches']:>7d} "
+            f"{_fmt(r.torque_change_rms_Nm, '.2f'):>6} "
+            f"{_fmt(g.get('plan_F_X_change_rms_N'), '.1f'):>7} "
+            f"{_fmt(g.get('near_bound_share'), '.3f'):>8} "
+            f"{_fmt(g.get('delivered_share_at_upper'), '.2f'):>4}/"
+            f"{_fmt(g.get('delivered_share_at_lower'), '.2f'):<4} "
             f"{m['rms_cross_track_m']:>6.3f} {m['max_cross_track_m']:>6.3f} "
             f"{m['final_position_error_m']:>7.2f} "
-            + ", ".join(f"{s:.2f}" for s in r.worst_shares))
+            + ", ".join(f"{x:.2f}" for x in r.worst_shares))
     return "\n".join(lines)
 
 
@@ -263,10 +342,10 @@ def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--scenario``, ``--stack``, ``--release``, ``--spread``,
     ``--set``, ``--out``)."""
     ap = case_parser(__doc__, DEFAULT_SCENARIOS, DEFAULT_STACKS, "results/stall-guard",
-                     stack_kind="a predictive stack")
+                     stack_kind="a stack (a predictive one: its guard too, per release)")
     ap.add_argument("--release", action="append", type=_release,
                     help="a stall_guard_release [m/s], or 'none' for the stack's default "
-                         "(repeatable; default: none, 0.45, 0.6)")
+                         "(repeatable; default: 0.4, none, 0.6)")
     ap.add_argument("--spread", action="store_true",
                     help="also run nudged starts (1e-12, 1e-9 m) and give the worst shares")
     args = ap.parse_args(argv)
@@ -274,7 +353,8 @@ def cli(argv: list[str] | None = None) -> int:
         rows = [guard_row(sc, st, rel, args.overrides, args.spread)
                 for sc in args.scenario or DEFAULT_SCENARIOS
                 for st in args.stack or DEFAULT_STACKS
-                for rel in (args.release or DEFAULT_RELEASES)]
+                for rel in ((args.release or DEFAULT_RELEASES)
+                            if st.startswith("predictive/") else (None,))]
     except QproverError as exc:  # a bad scenario, stack, release or override
         return refused(exc)
     return report(format_table(rows), args.out / "guard.json",

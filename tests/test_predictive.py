@@ -397,10 +397,12 @@ def test_bad_options_name_the_option(options: dict, named: str) -> None:
 @pytest.mark.parametrize(
     ("release", "expected", "engagements"),
     [
-        # no hysteresis (the default): the guard follows the speed across 0.4 m/s
-        (None, [1, 0, 1, 0, 0, 0, 0, 1, 0], 3),
-        # released only above 0.45 m/s, engaged again only below 0.4 m/s
+        # no hysteresis (release = stall_guard): the guard follows the speed across 0.4
+        (0.4, [1, 0, 1, 0, 0, 0, 0, 1, 0], 3),
+        # the default: released only above 0.45 m/s, engaged again only below 0.4 m/s
+        (None, [1, 1, 1, 1, 1, 0, 0, 1, 1], 2),
         (0.45, [1, 1, 1, 1, 1, 0, 0, 1, 1], 2),
+        (0.6, [1, 1, 1, 1, 1, 1, 1, 1, 1], 1),
     ],
 )
 def test_stall_guard_hysteresis(release: float | None, expected: list[int],
@@ -410,8 +412,9 @@ def test_stall_guard_hysteresis(release: float | None, expected: list[int],
     and the diagnostics say so, and ``reset`` clears the counts."""
     from qprover.measurement import Measurement
 
-    stack = control.get("predictive/qp", stall_guard_release=release)
-    assert stack.stall_guard_release == (0.4 if release is None else release)
+    stack = control.get("predictive/qp", **({} if release is None else
+                                            {"stall_guard_release": release}))
+    assert stack.stall_guard_release == pytest.approx(0.45 if release is None else release)
     speeds = [0.39, 0.41, 0.39, 0.42, 0.44, 0.46, 0.41, 0.39, 0.449]
     col = stack.LOG_FIELDS.index("mpc_guarded")
     row = np.zeros(len(stack.LOG_FIELDS))
@@ -434,16 +437,26 @@ def test_stall_guard_hysteresis(release: float | None, expected: list[int],
     assert stack.guard_engagements == 0 and stack.guard_steps == 0
 
 
+def test_the_default_release_follows_the_guard() -> None:
+    """The default release is the guard's speed plus STALL_GUARD_BAND (0.05 m/s)."""
+    from qprover.control.predictive import STALL_GUARD_BAND
+
+    assert STALL_GUARD_BAND == 0.05
+    assert control.get("predictive/qp", stall_guard=0.6).stall_guard_release == \
+        pytest.approx(0.65)
+    assert control.get("predictive/qp").stall_guard_release == pytest.approx(0.45)
+
+
 def test_stall_guard_release_stops_the_chatter_on_the_wong_reece_bend() -> None:
     """On the Wong-Reece bend the plan slows the rover and the paper's law speeds it up,
-    so without hysteresis the guard switches on and off at 0.4 m/s every few periods;
-    a release at 0.45 m/s engages it far less often (docs/results.md, *The stall guard's
-    chatter*)."""
+    so without hysteresis (a release at the guard's 0.4 m/s) the guard switches on and
+    off every few periods; with the default release at 0.45 m/s it engages far less
+    often (docs/results.md, *The stall guard's chatter*)."""
     from planar_sim.runner import build_closed_loop
     from planar_sim.scenario import load_scenario
 
     counts = {}
-    for release in (None, 0.45):
+    for release in (0.4, None):
         sets = ["duration_s=4.5"]
         if release is not None:
             sets.append(f"controller.options.stall_guard_release={release}")
@@ -455,7 +468,7 @@ def test_stall_guard_release_stops_the_chatter_on_the_wong_reece_bend() -> None:
         assert c.guard_steps == int(g.sum())
         assert c.guard_engagements == int(np.count_nonzero(np.diff(np.r_[0.0, g]) > 0))
         counts[release] = c.guard_engagements
-    assert counts[None] > 5 * max(counts[0.45], 1)
+    assert counts[0.4] > 5 * max(counts[None], 1)
 
 
 def test_low_speed_allocator_is_honoured() -> None:

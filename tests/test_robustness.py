@@ -117,6 +117,24 @@ def test_the_shipped_specs_load_and_draw() -> None:
         assert "model-based/qp" in spec.stacks
 
 
+def test_the_predictive_wong_reece_specs_draw_the_wong_reece_soils() -> None:
+    """docs/figures/predictive/robustness/: the predictive stack on the same 256 soils as
+    robustness-bend-wong-reece.toml (docs/results.md pairs them sample by sample), with
+    the stall guard without hysteresis and released at 0.45 m/s."""
+    root = Path(__file__).resolve().parents[1]
+    ref_spec, _b, _s, ref_params = rb.load_spec(
+        root / "analysis" / "specs" / "robustness-bend-wong-reece.toml")
+    ref = rb.draw_design(ref_spec, ref_params)
+    for name, release in (("wong-reece-predictive", 0.4),
+                          ("wong-reece-predictive-release", 0.45)):
+        spec, _base, _src, params = rb.load_spec(
+            root / "docs" / "figures" / "predictive" / "robustness" / f"{name}.toml")
+        assert rb.draw_design(spec, params).values == ref.values
+        assert spec.stacks == ["predictive/qp"]
+        assert f"controller.options.stall_guard_release={release}" in spec.overrides
+        assert set(ref_spec.overrides) <= set(spec.overrides)
+
+
 def test_design_is_paired_and_seeded(tmp_path: Path) -> None:
     spec, base, src, params = rb.load_spec(_spec(tmp_path, samples=8, sampler="random"))
     d1, d2 = rb.draw_design(spec, params), rb.draw_design(spec, params)

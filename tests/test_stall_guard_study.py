@@ -43,8 +43,6 @@ def test_guard_metrics_by_hand() -> None:
     assert g["guarded_periods"] == 3
     assert g["engagements"] == 2  # rows 1 and 4
     assert g["first_engaged_s"] == pytest.approx(1e-3)
-    # torque: 9 differences x 4 wheels, two of them 2 N m
-    assert g["torque_change_rms_Nm"] == pytest.approx(math.sqrt(8.0 / 36.0))
     # solves at 0, 2, 4, 6, 8; the plan acts at 0, 6 and 8: one pair, (6, 8)
     assert g["plan_F_X_change_rms_N"] == pytest.approx(64.0 - 36.0)
     assert g["plan_M_psi_change_rms_Nm"] == pytest.approx(2.0)
@@ -52,6 +50,29 @@ def test_guard_metrics_by_hand() -> None:
     assert g["near_bound_share"] == pytest.approx(2.0 / 7.0)
     assert g["delivered_share_at_lower"] == pytest.approx(0.8)
     assert g["delivered_share_at_upper"] == pytest.approx(0.5)
+
+
+def test_torque_change_by_hand() -> None:
+    # 9 differences x 4 wheels, two of them 2 N m
+    assert sg.torque_change_rms(_log()) == pytest.approx(math.sqrt(8.0 / 36.0))
+    assert sg.torque_change_rms({f"torque_{i}": np.zeros(1) for i in (1, 2, 3, 4)}) is None
+    with pytest.raises(ParameterError, match="torque_3"):
+        sg.torque_change_rms({f"torque_{i}": np.zeros(3) for i in (1, 2, 4)})
+
+
+def test_low_speed_metrics_by_hand() -> None:
+    """The recovery applies where |vx| < low_speed < v_ref: here rows 1-2 and 5 (row 4
+    is too fast, row 6 has a reference no faster than low_speed, row 7 is in reverse
+    below it)."""
+    log = {"meas_vx": np.array([0.5, 0.2, -0.1, 0.5, 0.31, 0.29, 0.1, -0.2]),
+           "ctrl_v_ref": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0])}
+    assert sg.low_speed_metrics(log, 0.3) == {"low_speed_periods": 4,
+                                              "low_speed_switches": 3}
+    assert sg.low_speed_metrics(log, None) == {"low_speed_periods": 0,
+                                               "low_speed_switches": 0}
+    del log["ctrl_v_ref"]
+    with pytest.raises(ParameterError, match="ctrl_v_ref"):
+        sg.low_speed_metrics(log, 0.3)
 
 
 def test_guard_metrics_of_a_loop_the_guard_never_enters() -> None:
@@ -83,8 +104,11 @@ def test_guard_metrics_names_a_missing_column() -> None:
 
 
 def test_guard_row_refuses_what_it_cannot_measure() -> None:
-    with pytest.raises(ParameterError, match="predictive stack"):
-        sg.guard_row("paper-right-bend", "model-based/qp", overrides=["duration_s=0.1"])
+    with pytest.raises(ParameterError, match="no stall guard"):
+        sg.guard_row("paper-right-bend", "model-based/qp", release=0.45,
+                     overrides=["duration_s=0.1"])
+    with pytest.raises(ParameterError, match="model-based, adaptive or predictive"):
+        sg.guard_row("paper-right-bend", "baseline", overrides=["duration_s=0.1"])
     with pytest.raises(ParameterError, match="--release"):
         sg.guard_row("paper-right-bend", "predictive/qp",
                      overrides=["controller.options.stall_guard_release=0.5"])
@@ -96,17 +120,18 @@ def test_guard_row_refuses_what_it_cannot_measure() -> None:
 
 
 def test_the_study_finds_the_chatter_on_the_wong_reece_bend(tmp_path: Path) -> None:
-    """Without hysteresis the guard engages many times on the Wong-Reece bend; with a
-    release at 0.45 m/s far fewer, and the torques change less from period to period."""
+    """Without hysteresis (a release at the guard's 0.4 m/s) the guard engages many times
+    on the Wong-Reece bend; with the default release (0.45 m/s) far fewer, and the
+    torques change less from period to period."""
     code = sg.cli(["--scenario", "paper-right-bend-wong-reece", "--stack", "predictive/qp",
-                   "--release", "none", "--release", "0.45", "--set", "duration_s=4.5",
+                   "--release", "0.4", "--release", "none", "--set", "duration_s=4.5",
                    "--out", str(tmp_path)])
     assert code == 0
     rows = json.loads((tmp_path / "guard.json").read_text())["rows"]
-    assert [r["release_mps"] for r in rows] == [None, 0.45]
+    assert [r["release_mps"] for r in rows] == [0.4, None]
     free, held = rows[0]["guard"], rows[1]["guard"]
     assert free["engagements"] > 5 * max(held["engagements"], 1)
-    assert held["torque_change_rms_Nm"] < 0.8 * free["torque_change_rms_Nm"]
+    assert rows[1]["torque_change_rms_Nm"] < 0.8 * rows[0]["torque_change_rms_Nm"]
     assert 2.0 < free["first_engaged_s"] < 4.5
     assert rows[0]["metrics"]["stable"] and rows[1]["metrics"]["stable"]
 
@@ -121,5 +146,21 @@ def test_the_cli_reports_a_bad_release(tmp_path: Path, capsys: pytest.CaptureFix
 
 def test_the_documented_defaults() -> None:
     # the module docstring and docs/results.md give these
-    assert sg.DEFAULT_RELEASES == (None, 0.45, 0.6)
+    assert sg.DEFAULT_RELEASES == (0.4, None, 0.6)
     assert sg.NEAR_BOUND == 0.05
+
+
+def test_the_stall_recovery_switches_its_allocator_nearly_every_other_period() -> None:
+    """docs/results.md, *Beyond the paper: stall recovery*: at 0.5 m/s in the 0.3 m bend
+    the recovery rides low_speed, switched in again every few periods, and the torques
+    jump; with no recovery they barely move (the rover stalls)."""
+    sets = ["reference.cruise_speed=0.5", "reference.radius=0.3", "duration_s=8.0"]
+    on = sg.guard_row("paper-right-bend", "model-based/qp", overrides=[
+        *sets, "controller.options.low_speed=0.3",
+        "controller.options.low_speed_allocator_options={weights=[3.0, 4.3478]}"])
+    off = sg.guard_row("paper-right-bend", "model-based/qp", overrides=sets)
+    assert on.guard is None and on.low_speed["low_speed_mps"] == 0.3
+    assert on.low_speed["low_speed_switches"] > 0.3 * on.low_speed["low_speed_periods"] > 100
+    assert off.low_speed == {"low_speed_mps": None, "low_speed_periods": 0,
+                             "low_speed_switches": 0}
+    assert on.torque_change_rms_Nm > 100 * off.torque_change_rms_Nm

@@ -29,8 +29,8 @@ Options (keywords of :func:`qprover.control.get`; every bad value raises
 ``rate_hz``), ``weights`` (a dict of ``cross_track`` [1/m^2], ``heading`` [1/rad^2],
 ``speed`` [s^2/m^2], ``along_track`` [1/m^2], ``force`` [1/N^2], ``rate`` [1/N^2],
 ``terminal`` [-]), ``stall_guard`` (0.4 m/s: below it, while the reference moves
-faster, the paper's law acts), ``stall_guard_release`` (m/s, default ``stall_guard``:
-the speed above which the plan acts again), ``speed_planning`` (False),
+faster, the paper's law acts), ``stall_guard_release`` (m/s, default ``stall_guard``
++ 0.05 m/s: the speed above which the plan acts again), ``speed_planning`` (False),
 ``lateral_accel_limit`` (m/s^2, default 0.9 of the soil's 4 mu_ls F_n / m),
 ``merge_allocation`` (False), ``formulation`` (``"condensed"``), ``servo_tau``
 (0.005 s), ``osqp_settings`` (a dict merged into
@@ -64,7 +64,7 @@ from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
 
-__all__ = ["DEFAULT_WEIGHTS", "PredictiveStack"]
+__all__ = ["DEFAULT_WEIGHTS", "STALL_GUARD_BAND", "PredictiveStack"]
 
 _F_X = int(kernels.TrackingOut.F_X)
 #: Where F_X and M_psi stand in the stacks' log row.
@@ -87,6 +87,9 @@ _SOLVED = (1, 2)  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
 
 #: Allocators with priority weights: for them the stall guard's recovery is on by default.
 _WEIGHTED = ("qp", "qp-exact")
+#: The stall guard's default hysteresis [m/s]: an engaged guard lets go only above
+#: ``stall_guard + STALL_GUARD_BAND`` (``docs/results.md``, *The stall guard's chatter*).
+STALL_GUARD_BAND = 0.05
 
 
 def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, Any]) -> None:
@@ -144,10 +147,10 @@ class PredictiveStack(ModelBasedStack):
         (:attr:`guard_steps`), and so are its engagements (:attr:`guard_engagements`).
     stall_guard_release : float, optional
         Speed [m/s] above which an engaged guard lets the plan act again, at least
-        ``stall_guard`` (default: ``stall_guard``, no hysteresis). Without hysteresis a
-        rover that the plan slows and the paper's law speeds up rides the guard's speed,
-        and the guard can switch every period (``docs/results.md``, *The stall guard's
-        chatter*).
+        ``stall_guard`` (default: ``stall_guard`` + :data:`STALL_GUARD_BAND`, 0.45 m/s;
+        ``stall_guard`` itself: no hysteresis). Without hysteresis a rover that the plan
+        slows and the paper's law speeds up rides the guard's speed, and the guard
+        switches every few periods (``docs/results.md``, *The stall guard's chatter*).
     iterations : int
         Linearisations per solve (1: LTV-MPC about the shifted plan; more: SQP
         iterations, each about the previous iterate).
@@ -257,9 +260,10 @@ class PredictiveStack(ModelBasedStack):
         self.iterations = iterations
         self.stall_guard = check_range(owner, "stall_guard", stall_guard, ge=0.0, le=5.0,
                                        unit="m/s")
-        release = self.stall_guard if stall_guard_release is None else stall_guard_release
+        release = (self.stall_guard + STALL_GUARD_BAND if stall_guard_release is None
+                   else stall_guard_release)
         self.stall_guard_release = check_range(owner, "stall_guard_release", release,
-                                               ge=self.stall_guard, le=5.0, unit="m/s")
+                                               ge=self.stall_guard, le=10.0, unit="m/s")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
         c = getattr(self.reference, "compiled", None)
         if c is None:
