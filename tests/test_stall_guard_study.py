@@ -23,7 +23,7 @@ def _log() -> dict[str, np.ndarray]:
         "ctrl_mpc_guarded": np.array([0, 1, 1, 0, 1, 0, 0, 0, 0, 0], float),
         "ctrl_mpc_active": np.ones(n),
         "ctrl_F_X": np.arange(n, dtype=float) ** 2,
-        "ctrl_M_psi": -np.arange(n, dtype=float),
+        "ctrl_M_psi": -np.arange(n, dtype=float) ** 3 / 10.0,
     }
     for i in (1, 2, 3, 4):
         log[f"torque_{i}"] = np.zeros(n)
@@ -45,7 +45,7 @@ def test_guard_metrics_by_hand() -> None:
     assert g["first_engaged_s"] == pytest.approx(1e-3)
     # solves at 0, 2, 4, 6, 8; the plan acts at 0, 6 and 8: one pair, (6, 8)
     assert g["plan_F_X_change_rms_N"] == pytest.approx(64.0 - 36.0)
-    assert g["plan_M_psi_change_rms_Nm"] == pytest.approx(2.0)
+    assert g["plan_M_psi_change_rms_Nm"] == pytest.approx((512.0 - 216.0) / 10.0)
     # 7 periods with the plan acting, 2 of them with a pull at a bound
     assert g["near_bound_share"] == pytest.approx(2.0 / 7.0)
     assert g["delivered_share_at_lower"] == pytest.approx(0.8)
@@ -64,8 +64,9 @@ def test_low_speed_metrics_by_hand() -> None:
     """The recovery applies where |vx| < low_speed < v_ref: here rows 1-2 and 5 (row 4
     is too fast, row 6 has a reference no faster than low_speed, row 7 is in reverse
     below it)."""
-    log = {"meas_vx": np.array([0.5, 0.2, -0.1, 0.5, 0.31, 0.29, 0.1, -0.2]),
-           "ctrl_v_ref": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0])}
+    log = {"meas_vx": np.array([0.5, 0.2, -0.1, 0.5, 0.31, 0.29, 0.1, -0.2, 0.3]),
+           "ctrl_v_ref": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 1.0])}
+    # the last row is exactly at low_speed: not below it, as in the stack's rule
     assert sg.low_speed_metrics(log, 0.3) == {"low_speed_periods": 4,
                                               "low_speed_switches": 3}
     assert sg.low_speed_metrics(log, None) == {"low_speed_periods": 0,
@@ -88,6 +89,31 @@ def test_guard_metrics_of_a_loop_the_guard_never_enters() -> None:
     # all five solves act: four pairs of F = k^2 at k = 0, 2, 4, 6, 8
     steps = np.diff(np.arange(0, 10, 2) ** 2.0)
     assert g["plan_F_X_change_rms_N"] == pytest.approx(math.sqrt(np.mean(steps ** 2)))
+
+
+def test_guard_metrics_with_a_solve_every_period_and_a_plan_that_lapses() -> None:
+    """every = 1 is a valid solve period; a period without a plan (the fallback) is not
+    the plan's, even when unguarded."""
+    log = _log()
+    log["ctrl_mpc_guarded"][:] = 0.0
+    log["ctrl_mpc_active"][3] = 0.0  # the MPC fell back at row 3
+    g = sg.guard_metrics(log, every=1)
+    # pairs (k, k+1) with the plan acting at both: all but (2, 3) and (3, 4)
+    pairs = [k for k in range(9) if k not in (2, 3)]
+    F = log["ctrl_F_X"]
+    assert g["plan_F_X_change_rms_N"] == pytest.approx(
+        math.sqrt(np.mean([(F[k + 1] - F[k]) ** 2 for k in pairs])))
+    # rows 2 (wheel 4), 6 (wheel 1) and 8 (wheel 3) at a bound, out of 9 plan rows
+    assert g["near_bound_share"] == pytest.approx(3.0 / 9.0)
+
+
+def test_the_delivered_share_leaves_out_small_pulls() -> None:
+    """Pulls of 1 N or less are left out of the delivered share (a ratio of two small
+    numbers); a pull just above counts."""
+    at = np.array([[True], [True]])
+    fx, dp = np.array([[0.5], [1.0]]), np.array([[0.9], [1.2]])
+    assert sg._delivered(fx, dp, at) == pytest.approx(1.0 / 1.2)
+    assert sg._delivered(fx[:1], dp[:1], at[:1]) is None
 
 
 @pytest.mark.parametrize("every", [0, -1, 1.5, True])
@@ -133,6 +159,8 @@ def test_the_study_finds_the_chatter_on_the_wong_reece_bend(tmp_path: Path) -> N
     assert free["engagements"] > 5 * max(held["engagements"], 1)
     assert rows[1]["torque_change_rms_Nm"] < 0.8 * rows[0]["torque_change_rms_Nm"]
     assert 2.0 < free["first_engaged_s"] < 4.5
+    # one solve per 20 periods (1 kHz, 50 Hz): the plan moves by some newtons per solve
+    assert 1.0 < free["plan_F_X_change_rms_N"] < 100.0
     assert rows[0]["metrics"]["stable"] and rows[1]["metrics"]["stable"]
 
 
