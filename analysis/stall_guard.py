@@ -11,7 +11,7 @@ its log:
 * the periods under the guard and its engagements (``ctrl_mpc_guarded``), and the time
   of its first engagement [s];
 * the rms change of the four motor torques from one period to the next [N m]: the
-  chatter (:func:`torque_change_rms`);
+  chatter (the run metric ``torque_change_rms_Nm``, :mod:`qprover.metrics`);
 * the periods under the stall recovery's low-speed allocator and how often it is
   switched in (:func:`low_speed_metrics`; any model-based stack with
   ``low_speed_allocator_options``);
@@ -60,7 +60,6 @@ __all__ = [
     "guard_metrics",
     "guard_row",
     "low_speed_metrics",
-    "torque_change_rms",
 ]
 
 #: Release speeds [m/s] of the default study: 0.4 (the guard's speed: no hysteresis),
@@ -151,23 +150,6 @@ def _delivered(fx: NDArray[np.float64], dp: NDArray[np.float64],
     return float(np.mean(fx[asked] / dp[asked])) if asked.any() else None
 
 
-def torque_change_rms(log: Mapping[str, NDArray[np.float64]]) -> float | None:
-    """The rms change of the four motor torques from one period to the next [N m]
-    (None: fewer than two periods).
-
-    Raises
-    ------
-    ParameterError
-        When a ``torque_i`` column is missing.
-    """
-    try:
-        torque = _wheels(log, "torque")
-    except KeyError as exc:
-        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a stack's log") \
-            from None
-    return _rms(np.diff(torque, axis=0))
-
-
 def low_speed_metrics(log: Mapping[str, NDArray[np.float64]],
                       low_speed: float | None) -> dict[str, Any]:
     """How often a stack's stall recovery switches its allocator, from its log.
@@ -222,8 +204,6 @@ class GuardRow:
     low_speed : dict
         :func:`low_speed_metrics` of the run, and the stack's ``low_speed`` [m/s]
         (``low_speed_mps``, None without a low-speed allocator).
-    torque_change_rms_Nm : float or None
-        :func:`torque_change_rms` of the run [N m].
     metrics : dict
         The run's :class:`~qprover.metrics.RunMetrics` (``to_dict``).
     worst_shares : list of float
@@ -235,7 +215,6 @@ class GuardRow:
     release_mps: float | None
     guard: dict[str, Any] | None
     low_speed: dict[str, Any]
-    torque_change_rms_Nm: float | None
     metrics: dict[str, Any]
     worst_shares: list[float]
 
@@ -303,7 +282,6 @@ def guard_row(
         shares = [r.worst_fraction for r in nudge_spread(scenario, stack, overrides=sets)]
     return GuardRow(scenario=scenario, stack=stack, release_mps=release, guard=guard,
                     low_speed={"low_speed_mps": low, **low_speed_metrics(log, low)},
-                    torque_change_rms_Nm=torque_change_rms(log),
                     metrics=res.metrics.to_dict(), worst_shares=shares)
 
 
@@ -323,7 +301,7 @@ def format_table(rows: Sequence[GuardRow]) -> str:
             f"{r.scenario:<28} {r.stack:<16} {_fmt(r.release_mps, '.2f'):>7} "
             f"{_fmt(g.get('guarded_periods'), 'd'):>7} {_fmt(g.get('engagements'), 'd'):>7} "
             f"{low['low_speed_periods']:>5d} {low['low_speed_switches']:>7d} "
-            f"{_fmt(r.torque_change_rms_Nm, '.2f'):>6} "
+            f"{m['torque_change_rms_Nm']:>6.2f} "
             f"{_fmt(g.get('plan_F_X_change_rms_N'), '.1f'):>7} "
             f"{_fmt(g.get('near_bound_share'), '.3f'):>8} "
             f"{_fmt(g.get('delivered_share_at_upper'), '.2f'):>4}/"

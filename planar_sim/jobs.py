@@ -52,6 +52,7 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("slip_saturated_fraction", "|s|>=0.95", "{:.2f}"),
     ("negative_speed_time_s", "v<0 [s]", "{:.2f}"),
     ("energy_J", "energy [J]", "{:.0f}"),
+    ("torque_change_rms_Nm", "torque chatter [N m]", "{:.2f}"),
     ("allocation_time_us_median", "alloc med [us]", "{:.1f}"),
     ("fallback_count", "fallbacks", "{}"),
     ("mpc_fallback_count", "MPC fallbacks", "{}"),

@@ -107,6 +107,16 @@ def test_partial_run_is_never_stable_and_negative_speed_counted() -> None:
     assert m.negative_speed_time_s == pytest.approx(0.1)
 
 
+def test_torque_change_by_hand() -> None:
+    """Two steps of 2 N m on one wheel over 3 steps x 4 wheels; constant torques give 0
+    (a log has at least two samples)."""
+    tq = np.zeros((4, 4))
+    tq[2, 1] = 2.0  # up at step 2, down at step 3
+    m = compute_metrics(**_log(4, torques=tq, wheel_speeds=np.zeros((4, 4))))  # type: ignore[arg-type]
+    assert m.torque_change_rms_Nm == pytest.approx(math.sqrt(8.0 / 12.0))
+    assert compute_metrics(**_log()).torque_change_rms_Nm == 0.0  # type: ignore[arg-type]
+
+
 def test_mpc_fallback_count_is_passed_through_and_checked() -> None:
     assert compute_metrics(**_log()).mpc_fallback_count == 0  # type: ignore[arg-type]
     m = compute_metrics(**_log(), mpc_fallback_count=np.int64(3))  # type: ignore[arg-type]
@@ -201,6 +211,9 @@ def _reference(log: dict, crit: StabilityCriterion, partial: bool) -> dict:
         negative_speed_time_s=sum(v < 0.0 for v in log["vx"]) * dt,
         energy_J=sum(abs(g * w) for row_g, row_w in zip(tq, om, strict=True)
                      for g, w in zip(row_g, row_w, strict=True)) * dt,
+        torque_change_rms_Nm=math.sqrt(
+            sum((tq[k][i] - tq[k - 1][i]) ** 2 for k in range(1, n) for i in range(4))
+            / (4 * (n - 1))),
         allocation_time_us_median=float(np.median(at)) if at else 0.0,
         fallback_count=sum(bool(f) for f in log["fallback"]),
         saturated_fraction=sum(bool(f) for f in log["saturated"]) / n,

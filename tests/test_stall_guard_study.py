@@ -52,14 +52,6 @@ def test_guard_metrics_by_hand() -> None:
     assert g["delivered_share_at_upper"] == pytest.approx(0.5)
 
 
-def test_torque_change_by_hand() -> None:
-    # 9 differences x 4 wheels, two of them 2 N m
-    assert sg.torque_change_rms(_log()) == pytest.approx(math.sqrt(8.0 / 36.0))
-    assert sg.torque_change_rms({f"torque_{i}": np.zeros(1) for i in (1, 2, 3, 4)}) is None
-    with pytest.raises(ParameterError, match="torque_3"):
-        sg.torque_change_rms({f"torque_{i}": np.zeros(3) for i in (1, 2, 4)})
-
-
 def test_low_speed_metrics_by_hand() -> None:
     """The recovery applies where |vx| < low_speed < v_ref: here rows 1-2 and 5 (row 4
     is too fast, row 6 has a reference no faster than low_speed, row 7 is in reverse
@@ -157,7 +149,8 @@ def test_the_study_finds_the_chatter_on_the_wong_reece_bend(tmp_path: Path) -> N
     assert [r["release_mps"] for r in rows] == [0.4, None]
     free, held = rows[0]["guard"], rows[1]["guard"]
     assert free["engagements"] > 5 * max(held["engagements"], 1)
-    assert rows[1]["torque_change_rms_Nm"] < 0.8 * rows[0]["torque_change_rms_Nm"]
+    assert rows[1]["metrics"]["torque_change_rms_Nm"] < \
+        0.8 * rows[0]["metrics"]["torque_change_rms_Nm"]
     assert 2.0 < free["first_engaged_s"] < 4.5
     # one solve per 20 periods (1 kHz, 50 Hz): the plan moves by some newtons per solve
     assert 1.0 < free["plan_F_X_change_rms_N"] < 100.0
@@ -191,4 +184,4 @@ def test_the_stall_recovery_switches_its_allocator_nearly_every_other_period() -
     assert on.low_speed["low_speed_switches"] > 0.3 * on.low_speed["low_speed_periods"] > 100
     assert off.low_speed == {"low_speed_mps": None, "low_speed_periods": 0,
                              "low_speed_switches": 0}
-    assert on.torque_change_rms_Nm > 100 * off.torque_change_rms_Nm
+    assert on.metrics["torque_change_rms_Nm"] > 100 * off.metrics["torque_change_rms_Nm"]

@@ -97,6 +97,7 @@ class RunMetrics:
     realtime_factor: float
     partial: bool
     mpc_fallback_count: int = 0
+    torque_change_rms_Nm: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (floats, ints, bools, None)."""
@@ -191,7 +192,8 @@ def compute_metrics(
     vx : (N,) array
         Forward body speed [m/s].
     torques, wheel_speeds : (N, 4) arrays
-        Applied torques [N m] and spin rates [rad/s], for the energy.
+        Applied torques [N m] and spin rates [rad/s], for the energy (and the torques
+        for their change per step).
     allocation_time_s : (N,) array
         Allocation solve time per step [s] (NaN where no allocation ran).
     fallback, saturated : (N,) bool arrays
@@ -250,6 +252,7 @@ def compute_metrics(
         raise ParameterError(f"compute_metrics: torques {tq.shape} and wheel_speeds "
                              f"{om.shape}: expected the same shape")
     power = np.sum(np.abs(tq * om), axis=1)
+    dtq = np.diff(tq, axis=0)  # the torques' change per control step, every wheel
     at = _column("allocation_time_s", allocation_time_s, tt, nan_ok=True) * 1e6
     at = at[np.isfinite(at)]
     fb = np.asarray(fallback, dtype=bool)
@@ -320,4 +323,5 @@ def compute_metrics(
         realtime_factor=float(duration / wall) if wall > 0 else math.inf,
         partial=bool(partial),
         mpc_fallback_count=int(mpc_fallback_count),
+        torque_change_rms_Nm=float(np.sqrt(np.mean(dtq * dtq))),
     )
