@@ -200,7 +200,9 @@ class GuardRow:
     release_mps : float or None
         ``stall_guard_release`` [m/s] (None: the stack's default).
     guard : dict or None
-        :func:`guard_metrics` of the run (None: not a predictive stack).
+        :func:`guard_metrics` of the run, with the guard's speed and the release in
+        effect (``stall_guard_mps``, ``release_in_effect_mps``); None: not a predictive
+        stack.
     low_speed : dict
         :func:`low_speed_metrics` of the run, and the stack's ``low_speed`` [m/s]
         (``low_speed_mps``, None without a low-speed allocator).
@@ -273,8 +275,11 @@ def guard_row(
     res = loop.run()
     log = {k: res[k] for k in res.columns}
     low = c.low_speed if c.low_speed_allocator is not None else None
-    guard = guard_metrics(log, round(c.rate_hz / c.mpc_rate_hz)) if isinstance(
-        c, PredictiveStack) else None
+    guard = None
+    if isinstance(c, PredictiveStack):
+        guard = {**guard_metrics(log, round(c.rate_hz / c.mpc_rate_hz)),
+                 "stall_guard_mps": c.stall_guard, "release_in_effect_mps":
+                 c.stall_guard_release}
     shares: list[float] = []
     if spread:
         from .predictive_spread import nudge_spread
@@ -289,8 +294,17 @@ def _fmt(v: Any, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _release_text(r: GuardRow) -> str:
+    if r.guard is None:
+        return "-"
+    if r.release_mps is None:
+        return f"{r.guard['release_in_effect_mps']:.2f}*"
+    return f"{r.release_mps:.2f}"
+
+
 def format_table(rows: Sequence[GuardRow]) -> str:
-    """The rows as a text table ("-": not measured, or no such stack part)."""
+    """The rows as a text table ("-": not measured, or no such stack part; a release
+    marked * is the stack's default)."""
     head = (f"{'scenario':<28} {'stack':<16} {'release':>7} {'guarded':>7} {'engaged':>7} "
             f"{'slow':>5} {'slow on':>7} {'dT rms':>6} {'dF plan':>7} {'at bound':>8} "
             f"{'up/lo':>9} {'rms m':>6} {'max m':>6} {'final m':>7} shares")
@@ -298,7 +312,7 @@ def format_table(rows: Sequence[GuardRow]) -> str:
     for r in rows:
         g, m, low = r.guard or {}, r.metrics, r.low_speed
         lines.append(
-            f"{r.scenario:<28} {r.stack:<16} {_fmt(r.release_mps, '.2f'):>7} "
+            f"{r.scenario:<28} {r.stack:<16} {_release_text(r):>7} "
             f"{_fmt(g.get('guarded_periods'), 'd'):>7} {_fmt(g.get('engagements'), 'd'):>7} "
             f"{low['low_speed_periods']:>5d} {low['low_speed_switches']:>7d} "
             f"{m['torque_change_rms_Nm']:>6.2f} "

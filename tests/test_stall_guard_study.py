@@ -147,6 +147,10 @@ def test_the_study_finds_the_chatter_on_the_wong_reece_bend(tmp_path: Path) -> N
     assert code == 0
     rows = json.loads((tmp_path / "guard.json").read_text())["rows"]
     assert [r["release_mps"] for r in rows] == [0.4, None]
+    assert [r["guard"]["release_in_effect_mps"] for r in rows] == [0.4, pytest.approx(0.45)]
+    assert rows[0]["guard"]["stall_guard_mps"] == 0.4
+    table = sg.format_table([sg.GuardRow(**r) for r in rows])
+    assert " 0.40 " in table and " 0.45* " in table
     free, held = rows[0]["guard"], rows[1]["guard"]
     assert free["engagements"] > 5 * max(held["engagements"], 1)
     assert rows[1]["metrics"]["torque_change_rms_Nm"] < \
