@@ -37,7 +37,7 @@ from planar_sim.runner import run_scenario
 from planar_sim.scenario import load_scenario
 from qprover.errors import ParameterError, QproverError
 
-from .study_cli import case_parser, refused, report
+from .study_cli import case_parser, refuse_owned_override, refused, report
 
 __all__ = [
     "DEFAULT_NUDGES",
@@ -194,8 +194,7 @@ def nudge_spread(
         if not (math.isfinite(dy) and 0.0 < abs(dy) <= 1e-3):
             raise ParameterError(f"nudge = {dy!r}: expected a finite move with "
                                  "0 < |nudge| <= 1e-3 m")
-    if any(o.strip().startswith("initial.y") for o in overrides):
-        raise ParameterError("overrides: initial.y is the study's nudge; leave it out")
+    refuse_owned_override(overrides, "initial.y", "initial.y", "nudge")
     base_run = _run(scenario, stack, 0.0, overrides)
     base = stored_metrics(base_run)
     rows = []

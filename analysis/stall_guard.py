@@ -48,7 +48,7 @@ from qprover.control.model_based import ModelBasedStack
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError, QproverError
 
-from .study_cli import case_parser, refused, report
+from .study_cli import case_parser, refuse_owned_override, refused, report
 
 __all__ = [
     "DEFAULT_RELEASES",
@@ -77,6 +77,11 @@ _WHEELS = (1, 2, 3, 4)
 
 def _wheels(log: Mapping[str, NDArray[np.float64]], name: str) -> NDArray[np.float64]:
     return np.column_stack([np.asarray(log[f"{name}_{i}"], dtype=float) for i in _WHEELS])
+
+
+def _rising_edges(flags: NDArray[np.bool_]) -> NDArray[np.intp]:
+    """The rows where ``flags`` turns on (row 0 counts when it starts on)."""
+    return np.flatnonzero(np.diff(np.r_[False, flags].astype(int)) > 0)
 
 
 def _rms(x: NDArray[np.float64]) -> float | None:
@@ -124,7 +129,7 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
     except KeyError as exc:
         raise ParameterError(f"log: no column {exc.args[0]!r}: expected a predictive "
                              "stack's log") from None
-    starts = np.flatnonzero(np.diff(np.r_[False, guarded].astype(int)) > 0)
+    starts = _rising_edges(guarded)
     plan = active & ~guarded
     solves = np.arange(0, t.size, every)
     pair = solves[:-1][plan[solves[:-1]] & plan[solves[1:]]]
@@ -186,7 +191,7 @@ def low_speed_metrics(log: Mapping[str, NDArray[np.float64]],
         return {"low_speed_periods": 0, "low_speed_switches": 0}
     slow = (vx < low_speed) & (low_speed < v_ref)
     return {"low_speed_periods": int(slow.sum()),
-            "low_speed_switches": int(np.count_nonzero(np.diff(np.r_[0, slow.astype(int)]) > 0))}
+            "low_speed_switches": int(_rising_edges(slow).size)}
 
 
 @dataclass(frozen=True)
@@ -222,10 +227,8 @@ class GuardRow:
 
 
 def _overrides(release: float | None, overrides: Sequence[str]) -> list[str]:
-    if any(o.strip().startswith("controller.options.stall_guard_release")
-           for o in overrides):
-        raise ParameterError("overrides: stall_guard_release is the study's --release; "
-                             "leave it out")
+    refuse_owned_override(overrides, "controller.options.stall_guard_release",
+                          "stall_guard_release", "--release")
     if release is None:
         return list(overrides)
     if not (isinstance(release, (int, float)) and math.isfinite(release)):

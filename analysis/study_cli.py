@@ -1,7 +1,8 @@
 """The command line shared by the per-case studies (a scenario x stack grid of runs).
 
 :func:`case_parser` gives the options every such study takes (``--scenario`` and
-``--stack``, repeatable, with their defaults named; ``--set``; ``--out``), and
+``--stack``, repeatable, with their defaults named; ``--set``; ``--out``),
+:func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself, and
 :func:`report` prints the study's table and writes its JSON atomically.
 """
 
@@ -15,8 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from planar_sim.runner import write_text_atomic
+from qprover.errors import ParameterError
 
-__all__ = ["case_parser", "refused", "report"]
+__all__ = ["case_parser", "refuse_owned_override", "refused", "report"]
 
 
 def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str],
@@ -45,6 +47,19 @@ def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str]
                     help="a scenario override applied to every run (repeatable)")
     ap.add_argument("--out", type=Path, default=Path(out))
     return ap
+
+
+def refuse_owned_override(overrides: Sequence[str], key: str, name: str, owner: str) -> None:
+    """Refuse an override of ``key``, which the study sets itself.
+
+    Raises
+    ------
+    ParameterError
+        ``overrides: NAME is the study's OWNER; leave it out`` when an override starts
+        with ``key``.
+    """
+    if any(o.strip().startswith(key) for o in overrides):
+        raise ParameterError(f"overrides: {name} is the study's {owner}; leave it out")
 
 
 def refused(exc: Exception) -> int:
