@@ -310,6 +310,8 @@ _ARGV_STUDIES = {
                           "when the start moves sideways by 1e-12 or 1e-9 m."),
     "stall-guard": ("stall_guard", "cli", "The predictive stacks' stall guard: how often "
                     "it switches, per release speed, and the plan at its bounds."),
+    "stall-recovery": ("stall_recovery", "cli", "The stall recovery, switched or mixed "
+                       "over a band: how often it acts and what the torques do."),
 }
 
 

@@ -16,7 +16,11 @@ scenario over such grids:
   the default 1/b (k_f = 2);
 * ``low-speed-priority``: model-based/qp-exact over the 48 gain sets, without and with
   a force priority while nearly stopped (``low_speed_allocator_options``, weights
-  (3, 1/b), below 0.15 m/s and below 0.3 m/s).
+  (3, 1/b), below 0.15 m/s and below 0.3 m/s);
+* ``recovery-blend``: model-based/qp-exact over the 48 gain sets with that priority,
+  switched at 0.3 m/s (``low_speed_blend`` = 0) or mixed over a band below ``low_speed``
+  (:class:`qprover.control.stall_recovery.StallRecovery`): 0.1 and 0.2 m/s below
+  0.3 m/s, and 0.1 and 0.2 m/s centred on 0.3 m/s (``low_speed`` 0.35 and 0.4).
 
 ``qp-exact`` solves the same QP as ``qp`` exactly and faster (``docs/results.md``), so the
 sensitivity studies use it. Usage::
@@ -47,6 +51,8 @@ K_DPSI = (4.0, 8.0, 16.0, 25.0)
 K_PPSI = (7.5, 15.0, 30.0, 60.0)
 K_F = (1.0, 2.0, 4.0)
 B = 0.23  # half track of the paper's rover [m]
+#: The recovery-blend study's (low_speed, low_speed_blend) [m/s].
+BLENDS = ((0.3, 0.0), (0.3, 0.1), (0.3, 0.2), (0.35, 0.1), (0.4, 0.2))
 
 
 def _gain_sets(k_f: tuple[float, ...] = K_F) -> list[dict[str, float]]:
@@ -54,7 +60,7 @@ def _gain_sets(k_f: tuple[float, ...] = K_F) -> list[dict[str, float]]:
 
 
 def tasks() -> list[dict[str, Any]]:
-    """Every run of the four studies: study, label, stack, overrides, gains."""
+    """Every run of the studies: study, label, stack, overrides, gains."""
     out: list[dict[str, Any]] = []
 
     def add(study: str, label: str, stack: str, gains: dict[str, float], extra: list[str]) -> None:
@@ -82,6 +88,11 @@ def tasks() -> list[dict[str, Any]]:
         for v in (0.15, 0.3):
             add("low-speed-priority", f"force priority below {v} m/s", "model-based/qp-exact", g,
                 [priority, f"controller.options.low_speed={v}"])
+    for g in _gain_sets():
+        for low, blend in BLENDS:
+            add("recovery-blend", f"band {blend} m/s below {low} m/s", "model-based/qp-exact",
+                g, [priority, f"controller.options.low_speed={low}",
+                    f"controller.options.low_speed_blend={blend}"])
     return out
 
 
@@ -130,7 +141,8 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
-STUDIES = ("claim", "slip-cap", "relaxation", "weights", "low-speed-priority")
+STUDIES = ("claim", "slip-cap", "relaxation", "weights", "low-speed-priority",
+           "recovery-blend")
 
 
 def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,

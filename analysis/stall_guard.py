@@ -13,8 +13,8 @@ its log:
 * the rms change of the four motor torques from one period to the next [N m]: the
   chatter (the run metric ``torque_change_rms_Nm``, :mod:`qprover.metrics`);
 * the periods under the stall recovery's low-speed allocator and how often it is
-  switched in (:func:`low_speed_metrics`; any model-based stack with
-  ``low_speed_allocator_options``);
+  switched in (:func:`analysis.stall_recovery.low_speed_metrics`; any model-based stack
+  with ``low_speed_allocator_options``);
 * the rms change of the plan's ``F_X`` [N] and ``M_psi`` [N m] from one solve to the
   next, over pairs of solves at which the plan acted (no guard, no fallback);
 * the share of the periods in which the plan acts where a wheel's pull is within
@@ -34,7 +34,6 @@ Prints a table and writes ``guard.json`` (atomically)::
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -42,13 +41,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planar_sim.runner import build_closed_loop
-from planar_sim.scenario import load_scenario
-from qprover.control.model_based import ModelBasedStack
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError, QproverError
 
-from .study_cli import case_parser, refuse_owned_override, refused, report
+from .stall_recovery import recovery_run, rising_edges
+from .study_cli import case_parser, refused, report, with_owned_speed
 
 __all__ = [
     "DEFAULT_RELEASES",
@@ -59,7 +56,6 @@ __all__ = [
     "cli",
     "guard_metrics",
     "guard_row",
-    "low_speed_metrics",
 ]
 
 #: Release speeds [m/s] of the default study: 0.4 (the guard's speed: no hysteresis),
@@ -77,11 +73,6 @@ _WHEELS = (1, 2, 3, 4)
 
 def _wheels(log: Mapping[str, NDArray[np.float64]], name: str) -> NDArray[np.float64]:
     return np.column_stack([np.asarray(log[f"{name}_{i}"], dtype=float) for i in _WHEELS])
-
-
-def _rising_edges(flags: NDArray[np.bool_]) -> NDArray[np.intp]:
-    """The rows where ``flags`` turns on (row 0 counts when it starts on)."""
-    return np.flatnonzero(np.diff(np.r_[False, flags].astype(int)) > 0)
 
 
 def _rms(x: NDArray[np.float64]) -> float | None:
@@ -129,7 +120,7 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
     except KeyError as exc:
         raise ParameterError(f"log: no column {exc.args[0]!r}: expected a predictive "
                              "stack's log") from None
-    starts = _rising_edges(guarded)
+    starts = rising_edges(guarded)
     plan = active & ~guarded
     solves = np.arange(0, t.size, every)
     pair = solves[:-1][plan[solves[:-1]] & plan[solves[1:]]]
@@ -155,45 +146,6 @@ def _delivered(fx: NDArray[np.float64], dp: NDArray[np.float64],
     return float(np.mean(fx[asked] / dp[asked])) if asked.any() else None
 
 
-def low_speed_metrics(log: Mapping[str, NDArray[np.float64]],
-                      low_speed: float | None) -> dict[str, Any]:
-    """How often a stack's stall recovery switches its allocator, from its log.
-
-    The recovery (``low_speed_allocator_options``) applies in the periods with
-    ``|meas_vx| < low_speed < ctrl_v_ref`` (:class:`~qprover.control.model_based.
-    ModelBasedStack`).
-
-    Parameters
-    ----------
-    log : mapping of str to ndarray
-        The log's columns ``meas_vx`` and ``ctrl_v_ref``.
-    low_speed : float or None
-        The stack's ``low_speed`` [m/s]; None: it has no low-speed allocator.
-
-    Returns
-    -------
-    dict
-        ``low_speed_periods`` and ``low_speed_switches`` (the periods that enter the
-        recovery); both 0 without a low-speed allocator.
-
-    Raises
-    ------
-    ParameterError
-        When a column is missing.
-    """
-    try:
-        vx = np.abs(np.asarray(log["meas_vx"], dtype=float))
-        v_ref = np.asarray(log["ctrl_v_ref"], dtype=float)
-    except KeyError as exc:
-        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a stack's log") \
-            from None
-    if low_speed is None:
-        return {"low_speed_periods": 0, "low_speed_switches": 0}
-    slow = (vx < low_speed) & (low_speed < v_ref)
-    return {"low_speed_periods": int(slow.sum()),
-            "low_speed_switches": int(_rising_edges(slow).size)}
-
-
 @dataclass(frozen=True)
 class GuardRow:
     """One (scenario, stack, release) run.
@@ -209,8 +161,9 @@ class GuardRow:
         effect (``stall_guard_mps``, ``release_in_effect_mps``); None: not a predictive
         stack.
     low_speed : dict
-        :func:`low_speed_metrics` of the run, and the stack's ``low_speed`` [m/s]
-        (``low_speed_mps``, None without a low-speed allocator).
+        How the stall recovery acted (:func:`analysis.stall_recovery.recovery_run`), with
+        its ``low_speed`` and ``low_speed_blend`` [m/s] (``low_speed_mps``,
+        ``blend_mps``; None without a low-speed allocator).
     metrics : dict
         The run's :class:`~qprover.metrics.RunMetrics` (``to_dict``).
     worst_shares : list of float
@@ -227,13 +180,8 @@ class GuardRow:
 
 
 def _overrides(release: float | None, overrides: Sequence[str]) -> list[str]:
-    refuse_owned_override(overrides, "controller.options.stall_guard_release",
-                          "stall_guard_release", "--release")
-    if release is None:
-        return list(overrides)
-    if not (isinstance(release, (int, float)) and math.isfinite(release)):
-        raise ParameterError(f"release = {release!r}: expected a finite speed [m/s]")
-    return [*overrides, f"controller.options.stall_guard_release={float(release)!r}"]
+    return with_owned_speed(overrides, "controller.options.stall_guard_release",
+                            "stall_guard_release", "--release", release)
 
 
 def guard_row(
@@ -270,14 +218,7 @@ def guard_row(
         raise ParameterError(f"release = {release!r}: stack {stack!r} has no stall guard "
                              "(a predictive stack has)")
     sets = _overrides(release, overrides)
-    loop = build_closed_loop(load_scenario(scenario, sets), stack)
-    c = loop.controller
-    if not isinstance(c, ModelBasedStack):
-        raise ParameterError(f"stack = {stack!r}: expected a model-based, adaptive or "
-                             "predictive stack")
-    res = loop.run()
-    log = {k: res[k] for k in res.columns}
-    low = c.low_speed if c.low_speed_allocator is not None else None
+    c, res, log, low = recovery_run(scenario, sets, stack)
     guard = None
     if isinstance(c, PredictiveStack):
         guard = {**guard_metrics(log, round(c.rate_hz / c.mpc_rate_hz)),
@@ -289,7 +230,7 @@ def guard_row(
 
         shares = [r.worst_fraction for r in nudge_spread(scenario, stack, overrides=sets)]
     return GuardRow(scenario=scenario, stack=stack, release_mps=release, guard=guard,
-                    low_speed={"low_speed_mps": low, **low_speed_metrics(log, low)},
+                    low_speed=low,
                     metrics=res.metrics.to_dict(), worst_shares=shares)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +19,7 @@ from typing import Any
 from planar_sim.runner import write_text_atomic
 from qprover.errors import ParameterError
 
-__all__ = ["case_parser", "refuse_owned_override", "refused", "report"]
+__all__ = ["case_parser", "refuse_owned_override", "refused", "report", "with_owned_speed"]
 
 
 def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str],
@@ -60,6 +61,26 @@ def refuse_owned_override(overrides: Sequence[str], key: str, name: str, owner: 
     """
     if any(o.strip().startswith(key) for o in overrides):
         raise ParameterError(f"overrides: {name} is the study's {owner}; leave it out")
+
+
+def with_owned_speed(overrides: Sequence[str], key: str, name: str, flag: str,
+                     value: float | None) -> list[str]:
+    """``overrides`` and then ``key = value`` (a speed [m/s] the study varies), after
+    :func:`refuse_owned_override`; ``overrides`` alone when ``value`` is None (the stack's
+    default).
+
+    Raises
+    ------
+    ParameterError
+        When an override sets ``key``, or ``value`` is not a finite number
+        (``FLAG = VALUE: expected a finite speed [m/s]``, the flag without its dashes).
+    """
+    refuse_owned_override(overrides, key, name, flag)
+    if value is None:
+        return list(overrides)
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ParameterError(f"{flag.lstrip('-')} = {value!r}: expected a finite speed [m/s]")
+    return [*overrides, f"{key}={float(value)!r}"]
 
 
 def refused(exc: Exception) -> int:

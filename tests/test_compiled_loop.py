@@ -133,10 +133,13 @@ def test_compiled_loop_runs_the_periods_in_one_call() -> None:
     assert ctrl.fused_periods == len(res.data) == 7200
 
 
-def test_compiled_loop_hands_the_stall_to_the_low_speed_allocator(phases: list[Phase]) -> None:
-    """The stall-recovery scenario: the low-speed allocator's periods leave the loop at
-    Phase.FRONT, run in Python, and the loop resumes."""
-    sc = load_scenario("paper-right-bend-stall-recovery")
+@pytest.mark.parametrize("sets", [(), ("controller.options.low_speed_blend=0.1",)])
+def test_compiled_loop_hands_the_stall_to_the_low_speed_allocator(
+        sets: tuple[str, ...], phases: list[Phase]) -> None:
+    """The stall-recovery scenario, switched or mixed over a band: the recovery's periods
+    leave the loop at Phase.FRONT, run in Python (the mix of the two allocations too),
+    and the loop resumes."""
+    sc = _scenario("paper-right-bend-stall-recovery", *sets)
     compiled = _run(build_closed_loop(sc), True)
     python = _run(build_closed_loop(sc), False)
     _same(compiled, python)

@@ -100,10 +100,13 @@ def test_fused_period_on_the_wong_reece_plant_with_a_wrong_soil() -> None:
     assert c_fused == c_layered
 
 
-def test_fused_period_hands_the_stall_to_the_low_speed_allocator() -> None:
-    """The stall-recovery scenario: the low-speed allocator's periods leave the kernel
-    (its code LOW_SPEED) and run layered, with the same numbers as the layered path."""
-    sc = load_scenario("paper-right-bend-stall-recovery")
+@pytest.mark.parametrize("sets", [(), ("controller.options.low_speed_blend=0.1",)])
+def test_fused_period_hands_the_stall_to_the_low_speed_allocator(sets: tuple[str, ...]
+                                                                 ) -> None:
+    """The stall-recovery scenario, switched or mixed over a band: the recovery's periods
+    leave the kernel (its code LOW_SPEED) and run layered (the mix of the two
+    allocations too), with the same numbers as the layered path."""
+    sc = _scenario("paper-right-bend-stall-recovery", *sets)
     stack = sc.controller.stack
     fused, c_fused, n_fused = _run(sc, stack, True)
     layered, c_layered, _ = _run(sc, stack, False)
@@ -200,3 +203,4 @@ def test_no_answer_code_is_the_cells_code() -> None:
     from qprover.control.period import LOW_SPEED
 
     assert LOW_SPEED < NEEDS_SOLVER
+

@@ -52,22 +52,6 @@ def test_guard_metrics_by_hand() -> None:
     assert g["delivered_share_at_upper"] == pytest.approx(0.5)
 
 
-def test_low_speed_metrics_by_hand() -> None:
-    """The recovery applies where |vx| < low_speed < v_ref: here rows 1-2 and 5 (row 4
-    is too fast, row 6 has a reference no faster than low_speed, row 7 is in reverse
-    below it)."""
-    log = {"meas_vx": np.array([0.5, 0.2, -0.1, 0.5, 0.31, 0.29, 0.1, -0.2, 0.3]),
-           "ctrl_v_ref": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0, 1.0])}
-    # the last row is exactly at low_speed: not below it, as in the stack's rule
-    assert sg.low_speed_metrics(log, 0.3) == {"low_speed_periods": 4,
-                                              "low_speed_switches": 3}
-    assert sg.low_speed_metrics(log, None) == {"low_speed_periods": 0,
-                                               "low_speed_switches": 0}
-    del log["ctrl_v_ref"]
-    with pytest.raises(ParameterError, match="ctrl_v_ref"):
-        sg.low_speed_metrics(log, 0.3)
-
-
 def test_guard_metrics_of_a_loop_the_guard_never_enters() -> None:
     log = _log()
     log["ctrl_mpc_guarded"][:] = 0.0
@@ -186,6 +170,7 @@ def test_the_stall_recovery_switches_its_allocator_nearly_every_other_period() -
     off = sg.guard_row("paper-right-bend", "model-based/qp", overrides=sets)
     assert on.guard is None and on.low_speed["low_speed_mps"] == 0.3
     assert on.low_speed["low_speed_switches"] > 0.3 * on.low_speed["low_speed_periods"] > 100
-    assert off.low_speed == {"low_speed_mps": None, "low_speed_periods": 0,
-                             "low_speed_switches": 0}
+    assert off.low_speed == {"low_speed_mps": None, "blend_mps": None, "low_speed_periods": 0,
+                             "low_speed_full_periods": 0, "low_speed_switches": 0,
+                             "low_speed_mean_weight": None}
     assert on.metrics["torque_change_rms_Nm"] > 100 * off.metrics["torque_change_rms_Nm"]

@@ -48,6 +48,7 @@ from .period import (
 )
 from .slip_servo import SlipPI
 from .stack import StackBase
+from .stall_recovery import StallRecovery
 from .tracking import TrackingGains
 from .traction import DEFAULT_SLIP_CAP, TractionControl
 
@@ -102,6 +103,11 @@ class ModelBasedStack(StackBase):
         that a scenario file (TOML has no None) can switch off a stack's default.
     low_speed : float
         Speed [m/s] below which ``low_speed_allocator_options`` applies (default 0.15).
+    low_speed_blend : float
+        Width [m/s] of a band below ``low_speed`` over which the two allocations are
+        mixed, the low-speed one's weight falling from 1 to 0 as the speed rises to
+        ``low_speed`` (:class:`~qprover.control.stall_recovery.StallRecovery`); default 0:
+        the stack switches allocator at ``low_speed``. At most ``low_speed``.
     slip_schedule : object, optional
         Gains scheduled on speed: any object with ``gains_at(v) -> (kp, ki)`` (e.g. the
         :class:`~qprover.slip_loop.GainSchedule` of a loop-shaping design). When given,
@@ -153,6 +159,7 @@ class ModelBasedStack(StackBase):
         slip_schedule: Any = None,
         low_speed_allocator_options: dict[str, Any] | Literal[False] | None = None,
         low_speed: float = 0.15,
+        low_speed_blend: float = 0.0,
         static_band: float = 1.0,
     ) -> None:
         super().__init__(vehicle, reference, gains=gains, heading=heading, rate_hz=rate_hz,
@@ -170,6 +177,10 @@ class ModelBasedStack(StackBase):
             None if slow_options is None else allocation.get(allocator, v, **slow_options))
         self.low_speed = check_range("ModelBasedStack", "low_speed", low_speed, gt=0.0,
                                      unit="m/s")
+        self.stall_recovery = StallRecovery(
+            self.low_speed,
+            check_range("ModelBasedStack", "low_speed_blend", low_speed_blend, ge=0.0,
+                        unit="m/s"))
         self.name = f"model-based/{allocator}"
         self.traction = TractionControl(
             v,
@@ -204,6 +215,7 @@ class ModelBasedStack(StackBase):
         self._a = v.a
         self._b = v.b
         self._dp_a = np.zeros(4)  # DP* [N], refreshed in place
+        self._dp_main = np.zeros(4)  # the main allocation [N] while the recovery mixes
         self._dp = self._dp_a
         # The fused kernels' compiled entries for these argument types (compiled.
         # entry_point: no dispatch per call). The arrays are the stack's own; the wheel
@@ -261,16 +273,38 @@ class ModelBasedStack(StackBase):
         m = measurement
         w = checked_wheel_speeds(m, self.name)
         alloc = self.allocator
-        slow = self.low_speed_allocator
         if self.fused_period and self.slip_schedule is None and type(alloc) in _PERIOD_PINV:
             period = self._period_for(alloc)
             if period is not None:
                 return self._fused_step(t, m, w, alloc, period)
         F_X, M = self._front(t, m, w)
-        if slow is not None and abs(m.vx) < self.low_speed < self.tracking.v_ref:
-            alloc = slow  # stalled while the reference moves: the other priority
-        self._allocate(alloc, F_X, M)
+        self._allocate_request(F_X, M, m.vx)
         return self._wheel_layer(t, m, w)
+
+    def _allocate_request(self, F_X: float, M: float, vx: float) -> None:
+        """DP* for the request (F_X [N], M [N m]) at forward speed ``vx`` [m/s]: the
+        allocator's, or while the rover stalls with the reference moving, the low-speed
+        allocator's or the mix of the two (:class:`~qprover.control.stall_recovery.
+        StallRecovery`)."""
+        slow = self.low_speed_allocator
+        w = 0.0 if slow is None else self.stall_recovery.weight(vx, self.tracking.v_ref)
+        if w == 0.0:
+            self._allocate(self.allocator, F_X, M)
+            return
+        if w == 1.0:
+            self._allocate(slow, F_X, M)  # stalled while the reference moves
+            return
+        self._allocate(self.allocator, F_X, M)
+        main = self._dp_main
+        main[:] = self._dp_a
+        sat, fallback, t_alloc = self._saturated, self._fallback, self._alloc_time
+        self._allocate(slow, F_X, M)
+        dp = self._dp_a
+        dp *= w
+        dp += (1.0 - w) * main  # in the box: a mix of two points of it
+        self._saturated = self._saturated or sat
+        self._fallback = self._fallback or fallback
+        self._alloc_time += t_alloc
 
     def _period_for(self, alloc: Any) -> Any:
         """The fused period's (entry, arguments, log entry) for ``alloc`` on this
@@ -344,9 +378,11 @@ class ModelBasedStack(StackBase):
                         ) -> NDArray[np.float64]:
         """A fused period that stopped after its first layer (``code``, not positive),
         finished in the Python layers: the allocation, then the wheel layer."""
-        alloc = self.low_speed_allocator if code == LOW_SPEED else self.allocator
         out = self._tracking_args[1]
-        self._allocate(alloc, float(out[_F_X]), float(out[_M_PSI]))
+        if code == LOW_SPEED:
+            self._allocate_request(float(out[_F_X]), float(out[_M_PSI]), m.vx)
+        else:
+            self._allocate(self.allocator, float(out[_F_X]), float(out[_M_PSI]))
         return self._wheel_layer(t, m, w)
 
     # A host's own compiled loop over many periods (planar_sim.compiled_loop).

@@ -522,11 +522,7 @@ class PredictiveStack(ModelBasedStack):
         self._law = law
         self._wrench = (F_X, M)
         if not (self._use_plan and self.merge_allocation) or self._guarded:
-            alloc = self.allocator
-            slow = self.low_speed_allocator
-            if slow is not None and abs(m.vx) < self.low_speed < tr.v_ref:
-                alloc = slow  # stalled while the reference moves (ModelBasedStack)
-            self._allocate(alloc, F_X, M)
+            self._allocate_request(F_X, M, m.vx)  # with ModelBasedStack's stall recovery
         else:
             self._fallback = False
         self._dp_applied[0] = 0.5 * (self._dp_a[0] + self._dp_a[1])
