@@ -38,6 +38,13 @@ def test_the_weight_by_hand() -> None:
     assert r.weight(0.1, 0.31) == 1.0
 
 
+def test_the_widest_band_reaches_full_weight_only_at_rest() -> None:
+    """blend = low_speed is allowed (at most low_speed): full weight only at vx = 0."""
+    r = StallRecovery(0.3, 0.3)
+    assert r.weight(0.0, 1.0) == 1.0
+    assert r.weight(0.15, 1.0) == pytest.approx(0.5)
+
+
 def test_no_band_is_the_switch() -> None:
     """blend 0: the rule of the earlier releases, |vx| < low_speed < v_ref."""
     r = StallRecovery(0.3)
@@ -110,6 +117,8 @@ def test_the_stack_mixes_the_two_allocations(vx: float) -> None:
     assert np.all(np.asarray(d["DP"]) >= lo - 1e-9) and np.all(np.asarray(d["DP"]) <= hi + 1e-9)
     if 0.0 < w < 1.0:  # a true mix: neither allocation alone
         assert not np.allclose(main, slow, atol=1e-3)
+    # each allocator is asked only when its weight is not 0
+    assert (c.allocator.calls, c.low_speed_allocator.calls) == (int(w < 1.0), int(w > 0.0))
 
 
 def test_the_stack_refuses_a_band_wider_than_low_speed() -> None:
