@@ -226,7 +226,8 @@ def _fmt(v: Any, spec: str) -> str:
 def format_table(rows: Sequence[RecoveryRow]) -> str:
     """The rows as a text table ("-": no low-speed allocator; a blend marked * is the
     stack's default)."""
-    head = (f"{'scenario':<32} {'stack':<16} {'blend':>6} {'acts':>5} {'full':>5} "
+    w = max([len("scenario"), *(len(r.scenario) for r in rows)])
+    head = (f"{'scenario':<{w}} {'stack':<20} {'blend':>6} {'acts':>5} {'full':>5} "
             f"{'entries':>7} {'mean w':>6} {'dT rms':>6} {'arc m':>6} {'rms m':>6} "
             f"{'max m':>6} {'final m':>7} failure")
     lines = [head]
@@ -235,7 +236,7 @@ def format_table(rows: Sequence[RecoveryRow]) -> str:
         blend = (_fmt(r.blend_mps, '.2f') if r.blend_mps is not None
                  else _fmt(low["blend_mps"], '.2f') + "*")
         lines.append(
-            f"{r.scenario:<32} {r.stack:<16} {blend:>6} {low['low_speed_periods']:>5d} "
+            f"{r.scenario:<{w}} {r.stack:<20} {blend:>6} {low['low_speed_periods']:>5d} "
             f"{low['low_speed_full_periods']:>5d} {low['low_speed_switches']:>7d} "
             f"{_fmt(low['low_speed_mean_weight'], '.2f'):>6} "
             f"{m['torque_change_rms_Nm']:>6.2f} {r.final_arc_m:>6.2f} "

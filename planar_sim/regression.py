@@ -25,6 +25,12 @@ plant is deterministic on one machine, bit for bit) but not a real loss of track
 A case whose golden run is unstable is judged on its verdict and on when it fails: it
 must still fail, and not more than :data:`DIVERGENCE_SLACK_S` earlier. Its tracking
 metrics after the divergence describe a chaotic path and are not compared.
+
+``qprover regress`` also lists every stored number that moved by more than
+:data:`MOVED_RTOL` relative without regressing (:func:`moved`: an improvement, a change
+inside the tolerance, a context metric such as ``energy_J``). These lines do not change
+the exit code; they say the golden file has gone stale, which a check on worsening
+alone cannot see.
 """
 
 from __future__ import annotations
@@ -42,13 +48,16 @@ from .scenario import ScenarioError, builtin_names, load_scenario
 __all__ = [
     "CASES",
     "DEFAULT_GOLDEN",
+    "MOVED_RTOL",
     "TOLERANCES",
     "Finding",
     "GoldenError",
     "check",
+    "check_and_moved",
     "compute",
     "load_golden",
     "missing_cases",
+    "moved",
     "regress_job",
     "stored_metrics",
     "tolerance",
@@ -69,6 +78,7 @@ CASES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("straight-soil-mismatch", ("model-based/qp", "adaptive/qp")),
     ("paper-right-bend-stiff-heading", ("model-based/qp-exact",)),
     ("paper-right-bend-stall-recovery", ("model-based/qp", "model-based/qp-exact")),
+    ("paper-right-bend-stall-recovery-blend", ("model-based/qp", "model-based/qp-exact")),
     ("paper-right-bend-wong-reece", ("baseline", "model-based/qp")),
     ("lane-change-wong-reece", ("baseline", "model-based/qp")),
 )
@@ -171,6 +181,38 @@ def compare(
     return findings
 
 
+#: Relative change [-] above which a stored number counts as moved (see :func:`moved`).
+MOVED_RTOL = 1e-6
+
+
+def moved(
+    golden: dict[str, dict[str, dict[str, Any]]],
+    now: dict[str, dict[str, dict[str, Any]]],
+    rtol: float = MOVED_RTOL,
+) -> list[Finding]:
+    """The stored numbers of ``now`` that differ from ``golden`` by more than ``rtol``
+    relative, in either direction, tolerated or not (``allowed`` is None).
+
+    Not regressions: they say the golden file no longer records what the code computes
+    (an improvement, a context metric such as ``energy_J`` that has no tolerance, or a
+    change inside the tolerance), so ``--update`` is due once the change is understood.
+    Cases missing on either side are left to :func:`compare` and :func:`missing_cases`.
+    """
+    out: list[Finding] = []
+    for name, stacks in golden.items():
+        for stack, g in stacks.items():
+            n = now.get(name, {}).get(stack)
+            if n is None:
+                continue
+            for metric in STORED:
+                a, b = g[metric], n[metric]
+                if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None:
+                    continue
+                if abs(b - a) > rtol * max(abs(a), abs(b)) and abs(b - a) > 1e-12:
+                    out.append(Finding(name, stack, metric, a, b, None))
+    return out
+
+
 def load_golden(golden_path: Path = DEFAULT_GOLDEN) -> dict[str, dict[str, dict[str, Any]]]:
     """Read and check a golden file: every case a built-in scenario and a stack, with
     every stored metric. Raises :class:`GoldenError` naming the file and the problem."""
@@ -225,11 +267,21 @@ def check(
     A case of :data:`CASES` missing from the golden file is a finding (``(case)``,
     ``missing``). Raises :class:`GoldenError` for a bad golden file.
     """
+    return check_and_moved(golden_path, progress)[0]
+
+
+def check_and_moved(
+    golden_path: Path = DEFAULT_GOLDEN,
+    progress: Callable[[str, str], None] | None = None,
+) -> tuple[list[Finding], list[Finding]]:
+    """:func:`check`, and the numbers that moved without regressing (:func:`moved`),
+    from one run of the cases."""
     golden = load_golden(golden_path)
     findings = [Finding(name, stack, "(case)", "missing from the golden file", "not checked",
                         None) for name, stack in missing_cases(golden)]
     cases = [(name, tuple(stacks)) for name, stacks in golden.items()]
-    return findings + compare(golden, compute(cases, progress))
+    now = compute(cases, progress)
+    return findings + compare(golden, now), moved(golden, now)
 
 
 def update(
@@ -264,10 +316,18 @@ def regress_job(update_golden: bool = False, golden_path: Path | None = None) ->
         print(f"wrote {n} golden cases to {path} (git diff shows what moved)")
         return 0
     try:
-        findings = check(path, progress)
+        findings, drift = check_and_moved(path, progress)
     except GoldenError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    regressed = {(f.scenario, f.stack, f.metric) for f in findings}
+    drift = [f for f in drift if (f.scenario, f.stack, f.metric) not in regressed]
+    for f in drift:
+        print(f"moved (not a regression) {f}")
+    if drift:
+        print(f"{len(drift)} stored number(s) moved by more than {MOVED_RTOL:g} relative: "
+              "the golden file no longer records what the code computes; once the change "
+              "is understood, record it with --update")
     for f in findings:
         print(f"REGRESSION {f}")
     if findings:

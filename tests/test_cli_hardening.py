@@ -236,6 +236,24 @@ def test_regress_reports_a_deleted_case(tmp_path: Path, monkeypatch, golden) -> 
     assert "REGRESSION straight / baseline: (case)" in res.output
 
 
+def test_regress_lists_moved_numbers_without_failing(tmp_path: Path, monkeypatch, golden) -> None:  # type: ignore[no-untyped-def]
+    now = json.loads(json.dumps(golden))
+    now["straight"]["baseline"]["energy_J"] *= 1.1          # moved, no tolerance
+    now["circle"]["baseline"]["rms_cross_track_m"] *= 3.0   # a regression, listed once
+    monkeypatch.setattr(regression, "compute", lambda cases, progress=None: now)
+    res = cli.invoke(app, ["regress"])
+    _ok(res, 1)
+    assert "moved (not a regression) straight / baseline: energy_J was" in res.output
+    assert "1 stored number(s) moved" in res.output
+    assert "REGRESSION circle / baseline: rms_cross_track_m worsened" in res.output
+    assert "moved (not a regression) circle" not in res.output
+    now["circle"]["baseline"]["rms_cross_track_m"] = golden["circle"]["baseline"][
+        "rms_cross_track_m"]
+    res = cli.invoke(app, ["regress"])
+    _ok(res, 0)
+    assert "no regression" in res.output and "energy_J" in res.output
+
+
 @pytest.mark.parametrize(("mutate", "message"), [
     (lambda text, g: text[:-20], "not valid JSON"),
     (lambda text, g: json.dumps({**g, "no-such-scenario": g["straight"]}),

@@ -49,3 +49,21 @@ def test_compare_detects_worsening_and_flips(golden: dict) -> None:
     assert [f.metric for f in regression.compare(g, now)] == ["stable"]
     del now["paper-right-bend"]["model-based/qp"]
     assert [f.metric for f in regression.compare(g, now)] == ["(case)"]
+
+
+def test_moved_lists_what_changed_either_way_but_not_noise(golden: dict) -> None:
+    g = {"paper-right-bend": copy.deepcopy(golden["paper-right-bend"])}
+    assert regression.moved(g, copy.deepcopy(g)) == []
+    now = copy.deepcopy(g)
+    qp = now["paper-right-bend"]["model-based/qp"]
+    qp["energy_J"] *= 1.10                 # a context metric, no tolerance
+    qp["rms_cross_track_m"] *= 0.5         # an improvement
+    qp["max_cross_track_m"] *= 1 + 1e-9    # floating-point noise
+    qp["stable"] = not qp["stable"]        # a verdict: compare's business
+    got = {(f.stack, f.metric): (f.golden, f.now) for f in regression.moved(g, now)}
+    assert set(got) == {("model-based/qp", "energy_J"), ("model-based/qp", "rms_cross_track_m")}
+    old = g["paper-right-bend"]["model-based/qp"]["energy_J"]
+    assert got[("model-based/qp", "energy_J")] == (old, old * 1.10)
+    assert all(f.allowed is None for f in regression.moved(g, now))
+    del now["paper-right-bend"]["model-based/qp"]   # missing: compare's business
+    assert all(f.stack != "model-based/qp" for f in regression.moved(g, now))
