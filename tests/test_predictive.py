@@ -387,6 +387,7 @@ def test_registered() -> None:
         ({"stall_guard_release": 0.3}, "stall_guard_release"),  # below stall_guard
         ({"stall_guard_release": math.nan}, "stall_guard_release"),
         ({"stall_guard": 0.5, "stall_guard_release": 0.45}, "stall_guard_release"),
+        ({"plan_hold": "cubic"}, "plan_hold = 'cubic': expected one of"),
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:

@@ -64,7 +64,7 @@ from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
 
-__all__ = ["DEFAULT_WEIGHTS", "STALL_GUARD_BAND", "PredictiveStack"]
+__all__ = ["DEFAULT_WEIGHTS", "PLAN_HOLDS", "STALL_GUARD_BAND", "PredictiveStack"]
 
 _F_X = int(kernels.TrackingOut.F_X)
 #: Where F_X and M_psi stand in the stacks' log row.
@@ -90,6 +90,9 @@ _WEIGHTED = ("qp", "qp-exact")
 #: The stall guard's default hysteresis [m/s]: an engaged guard lets go only above
 #: ``stall_guard + STALL_GUARD_BAND`` (``docs/results.md``, *The stall guard's chatter*).
 STALL_GUARD_BAND = 0.05
+
+#: The ways of reading the plan between solves (:class:`PredictiveStack`'s ``plan_hold``).
+PLAN_HOLDS = ("zero", "linear", "ramp")
 
 
 def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, Any]) -> None:
@@ -156,6 +159,12 @@ class PredictiveStack(ModelBasedStack):
         iterations, each about the previous iterate).
     osqp_settings : dict, optional
         OSQP settings merged into :data:`~qprover.predictive.mpc.DEFAULT_OSQP`.
+    plan_hold : str
+        How the plan's pulls are read between solves (:data:`PLAN_HOLDS`): ``"zero"``
+        (default) holds the plan's step the period lies in, as the prediction model
+        does; ``"linear"`` interpolates between the plan's steps (a first-order hold);
+        ``"ramp"`` goes from the pull applied before the solve to the plan's over one
+        solve period, so the pull asked of the wheels does not jump at a solve.
     **options
         The options of :class:`ModelBasedStack` (``allocator`` included). With the
         ``qp`` and ``qp-exact`` allocators, ``low_speed_allocator_options`` defaults to
@@ -184,6 +193,7 @@ class PredictiveStack(ModelBasedStack):
         stall_guard: float = 0.4,
         stall_guard_release: float | None = None,
         osqp_settings: dict[str, Any] | None = None,
+        plan_hold: str = "zero",
         **options: Any,
     ) -> None:
         if options.get("allocator", "pinv") in _WEIGHTED and "low_speed_allocator_options" \
@@ -265,6 +275,10 @@ class PredictiveStack(ModelBasedStack):
         self.stall_guard_release = check_range(owner, "stall_guard_release", release,
                                                ge=self.stall_guard, le=10.0, unit="m/s")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
+        if plan_hold not in PLAN_HOLDS:
+            raise ParameterError(f"{owner}.plan_hold = {plan_hold!r}: expected one of "
+                                 f"{PLAN_HOLDS}")
+        self.plan_hold = plan_hold
         c = getattr(self.reference, "compiled", None)
         if c is None:
             raise ParameterError(
@@ -319,6 +333,8 @@ class PredictiveStack(ModelBasedStack):
         self._plan: NDArray[np.float64] | None = None  # (N, 4) [N]
         self._plan_t = 0.0
         self._dp_applied = np.zeros(NU)
+        self._pull = (0.0, 0.0)  # the plan's (right, left) pull read last period [N]
+        self._pull_from: tuple[float, float] | None = None  # "ramp": its start [N]
         self._use_plan = False
         self._count = 0
         self._guarded = False
@@ -458,6 +474,24 @@ class PredictiveStack(ModelBasedStack):
         self.mpc_times.append(self._mpc_time)
         return ok, plan
 
+    def _plan_pull(self, t: float) -> tuple[float, float]:
+        """The plan's (right, left) pull [N] at time t, read as :attr:`plan_hold` says."""
+        tau = (t - self._plan_t) / self.model_dt  # steps of the plan since its solve
+        k = min(int(tau + 1e-9), self.N - 1)
+        right, left = self._plan_rows[k]
+        hold = self.plan_hold
+        if hold == "linear" and k < self.N - 1:
+            f = max(0.0, tau - k)
+            r1, l1 = self._plan_rows[k + 1]
+            right, left = right + f * (r1 - right), left + f * (l1 - left)
+        elif hold == "ramp" and self._pull_from is not None:
+            # a share 1 / every more each period: the plan's pull in the solve's last
+            since = round((t - self._plan_t) * self.rate_hz)  # periods since the solve
+            f = min(1.0, (since + 1) / self._every)
+            r0, l0 = self._pull_from
+            right, left = r0 + f * (right - r0), l0 + f * (left - l0)
+        return right, left
+
     # -- one period -----------------------------------------------------------------
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
@@ -477,6 +511,9 @@ class PredictiveStack(ModelBasedStack):
             except Exception as exc:  # the loop must never stop on a solver failure
                 self._mpc_status = f"exception: {_describe(exc)}"
             if ok and plan is not None:
+                # "ramp" starts from the pull read last period, if the plan acted then
+                self._pull_from = (self._pull if self._use_plan and not self._guarded
+                                   else None)
                 self._plan = plan
                 self._plan_rows = plan.tolist()
                 self._plan_t = t
@@ -501,8 +538,8 @@ class PredictiveStack(ModelBasedStack):
             self.guard_steps += 1
         law = (F_X, M)
         if self._use_plan and self._plan is not None and not self._guarded:
-            k = min(int((t - self._plan_t) / self.model_dt + 1e-9), self.N - 1)
-            right, left = self._plan_rows[k]
+            right, left = self._plan_pull(t)
+            self._pull = (right, left)
             f1, f2, f3, f4 = tc.F_l.tolist()
             F_X = 2.0 * (right + left)
             # -sum y_i DP_i with y = (-b, -b, +b, +b), plus the lateral moment (Eq. 19)
