@@ -20,9 +20,7 @@ scenario over such grids:
 * ``recovery-blend``: model-based/qp-exact over the 48 gain sets with that priority,
   switched at 0.3 m/s (``low_speed_blend`` = 0) or mixed over a band below ``low_speed``
   (:class:`qprover.control.stall_recovery.StallRecovery`): 0.1 and 0.2 m/s below
-  0.3 m/s, and 0.1 and 0.2 m/s centred on 0.3 m/s (``low_speed`` 0.35 and 0.4);
-* ``plan-hold``: predictive/qp over the 48 gain sets with each way of reading the plan
-  between solves (``plan_hold``: :data:`qprover.control.predictive.PLAN_HOLDS`).
+  0.3 m/s, and 0.1 and 0.2 m/s centred on 0.3 m/s (``low_speed`` 0.35 and 0.4).
 
 ``qp-exact`` solves the same QP as ``qp`` exactly and faster (``docs/results.md``), so the
 sensitivity studies use it. Usage::
@@ -48,7 +46,6 @@ import pandas as pd
 
 from planar_sim.runner import run_scenario, write_atomic, write_text_atomic
 from planar_sim.scenario import load_scenario
-from qprover.control.predictive import PLAN_HOLDS
 
 K_DPSI = (4.0, 8.0, 16.0, 25.0)
 K_PPSI = (7.5, 15.0, 30.0, 60.0)
@@ -96,10 +93,6 @@ def tasks() -> list[dict[str, Any]]:
             add("recovery-blend", f"band {blend} m/s below {low} m/s", "model-based/qp-exact",
                 g, [priority, f"controller.options.low_speed={low}",
                     f"controller.options.low_speed_blend={blend}"])
-    for g in _gain_sets():
-        for hold in PLAN_HOLDS:
-            add("plan-hold", f"plan_hold={hold}", "predictive/qp", g,
-                [f"controller.options.plan_hold='{hold}'"])
     return out
 
 
@@ -128,7 +121,6 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
             runaway=int(failures.str.contains("runaway").sum()),
             left_corridor=int(failures.str.contains("cross-track").sum()),
             median_rms_cross_track_m=float(g["rms_cross_track_m"].median()),
-            median_torque_change_rms_Nm=float(g["torque_change_rms_Nm"].median()),
         ))
     if "claim" not in set(df.study):
         return out
@@ -150,7 +142,7 @@ def summarise(df: pd.DataFrame) -> dict[str, Any]:
 
 
 STUDIES = ("claim", "slip-cap", "relaxation", "weights", "low-speed-priority",
-           "recovery-blend", "plan-hold")
+           "recovery-blend")
 
 
 def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,

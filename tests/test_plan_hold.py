@@ -34,6 +34,9 @@ def test_the_holds_are_the_documented_three_and_zero_is_the_default() -> None:
     ("zero", 1.005, (10.0, 20.0)),
     ("linear", 1.005, (12.5, 25.0)),          # 10 + 0.125 (30 - 10)
     ("ramp", 1.005, (3.0, 6.0)),              # from 0: share (5 + 1) / 20 of the way
+    ("linear", 1.001, (10.5, 21.0)),          # tau = 0.025: a small share of the step
+    # exactly one step after the solve (tau = 1 + 9e-16 or 1 - 1e-16 in floating point)
+    ("zero", 1.04, (30.0, 60.0)),
     # the solve period's last period (19 ms): the ramp has arrived
     ("ramp", 1.019, (10.0, 20.0)),
     # 60 ms after it (no solve in between): step 1, halfway to step 2
