@@ -35,17 +35,17 @@ Prints a table and writes ``guard.json`` (atomically)::
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from qprover.control.predictive import PredictiveStack
-from qprover.errors import ParameterError, QproverError
+from qprover.errors import ParameterError
 
 from .stall_recovery import recovery_run, rising_edges
-from .study_cli import case_parser, refused, report, with_owned_speed
+from .study_cli import case_parser, run_grid, with_owned_speed
 
 __all__ = [
     "DEFAULT_RELEASES",
@@ -285,16 +285,11 @@ def cli(argv: list[str] | None = None) -> int:
     ap.add_argument("--spread", action="store_true",
                     help="also run nudged starts (1e-12, 1e-9 m) and give the worst shares")
     args = ap.parse_args(argv)
-    try:
-        rows = [guard_row(sc, st, rel, args.overrides, args.spread)
-                for sc in args.scenario or DEFAULT_SCENARIOS
-                for st in args.stack or DEFAULT_STACKS
-                for rel in ((args.release or DEFAULT_RELEASES)
-                            if st.startswith("predictive/") else (None,))]
-    except QproverError as exc:  # a bad scenario, stack, release or override
-        return refused(exc)
-    return report(format_table(rows), args.out / "guard.json",
-                  {"near_bound": NEAR_BOUND, "rows": [asdict(r) for r in rows]})
+    return run_grid(lambda sc, st, rel: guard_row(sc, st, rel, args.overrides, args.spread),
+                    args, DEFAULT_SCENARIOS, DEFAULT_STACKS,
+                    lambda st: ((args.release or DEFAULT_RELEASES)
+                                if st.startswith("predictive/") else (None,)),
+                    format_table, args.out / "guard.json", {"near_bound": NEAR_BOUND})
 
 if __name__ == "__main__":
     raise SystemExit(cli())

@@ -32,7 +32,7 @@ writes ``recovery.json`` (atomically)::
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -42,9 +42,9 @@ from planar_sim.runner import RunResult, build_closed_loop
 from planar_sim.scenario import load_scenario
 from qprover.control.model_based import ModelBasedStack
 from qprover.control.stall_recovery import StallRecovery
-from qprover.errors import ParameterError, QproverError
+from qprover.errors import ParameterError
 
-from .study_cli import case_parser, refused, report, with_owned_speed
+from .study_cli import log_columns, one_setting_study, with_owned_speed
 
 __all__ = [
     "DEFAULT_BLENDS",
@@ -106,12 +106,7 @@ def low_speed_metrics(log: Mapping[str, NDArray[np.float64]],
     ParameterError
         When a column is missing.
     """
-    try:
-        vx = np.asarray(log["meas_vx"], dtype=float)
-        v_ref = np.asarray(log["ctrl_v_ref"], dtype=float)
-    except KeyError as exc:
-        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a stack's log") \
-            from None
+    vx, v_ref = log_columns(log, ("meas_vx", "ctrl_v_ref"), "a stack's log")
     if recovery is None:
         return {"low_speed_periods": 0, "low_speed_full_periods": 0,
                 "low_speed_switches": 0, "low_speed_mean_weight": None}
@@ -252,22 +247,13 @@ def _blend(text: str) -> float | None:
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--scenario``, ``--stack``, ``--blend``, ``--set``,
     ``--out``)."""
-    ap = case_parser(__doc__, DEFAULT_SCENARIOS, DEFAULT_STACKS, "results/stall-recovery",
-                     stack_kind="a model-based, adaptive or predictive stack")
-    ap.add_argument("--blend", action="append", type=_blend,
-                    help="a low_speed_blend [m/s], or 'none' for the stack's default "
-                         "(repeatable; default: 0, 0.1, 0.2)")
-    args = ap.parse_args(argv)
-    try:
-        rows = [recovery_row(sc, st, b, args.overrides)
-                for sc in args.scenario or DEFAULT_SCENARIOS
-                for st in args.stack or DEFAULT_STACKS
-                for b in args.blend or DEFAULT_BLENDS]
-    except QproverError as exc:  # a bad scenario, stack, blend or override
-        return refused(exc)
-    return report(format_table(rows), args.out / "recovery.json",
-                  {"rows": [asdict(r) for r in rows]})
-
+    return one_setting_study(
+        argv, __doc__, scenarios=DEFAULT_SCENARIOS, stacks=DEFAULT_STACKS,
+        stack_kind="a model-based, adaptive or predictive stack", out="results/stall-recovery",
+        flag="--blend", help="a low_speed_blend [m/s], or 'none' for the stack's default "
+                             "(repeatable; default: 0, 0.1, 0.2)",
+        values=DEFAULT_BLENDS, parse=_blend, row=recovery_row, table=format_table,
+        filename="recovery.json")
 
 if __name__ == "__main__":
     raise SystemExit(cli())

@@ -2,8 +2,11 @@
 
 :func:`case_parser` gives the options every such study takes (``--scenario`` and
 ``--stack``, repeatable, with their defaults named; ``--set``; ``--out``),
-:func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself, and
-:func:`report` prints the study's table and writes its JSON atomically.
+:func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself,
+:func:`report` prints the study's table and writes its JSON atomically, and
+:func:`run_grid` runs a study's scenario x stack x setting grid and reports it, and
+:func:`one_setting_study` is the whole command line of a study that varies one setting;
+:func:`log_columns` reads a run's log columns with an error that names the one missing.
 """
 
 from __future__ import annotations
@@ -12,14 +15,19 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from planar_sim.runner import write_text_atomic
-from qprover.errors import ParameterError
+import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["case_parser", "refuse_owned_override", "refused", "report", "with_owned_speed"]
+from planar_sim.runner import write_text_atomic
+from qprover.errors import ParameterError, QproverError
+
+__all__ = ["case_parser", "log_columns", "one_setting_study", "refuse_owned_override",
+           "refused", "report", "run_grid", "with_owned_speed"]
 
 
 def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str],
@@ -96,3 +104,57 @@ def report(table: str, path: Path, payload: Any) -> int:
     written = write_text_atomic(path, json.dumps(payload, indent=2) + "\n")
     print(f"wrote {written}")
     return 0
+
+
+def run_grid(row: Callable[[str, str, Any], Any], args: argparse.Namespace,
+             scenarios: Sequence[str], stacks: Sequence[str],
+             values: Callable[[str], Sequence[Any]], table: Callable[[list[Any]], str],
+             path: Path, extra: dict[str, Any] | None = None) -> int:
+    """Run a per-case study's grid and report it: the exit code.
+
+    ``row(scenario, stack, value)`` for every scenario of ``args.scenario`` (default
+    ``scenarios``), every stack of ``args.stack`` (default ``stacks``) and every value of
+    ``values(stack)`` (the setting the study varies, which may depend on the stack); then
+    :func:`report` of ``table(rows)`` and ``{**extra, "rows": [asdict(row), ...]}`` to
+    ``path`` (0), or :func:`refused` when a scenario, stack, value or override is refused
+    (2, nothing written).
+    """
+    try:
+        rows = [row(sc, st, v) for sc in args.scenario or scenarios
+                for st in args.stack or stacks for v in values(st)]
+    except QproverError as exc:  # a bad scenario, stack, value or override
+        return refused(exc)
+    return report(table(rows), path, {**(extra or {}), "rows": [asdict(r) for r in rows]})
+
+
+def one_setting_study(argv: list[str] | None, doc: str | None, *, scenarios: Sequence[str],
+                      stacks: Sequence[str], stack_kind: str, out: str, flag: str,
+                      help: str, values: Sequence[Any],
+                      parse: Callable[[str], Any],
+                      row: Callable[[str, str, Any, Sequence[str]], Any],
+                      table: Callable[[list[Any]], str], filename: str) -> int:
+    """The command line of a per-case study that varies one setting: :func:`case_parser`
+    plus ``flag`` (repeatable, each value through ``parse``; default ``values``), then
+    :func:`run_grid` of ``row(scenario, stack, value, overrides)`` into ``OUT/filename``.
+    The exit code: 0, or 2 for a refused input."""
+    ap = case_parser(doc, scenarios, stacks, out, stack_kind=stack_kind)
+    ap.add_argument(flag, action="append", dest="values", type=parse, help=help,
+                    metavar=flag.lstrip("-").upper())
+    args = ap.parse_args(argv)
+    return run_grid(lambda sc, st, v: row(sc, st, v, args.overrides), args, scenarios,
+                    stacks, lambda st: args.values or values, table, args.out / filename)
+
+
+def log_columns(log: Mapping[str, Any], names: Sequence[str], expected: str
+                ) -> list[NDArray[np.float64]]:
+    """The columns ``names`` of a run's log as float arrays.
+
+    Raises
+    ------
+    ParameterError
+        ``log: no column 'NAME': expected EXPECTED`` for the first one missing.
+    """
+    try:
+        return [np.asarray(log[n], dtype=float) for n in names]
+    except KeyError as exc:
+        raise ParameterError(f"log: no column {exc.args[0]!r}: expected {expected}") from None
