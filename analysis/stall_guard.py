@@ -45,7 +45,7 @@ from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError
 
 from .stall_recovery import recovery_run, rising_edges
-from .study_cli import case_parser, run_grid, with_owned_speed
+from .study_cli import case_parser, log_columns, run_grid, with_owned_speed
 
 __all__ = [
     "DEFAULT_RELEASES",
@@ -71,8 +71,8 @@ _MIN_PULL = 1.0
 _WHEELS = (1, 2, 3, 4)
 
 
-def _wheels(log: Mapping[str, NDArray[np.float64]], name: str) -> NDArray[np.float64]:
-    return np.column_stack([np.asarray(log[f"{name}_{i}"], dtype=float) for i in _WHEELS])
+#: The per-wheel log columns guard_metrics reads, by prefix (``NAME_1`` .. ``NAME_4``).
+_WHEEL_COLUMNS = ("ctrl_DP", "ctrl_lower", "ctrl_upper", "force_x")
 
 
 def _rms(x: NDArray[np.float64]) -> float | None:
@@ -109,17 +109,12 @@ def guard_metrics(log: Mapping[str, NDArray[np.float64]], every: int) -> dict[st
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise ParameterError(f"every = {every!r}: expected an int >= 1 (control periods "
                              "per MPC solve)")
-    try:
-        t = np.asarray(log["t"], dtype=float)
-        guarded = np.asarray(log["ctrl_mpc_guarded"], dtype=float) > 0.0
-        active = np.asarray(log["ctrl_mpc_active"], dtype=float) > 0.0
-        F = np.asarray(log["ctrl_F_X"], dtype=float)
-        M = np.asarray(log["ctrl_M_psi"], dtype=float)
-        dp = _wheels(log, "ctrl_DP")
-        lo, up, fx = _wheels(log, "ctrl_lower"), _wheels(log, "ctrl_upper"), _wheels(log, "force_x")
-    except KeyError as exc:
-        raise ParameterError(f"log: no column {exc.args[0]!r}: expected a predictive "
-                             "stack's log") from None
+    wheel_names = [f"{name}_{i}" for name in _WHEEL_COLUMNS for i in _WHEELS]
+    t, g, a, F, M, *per_wheel = log_columns(
+        log, ("t", "ctrl_mpc_guarded", "ctrl_mpc_active", "ctrl_F_X", "ctrl_M_psi",
+              *wheel_names), "a predictive stack's log")
+    guarded, active = g > 0.0, a > 0.0
+    dp, lo, up, fx = (np.column_stack(per_wheel[k:k + 4]) for k in range(0, 16, 4))
     starts = rising_edges(guarded)
     plan = active & ~guarded
     solves = np.arange(0, t.size, every)

@@ -1,12 +1,14 @@
 """The command line shared by the per-case studies (a scenario x stack grid of runs).
 
-:func:`case_parser` gives the options every such study takes (``--scenario`` and
-``--stack``, repeatable, with their defaults named; ``--set``; ``--out``),
-:func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself,
-:func:`report` prints the study's table and writes its JSON atomically, and
-:func:`run_grid` runs a study's scenario x stack x setting grid and reports it, and
-:func:`one_setting_study` is the whole command line of a study that varies one setting;
-:func:`log_columns` reads a run's log columns with an error that names the one missing.
+- :func:`case_parser` gives the options every such study takes (``--scenario`` and
+  ``--stack``, repeatable, with their defaults named; ``--set``; ``--out``);
+- :func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself, and
+  :func:`with_owned_speed` adds that key's value;
+- :func:`run_grid` runs a study's scenario x stack x setting grid, and :func:`report`
+  prints its table and writes its JSON atomically;
+- :func:`one_setting_study` is the whole command line of a study that varies one
+  setting;
+- :func:`log_columns` reads a run's log columns, with an error naming the one missing.
 """
 
 from __future__ import annotations

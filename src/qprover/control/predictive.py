@@ -333,7 +333,6 @@ class PredictiveStack(ModelBasedStack):
         self._plan: NDArray[np.float64] | None = None  # (N, 4) [N]
         self._plan_t = 0.0
         self._dp_applied = np.zeros(NU)
-        self._pull = (0.0, 0.0)  # the plan's (right, left) pull read last period [N]
         self._pull_from: tuple[float, float] | None = None  # "ramp": its start [N]
         self._use_plan = False
         self._count = 0
@@ -511,9 +510,12 @@ class PredictiveStack(ModelBasedStack):
             except Exception as exc:  # the loop must never stop on a solver failure
                 self._mpc_status = f"exception: {_describe(exc)}"
             if ok and plan is not None:
-                # "ramp" starts from the pull read last period, if the plan acted then
-                self._pull_from = (self._pull if self._use_plan and not self._guarded
-                                   else None)
+                # "ramp" starts from the pull read last period (the previous plan, read
+                # again), if the plan acted then
+                self._pull_from = (
+                    self._plan_pull(t - 1.0 / self.rate_hz)
+                    if self.plan_hold == "ramp" and self._use_plan and not self._guarded
+                    else None)
                 self._plan = plan
                 self._plan_rows = plan.tolist()
                 self._plan_t = t
@@ -539,7 +541,6 @@ class PredictiveStack(ModelBasedStack):
         law = (F_X, M)
         if self._use_plan and self._plan is not None and not self._guarded:
             right, left = self._plan_pull(t)
-            self._pull = (right, left)
             f1, f2, f3, f4 = tc.F_l.tolist()
             F_X = 2.0 * (right + left)
             # -sum y_i DP_i with y = (-b, -b, +b, +b), plus the lateral moment (Eq. 19)
