@@ -312,6 +312,8 @@ _ARGV_STUDIES = {
                     "it switches, per release speed, and the plan at its bounds."),
     "stall-recovery": ("stall_recovery", "cli", "The stall recovery, switched or mixed "
                        "over a band: how often it acts and what the torques do."),
+    "map-cell": ("map_cell", "cli", "One grid point of a stability map as a scenario "
+                 "TOML (to run, nudge or study alone)."),
     "plan-hold": ("plan_hold", "cli", "The predictive stacks' reading of the plan between "
                   "solves: the wrench's jumps and the torques, per hold."),
 }

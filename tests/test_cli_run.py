@@ -117,7 +117,7 @@ def test_ctrl_c_during_compare_keeps_what_ran(tmp_path: Path, monkeypatch) -> No
 @pytest.mark.parametrize("name", ["wong-reece-curves", "wong-reece-published",
                                   "wong-reece-mismatch", "envelope", "estimation",
                                   "sensitivity", "loopshaped-vs-table1", "stall-guard",
-                                  "stall-recovery", "plan-hold"])
+                                  "stall-recovery", "plan-hold", "map-cell"])
 def test_every_study_module_is_an_analyze_subcommand(name):
     """`qprover analyze NAME --help` reaches the study's own parser (exit 0, its usage)."""
     from analysis.cli import _ARGV_STUDIES
