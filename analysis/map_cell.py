@@ -9,7 +9,7 @@ or handed to a per-case study::
     qprover analyze map-cell analysis/stability_map_small.toml --speed 3 --radius 0.3 \
         --stack model-based/qp > cell.toml
     qprover run cell.toml --out results/cell
-    qprover analyze plan-hold --scenario cell.toml --nudge 1e-12 --nudge -1e-12
+    qprover analyze plan-hold --scenario cell.toml --nudge 1e-12 --nudge=-1e-12
 
 ``--soil`` picks one of the SPEC's soils (default: the first) and ``--stack`` one of its
 stacks (default: the first), which becomes the scenario's ``controller.stack``. The

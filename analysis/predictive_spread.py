@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from planar_sim.regression import TOLERANCES, stored_metrics, tolerance
 from planar_sim.runner import run_scenario
-from planar_sim.scenario import load_scenario
+from planar_sim.scenario import Scenario, load_scenario
 from qprover.errors import ParameterError, QproverError
 
 from .study_cli import case_parser, refuse_owned_override, refused, report
@@ -46,9 +46,11 @@ __all__ = [
     "PART_THRESHOLDS",
     "SpreadRow",
     "SpreadStudy",
+    "check_nudges",
     "cli",
     "first_exceedance",
     "nudge_spread",
+    "nudged_scenario",
     "spread_study",
     "tolerance_fraction",
 ]
@@ -168,9 +170,31 @@ def first_exceedance(
     return out
 
 
+def check_nudges(nudges: Sequence[float], overrides: Sequence[str] = ()) -> None:
+    """Check the sideways moves of the start, and that ``overrides`` leave ``initial.y``
+    to them.
+
+    Raises
+    ------
+    ParameterError
+        ``nudge = V: expected a finite move with 0 < |nudge| <= 1e-3 m``, or when an
+        override sets ``initial.y``.
+    """
+    for dy in nudges:
+        if not (math.isfinite(dy) and 0.0 < abs(dy) <= 1e-3):
+            raise ParameterError(f"nudge = {dy!r}: expected a finite move with "
+                                 "0 < |nudge| <= 1e-3 m")
+    refuse_owned_override(overrides, "initial.y", "initial.y", "nudge")
+
+
+def nudged_scenario(scenario: str, dy: float, overrides: Sequence[str] = ()) -> Scenario:
+    """``scenario`` with ``overrides`` and its start moved sideways by ``dy`` [m]
+    (``initial.y``; 0 is the scenario as built)."""
+    return load_scenario(scenario, [*overrides, f"initial.y={dy!r}"])
+
+
 def _run(scenario: str, stack: str, dy: float, overrides: Sequence[str]) -> Any:
-    sc = load_scenario(scenario, [*overrides, f"initial.y={dy!r}"])
-    return run_scenario(sc, stack)
+    return run_scenario(nudged_scenario(scenario, dy, overrides), stack)
 
 
 def nudge_spread(
@@ -190,11 +214,7 @@ def nudge_spread(
     overrides : sequence of str
         ``--set`` overrides applied to every run (``initial.y`` is the study's).
     """
-    for dy in nudges:
-        if not (math.isfinite(dy) and 0.0 < abs(dy) <= 1e-3):
-            raise ParameterError(f"nudge = {dy!r}: expected a finite move with "
-                                 "0 < |nudge| <= 1e-3 m")
-    refuse_owned_override(overrides, "initial.y", "initial.y", "nudge")
+    check_nudges(nudges, overrides)
     base_run = _run(scenario, stack, 0.0, overrides)
     base = stored_metrics(base_run)
     rows = []

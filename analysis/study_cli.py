@@ -111,7 +111,9 @@ def report(table: str, path: Path, payload: Any) -> int:
 def run_grid(row: Callable[[str, str, Any], Any], args: argparse.Namespace,
              scenarios: Sequence[str], stacks: Sequence[str],
              values: Callable[[str], Sequence[Any]], table: Callable[[list[Any]], str],
-             path: Path, extra: dict[str, Any] | None = None) -> int:
+             path: Path,
+             extra: dict[str, Any] | Callable[[list[Any]], dict[str, Any]] | None = None,
+             ) -> int:
     """Run a per-case study's grid and report it: the exit code.
 
     ``row(scenario, stack, value)`` for every scenario of ``args.scenario`` (default
@@ -119,14 +121,16 @@ def run_grid(row: Callable[[str, str, Any], Any], args: argparse.Namespace,
     ``values(stack)`` (the setting the study varies, which may depend on the stack); then
     :func:`report` of ``table(rows)`` and ``{**extra, "rows": [asdict(row), ...]}`` to
     ``path`` (0), or :func:`refused` when a scenario, stack, value or override is refused
-    (2, nothing written).
+    (2, nothing written). ``extra`` may be a function of the rows (what the study derives
+    from them).
     """
     try:
         rows = [row(sc, st, v) for sc in args.scenario or scenarios
                 for st in args.stack or stacks for v in values(st)]
     except QproverError as exc:  # a bad scenario, stack, value or override
         return refused(exc)
-    return report(table(rows), path, {**(extra or {}), "rows": [asdict(r) for r in rows]})
+    head = extra(rows) if callable(extra) else (extra or {})
+    return report(table(rows), path, {**head, "rows": [asdict(r) for r in rows]})
 
 
 def one_setting_study(argv: list[str] | None, doc: str | None, *, scenarios: Sequence[str],
