@@ -56,8 +56,12 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("allocation_time_us_median", "alloc med [us]", "{:.1f}"),
     ("fallback_count", "fallbacks", "{}"),
     ("mpc_fallback_count", "MPC fallbacks", "{}"),
+    ("mpc_active_fraction", "MPC active", "{:.2f}"),
     ("realtime_factor", "x real time", "{:.1f}"),
 )
+
+#: Rows of :data:`METRIC_COLUMNS` shown only where a predictive stack is.
+_PREDICTIVE_ONLY = ("mpc_fallback_count", "mpc_active_fraction")
 
 COMPILING = "compiling kernels (first run only)…"
 
@@ -107,7 +111,8 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
     """Rich tables of :data:`METRIC_COLUMNS`: one row per metric, one column per stack.
 
     Stack families are abbreviated (``model-based/qp`` -> ``mb/qp``, said in the
-    caption); the MPC fallbacks are shown where a predictive stack is. The stacks are
+    caption); the MPC fallbacks and the MPC's active share are shown where a predictive
+    stack is. The stacks are
     split over as many tables as it takes for each to fit an 80-column terminal
     unclipped (:data:`TABLE_WIDTH`).
     """
@@ -116,7 +121,7 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
     predictive = any(name.startswith("predictive") for name in rows)
     shown = [(key, head, fmt) for key, head, fmt in METRIC_COLUMNS
              if (key != "status" or any("status" in m for m in records))
-             and (key != "mpc_fallback_count" or predictive)]
+             and (key not in _PREDICTIVE_ONLY or predictive)]
     label_width = max(len(head) for _, head, _ in shown) + 4
     cell_width = max(max(len(n) for n in names),
                      *(len(fmt.format(m[key])) for m in records for key, _, fmt in shown

@@ -646,6 +646,9 @@ def _result(
         criterion=loop.criterion,
         # a running count in the log: its last value is the run's
         mpc_fallback_count=int(opt("ctrl_mpc_fallback_count", 0.0)[-1]),
+        # the plan drove the wheels: a plan in use (its last solve succeeded) and no guard
+        mpc_active=(col("ctrl_mpc_active") * (1.0 - opt("ctrl_mpc_guarded", 0.0))
+                    if "ctrl_mpc_active" in idx else None),
     )
     if error is not None and error.startswith("interrupted"):
         # stopped by the user: neither a divergence nor a recovery

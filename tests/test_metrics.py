@@ -127,6 +127,19 @@ def test_mpc_fallback_count_is_passed_through_and_checked() -> None:
             compute_metrics(**_log(), mpc_fallback_count=bad)  # type: ignore[arg-type]
 
 
+def test_mpc_active_fraction_by_hand_and_checked() -> None:
+    """3 of 8 periods under the plan; None without a plan; a wrong shape or a NaN is named."""
+    assert compute_metrics(**_log(8)).mpc_active_fraction is None  # type: ignore[arg-type]
+    active = np.array([0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    m = compute_metrics(**_log(8), mpc_active=active)  # type: ignore[arg-type]
+    assert m.mpc_active_fraction == 3 / 8 and m.to_dict()["mpc_active_fraction"] == 3 / 8
+    with pytest.raises(ParameterError, match=r"mpc_active has shape \(7,\)"):
+        compute_metrics(**_log(8), mpc_active=active[:7])  # type: ignore[arg-type]
+    active[2] = np.nan
+    with pytest.raises(ParameterError, match="mpc_active"):
+        compute_metrics(**_log(8), mpc_active=active)  # type: ignore[arg-type]
+
+
 def test_criterion_validation() -> None:
     with pytest.raises(ValueError, match="max_cross_track_m"):
         StabilityCriterion(max_cross_track_m=-1.0)

@@ -497,3 +497,23 @@ def test_low_speed_allocator_is_honoured() -> None:
     for i in range(40):
         stack.step(1.0 + i * 1e-3, m)  # the reference moves at 1 m/s by then
     assert calls["slow"] == 40 and calls["main"] == 0
+
+
+def test_mpc_active_fraction_is_the_share_the_plan_drove() -> None:
+    """The run metric is the share of periods with a plan in use (``ctrl_mpc_active``) and
+    no stall guard (``ctrl_mpc_guarded``), from the log; the stacks without a plan report
+    None. A guard just under the lane change's 1 m/s holds the paper's law for a third of
+    the run, while a plan stays in use all along."""
+    from planar_sim.runner import run_scenario
+    from planar_sim.scenario import load_scenario
+
+    for sets, lo, hi in ((["duration_s=2.5"], 0.99, 1.0),
+                         (["duration_s=2.5", "controller.options.stall_guard=0.95"], 0.5, 0.8)):
+        res = run_scenario(load_scenario("lane-change", sets), "predictive/qp")
+        a, g = res["ctrl_mpc_active"], res["ctrl_mpc_guarded"]
+        share = res.metrics.mpc_active_fraction
+        assert share == float(np.mean(a * (1.0 - g) > 0.5)), sets
+        assert lo <= share <= hi, (sets, share)
+    assert float(np.mean(a)) == 1.0 and float(np.mean(g)) > 0.2  # the guard, not a fallback
+    mb = run_scenario(load_scenario("lane-change", ["duration_s=0.5"]), "model-based/qp")
+    assert mb.metrics.mpc_active_fraction is None

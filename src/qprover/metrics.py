@@ -98,6 +98,7 @@ class RunMetrics:
     partial: bool
     mpc_fallback_count: int = 0
     torque_change_rms_Nm: float = 0.0
+    mpc_active_fraction: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (floats, ints, bools, None)."""
@@ -166,6 +167,7 @@ def compute_metrics(
     partial: bool = False,
     criterion: StabilityCriterion | None = None,
     mpc_fallback_count: int = 0,
+    mpc_active: ArrayLike | None = None,
 ) -> RunMetrics:
     """Compute :class:`RunMetrics` from one sample per control step.
 
@@ -205,6 +207,11 @@ def compute_metrics(
     mpc_fallback_count : int
         Receding-horizon solves that failed and fell back to the paper's law (the
         predictive stacks; 0 for the others). Passed through, checked to be >= 0.
+    mpc_active : (N,) array, optional
+        1 in the periods in which a predictive stack's plan drove the wheels, 0 in those
+        of its fallback or its stall guard (the runner passes the log's
+        ``ctrl_mpc_active`` times ``1 - ctrl_mpc_guarded``); None for a stack without a
+        plan (then ``mpc_active_fraction`` is None).
     criterion : StabilityCriterion, optional
         Thresholds of ``stable`` and ``recovered``; default :class:`StabilityCriterion`.
 
@@ -324,4 +331,6 @@ def compute_metrics(
         partial=bool(partial),
         mpc_fallback_count=int(mpc_fallback_count),
         torque_change_rms_Nm=float(np.sqrt(np.mean(dtq * dtq))),
+        mpc_active_fraction=(None if mpc_active is None else
+                             float(np.mean(_column("mpc_active", mpc_active, tt) > 0.5))),
     )
