@@ -161,6 +161,7 @@ def test_cli_with_nudges_writes_the_pairs(tmp_path: Path, capsys) -> None:  # ty
     assert code == 0
     out = capsys.readouterr().out
     assert "median [min, max]" in out and "paired, start by start" in out
+    assert out.count("  3/3  ") == 2  # each hold: 3 stable runs of 3 (as built, 2 moves)
     data = json.loads((tmp_path / "holds.json").read_text())
     assert [len(r["nudged"]) for r in data["rows"]] == [2, 2]
     assert {(p["hold"], p["against"], p["n"]) for p in data["paired"]} == {("ramp", "zero", 3)}
