@@ -76,6 +76,7 @@ from .sweep import (
 from .sweep.command import StudyCommand
 
 __all__ = [
+    "PLAN_DRIVEN",
     "ROW_VERSION",
     "ClusterConnectionError",
     "DurationRule",
@@ -86,6 +87,7 @@ __all__ = [
     "MapTask",
     "SweepRunOptions",
     "build_tasks",
+    "cell_counts",
     "cli_main",
     "collect_rows",
     "load_spec",
@@ -97,6 +99,11 @@ __all__ = [
 
 #: Version of the row format; part of every key (a new format re-runs the map).
 ROW_VERSION = 1
+
+#: A predictive run is *driven by its plan* when the plan drove at least this share of its
+#: control periods (``mpc_active_fraction``; the rest is the paper's law, under the stall
+#: guard or after a failed solve). The summary counts the stable runs so driven.
+PLAN_DRIVEN = 0.9
 
 _METRIC_FIELDS = METRIC_FIELDS
 assert _METRIC_FIELDS == tuple(RunMetrics.__dataclass_fields__)
@@ -551,21 +558,36 @@ def _lateral_limit(soil: str) -> float:
     return get_preset(soil).mu_ls * 9.81
 
 
+def cell_counts(df: Any, soil: str, stack: str) -> dict[str, Any]:
+    """The summary of one (soil, stack) of a map table: its runs, the stable ones, the
+    errors, and for a stack with a plan the stable runs its plan drove.
+
+    ``stable_plan_driven`` counts the stable runs whose ``mpc_active_fraction`` is at
+    least :data:`PLAN_DRIVEN`; it is None for a stack whose rows have no plan share (the
+    stacks without a plan, and rows written before the metric existed).
+    """
+    sel = df[(df["soil"] == soil) & (df["stack"] == stack)] if not df.empty else df
+    ok = sel[sel["status"] == "ok"] if not sel.empty else sel
+    driven = None
+    if not ok.empty and "mpc_active_fraction" in ok.columns:
+        share = ok["mpc_active_fraction"].astype("float64")
+        if share.notna().any():
+            is_stable = ok["stable"].astype("boolean").fillna(False).to_numpy(dtype=bool)
+            driven = int(((share.fillna(0.0) >= PLAN_DRIVEN).to_numpy() & is_stable).sum())
+    return {
+        "soil": soil, "stack": stack, "runs": len(sel),
+        "stable": int(ok["stable"].sum()) if not ok.empty else 0,
+        "errors": int((sel["status"] != "ok").sum()) if not sel.empty else 0,
+        "stable_plan_driven": driven,
+    }
+
+
 def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) -> list[Path]:
     out = run.out
     df = run.table
     files = [write_atomic(out / "map.parquet",
                           lambda p: df.to_parquet(p, index=False, engine="pyarrow"))]
-    cells = []
-    for soil in spec.soils:
-        for stack in spec.stacks:
-            sel = df[(df["soil"] == soil) & (df["stack"] == stack)] if not df.empty else df
-            ok = sel[sel["status"] == "ok"] if not sel.empty else sel
-            cells.append({
-                "soil": soil, "stack": stack, "runs": len(sel),
-                "stable": int(ok["stable"].sum()) if not ok.empty else 0,
-                "errors": int((sel["status"] != "ok").sum()) if not sel.empty else 0,
-            })
+    cells = [cell_counts(df, soil, stack) for soil in spec.soils for stack in spec.stacks]
     run.elapsed_s = time.perf_counter() - t_start
     summary = {
         "name": spec.name, "tasks": run.n_tasks, "rows": len(df), "skipped": run.n_skipped,
@@ -601,8 +623,11 @@ def _report(run: MapRun) -> None:
           f"({run.n_run} run now, {run.n_skipped} already done, {run.n_failed} failed; "
           f"{where}; {run.elapsed_s:.1f} s)")
     for c in json.loads((run.out / "summary.json").read_text(encoding="utf-8"))["cells"]:
+        driven = c.get("stable_plan_driven")
         print(f"  {c['stack']:26s} {c['soil']:22s} stable {c['stable']}/{c['runs']}"
-              + (f", {c['errors']} errors" if c["errors"] else ""))
+              + (f", {c['errors']} errors" if c["errors"] else "")
+              + ("" if driven is None else
+                 f" ({driven} of them driven by the plan for >= {PLAN_DRIVEN:.0%} of the run)"))
 
 
 #: ``qprover analyze stability-map SPEC.toml --out DIR``: :func:`run_stability_map`,

@@ -285,3 +285,26 @@ def test_killed_map_completes_on_rerun_without_missing_or_duplicate_rows(tmp_pat
     assert again.n_run == 0 and again.n_skipped == 9 and again.workers == 0
     pd.testing.assert_frame_equal(pd.read_parquet(out / "map.parquet"), df)
     assert math.isfinite(run.elapsed_s)
+
+
+def test_cell_counts_by_hand() -> None:
+    """Stable runs, errors, and the stable runs the plan drove (share >= PLAN_DRIVEN);
+    None for a stack without a plan share, or a table from before the metric."""
+    df = pd.DataFrame({
+        "soil": ["s"] * 6 + ["s"] * 2,
+        "stack": ["predictive/qp"] * 6 + ["model-based/qp"] * 2,
+        "status": ["ok", "ok", "ok", "ok", "ok", "error", "ok", "ok"],
+        "stable": pd.array([True, True, True, False, True, None, True, False],
+                           dtype="boolean"),
+        "mpc_active_fraction": [1.0, sm.PLAN_DRIVEN, 0.5, 1.0, None, None, None, None],
+    })
+    # stable and driven: the 1.0 and the share at the threshold; not the 0.5, not the
+    # unstable 1.0, not the stable run without a share
+    assert sm.cell_counts(df, "s", "predictive/qp") == {
+        "soil": "s", "stack": "predictive/qp", "runs": 6, "stable": 4, "errors": 1,
+        "stable_plan_driven": 2}
+    assert sm.cell_counts(df, "s", "model-based/qp")["stable_plan_driven"] is None
+    old = df.drop(columns="mpc_active_fraction")
+    assert sm.cell_counts(old, "s", "predictive/qp")["stable_plan_driven"] is None
+    assert sm.cell_counts(old, "s", "predictive/qp")["stable"] == 4
+    assert sm.cell_counts(df.iloc[:0], "s", "predictive/qp")["runs"] == 0
