@@ -51,6 +51,7 @@ from qprover import control
 
 from .sweep import (
     METRIC_DTYPES,
+    PLAN_DRIVEN,
     Interrupt,
     Parameter,
     ParquetStore,
@@ -62,6 +63,7 @@ from .sweep import (
     load_base,
     located,
     parse_parameter,
+    plan_driven,
     read_spec,
     run_key,
     run_sweep,
@@ -391,7 +393,9 @@ def summarize(df: Any, spec: RobustnessSpec, n_tasks: int) -> dict[str, Any]:
             modes[m] = modes.get(m, 0) + 1
         rms = sel["rms_cross_track_m"].dropna()
         stacks[s] = {
-            "runs": n, "stable": k, "pass_rate": (k / n) if n else None,
+            "runs": n, "stable": k,
+            "stable_plan_driven": plan_driven(sel, _verdicts(sel)) if n else None,
+            "pass_rate": (k / n) if n else None,
             "ci95": [lo, hi], "failures": dict(sorted(modes.items(), key=lambda x: -x[1])),
             "errors": int((sel["status"] != "ok").sum()),
             "rms_cross_track_m": {"median": _num(rms.median()),
@@ -791,8 +795,11 @@ def _report(run: RobustnessRun) -> None:
     for name, st in s["stacks"].items():
         lo, hi = st["ci95"]
         rate = st["pass_rate"]
+        driven = st.get("stable_plan_driven")
         print(f"  {name:26s} pass {st['stable']}/{st['runs']} = "
-              f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]")
+              f"{(rate or 0.0):.3f} [{lo:.3f}, {hi:.3f}]"
+              + ("" if driven is None else
+                 f" ({driven} of them driven by the plan for >= {PLAN_DRIVEN:.0%} of the run)"))
     for p in s["paired"]:
         print(f"  {p['a']} vs {p['b']}: both {p['both_pass']}, only {p['a']} "
               f"{p['only_a']}, only {p['b']} {p['only_b']}, neither {p['neither']}; "

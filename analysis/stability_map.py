@@ -58,6 +58,7 @@ from qprover.trajectory.right_bend import RightBendParams
 from .sweep import (
     METRIC_DTYPES,
     METRIC_FIELDS,
+    PLAN_DRIVEN,
     ClusterConnectionError,
     Interrupt,
     JsonRowStore,
@@ -68,6 +69,7 @@ from .sweep import (
     grid_design,
     load_base,
     located,
+    plan_driven,
     progress_bar,
     read_spec,
     run_key,
@@ -99,11 +101,6 @@ __all__ = [
 
 #: Version of the row format; part of every key (a new format re-runs the map).
 ROW_VERSION = 1
-
-#: A predictive run is *driven by its plan* when the plan drove at least this share of its
-#: control periods (``mpc_active_fraction``; the rest is the paper's law, under the stall
-#: guard or after a failed solve). The summary counts the stable runs so driven.
-PLAN_DRIVEN = 0.9
 
 _METRIC_FIELDS = METRIC_FIELDS
 assert _METRIC_FIELDS == tuple(RunMetrics.__dataclass_fields__)
@@ -563,17 +560,14 @@ def cell_counts(df: Any, soil: str, stack: str) -> dict[str, Any]:
     errors, and for a stack with a plan the stable runs its plan drove.
 
     ``stable_plan_driven`` counts the stable runs whose ``mpc_active_fraction`` is at
-    least :data:`PLAN_DRIVEN`; it is None for a stack whose rows have no plan share (the
+    least :data:`~analysis.sweep.PLAN_DRIVEN` (:func:`analysis.sweep.plan_driven`); it is
+    None for a stack whose rows have no plan share (the
     stacks without a plan, and rows written before the metric existed).
     """
     sel = df[(df["soil"] == soil) & (df["stack"] == stack)] if not df.empty else df
     ok = sel[sel["status"] == "ok"] if not sel.empty else sel
-    driven = None
-    if not ok.empty and "mpc_active_fraction" in ok.columns:
-        share = ok["mpc_active_fraction"].astype("float64")
-        if share.notna().any():
-            is_stable = ok["stable"].astype("boolean").fillna(False).to_numpy(dtype=bool)
-            driven = int(((share.fillna(0.0) >= PLAN_DRIVEN).to_numpy() & is_stable).sum())
+    driven = (None if ok.empty else plan_driven(
+        ok, ok["stable"].astype("boolean").fillna(False).to_numpy(dtype=bool)))
     return {
         "soil": soil, "stack": stack, "runs": len(sel),
         "stable": int(ok["stable"].sum()) if not ok.empty else 0,

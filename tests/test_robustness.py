@@ -102,6 +102,14 @@ def test_summary_and_paired_comparison_on_a_known_table() -> None:
     assert (p["both_pass"], p["only_a"], p["only_b"], p["neither"]) == (2, 1, 2, 1)
     assert p["mcnemar_p"] == pytest.approx(binomtest(1, 3, 0.5).pvalue)
     assert s["complete"]
+    assert a["stable_plan_driven"] is None and b["stable_plan_driven"] is None
+    # a plan share on the second stack's rows: passed and >= 0.9 are samples 0, 2, 3
+    share = [None if r["stack"] == "baseline" else x for r, x in zip(
+        rows, [None, 1.0, None, 0.5, None, 1.0, None, 0.95, None, 0.2, None, None],
+        strict=True)]
+    s2 = rb.summarize(df.assign(mpc_active_fraction=share), spec, 12)
+    assert s2["stacks"]["model-based/qp"]["stable_plan_driven"] == 3
+    assert s2["stacks"]["baseline"]["stable_plan_driven"] is None
 
 
 # --- the SPEC and the design -----------------------------------------------------------

@@ -27,12 +27,14 @@ from qprover.metrics import RunMetrics
 __all__ = [
     "METRIC_DTYPES",
     "METRIC_FIELDS",
+    "PLAN_DRIVEN",
     "Batch",
     "SweepTask",
     "Task",
     "batch_size_for",
     "batches",
     "closed_loop_row",
+    "plan_driven",
     "run_batch",
     "run_key",
     "warm_closed_loops",
@@ -40,6 +42,37 @@ __all__ = [
 
 #: The :class:`RunMetrics` fields, in order: a column each.
 METRIC_FIELDS: tuple[str, ...] = tuple(RunMetrics.__dataclass_fields__)
+
+#: A predictive run is *driven by its plan* when the plan drove at least this share of its
+#: control periods (``mpc_active_fraction``; the rest is the paper's law, under the stall
+#: guard or after a failed solve).
+PLAN_DRIVEN = 0.9
+
+
+def plan_driven(rows: Any, passed: Any) -> int | None:
+    """How many of ``rows`` passed and were driven by their plan (:data:`PLAN_DRIVEN`).
+
+    Parameters
+    ----------
+    rows : pandas.DataFrame
+        Rows of one stack (a sweep's table).
+    passed : array of bool
+        Per row, whether it counts as passed (stable, and for a study its own verdict).
+
+    Returns
+    -------
+    int or None
+        None when no row has a plan share: the stacks without a plan, and rows written
+        before the metric existed.
+    """
+    import numpy as np
+
+    if "mpc_active_fraction" not in rows.columns:
+        return None
+    share = rows["mpc_active_fraction"].astype("float64")
+    if not share.notna().any():
+        return None
+    return int(((share.fillna(0.0) >= PLAN_DRIVEN).to_numpy() & np.asarray(passed, bool)).sum())
 
 _PANDAS_DTYPE = {"float": "float64", "float | None": "float64", "int": "Int64",
                  "bool": "boolean", "str | None": "string"}
