@@ -560,9 +560,9 @@ def cell_counts(df: Any, soil: str, stack: str) -> dict[str, Any]:
     errors, and for a stack with a plan the stable runs its plan drove.
 
     ``stable_plan_driven`` counts the stable runs whose ``mpc_active_fraction`` is at
-    least :data:`~analysis.sweep.PLAN_DRIVEN` (:func:`analysis.sweep.plan_driven`); it is
-    None for a stack whose rows have no plan share (the
-    stacks without a plan, and rows written before the metric existed).
+    least :data:`~analysis.sweep.PLAN_DRIVEN` (:func:`analysis.sweep.plan_driven`). It is
+    None for a stack whose rows have no plan share: the stacks without a plan, and rows
+    written before the metric existed.
     """
     sel = df[(df["soil"] == soil) & (df["stack"] == stack)] if not df.empty else df
     ok = sel[sel["status"] == "ok"] if not sel.empty else sel

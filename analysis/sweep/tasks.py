@@ -74,6 +74,7 @@ def plan_driven(rows: Any, passed: Any) -> int | None:
         return None
     return int(((share.fillna(0.0) >= PLAN_DRIVEN).to_numpy() & np.asarray(passed, bool)).sum())
 
+
 _PANDAS_DTYPE = {"float": "float64", "float | None": "float64", "int": "Int64",
                  "bool": "boolean", "str | None": "string"}
 #: pandas dtype of each metric column.
