@@ -394,7 +394,7 @@ def summarize(df: Any, spec: RobustnessSpec, n_tasks: int) -> dict[str, Any]:
         rms = sel["rms_cross_track_m"].dropna()
         stacks[s] = {
             "runs": n, "stable": k,
-            "stable_plan_driven": plan_driven(sel, _verdicts(sel)) if n else None,
+            "stable_plan_driven": plan_driven(sel, _verdicts(sel)),
             "pass_rate": (k / n) if n else None,
             "ci95": [lo, hi], "failures": dict(sorted(modes.items(), key=lambda x: -x[1])),
             "errors": int((sel["status"] != "ok").sum()),

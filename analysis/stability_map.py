@@ -566,13 +566,12 @@ def cell_counts(df: Any, soil: str, stack: str) -> dict[str, Any]:
     """
     sel = df[(df["soil"] == soil) & (df["stack"] == stack)] if not df.empty else df
     ok = sel[sel["status"] == "ok"] if not sel.empty else sel
-    driven = (None if ok.empty else plan_driven(
-        ok, ok["stable"].astype("boolean").fillna(False).to_numpy(dtype=bool)))
+    stable = ok["stable"].astype("boolean").fillna(False).to_numpy(dtype=bool)
     return {
         "soil": soil, "stack": stack, "runs": len(sel),
-        "stable": int(ok["stable"].sum()) if not ok.empty else 0,
+        "stable": int(stable.sum()),
         "errors": int((sel["status"] != "ok").sum()) if not sel.empty else 0,
-        "stable_plan_driven": driven,
+        "stable_plan_driven": plan_driven(ok, stable),
     }
 
 
