@@ -102,6 +102,30 @@ def test_nominal_errors_on_a_straight_line() -> None:
     assert lin["scans"] == 0  # every foot point within the projector's window
 
 
+def test_the_speed_plan_leaves_a_straight_alone() -> None:
+    """With speed planning on, a straight (curvature 0) keeps the reference's speed."""
+    stack = PredictiveStack(reference=trajectory.get("straight", length=30.0))
+    w = stack._w.copy()
+    w[W_PLAN], w[W_ALAT] = 1.0, 0.1
+    lin = _linearise(stack, _state(0.0, 0.0, 1.0), np.full((stack.N, 2), 6.0), 5.0, 3.0,
+                     w)
+    v = [stack.reference.sample(5.0 + k * stack.model_dt).v for k in range(stack.N + 1)]
+    np.testing.assert_array_equal(lin["nodes"][:, 4], v)
+
+
+@pytest.mark.parametrize("ahead", [-0.3, 0.3])
+def test_the_foot_point_is_found_either_side_of_the_last_arc_position(ahead: float) -> None:
+    """The first node's projection starts from the stack's last arc position ``s0``;
+    where that is 0.3 m ahead of or behind the rover, the foot point is still the
+    rover's own (the window reaches both ways) and no grid scan is needed."""
+    stack = PredictiveStack(reference=trajectory.get("straight", length=30.0))
+    x0 = _state(0.1, 0.0, 1.0)
+    x0[0] = 4.0
+    lin = _linearise(stack, x0, np.full((stack.N, 2), 6.0), 5.0, 4.0 + ahead)
+    np.testing.assert_allclose(lin["nodes"][:, 0], lin["xs"][:, 0], atol=1e-9)
+    assert lin["scans"] == 0
+
+
 def _circle(radius: float) -> trajectory.PathReference:
     return trajectory.get("circle", radius=radius, laps=1.0, direction="left",
                           cruise_speed=1.7, accel=1.0)
@@ -113,11 +137,11 @@ def test_nominal_errors_on_a_circle_and_the_speed_plan(plan: bool) -> None:
     angle swept, the distance R - |P - C| (positive inside, to the left), the path
     heading the angle swept (wrapped into the heading error), the curvature 1 / R. With
     speed planning the speed reference is capped at sqrt(a_lat R)."""
-    R = 1.0
+    R = 2.0  # not 1: sqrt(a_lat R) and sqrt(a_lat / R) must differ
     stack = PredictiveStack(reference=_circle(R))
     w = stack._w.copy()
     w[W_PLAN] = 1.0 if plan else 0.0
-    w[W_ALAT] = 0.8  # sqrt(0.8 R) = 0.894 m/s: below the cruise speed
+    w[W_ALAT] = 0.8  # sqrt(0.8 R) = 1.26 m/s: below the cruise speed
     a = 0.6  # angle swept at the start [rad]
     x0 = _state(0.0, a + 0.05, 1.2)
     x0[0], x0[1] = 0.95 * R * math.sin(a), R - 0.95 * R * math.cos(a)  # 0.05 R inside

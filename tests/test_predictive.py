@@ -126,6 +126,34 @@ def test_qp_matches_cvxpy(form: str, seed: int) -> None:
     assert np.max(np.abs(plan - ref)) < 1e-6
 
 
+@pytest.mark.parametrize("form", ["condensed", "sparse"])
+def test_the_fill_kernels_write_every_value(form: str) -> None:
+    """Each fill writes every value of the QP it refreshes: from arrays of NaN it gives
+    the same P, q, A, l, u as from arrays of ones (the stack allocates them once and
+    refreshes them in place at every solve, so a value left unwritten would be stale)."""
+    inst = _random_instance(np.random.default_rng(5), N=6)
+    N = inst["ubar"].shape[0]
+    st: SparseStructure | CondensedStructure = (
+        SparseStructure(N) if form == "sparse" else CondensedStructure(N))
+    filled = []
+    for init in (np.nan, 1.0):
+        Pv, Av = np.full(st.nP, init), np.full(st.nA, init)
+        q, lo, hi = np.full(st.n, init), np.full(st.m, init), np.full(st.m, init)
+        if form == "sparse":
+            fill_sparse(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
+                        inst["upper"], inst["dp_prev"], inst["wts"], st.pi, st.pj, Pv, q,
+                        Av, lo, hi)
+        else:
+            Av = np.ones(st.nA)  # the condensed A is the identity, set at construction
+            fill_condensed(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"],
+                           inst["lower"], inst["upper"], inst["dp_prev"], inst["wts"],
+                           np.full((NX, N * NU), init), np.full((4, N * NU), init),
+                           np.full((N * NU, N * NU), init), Pv, q, lo, hi)
+        filled.append(np.concatenate([Pv, q, Av, lo, hi]))
+    assert np.all(np.isfinite(filled[0]))
+    np.testing.assert_array_equal(filled[0], filled[1])
+
+
 # ---------------------------------------------------------------------------------------
 # The prediction model against the plant
 # ---------------------------------------------------------------------------------------
