@@ -403,6 +403,8 @@ def test_registered() -> None:
         ({"mpc_rate_hz": math.nan}, "mpc_rate_hz"),
         ({"weights": {"cross_track": -1.0}}, "weights.cross_track"),
         ({"weights": {"cross_track": 0.0}}, "weights.cross_track"),
+        ({"weights": {"terminal": 0.0}}, "weights.terminal"),
+        ({"weights": {"terminal": -1.0}}, "weights.terminal"),
         ({"weights": {"heading": math.inf}}, "weights.heading"),
         ({"weights": {"bogus": 1.0}}, "weights.bogus"),
         ({"weights": [1.0]}, "weights"),
@@ -421,6 +423,24 @@ def test_registered() -> None:
 def test_bad_options_name_the_option(options: dict, named: str) -> None:
     with pytest.raises(ParameterError, match=named.replace(".", r"\.")):
         control.get("predictive/qp", **options)
+
+
+def test_the_defaults_are_the_documented_ones() -> None:
+    """The defaults that docs/control.md states: the weights, a 1 s horizon of 25 steps
+    of 40 ms at 50 Hz, a 5 ms servo, the guard at 0.4 m/s released at 0.45 m/s, and a
+    lateral acceleration limit of 0.9 of 4 mu_ls F_n / m (5.4 m/s^2 on the paper's sand,
+    from Table I by hand: mu_ls F_n = 27.05 N per wheel, m = 18 kg)."""
+    s = PredictiveStack()
+    assert s.weights == {"cross_track": 800.0, "heading": 50.0, "speed": 40.0,
+                         "along_track": 5.0, "force": 1e-4, "rate": 0.03,
+                         "terminal": 20.0}
+    assert (s.horizon_s, s.model_dt, s.N, s.mpc_rate_hz) == (1.0, 0.04, 25, 50.0)
+    assert s.servo_tau == 0.005
+    assert (s.stall_guard, s.stall_guard_release) == (0.4, pytest.approx(0.45))
+    assert s.lateral_accel_limit == pytest.approx(0.9 * 4.0 * 27.052 / 18.0, rel=1e-4)
+    assert s.lateral_accel_limit == pytest.approx(5.41, abs=0.005)
+    assert (s.formulation, s.plan_hold, s.iterations) == ("condensed", "zero", 1)
+    assert (s.speed_planning, s.merge_allocation) == (False, False)
 
 
 @pytest.mark.parametrize(
@@ -545,3 +565,63 @@ def test_mpc_active_fraction_is_the_share_the_plan_drove() -> None:
     assert float(np.mean(a)) == 1.0 and float(np.mean(g)) > 0.2  # the guard, not a fallback
     mb = run_scenario(load_scenario("lane-change", ["duration_s=0.5"]), "model-based/qp")
     assert mb.metrics.mpc_active_fraction is None
+
+
+def test_small_positive_weights_are_accepted() -> None:
+    """``cross_track`` and ``terminal`` must be above 0, and any value above 0 will do."""
+    s = control.get("predictive/qp", weights={"cross_track": 0.05, "terminal": 0.05})
+    assert (s.weights["cross_track"], s.weights["terminal"]) == (0.05, 0.05)
+
+
+def _stepped(n: int = 3, **options: object) -> tuple[PredictiveStack, list[float]]:
+    """A predictive stack stepped n periods from a rover rolling at 1 m/s on the paper's
+    bend, the first period a solve; returns it and the period times."""
+    from qprover.measurement import Measurement
+
+    stack = control.get("predictive/qp", **options)
+    ts = [2.0 + i / stack.rate_hz for i in range(n)]
+    for t in ts:
+        m = Measurement(t=t, x=1.5, y=0.02, psi=0.01, vx=1.0, vy=0.01, yaw_rate=0.05,
+                        wheel_speeds=np.array([10.6, 10.6, 10.4, 10.4]))
+        stack.step(t, m)
+    return stack, ts
+
+
+def test_the_solve_starts_from_the_measured_state() -> None:
+    """The prediction starts from the measurement: pose, body velocities, the traction
+    layer's patch displacements in units of d_ls, and each side's mean rim speed."""
+    stack, _ = _stepped(1)
+    x0 = stack._xs[0]
+    np.testing.assert_array_equal(x0[:6], [1.5, 0.02, 0.01, 1.0, 0.01, 0.05])
+    tc = stack.traction
+    np.testing.assert_allclose(x0[6:10], tc.d_l / tc.patch.d_ls, rtol=1e-15)
+    assert np.any(x0[6:10] != 0.0)
+    R = stack.vehicle.radius
+    assert (x0[IX_WR], x0[IX_WL]) == (pytest.approx(10.6 * R), pytest.approx(10.4 * R))
+
+
+def test_the_nominal_is_the_last_plan_shifted() -> None:
+    """Between solves the nominal inputs are the last plan shifted by the time since it,
+    in whole model steps, and held at its end."""
+    stack, ts = _stepped(1)
+    plan = stack._plan.copy()
+    h = stack.model_dt
+    np.testing.assert_array_equal(stack._nominal(ts[0]), plan)
+    np.testing.assert_array_equal(stack._nominal(ts[0] + 0.5 * h), plan)
+    shifted = stack._nominal(ts[0] + 3 * h)
+    np.testing.assert_array_equal(shifted[:-3], plan[3:])
+    np.testing.assert_array_equal(shifted[-3:], np.repeat(plan[-1:], 3, axis=0))
+
+
+def test_the_mpc_time_is_measured_and_reset() -> None:
+    """``mpc_time_s`` is the last solve's wall time (above 0, below a second here), and
+    a new or reset stack reports 0 and no solve."""
+    fresh = control.get("predictive/qp")
+    assert fresh.diagnostics["mpc_time_s"] == 0.0
+    stack, _ = _stepped(2)
+    d = stack.diagnostics
+    assert 0.0 < d["mpc_time_s"] < 1.0
+    assert d["mpc_solves"] == 1 and d["mpc_active"]
+    stack.reset()
+    d = stack.diagnostics
+    assert (d["mpc_time_s"], d["mpc_solves"], d["mpc_active"]) == (0.0, 0, False)
