@@ -418,6 +418,11 @@ def test_registered() -> None:
         ({"stall_guard_release": math.nan}, "stall_guard_release"),
         ({"stall_guard": 0.5, "stall_guard_release": 0.45}, "stall_guard_release"),
         ({"plan_hold": "cubic"}, "plan_hold = 'cubic': expected one of"),
+        ({"model_dt": 0.25}, "model_dt"),  # at most 0.2 s
+        ({"horizon_s": 6.0}, "horizon_s"),  # at most 5 s (150 whole steps)
+        ({"stall_guard": 5.5}, "stall_guard"),  # at most 5 m/s
+        ({"substeps": 0}, "substeps"),
+        ({"substeps": 51}, "substeps"),
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:
@@ -441,6 +446,19 @@ def test_the_defaults_are_the_documented_ones() -> None:
     assert s.lateral_accel_limit == pytest.approx(5.41, abs=0.005)
     assert (s.formulation, s.plan_hold, s.iterations) == ("condensed", "zero", 1)
     assert (s.speed_planning, s.merge_allocation) == (False, False)
+    # the guard's recovery, a forward-force priority below low_speed, is on by default
+    # with the weighted allocators: there low_speed is 0.3 m/s
+    assert control.get("predictive/qp").low_speed == 0.3
+    assert s.name == "predictive/pinv" and s.low_speed_allocator is None
+
+
+@pytest.mark.parametrize("options", [{"substeps": 1}, {"substeps": 50},
+                                     {"horizon_s": 0.08}, {"model_dt": 0.2, "horizon_s": 5.0},
+                                     {"stall_guard": 5.0, "stall_guard_release": 5.0}])
+def test_options_at_their_bounds_are_accepted(options: dict) -> None:  # type: ignore[type-arg]
+    s = control.get("predictive/qp", **options)
+    for key, val in options.items():
+        assert getattr(s, key) == val
 
 
 @pytest.mark.parametrize(
@@ -625,3 +643,55 @@ def test_the_mpc_time_is_measured_and_reset() -> None:
     stack.reset()
     d = stack.diagnostics
     assert (d["mpc_time_s"], d["mpc_solves"], d["mpc_active"]) == (0.0, 0, False)
+
+
+def test_the_plan_asks_the_wheels_its_own_wrench() -> None:
+    """While the plan acts, the wrench asked of the wheels is the plan's: F_X = 2 (DP_R +
+    DP_L) and M_psi = 2 b (DP_R - DP_L) plus the lateral forces' moment, sum x_i F_l,i
+    (Eq. 18 as corrected, by hand from the wheel positions)."""
+    stack, ts = _stepped(1)
+    right, left = stack._plan_pull(ts[0])
+    d = stack.diagnostics
+    x = np.array(stack.vehicle.wheel_positions)[:, 0]
+    F_l = np.asarray(d["F_l"])
+    assert np.any(F_l != 0.0)
+    assert d["F_X"] == pytest.approx(2.0 * (right + left), rel=1e-12)
+    assert d["M_psi"] == pytest.approx(2.0 * stack.vehicle.b * (right - left) + x @ F_l,
+                                       rel=1e-12, abs=1e-12)
+    assert (d["F_X"], d["M_psi"]) != (d["law_F_X"], d["law_M_psi"])
+
+
+def test_the_side_bounds_of_the_plan() -> None:
+    """Each side's pull is bounded by its two wheels' bounds and by what the slip cap
+    gives, with the side's rolling resistance: lo = max(lower_i, lower_j, -cap - sigma
+    R_r), hi = max(lo, min(upper_i, upper_j, cap - sigma R_r)); the plan stays in them,
+    and the rate term starts from each side's mean applied pull."""
+    stack, _ = _stepped(1)
+    tc = stack.traction
+    rr, cap = tc.patch.R_r, stack.traction_cap
+    assert cap > 0.0 and rr > 0.0
+    for side, (i, j) in enumerate(((0, 1), (2, 3))):
+        sig = 0.5 * (tc.sigma[i] + tc.sigma[j])
+        assert stack._sig2[side] == sig == 1.0  # rolling forward
+        lo = max(tc.lower[i], tc.lower[j], -cap - sig * rr)
+        hi = max(lo, min(tc.upper[i], tc.upper[j], cap - sig * rr))
+        assert (stack._lo2[side], stack._hi2[side]) == (lo, hi)
+        tol = 2.0 * (1e-3 + 1e-3 * max(abs(lo), abs(hi)))  # OSQP's eps_abs, eps_rel
+        assert np.all(stack._plan[:, side] >= lo - tol)
+        assert np.all(stack._plan[:, side] <= hi + tol)
+        dp = np.asarray(stack.diagnostics["DP"])
+        assert stack._dp_applied[side] == pytest.approx(0.5 * (dp[i] + dp[j]), rel=1e-12)
+
+
+def test_the_log_row_is_the_diagnostics() -> None:
+    """Every MPC column of the log row holds its diagnostic, and the model-based
+    columns are the model-based stack's."""
+    stack, _ = _stepped(2)
+    row = np.full(len(stack.LOG_FIELDS), np.nan)
+    stack.log_into(row, 0)
+    d = stack.diagnostics
+    for name in ("mpc_active", "mpc_fallback_count", "mpc_iter", "mpc_time_s", "law_F_X",
+                 "law_M_psi", "mpc_guarded", "F_X", "M_psi"):
+        assert row[stack.LOG_FIELDS.index(name)] == float(d[name]), name
+    assert d["mpc_iter"] > 0 and d["mpc_time_s"] > 0.0
+    assert np.all(np.isfinite(row))
