@@ -448,7 +448,9 @@ def test_the_defaults_are_the_documented_ones() -> None:
     assert (s.speed_planning, s.merge_allocation) == (False, False)
     # the guard's recovery, a forward-force priority below low_speed, is on by default
     # with the weighted allocators: there low_speed is 0.3 m/s
-    assert control.get("predictive/qp").low_speed == 0.3
+    qp = control.get("predictive/qp")
+    assert qp.low_speed == 0.3
+    assert qp.low_speed_allocator.weights == (3.0, pytest.approx(1.0 / qp.vehicle.b))
     assert s.name == "predictive/pinv" and s.low_speed_allocator is None
 
 
@@ -687,11 +689,13 @@ def test_the_log_row_is_the_diagnostics() -> None:
     """Every MPC column of the log row holds its diagnostic, and the model-based
     columns are the model-based stack's."""
     stack, _ = _stepped(2)
-    row = np.full(len(stack.LOG_FIELDS), np.nan)
-    stack.log_into(row, 0)
+    start = 5  # the stack's columns follow the plant's in the loop's row
+    row = np.full(start + len(stack.LOG_FIELDS) + 3, np.nan)
+    stack.log_into(row, start)
     d = stack.diagnostics
     for name in ("mpc_active", "mpc_fallback_count", "mpc_iter", "mpc_time_s", "law_F_X",
                  "law_M_psi", "mpc_guarded", "F_X", "M_psi"):
-        assert row[stack.LOG_FIELDS.index(name)] == float(d[name]), name
+        assert row[start + stack.LOG_FIELDS.index(name)] == float(d[name]), name
     assert d["mpc_iter"] > 0 and d["mpc_time_s"] > 0.0
-    assert np.all(np.isfinite(row))
+    assert np.all(np.isfinite(row[start:start + len(stack.LOG_FIELDS)]))
+    assert np.all(np.isnan(row[:start])) and np.all(np.isnan(row[-3:]))  # nothing else
