@@ -12,7 +12,16 @@ import pytest
 from qprover import control
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError
-from qprover.predictive.model import IX_U, IX_WL, IX_WR, NU, NX, model_step, rollout
+from qprover.predictive.model import (
+    IX_U,
+    IX_WL,
+    IX_WR,
+    NU,
+    NX,
+    ModelPrm,
+    model_step,
+    rollout,
+)
 from qprover.predictive.mpc import (
     CondensedStructure,
     SparseStructure,
@@ -423,6 +432,8 @@ def test_registered() -> None:
         ({"stall_guard": 5.5}, "stall_guard"),  # at most 5 m/s
         ({"substeps": 0}, "substeps"),
         ({"substeps": 51}, "substeps"),
+        ({"stall_guard_release": 10.5}, "stall_guard_release"),  # at most 10 m/s
+        ({"servo_tau": 1.5}, "servo_tau"),  # at most 1 s
     ],
 )
 def test_bad_options_name_the_option(options: dict, named: str) -> None:
@@ -451,12 +462,28 @@ def test_the_defaults_are_the_documented_ones() -> None:
     qp = control.get("predictive/qp")
     assert qp.low_speed == 0.3
     assert qp.low_speed_allocator.weights == (3.0, pytest.approx(1.0 / qp.vehicle.b))
+    # the model's plastic limit of d_l: the traction layer's lateral_cap (5) times d_ls
+    assert s.prm[ModelPrm.D_MAX] == pytest.approx(5.0 * 0.0115)
+    assert s.prm[ModelPrm.MU_FN] == pytest.approx(27.052, rel=1e-4)  # mu_ls F_n [N]
     assert s.name == "predictive/pinv" and s.low_speed_allocator is None
+
+
+def test_a_low_guard_still_guards() -> None:
+    """A guard of 0.05 m/s takes over from a rover at rest while the reference moves."""
+    from qprover.measurement import Measurement
+
+    stack = control.get("predictive/qp", stall_guard=0.05)
+    m = Measurement(t=1.0, x=0.0, y=0.0, psi=0.0, vx=0.0, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.zeros(4))
+    stack.step(1.0, m)
+    assert stack.diagnostics["mpc_guarded"] and stack.guard_engagements == 1
 
 
 @pytest.mark.parametrize("options", [{"substeps": 1}, {"substeps": 50},
                                      {"horizon_s": 0.08}, {"model_dt": 0.2, "horizon_s": 5.0},
-                                     {"stall_guard": 5.0, "stall_guard_release": 5.0}])
+                                     {"stall_guard": 5.0, "stall_guard_release": 5.0},
+                                     {"mpc_rate_hz": 0.05}, {"lateral_accel_limit": 0.05},
+                                     {"servo_tau": 1.0}, {"stall_guard_release": 10.0}])
 def test_options_at_their_bounds_are_accepted(options: dict) -> None:  # type: ignore[type-arg]
     s = control.get("predictive/qp", **options)
     for key, val in options.items():
