@@ -12,16 +12,8 @@ import pytest
 from qprover import control
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError
-from qprover.predictive.model import (
-    IX_U,
-    IX_WL,
-    IX_WR,
-    NU,
-    NX,
-    ModelPrm,
-    model_step,
-    rollout,
-)
+from qprover.predictive import model as prediction_model
+from qprover.predictive.model import IX_U, IX_WL, IX_WR, NU, NX, model_step, rollout
 from qprover.predictive.mpc import (
     CondensedStructure,
     SparseStructure,
@@ -463,8 +455,9 @@ def test_the_defaults_are_the_documented_ones() -> None:
     assert qp.low_speed == 0.3
     assert qp.low_speed_allocator.weights == (3.0, pytest.approx(1.0 / qp.vehicle.b))
     # the model's plastic limit of d_l: the traction layer's lateral_cap (5) times d_ls
-    assert s.prm[ModelPrm.D_MAX] == pytest.approx(5.0 * 0.0115)
-    assert s.prm[ModelPrm.MU_FN] == pytest.approx(27.052, rel=1e-4)  # mu_ls F_n [N]
+    rows = prediction_model.ModelPrm
+    assert s.prm[rows.D_MAX] == pytest.approx(5.0 * 0.0115)
+    assert s.prm[rows.MU_FN] == pytest.approx(27.052, rel=1e-4)  # mu_ls F_n [N]
     assert s.name == "predictive/pinv" and s.low_speed_allocator is None
 
 
