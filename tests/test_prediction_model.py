@@ -227,6 +227,7 @@ def test_a_rover_going_straight_stays_straight() -> None:
 # ---------------------------------------------------------------------------------------
 
 
+@settings(deadline=None)  # the first example may compile the kernels
 @given(dp=st.floats(-60.0, 60.0), sigma=st.sampled_from([-1.0, 0.0, 1.0]))
 def test_target_slip_inverts_the_traction(dp: float, sigma: float) -> None:
     """Where the pull is reachable below the slip cap, the target slip gives it back
@@ -243,6 +244,7 @@ def test_target_slip_inverts_the_traction(dp: float, sigma: float) -> None:
         assert abs(s) == P["S_MAX"]
 
 
+@settings(deadline=None)
 @given(v=st.floats(-3.0, 3.0), s=st.floats(-0.99, 0.99))
 def test_rim_for_slip_inverts_the_slip(v: float, s: float) -> None:
     """The rim speed for slip s at ground speed v has slip s (corrected Eq. 1), on every
