@@ -46,6 +46,17 @@ P = {name: float(PRM[getattr(ModelPrm, name)]) for name in (
     "RADIUS", "J", "T_MAX", "TAU", "B")}
 
 
+
+def _step(x: np.ndarray, dp: np.ndarray) -> np.ndarray:
+    """One model step of the stack's length from state x under the side pulls dp [N]
+    (sigma = 1: rolling forward), as the MPC takes it: target slips, then the step."""
+    sigma = np.ones(2)
+    s = np.empty(2)
+    wheel_slips(PRM, np.ascontiguousarray(dp, dtype=float), sigma, s)
+    out = np.empty(NX)
+    model_step(PRM, GEO, STACK.model_dt, STACK.substeps, x, s, sigma, out)
+    return out
+
 # ---------------------------------------------------------------------------------------
 # Against an ODE of the continuous-time model
 # ---------------------------------------------------------------------------------------
@@ -188,16 +199,8 @@ def test_the_model_is_mirror_symmetric(pose, vel, q, rims, pulls) -> None:  # ty
     (to rounding) over one model step of the stack's length."""
     x = np.array([*pose, *vel, *q, *rims])
     dp = np.array(pulls)
-    sigma = np.ones(2)
-    s = np.empty(2)
-    wheel_slips(PRM, dp, sigma, s)
-    out = np.empty(NX)
-    model_step(PRM, GEO, STACK.model_dt, STACK.substeps, x, s, sigma, out)
-    s_m = np.empty(2)
-    wheel_slips(PRM, dp[::-1].copy(), sigma, s_m)
-    out_m = np.empty(NX)
-    model_step(PRM, GEO, STACK.model_dt, STACK.substeps, _mirror(x), s_m, sigma, out_m)
-    np.testing.assert_allclose(out_m, _mirror(out), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(_step(_mirror(x), dp[::-1]), _mirror(_step(x, dp)),
+                               rtol=1e-9, atol=1e-9)
 
 
 def test_a_rover_going_straight_stays_straight() -> None:
@@ -279,13 +282,9 @@ def test_rollout_is_the_chain_of_steps() -> None:
     rollout(PRM, GEO, STACK.model_dt, STACK.substeps, x0, dps, sigma, xs)
     x = x0.copy()
     assert np.array_equal(xs[0], x0)
-    s = np.empty(2)
     for k in range(3):
-        wheel_slips(PRM, dps[k], sigma, s)
-        out = np.empty(NX)
-        model_step(PRM, GEO, STACK.model_dt, STACK.substeps, x, s, sigma, out)
-        assert np.array_equal(xs[k + 1], out)
-        x = out
+        x = _step(x, dps[k])
+        assert np.array_equal(xs[k + 1], x)
 
 
 def test_step_jacobians_against_central_differences() -> None:
@@ -298,23 +297,15 @@ def test_step_jacobians_against_central_differences() -> None:
     h, n = STACK.model_dt, STACK.substeps
     fx, A, B = np.empty(NX), np.empty((NX, NX)), np.empty((NX, NU))
     step_jacobians(PRM, GEO, h, n, x, dp, sigma, EPS_X, EPS_U, fx, A, B)
-
-    def step(xx: np.ndarray, uu: np.ndarray) -> np.ndarray:
-        s = np.empty(2)
-        wheel_slips(PRM, uu, sigma, s)
-        out = np.empty(NX)
-        model_step(PRM, GEO, h, n, xx, s, sigma, out)
-        return out
-
-    assert np.array_equal(fx, step(x, dp))
+    assert np.array_equal(fx, _step(x, dp))
     assert np.array_equal(A[:, :2], np.eye(NX)[:, :2])
     for j in range(2, NX):
         e = np.zeros(NX)
         e[j] = 1e-5
-        col = (step(x + e, dp) - step(x - e, dp)) / 2e-5
+        col = (_step(x + e, dp) - _step(x - e, dp)) / 2e-5
         np.testing.assert_allclose(A[:, j], col, atol=1e-3 * max(1.0, np.abs(col).max()))
     for j in range(NU):
         e = np.zeros(NU)
         e[j] = 1e-3
-        col = (step(x, dp + e) - step(x, dp - e)) / 2e-3
+        col = (_step(x, dp + e) - _step(x, dp - e)) / 2e-3
         np.testing.assert_allclose(B[:, j], col, atol=1e-3 * max(1e-3, np.abs(col).max()))

@@ -12,8 +12,7 @@ import pytest
 from qprover import control
 from qprover.control.predictive import PredictiveStack
 from qprover.errors import ParameterError
-from qprover.predictive import model as prediction_model
-from qprover.predictive.model import IX_U, IX_WL, IX_WR, NU, NX, model_step, rollout
+from qprover.predictive.model import IX_U, IX_WL, IX_WR, NU, NX, ModelPrm, model_step, rollout
 from qprover.predictive.mpc import (
     CondensedStructure,
     SparseStructure,
@@ -88,23 +87,33 @@ _STRICT = dict(eps_abs=1e-12, eps_rel=1e-12, polishing=True, max_iter=200000,
                verbose=False, adaptive_rho_interval=25)
 
 
-def _osqp_plan(form: str, inst: dict[str, np.ndarray]) -> np.ndarray:
+def _filled(form: str, inst: dict[str, np.ndarray], init: float
+            ) -> tuple[SparseStructure | CondensedStructure, np.ndarray, np.ndarray,
+                       np.ndarray, np.ndarray, np.ndarray]:
+    """The QP of one instance in one form, filled by its kernel into arrays (and work
+    arrays) that start at ``init``: ``(structure, Pv, q, Av, lo, hi)``. The condensed A,
+    the identity, is set at construction, not filled: it starts at ones."""
     N = inst["ubar"].shape[0]
     st: SparseStructure | CondensedStructure = (
         SparseStructure(N) if form == "sparse" else CondensedStructure(N))
-    Pv = np.zeros(st.nP)
-    Av = np.ones(st.nA)
-    q = np.zeros(st.n)
-    lo = np.zeros(st.m)
-    hi = np.zeros(st.m)
-    if form == "sparse":
+    Pv, Av = np.full(st.nP, init), np.full(st.nA, init)
+    q, lo, hi = np.full(st.n, init), np.full(st.m, init), np.full(st.m, init)
+    if isinstance(st, SparseStructure):
         fill_sparse(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
                     inst["upper"], inst["dp_prev"], inst["wts"], st.pi, st.pj, Pv, q, Av,
                     lo, hi)
     else:
+        Av = np.ones(st.nA)
         fill_condensed(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
-                       inst["upper"], inst["dp_prev"], inst["wts"], np.zeros((NX, N * NU)),
-                       np.zeros((4, N * NU)), np.zeros((N * NU, N * NU)), Pv, q, lo, hi)
+                       inst["upper"], inst["dp_prev"], inst["wts"],
+                       np.full((NX, N * NU), init), np.full((4, N * NU), init),
+                       np.full((N * NU, N * NU), init), Pv, q, lo, hi)
+    return st, Pv, q, Av, lo, hi
+
+
+def _osqp_plan(form: str, inst: dict[str, np.ndarray]) -> np.ndarray:
+    N = inst["ubar"].shape[0]
+    st, Pv, q, Av, lo, hi = _filled(form, inst, 0.0)
     P = st.P.copy()
     P.data = Pv[st.P_perm]
     A = st.A.copy()
@@ -133,24 +142,7 @@ def test_the_fill_kernels_write_every_value(form: str) -> None:
     the same P, q, A, l, u as from arrays of ones (the stack allocates them once and
     refreshes them in place at every solve, so a value left unwritten would be stale)."""
     inst = _random_instance(np.random.default_rng(5), N=6)
-    N = inst["ubar"].shape[0]
-    st: SparseStructure | CondensedStructure = (
-        SparseStructure(N) if form == "sparse" else CondensedStructure(N))
-    filled = []
-    for init in (np.nan, 1.0):
-        Pv, Av = np.full(st.nP, init), np.full(st.nA, init)
-        q, lo, hi = np.full(st.n, init), np.full(st.m, init), np.full(st.m, init)
-        if form == "sparse":
-            fill_sparse(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"], inst["lower"],
-                        inst["upper"], inst["dp_prev"], inst["wts"], st.pi, st.pj, Pv, q,
-                        Av, lo, hi)
-        else:
-            Av = np.ones(st.nA)  # the condensed A is the identity, set at construction
-            fill_condensed(inst["As"], inst["Bs"], inst["nodes"], inst["ubar"],
-                           inst["lower"], inst["upper"], inst["dp_prev"], inst["wts"],
-                           np.full((NX, N * NU), init), np.full((4, N * NU), init),
-                           np.full((N * NU, N * NU), init), Pv, q, lo, hi)
-        filled.append(np.concatenate([Pv, q, Av, lo, hi]))
+    filled = [np.concatenate(_filled(form, inst, init)[1:]) for init in (np.nan, 1.0)]
     assert np.all(np.isfinite(filled[0]))
     np.testing.assert_array_equal(filled[0], filled[1])
 
@@ -455,9 +447,8 @@ def test_the_defaults_are_the_documented_ones() -> None:
     assert qp.low_speed == 0.3
     assert qp.low_speed_allocator.weights == (3.0, pytest.approx(1.0 / qp.vehicle.b))
     # the model's plastic limit of d_l: the traction layer's lateral_cap (5) times d_ls
-    rows = prediction_model.ModelPrm
-    assert s.prm[rows.D_MAX] == pytest.approx(5.0 * 0.0115)
-    assert s.prm[rows.MU_FN] == pytest.approx(27.052, rel=1e-4)  # mu_ls F_n [N]
+    assert s.prm[ModelPrm.D_MAX] == pytest.approx(5.0 * 0.0115)
+    assert s.prm[ModelPrm.MU_FN] == pytest.approx(27.052, rel=1e-4)  # mu_ls F_n [N]
     assert s.name == "predictive/pinv" and s.low_speed_allocator is None
 
 

@@ -22,6 +22,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
+import numpy as np
+
 from qprover.metrics import RunMetrics
 
 __all__ = [
@@ -65,8 +67,6 @@ def plan_driven(rows: Any, passed: Any) -> int | None:
         None when no row has a plan share: the stacks without a plan, and rows written
         before the metric existed.
     """
-    import numpy as np
-
     if "mpc_active_fraction" not in rows.columns:
         return None
     share = rows["mpc_active_fraction"].astype("float64")
