@@ -604,17 +604,21 @@ def test_small_positive_weights_are_accepted() -> None:
     assert (s.weights["cross_track"], s.weights["terminal"]) == (0.05, 0.05)
 
 
+def _rolling(t: float):  # type: ignore[no-untyped-def]
+    """The measurement of a rover rolling at 1 m/s near the paper's bend, at time t."""
+    from qprover.measurement import Measurement
+
+    return Measurement(t=t, x=1.5, y=0.02, psi=0.01, vx=1.0, vy=0.01, yaw_rate=0.05,
+                       wheel_speeds=np.array([10.6, 10.6, 10.4, 10.4]))
+
+
 def _stepped(n: int = 3, **options: object) -> tuple[PredictiveStack, list[float]]:
     """A predictive stack stepped n periods from a rover rolling at 1 m/s on the paper's
     bend, the first period a solve; returns it and the period times."""
-    from qprover.measurement import Measurement
-
     stack = control.get("predictive/qp", **options)
     ts = [2.0 + i / stack.rate_hz for i in range(n)]
     for t in ts:
-        m = Measurement(t=t, x=1.5, y=0.02, psi=0.01, vx=1.0, vy=0.01, yaw_rate=0.05,
-                        wheel_speeds=np.array([10.6, 10.6, 10.4, 10.4]))
-        stack.step(t, m)
+        stack.step(t, _rolling(t))
     return stack, ts
 
 
@@ -710,3 +714,90 @@ def test_the_log_row_is_the_diagnostics() -> None:
     assert d["mpc_iter"] > 0 and d["mpc_time_s"] > 0.0
     assert np.all(np.isfinite(row[start:start + len(stack.LOG_FIELDS)]))
     assert np.all(np.isnan(row[:start])) and np.all(np.isnan(row[-3:]))  # nothing else
+
+
+def test_the_first_solve_starts_from_the_papers_pulls() -> None:
+    """With no plan to shift, the first linearisation point is the paper's law's pulls
+    allocated to the wheels, each side's mean (wheels 1-2 right, 3-4 left), clipped to
+    the side bounds, at every step of the horizon."""
+    stack, ts = _stepped(1)
+    stack._plan = None
+    seen = []
+    solve_once = stack._solve_once
+
+    def spy(t, x0, ubar, *rest):  # type: ignore[no-untyped-def]
+        seen.append(ubar.copy())
+        return solve_once(t, x0, ubar, *rest)
+
+    stack._solve_once = spy  # type: ignore[method-assign]
+    t = ts[0] + 1.0 / stack.rate_hz
+    ok, plan = stack.solve_mpc(t, _rolling(t), np.array([1.0, 3.0, -2.0, -4.0]))
+    assert ok and plan is not None
+    assert len(seen) == stack.iterations
+    seed = np.array([2.0, -3.0])
+    assert np.all(stack._lo2 < seed) and np.all(seed < stack._hi2)  # not clipped
+    np.testing.assert_array_equal(seen[0], np.repeat(seed[None, :], stack.N, axis=0))
+    # a seed beyond the bounds is clipped to them
+    stack._plan = None
+    seen.clear()
+    stack.solve_mpc(t, _rolling(t), np.array([1e4, 1e4, -1e4, -1e4]))
+    np.testing.assert_array_equal(seen[0][:, 0], stack._hi2[0])
+    np.testing.assert_array_equal(seen[0][:, 1], stack._lo2[1])
+
+
+def test_the_ramp_starts_from_the_pull_of_the_period_before_the_solve() -> None:
+    """At a solve, the ramp hold starts from what the previous plan gave one period
+    before it (the last pull that acted), not from what it would give at the solve or
+    after it. With the MPC at 25 Hz the solves fall on whole model steps, where the
+    previous plan's row changes, so the three readings differ."""
+    stack = control.get("predictive/qp", plan_hold="ramp", mpc_rate_hz=25.0)
+    every = stack._every
+    assert every / stack.rate_hz == pytest.approx(stack.model_dt)  # a solve per model step
+    dt = 1.0 / stack.rate_hz
+    checked = 0
+    for i in range(2 * every + 1):
+        t = 2.0 + i * dt
+        if i % every == 0 and i > 0:
+            before, at, after = (stack._plan_pull(t + k * dt) for k in (-1, 0, 1))
+            assert before != at and before != after
+        stack.step(t, _rolling(t))
+        if i % every == 0 and i > 0:
+            assert stack._use_plan and not stack._guarded
+            assert stack._pull_from == before
+            checked += 1
+    assert checked == 2
+
+
+class _RecordingSolver:
+    """An OSQP workspace that keeps the info of every solve it makes."""
+
+    def __init__(self, inner: osqp.OSQP) -> None:
+        self.inner = inner
+        self.infos: list[object] = []
+
+    def update(self, **kw: object) -> None:
+        self.inner.update(**kw)
+
+    def warm_start(self, **kw: object) -> None:
+        self.inner.warm_start(**kw)
+
+    def solve(self, **kw: object):  # type: ignore[no-untyped-def]
+        res = self.inner.solve(**kw)
+        self.infos.append(res.info)
+        return res
+
+
+def test_the_solve_times_are_osqp_s_update_and_solve_times() -> None:
+    """``solve_times`` (what the benchmark reads) holds, for each OSQP solve, the time
+    OSQP reports for its solve plus that of the update before it."""
+    stack, ts = _stepped(1)
+    rec = _RecordingSolver(stack._solver)
+    stack._solver = rec
+    n0 = len(stack.solve_times)
+    for i in range(1, stack._every + 1):  # to the next solve, which updates the workspace
+        t = ts[0] + i / stack.rate_hz
+        stack.step(t, _rolling(t))
+    assert len(rec.infos) == stack.iterations == len(stack.solve_times) - n0
+    for info, kept in zip(rec.infos, stack.solve_times[n0:], strict=True):
+        assert info.update_time > 0.0  # type: ignore[attr-defined]
+        assert kept == float(info.solve_time) + float(info.update_time)  # type: ignore[attr-defined]
