@@ -63,7 +63,10 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: Rows of :data:`METRIC_COLUMNS` shown only where a predictive stack is.
 _PREDICTIVE_ONLY = ("mpc_fallback_count", "mpc_active_fraction")
 
-COMPILING = "compiling kernels (first run only)…"
+#: Said while a kind of loop first runs in a process: numba compiles its kernels on a
+#: fresh checkout and loads them from its cache afterwards (seconds rather than a minute).
+COMPILING = "compiling kernels (or loading them from numba's cache)…"
+_said: set[str] = set()  # messages already printed once to a non-terminal stderr
 
 
 @contextmanager
@@ -195,7 +198,8 @@ def _run_one(err: Console, loop: ClosedLoop, show_progress: bool) -> RunResult |
             with err.status(COMPILING):
                 compile_s = loop.warm_up()
         else:
-            if show_progress:
+            if show_progress and COMPILING not in _said:  # one line in a log, not one a stack
+                _said.add(COMPILING)
                 err.print(COMPILING, highlight=False)
             compile_s = loop.warm_up()
     with _progress(err, stack, show_progress and err.is_terminal) as cb:

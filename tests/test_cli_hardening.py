@@ -14,6 +14,7 @@ from rich.console import Console
 from typer.testing import CliRunner
 
 from analysis.cli import app
+from planar_sim import jobs as jobs_mod
 from planar_sim import regression
 from planar_sim import runner as runner_mod
 from planar_sim.jobs import metrics_table
@@ -58,14 +59,40 @@ def test_compile_time_is_not_in_the_timed_run(tmp_path: Path, monkeypatch) -> No
             return 1.0
         return 0.0
 
+    # Load the kernels in this process first, so that the timed run below holds no real
+    # compile (run alone on a cold or busy machine it otherwise might).
+    sc = load_scenario("straight", ["duration_s=0.2"])
+    runner_mod.build_closed_loop(sc, sc.controller.stack).warm_up()
     monkeypatch.setattr(runner_mod, "_WARMED", set())
     monkeypatch.setattr(runner_mod.ClosedLoop, "warm_up", slow_warm_up)
+    monkeypatch.setattr(jobs_mod, "_said", set())
     res = cli.invoke(app, ["run", "straight", *SHORT, "--out", str(tmp_path), "--no-figures"])
     _ok(res, 0)
-    assert "compiling kernels (first run only)" in res.output
+    assert res.output.count(jobs_mod.COMPILING) == 1
     meta = json.loads((tmp_path / "metrics.json").read_text())
     assert meta["compile_time_s"] == 1.0
     assert meta["wall_time_s"] < 0.9  # 0.2 s simulated: far less than the 1 s "compile"
+
+
+def test_a_compare_says_it_compiles_once_in_a_log(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Off a terminal (a CI log), the compile notice is one line for the whole process,
+    not one for each stack that warms up."""
+    warmed = []
+
+    def quick_warm_up(self) -> float:  # type: ignore[no-untyped-def]
+        if self.needs_warm_up():
+            warmed.append(self.stack)
+            runner_mod._WARMED.add(runner_mod._warm_key(self))
+        return 0.0
+
+    monkeypatch.setattr(runner_mod, "_WARMED", set())
+    monkeypatch.setattr(runner_mod.ClosedLoop, "warm_up", quick_warm_up)
+    monkeypatch.setattr(jobs_mod, "_said", set())
+    res = cli.invoke(app, ["compare", "straight", "--controllers", "baseline,model-based/pinv",
+                           *SHORT, "--out", str(tmp_path), "--no-figures"])
+    _ok(res, 0)
+    assert warmed == ["baseline", "model-based/pinv"]
+    assert res.output.count(jobs_mod.COMPILING) == 1
 
 
 def test_warm_up_runs_once_per_kind_and_keeps_the_run_identical(monkeypatch) -> None:  # type: ignore[no-untyped-def]
