@@ -28,6 +28,7 @@ from typing import Any
 from rich.console import Console, Group
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.text import Text
 
 from qprover import control
 from qprover.errors import QproverError
@@ -138,8 +139,7 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
     tables = []
     for start in range(0, len(names), per_table):
         part = range(start, min(start + per_table, len(names)))
-        last = part.stop == len(names)
-        table = Table(title=title if start == 0 else None, caption=caption if last else None)
+        table = Table(title=title if start == 0 else None)
         table.add_column("metric", style="bold", no_wrap=True)
         for j in part:
             table.add_column(names[j], justify="right", no_wrap=True, min_width=len(names[j]))
@@ -150,7 +150,9 @@ def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Group:
                 cells.append("-" if v is None else fmt.format(v))
             table.add_row(_escape(head), *cells)
         tables.append(table)
-    return Group(*tables)
+    # the notes under the last table, wrapped at the console's width rather than at the
+    # last table's (which may be one stack wide)
+    return Group(*tables, *([Text(caption, style="dim")] if caption else []))
 
 
 def _fused_allocation(stack: str) -> bool:

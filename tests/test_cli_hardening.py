@@ -336,7 +336,9 @@ def test_compare_table_fits_80_columns() -> None:
         short = name.replace("model-based/", "mb/").replace("adaptive/", "ad/")
         short = short.replace("predictive/", "pr/")
         assert f" {short} " in heads, heads
-    assert "mb = model-based" in text
+    # the notes are wrapped at the console's 80 columns, not at the last table's width
+    assert any(line.startswith("mb = model-based; ad = adaptive; pr = predictive;")
+               for line in text.splitlines()), text
     assert all(len(line) <= 80 for line in text.splitlines())
 
 
