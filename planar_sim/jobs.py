@@ -35,7 +35,13 @@ from qprover.errors import QproverError
 
 from .errors import SimulationError
 from .runner import ClosedLoop, RunResult, build_closed_loop, write_text_atomic
-from .scenario import ScenarioError, builtin_names, builtin_text, load_scenario
+from .scenario import (
+    ScenarioError,
+    StackOptionError,
+    builtin_names,
+    builtin_text,
+    load_scenario,
+)
 
 __all__ = ["METRIC_COLUMNS", "compare_job", "metrics_table", "run_job", "scenarios_job",
            "show_job"]
@@ -181,8 +187,14 @@ def _build(err: Console, sc: Any, stack: str) -> ClosedLoop | None:
     try:
         return build_closed_loop(sc, stack)
     except (ScenarioError, QproverError) as exc:
-        err.print(f"[red]error:[/red] {_escape(str(exc))}", highlight=False, soft_wrap=True)
+        _error(err, exc)
         return None
+
+
+def _error(err: Console, exc: Exception) -> int:
+    """Print a set-up error; the exit code of one (2)."""
+    err.print(f"[red]error:[/red] {_escape(str(exc))}", highlight=False, soft_wrap=True)
+    return 2
 
 
 def _escape(text: str) -> str:
@@ -277,8 +289,14 @@ def compare_job(
     """``qprover compare``: every stack (or the listed ones) on one scenario.
 
     Each stack's folder is written as soon as it has run. ``comparison.json`` holds
-    ``{"scenario", "complete", "interrupted", "stacks": {stack: metrics}, "not_run"}``;
-    after a Ctrl-C it lists what finished and the interrupted stack (``partial``).
+    ``{"scenario", "complete", "interrupted", "stacks": {stack: metrics}, "not_run",
+    "failed_at_start", "not_applicable"}``; after a Ctrl-C it lists what finished and the
+    interrupted stack (``partial``).
+
+    Without ``stacks``, a stack that does not take some of the scenario's
+    ``[controller.options]`` (another family's option, such as the baseline and
+    ``low_speed``) is left out, said on stderr and listed in ``not_applicable`` with the
+    options; when no stack takes them, or a listed stack does not, it is an error.
     """
     from .plots import save_comparison_figures
 
@@ -293,11 +311,22 @@ def compare_job(
                   f"{control.available()}", highlight=False, soft_wrap=True)
         return 2
     loops = []
+    refused: dict[str, StackOptionError] = {}
     for stack in names:  # every stack is built (validated) before anything runs
-        loop = _build(err, sc, stack)
-        if loop is None:
-            return 2
-        loops.append(loop)
+        try:
+            loops.append(build_closed_loop(sc, stack))
+        except StackOptionError as exc:
+            if stacks:  # asked for by name: the scenario does not fit it
+                return _error(err, exc)
+            refused[stack] = exc
+        except (ScenarioError, QproverError) as exc:
+            return _error(err, exc)
+    if not loops:  # no stack takes the options: a misspelt one, most likely
+        return _error(err, next(iter(refused.values())))
+    for stack, why in refused.items():
+        err.print(f"note: {stack} not run: it does not take the scenario's option(s) "
+                  f"{list(why.names)}", highlight=False, soft_wrap=True)
+    names = [loop.stack for loop in loops]
     results: list[RunResult] = []
     failed: list[str] = []
     interrupted = False
@@ -325,7 +354,8 @@ def compare_job(
     not_run = [s for s in names if s not in done]
     record = {"scenario": sc.name, "complete": not interrupted and not not_run,
               "interrupted": interrupted, "stacks": rows, "not_run": not_run,
-              "failed_at_start": failed}
+              "failed_at_start": failed,
+              "not_applicable": {s: list(e.names) for s, e in refused.items()}}
     write_text_atomic(out / "comparison.json", json.dumps(record, indent=2) + "\n")
     if figures and results and not interrupted:
         save_comparison_figures(results, out)

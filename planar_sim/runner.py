@@ -42,7 +42,7 @@ import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover.compiled import entry_point
 from qprover.control.base import Controller, as_logged
-from qprover.errors import ParameterError, QproverError
+from qprover.errors import OptionError, ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.terramechanics import Soil, get_preset
 from qprover.trajectory.base import Reference
@@ -52,7 +52,7 @@ from qprover.vehicle import VehicleParams
 from .compiled_loop import CompiledLoop, Phase, compiled_loop
 from .compiled_loop import log_io as log_io_kernel
 from .errors import SimulationError
-from .scenario import Scenario, ScenarioError, SoilSpec, scenario_to_toml
+from .scenario import Scenario, ScenarioError, SoilSpec, StackOptionError, scenario_to_toml
 from .sensors import Noise, SensorModel
 from .simulator import Simulator
 from .terrain import Polygon, Rectangle, SoilPatch, Terrain
@@ -182,6 +182,18 @@ def slip_gains_for(sc: Scenario, vehicle: VehicleParams, soil: Soil) -> dict[str
     return {"slip_kp": g.kp, "slip_ki": g.ki}
 
 
+def _written_options(c: Any) -> set[str]:
+    """The option names a scenario's ``[controller.options]`` and ``[controller.allocator]``
+    set, with those of the tables inside them (``low_speed_allocator_options``)."""
+    out: set[str] = set()
+    for table in (c.options, c.allocator):
+        out.update(table)
+        for value in table.values():
+            if isinstance(value, dict):
+                out.update(value)
+    return out
+
+
 def build_controller(
     sc: Scenario, stack: str, vehicle: VehicleParams, estimate: Soil, reference: Reference
 ) -> Controller:
@@ -201,9 +213,19 @@ def build_controller(
     where = {**{k: "controller.allocator" for k in c.allocator},
              **{k: "controller.estimator" for k in c.estimator},
              **{k: "controller.options" for k in c.options}}
+
+    def build() -> Controller:
+        try:
+            return control.get(stack, vehicle, estimate, reference, **opts)
+        except OptionError as exc:
+            if not exc.names or not set(exc.names) <= _written_options(c):
+                raise
+            raise StackOptionError(
+                f"controller: stack {stack!r} does not take the scenario's option(s) "
+                f"{list(exc.names)} ({exc})", stack, exc.names) from None
+
     try:
-        return _at("controller", lambda: control.get(stack, vehicle, estimate, reference, **opts),
-                   where)
+        return _at("controller", build, where)
     except QproverError as exc:
         if isinstance(exc, ScenarioError) or "backend" not in c.allocator:
             raise
@@ -669,7 +691,7 @@ def build_closed_loop(sc: Scenario, stack: str | None = None) -> ClosedLoop:
     try:
         return _build_closed_loop(sc, stack)
     except ScenarioError as exc:
-        raise ScenarioError(f"{sc.source}: {exc}") from None
+        raise exc.at(sc.source) from None
 
 
 def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:

@@ -11,6 +11,7 @@ Built-in scenarios ship as package data in ``planar_sim/scenarios/*.toml``.
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from collections.abc import Sequence
@@ -36,6 +37,7 @@ __all__ = [
     "MIN_DT",
     "Scenario",
     "ScenarioError",
+    "StackOptionError",
     "apply_overrides",
     "builtin_names",
     "builtin_text",
@@ -47,6 +49,36 @@ __all__ = [
 
 class ScenarioError(QproverError, ValueError):
     """A scenario file or override is invalid; the message names file, key path and value."""
+
+    def at(self, source: str) -> ScenarioError:
+        """The same error (same type and attributes) with ``source: `` before its message."""
+        out = copy.copy(self)
+        out.args = (f"{source}: {self}",)
+        return out
+
+
+class StackOptionError(ScenarioError):
+    """The stack asked for does not take some of ``[controller.options]``.
+
+    The options of a scenario are given to every stack it runs; some are one family's
+    (``low_speed`` is the model-based, adaptive and predictive stacks', not the
+    baseline's). ``qprover compare`` leaves such a stack out and says so.
+
+    Attributes
+    ----------
+    stack : str
+        The stack.
+    names : tuple of str
+        The options of ``[controller.options]`` it does not take.
+    """
+
+    def __init__(self, message: str, stack: str = "", names: Sequence[str] = ()) -> None:
+        super().__init__(message)
+        self.stack = stack
+        self.names = tuple(names)
+
+    def __reduce__(self) -> tuple[type, tuple[str, str, tuple[str, ...]]]:
+        return (type(self), (str(self), self.stack, self.names))
 
 
 #: The smallest physics step [s] a scenario may ask for.

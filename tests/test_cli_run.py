@@ -126,3 +126,50 @@ def test_every_study_module_is_an_analyze_subcommand(name):
     assert r.exit_code == 0, r.output
     assert "usage:" in r.output and "--out" in r.output
     assert name in _ARGV_STUDIES
+
+
+def _three_stacks(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``qprover compare``'s every stack made three: one of each kind of refusal."""
+    from qprover import control
+
+    monkeypatch.setattr(control, "available",
+                        lambda: ["baseline", "model-based/pinv", "model-based/qp"])
+
+
+def test_compare_leaves_out_the_stacks_that_do_not_take_the_options(
+        tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The stall-recovery bend's options are the qp stacks': the baseline takes no
+    ``low_speed``, and pinv's second allocator no ``weights``. Every stack compared,
+    those two are left out, said and listed; the run is complete."""
+    _three_stacks(monkeypatch)
+    res = runner.invoke(app, ["compare", "paper-right-bend-stall-recovery", "--set",
+                              "duration_s=0.3", "--out", str(tmp_path), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    record = json.loads((tmp_path / "comparison.json").read_text())
+    assert list(record["stacks"]) == ["model-based/qp"]
+    assert record["not_applicable"] == {"baseline": ["low_speed"],
+                                        "model-based/pinv": ["weights"]}
+    assert record["complete"] and record["not_run"] == []
+    assert "note: baseline not run: it does not take the scenario's option(s) " \
+           "['low_speed']" in res.output
+    assert not (tmp_path / "baseline").exists()
+
+
+def test_compare_of_a_named_stack_that_does_not_take_the_options_is_an_error(
+        tmp_path: Path) -> None:
+    res = runner.invoke(app, ["compare", "paper-right-bend-stall-recovery", "--controllers",
+                              "baseline,model-based/qp", "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 2, res.output
+    assert "stack 'baseline' does not take the scenario's option(s) ['low_speed']" \
+        in res.output
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())
+
+
+def test_an_option_no_stack_takes_is_an_error(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A misspelt option is refused by every stack: an error, not an empty comparison."""
+    _three_stacks(monkeypatch)
+    res = runner.invoke(app, ["compare", "straight", "--set", "controller.options.low_sped=0.3",
+                              "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 2, res.output
+    assert "does not take the scenario's option(s) ['low_sped']" in res.output
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())

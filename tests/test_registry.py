@@ -42,6 +42,29 @@ def test_the_bad_option_is_named_among_good_ones() -> None:
         reg.build("deep", b=1, a=2)
 
 
+def test_a_refused_option_is_an_option_error_that_names_it_and_pickles() -> None:
+    """The refusal is an :class:`OptionError` (a ParameterError) whose ``names`` are the
+    refused options, and they survive a pickle (a dask worker's error comes back so)."""
+    import pickle
+
+    from qprover import control
+    from qprover.errors import OptionError
+
+    with pytest.raises(OptionError) as info:
+        control.get("baseline", low_speed=0.3)
+    assert info.value.names == ("low_speed",)
+    back = pickle.loads(pickle.dumps(info.value))
+    assert type(back) is OptionError and back.names == ("low_speed",)
+    assert str(back) == str(info.value)
+
+    def deep(**kw: object) -> None:
+        raise TypeError("inner() got an unexpected keyword argument 'x'")
+
+    with pytest.raises(OptionError) as deeper:
+        Registry("widget", {"deep": deep}).build("deep", b=1, a=2)
+    assert deeper.value.names == ("a", "b")  # none named: every option given
+
+
 def test_adding_an_entry_is_one_line() -> None:
     reg = Registry("widget", {})
     reg["new"] = str

@@ -14,6 +14,7 @@ from planar_sim import SimulationError, Simulator
 from planar_sim.runner import build_closed_loop, run_scenario
 from planar_sim.scenario import (
     ScenarioError,
+    StackOptionError,
     apply_overrides,
     builtin_names,
     builtin_text,
@@ -156,6 +157,34 @@ def test_bad_scenarios_name_file_key_and_value(tmp_path: Path) -> None:
         build_closed_loop(load_scenario("straight", ["controller.rate_hz=300"]))
     with pytest.raises(ScenarioError, match=r"key\.path=value"):
         apply_overrides({}, ["no-equals-sign"], "x")
+
+
+def test_a_stack_that_does_not_take_the_scenarios_options() -> None:
+    """The refusal names the file, the stack and the options (those of a table inside
+    ``[controller.options]`` too), keeps its type and attributes through the file's
+    prefix and a pickle; an option the stack does take but with a bad value is not
+    one."""
+    import pickle
+
+    sc = load_scenario("paper-right-bend-stall-recovery")
+    with pytest.raises(StackOptionError) as info:
+        build_closed_loop(sc, "baseline")
+    e = info.value
+    assert (e.stack, e.names) == ("baseline", ("low_speed",))
+    assert str(e).startswith("<builtin paper-right-bend-stall-recovery>: controller: "
+                             "stack 'baseline' does not take the scenario's option(s) "
+                             "['low_speed']")
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is StackOptionError and (back.stack, back.names, str(back)) == (
+        e.stack, e.names, str(e))
+    with pytest.raises(StackOptionError, match=r"model-based/pinv.*\['weights'\]"):
+        build_closed_loop(sc, "model-based/pinv")
+    # an option the stack takes, with a bad value: a ScenarioError of another kind
+    bad = load_scenario("paper-right-bend-stall-recovery", ["controller.options.low_speed=-1"])
+    with pytest.raises(ScenarioError, match="low_speed") as other:
+        build_closed_loop(bad, "model-based/qp")
+    assert not isinstance(other.value, StackOptionError)
+    assert ScenarioError("x").at("f.toml").args == ("f.toml: x",)
 
 
 def test_overrides_parse_toml_values() -> None:

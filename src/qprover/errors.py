@@ -14,6 +14,8 @@ failure inside a control loop degrades and never stops the run.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class QproverError(Exception):
     """Base class of every error raised on purpose by qprover."""
@@ -24,6 +26,24 @@ class ParameterError(QproverError, ValueError):
 
     The message names the field, the value received and what was expected.
     """
+
+
+class OptionError(ParameterError):
+    """A factory was given options it does not take (a registry's ``build``).
+
+    Attributes
+    ----------
+    names : tuple of str
+        The options refused: the one the factory's ``TypeError`` names, or every
+        option given when it names none that was given.
+    """
+
+    def __init__(self, message: str, names: Sequence[str] = ()) -> None:
+        super().__init__(message)
+        self.names = tuple(names)
+
+    def __reduce__(self) -> tuple[type, tuple[str, tuple[str, ...]]]:
+        return (type(self), (str(self), self.names))  # the names survive a pickle
 
 
 class SolverNotFoundError(QproverError, ImportError):

@@ -13,15 +13,16 @@ import re
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-from .errors import ParameterError
+from .errors import OptionError, ParameterError
 
 __all__ = ["Registry", "options_error"]
 
 _UNEXPECTED = re.compile(r"unexpected keyword argument '([^']+)'")
 
 
-def options_error(what: str, options: Mapping[str, Any], exc: TypeError) -> ParameterError:
-    """The :class:`ParameterError` for a factory's ``TypeError`` on its options.
+def options_error(what: str, options: Mapping[str, Any], exc: TypeError) -> OptionError:
+    """The :class:`~qprover.errors.OptionError` for a factory's ``TypeError`` on its
+    options.
 
     It names the option the factory does not take when the ``TypeError`` says which
     and that option was given; otherwise every option given (the error may come from
@@ -29,7 +30,7 @@ def options_error(what: str, options: Mapping[str, Any], exc: TypeError) -> Para
     """
     m = _UNEXPECTED.search(str(exc))
     names = [m.group(1)] if m is not None and m.group(1) in options else sorted(options)
-    return ParameterError(f"{what}: bad option(s) {names}: {exc}")
+    return OptionError(f"{what}: bad option(s) {names}: {exc}", names)
 
 T = TypeVar("T")
 
@@ -73,8 +74,9 @@ class Registry(dict[str, T]):
         Raises
         ------
         ParameterError
-            For an unknown name, or options the factory does not take (its
-            ``TypeError``, with the options named).
+            For an unknown name; for options the factory does not take (its
+            ``TypeError``), the subclass :class:`~qprover.errors.OptionError`, with the
+            options named.
         """
         factory: Any = self.lookup(name)
         try:

@@ -134,7 +134,9 @@ def get(
     Raises
     ------
     ParameterError
-        For an unknown name or option; the message lists the valid names.
+        For an unknown name (the message lists the valid names); for an option the
+        stack does not take, the subclass :class:`~qprover.errors.OptionError`, which
+        names it in ``names``.
     """
     family, _, allocator = name.partition("/")
     entry = REGISTRY.get(family)
