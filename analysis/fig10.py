@@ -57,6 +57,7 @@ __all__ = [
     "StartAnalysis",
     "StepResponse",
     "cli_main",
+    "fig10_plot",
     "fig10_study",
     "linear_prediction",
     "main",
@@ -645,12 +646,99 @@ def fig10_study(
     if figures:
         from planar_sim.plots import save_figure
 
-        from .plots import fig10_plot
-
         fig = fig10_plot(study)
         study.files.append(save_figure(fig, outp / "fig10.png", dpi=130))
     step("done", total)
     return study
+
+
+#: Line colours of the responses in :func:`fig10_plot`.
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+
+
+def fig10_plot(study: Fig10Study, *, zoom_s: float = 0.03) -> Any:
+    """Fig. 10: the slip step response, nonlinear and linear, with a zoom on t = 0+.
+
+    Parameters
+    ----------
+    study : Fig10Study
+        From :func:`fig10_study`.
+    zoom_s : float
+        Length of the zoom on the start [s].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Four panels: the whole response; the slip error on a log scale; the slip over
+        the first ``zoom_s`` (measured, with the speed floor, and exact); the speeds and
+        torque over the same window.
+    """
+    from matplotlib.figure import Figure
+
+    if not isinstance(study, Fig10Study):
+        raise ParameterError(f"study = {study!r}: expected a Fig10Study")
+    fig = Figure(figsize=(9.0, 13.0), layout="constrained")
+    ax_a, ax_e, ax_b, ax_c = fig.subplots(4, 1)
+    s_ref = study.responses[0].s_ref
+    t_end = float(study.responses[0].t[-1])
+    ax_a.step([-0.05 * t_end, 0.0, t_end], [0.0, s_ref, s_ref], where="post", color="k",
+              ls="--", lw=1.0, label=f"desired s* = {s_ref:g}")
+    for i, r in enumerate(study.responses):
+        ax_a.plot(r.t, r.slip, color=_COLOURS[i % 5], lw=1.6, label=r.label)
+    for j, p in enumerate(study.predictions):
+        ax_a.plot(p.t, p.slip, color=str(0.15 + 0.25 * j), lw=1.0, ls=":", label=p.label)
+    g = study.responses[0].gains
+    ax_a.set(xlabel="t [s]", ylabel="slip s [-]",
+             title=f"Fig. 10: slip step from rest, Kp = {g.kp:g}, Ki = {g.ki:g}, "
+                   f"{study.responses[0].rate_hz:g} Hz")
+    ax_a.set_ylim(-0.05, 1.05)
+    ax_a.grid(True, alpha=0.3)
+    ax_a.legend(fontsize=8, loc="lower right")
+
+    for i, r in enumerate(study.responses):
+        ax_e.semilogy(r.t, np.abs(r.s_ref - r.slip), color=_COLOURS[i % 5], lw=1.6,
+                      label=r.label)
+    for j, p in enumerate(study.predictions):
+        ax_e.semilogy(p.t, np.abs(p.s0 - p.slip), color=str(0.15 + 0.25 * j), lw=1.0,
+                      ls=":", label=f"{p.label}, slow pole {p.slow_pole:.3f} rad/s")
+    t0, t1 = study.tail_window
+    ax_e.axvspan(t0, t1, color="k", alpha=0.05, label="window of the tail-rate fit")
+    ax_e.set(xlabel="t [s]", ylabel="|s* - s| [-]",
+             title="slip error: the tail decays at the slow closed-loop pole")
+    ax_e.set_ylim(1e-4, 1.0)
+    ax_e.grid(True, which="both", alpha=0.3)
+    ax_e.legend(fontsize=7, loc="upper right")
+
+    for i, (r, st) in enumerate(zip(study.responses, study.starts, strict=True)):
+        w = r.t <= zoom_s
+        c = _COLOURS[i % 5]
+        ax_b.plot(r.t[w] * 1e3, r.slip[w], color=c, marker=".", lw=1.4,
+                  label=f"{r.label}: measured (floor {r.floor:g} m/s)")
+        ax_b.plot(r.t[w] * 1e3, r.slip_exact[w], color=c, marker="x", ls="--", lw=0.9,
+                  label=f"{r.label}: exact (no floor)")
+        if st.t_leave_floor is not None:
+            ax_b.axvline(st.t_leave_floor * 1e3, color=c, lw=0.7, alpha=0.6)
+        ax_c.plot(r.t[w] * 1e3, r.rim_speed[w], color=c, lw=1.4, label=f"R omega, {r.label}")
+        ax_c.plot(r.t[w] * 1e3, r.v[w], color=c, lw=1.0, ls="--", label=f"v, {r.label}")
+    ax_b.axhline(s_ref, color="k", ls="--", lw=0.8)
+    ax_b.set(xlabel="t [ms]", ylabel="slip s [-]",
+             title="t = 0+: the exact slip jumps (Fig. 3); vertical lines: both speeds "
+                   "above the floor")
+    ax_b.set_ylim(-1.05, 1.05)
+    ax_b.grid(True, alpha=0.3)
+    ax_b.legend(fontsize=7, loc="lower right")
+    ax_c.axhline(study.responses[0].floor, color="k", lw=0.8, ls=":",
+                 label="slip speed floor")
+    ax_c.set(xlabel="t [ms]", ylabel="speed [m/s]")
+    ax_c.grid(True, alpha=0.3)
+    ax_t = ax_c.twinx()
+    for i, r in enumerate(study.responses):
+        w = r.t <= zoom_s
+        ax_t.step(r.t[w] * 1e3, r.torque[w], where="post", color=_COLOURS[i % 5], lw=0.7,
+                  alpha=0.5)
+    ax_t.set_ylabel("torque [N m] (thin steps)")
+    ax_c.legend(fontsize=7, loc="upper left")
+    return fig
 
 
 def main(out: str | Path, *, soil: str = "paper-dry-sand", figures: bool = True,

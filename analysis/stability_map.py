@@ -39,8 +39,9 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from planar_sim.runner import write_atomic, write_text_atomic
@@ -77,6 +78,9 @@ from .sweep import (
 )
 from .sweep.command import StudyCommand
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 __all__ = [
     "PLAN_DRIVEN",
     "ROW_VERSION",
@@ -96,6 +100,7 @@ __all__ = [
     "main",
     "run_stability_map",
     "run_task",
+    "stability_heatmap",
     "validate_tasks",
 ]
 
@@ -575,6 +580,115 @@ def cell_counts(df: Any, soil: str, stack: str) -> dict[str, Any]:
     }
 
 
+def stability_heatmap(
+    rows: pd.DataFrame,
+    *,
+    stack: str,
+    soil: str,
+    lateral_limit_mps2: float | None = None,
+    value: str = "rms_cross_track_m",
+) -> Any:
+    """Heat map of one (stack, soil) of the stability map.
+
+    Left: the verdict at each (cruise speed, radius) point (stable, unstable with the
+    failure, or an error). Right: ``value`` (default the rms cross-track error [m]) of
+    each run, hatched where the run was not stable.
+
+    Parameters
+    ----------
+    rows : pandas.DataFrame
+        The map's table (``map.parquet``), at least the rows of this stack and soil.
+    stack, soil : str
+        The cell to draw.
+    lateral_limit_mps2 : float, optional
+        Draws the curve ``v^2 / R = lateral_limit_mps2`` [m/s^2] (the soil's grip).
+    value : str
+        Numeric column of the right panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    sel = rows[(rows["stack"] == stack) & (rows["soil"] == soil)]
+    if sel.empty:
+        raise ParameterError(f"no rows for stack {stack!r} and soil {soil!r}")
+    if value not in sel.columns:
+        raise ParameterError(f"value = {value!r}: not a column of the map")
+    speeds = np.array(sorted(set(sel["cruise_speed_mps"].astype(float))))
+    radii = np.array(sorted(set(sel["radius_m"].astype(float))))
+    verdict = np.full((radii.size, speeds.size), np.nan)
+    val = np.full((radii.size, speeds.size), np.nan)
+    text = np.full((radii.size, speeds.size), "", dtype=object)
+    iv = {v: i for i, v in enumerate(speeds)}
+    ir = {r: i for i, r in enumerate(radii)}
+    for _, row in sel.iterrows():
+        i, j = ir[float(row["radius_m"])], iv[float(row["cruise_speed_mps"])]
+        if row["status"] != "ok":
+            verdict[i, j] = 0.5
+            text[i, j] = "error"
+            continue
+        verdict[i, j] = 1.0 if bool(row["stable"]) else 0.0
+        x = row[value]
+        val[i, j] = float(x) if x is not None and np.isfinite(float(x)) else np.nan
+        if not row["stable"]:
+            f = str(row["failure"] or "")
+            short = ("runaway" if "runaway" in f else "stall" if "stall" in f else
+                     "d>lim" if "cross-track" in f else "heading" if "heading" in f else
+                     "stopped" if "stopped" in f else f[:8])
+            at = row["diverged_at_s"]
+            text[i, j] = short + (f"\n{float(at):.1f}s" if at is not None and
+                                  np.isfinite(float(at)) else "")
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11.0, 4.8), layout="constrained")
+    ax_v, ax_x = fig.subplots(1, 2)
+    xe, ye = _edges(speeds), _edges(radii)
+    cmap = ListedColormap(["#d7301f", "#bdbdbd", "#1a9850"])
+    ax_v.pcolormesh(xe, ye, np.ma.masked_invalid(verdict), cmap=cmap, vmin=0.0, vmax=1.0,
+                    edgecolors="w", linewidth=0.5)
+    for i in range(radii.size):
+        for j in range(speeds.size):
+            if text[i, j]:
+                ax_v.text(speeds[j], radii[i], text[i, j], ha="center", va="center",
+                          fontsize=7, color="white")
+    n_ok = int(np.sum(verdict == 1.0))
+    ax_v.set(title=f"{stack} on {soil}: stable (green) {n_ok}/{verdict.size}",
+             xlabel="cruise speed [m/s]", ylabel="minimum radius [m]")
+    im = ax_x.pcolormesh(xe, ye, np.ma.masked_invalid(val), cmap="viridis",
+                         edgecolors="w", linewidth=0.5)
+    for i in range(radii.size):
+        for j in range(speeds.size):
+            if verdict[i, j] == 0.0:
+                ax_x.text(speeds[j], radii[i], "x", ha="center", va="center",
+                          fontsize=10, color="white")
+    fig.colorbar(im, ax=ax_x, label=value)
+    ax_x.set(title=f"{value} (x: not stable)", xlabel="cruise speed [m/s]",
+             ylabel="minimum radius [m]")
+    for ax in (ax_v, ax_x):
+        ax.set_xticks(speeds)
+        ax.set_yticks(radii)
+        if lateral_limit_mps2 is not None and lateral_limit_mps2 > 0.0:
+            vv = np.linspace(xe[0], xe[-1], 200)
+            ax.plot(vv, vv * vv / lateral_limit_mps2, color="k", ls="--", lw=1.2)
+            ax.set_xlim(xe[0], xe[-1])
+            ax.set_ylim(ye[0], ye[-1])
+    if lateral_limit_mps2 is not None and lateral_limit_mps2 > 0.0:
+        ax_v.plot([], [], color="k", ls="--",
+                  label=f"v^2/R = {lateral_limit_mps2:.2g} m/s^2 (mu_ls g)")
+        ax_v.legend(fontsize=7, loc="upper left")
+    return fig
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges around increasing centres: midpoints, extended by half a cell."""
+    if c.size == 1:
+        h = 0.1 * max(abs(float(c[0])), 1.0)
+        return np.array([c[0] - h, c[0] + h], dtype=float)
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
 def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) -> list[Path]:
     out = run.out
     df = run.table
@@ -594,8 +708,6 @@ def _write_outputs(run: MapRun, spec: MapSpec, figures: bool, t_start: float) ->
     files.append(write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
     if figures and not df.empty:
         from planar_sim.plots import save_figure
-
-        from .plots import stability_heatmap
 
         for soil in spec.soils:
             for stack in spec.stacks:

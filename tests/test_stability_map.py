@@ -208,7 +208,7 @@ def test_collect_rows_takes_only_the_grid_and_skips_corrupt_files(cheap_tasks, t
 
 
 def test_heatmap_draws_stable_unstable_and_error_cells(cheap_tasks):
-    from analysis.plots import stability_heatmap
+    from analysis.stability_map import stability_heatmap
 
     _, _, tasks = cheap_tasks
     rows = [_fake_row(t, stable=(i % 3 != 0), status="error" if i == 4 else "ok")
