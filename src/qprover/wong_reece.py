@@ -20,17 +20,15 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
 from .physics import wong_reece as _k
+from .soil import Soil, Wheel
 from .validation import check_range
-
-if TYPE_CHECKING:  # the runtime import is lazy: terramechanics imports this module
-    from .terramechanics import Soil, Wheel
 
 __all__ = ["WongReece", "WongReeceSolution"]
 
@@ -166,8 +164,6 @@ class WongReece:
         lateral_modulus: float | None = None,
         tol: float = 1e-12,
     ) -> None:
-        from .terramechanics import Soil, Wheel
-
         if not isinstance(soil, Soil):
             raise ParameterError(f"soil = {soil!r}: expected a qprover.terramechanics.Soil")
         if not isinstance(wheel, Wheel):

@@ -42,8 +42,8 @@ from numpy.typing import NDArray
 from ..compiled import Layout, jit
 from .bekker_janosi import lateral_force
 
-if TYPE_CHECKING:  # duck-typed at run time: terramechanics imports the physics
-    from ..terramechanics import Soil, Wheel
+if TYPE_CHECKING:  # duck-typed at run time: the kernels take plain numbers
+    from ..soil import Soil, Wheel
 
 __all__ = [
     "WR_A0",
