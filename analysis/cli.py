@@ -160,8 +160,10 @@ def scenario_show(name: str = typer.Argument(..., help="Built-in scenario name."
     raise typer.Exit(show_job(name))
 
 
-analyze_app = typer.Typer(help="Stability analysis: the slip loop and closed-loop maps.",
-                          no_args_is_help=True)
+analyze_app = typer.Typer(
+    help="The studies: stability (the slip loop, closed-loop maps), the Wong-Reece plant, "
+         "estimation, robustness and the predictive stack.",
+    no_args_is_help=True)
 app.add_typer(analyze_app, name="analyze")
 
 
