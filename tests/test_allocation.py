@@ -380,6 +380,45 @@ def test_hot_start_never_changes_the_answer(first: Request, second: Request,
     assert alloc.hot_starts + alloc.interior + alloc.backend.calls == 2  # type: ignore[attr-defined]
 
 
+@pytest.mark.parametrize("bound", [0.0, -3.0, 40.0])
+def test_the_hot_start_guess_pins_a_wheel_within_its_tolerance(bound: float) -> None:
+    """The guess for the next call pins a wheel at a bound when its answer is within
+    1e-6 (1 + |bound|) N of it (at the tolerance itself too), and leaves it free 1.2
+    tolerances away; upper bounds likewise."""
+    from qprover.allocation.qp import _cell_of
+
+    tol = 1e-6 * (1.0 + abs(bound))
+    free = [-1e3, -1e3, -1e3, -1e3]  # a far box for the other wheels
+    far = [1e3, 1e3, 1e3, 1e3]
+    cell = np.zeros(4, dtype=np.int64)
+    for x0, expected in ((bound + tol, -1), (bound + 1.2 * tol, 0), (bound, -1)):
+        _cell_of([x0, 0.0, 0.0, 0.0], [bound, *free[1:]], far, cell)
+        assert cell.tolist() == [expected, 0, 0, 0], (x0, expected)
+    for x0, expected in ((bound - tol, 1), (bound - 1.2 * tol, 0)):
+        _cell_of([0.0, 0.0, 0.0, x0], free, [*far[:3], bound], cell)
+        assert cell.tolist() == [0, 0, 0, expected], (x0, expected)
+
+
+def test_cell_answers_from_a_fused_loop_are_counted() -> None:
+    """Of the calls a fused loop answered, those of the hot start count as hot starts,
+    the others as interior answers; every one as a call."""
+    from qprover.allocation.cells import FREE_CELL_ANSWERED, HOT_CELL_ANSWERED
+
+    alloc = get("qp")
+    alloc.count_cell_answers({HOT_CELL_ANSWERED: 3, FREE_CELL_ANSWERED: 5}, 0)
+    assert (alloc.calls, alloc.hot_starts, alloc.interior) == (8, 3, 5)
+
+
+def test_a_solved_call_reports_its_own_time() -> None:
+    """The time of a call the back end answers is the call's wall time (above 0, well
+    below a second), not a clock reading."""
+    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)
+    alloc = get("qp", interior_shortcut=False, hot_start=False)
+    res = alloc.allocate(*sat)
+    assert res.status == SOLVED and not res.fallback
+    assert 0.0 < res.solve_time_s < 1.0
+
+
 def test_hot_start_reuses_the_active_set_until_it_changes() -> None:
     """A saturated request reaches the back end once; the same active set then answers
     without it, on arrays and on lists; a request on another active set, a reset and

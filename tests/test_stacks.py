@@ -116,6 +116,29 @@ def test_baseline_saturates_at_the_torque_limit_only():
     assert c.diagnostics["saturated"]
 
 
+@pytest.mark.parametrize("fused", [False, True])
+def test_the_baseline_logs_its_motor_bounds_and_no_fallback(fused: bool) -> None:
+    """The log row of the baseline: its bounds are what a saturated motor pulls,
+    -+tau_max / R = -+5 / 0.1 = -+50 N (it knows no soil), no lateral estimate, no
+    desired slip, never a fallback, and the torque law's own time (0 <= t < 1 s). The
+    fused period (numba on) and the interpreted layer log the same."""
+    c = BaselineStack(V, straight())
+    c.fused_period = fused
+    c.step(0.8, meas(y=0.05, psi=0.02, vx=0.4))
+    n = len(c.LOG_FIELDS)
+    row = np.full(3 + n + 2, np.nan)
+    c.log_into(row, 3)
+    got = dict(zip(c.LOG_FIELDS, row[3:3 + n].tolist(), strict=True))
+    for i in range(1, 5):
+        assert (got[f"lower_{i}"], got[f"upper_{i}"], got[f"F_l_{i}"]) == (-50.0, 50.0, 0.0)
+        assert math.isnan(got[f"s_ref_{i}"])
+    assert (got["fallback"], got["fallback_count"], got["saturated"]) == (0.0, 0.0, 0.0)
+    assert 0.0 <= got["alloc_time_s"] < 1.0
+    assert np.all(np.isnan(row[:3])) and np.all(np.isnan(row[-2:]))
+    d = c.diagnostics
+    assert d["lower"] == pytest.approx([-50.0] * 4) and d["upper"] == pytest.approx([50.0] * 4)
+
+
 # ---------------------------------------------------------------------------------------
 # Model-based: the pipeline of Fig. 7
 # ---------------------------------------------------------------------------------------
