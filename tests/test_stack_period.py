@@ -139,6 +139,34 @@ def test_fused_step_matches_layered_step_by_step() -> None:
     assert 0 < a.fused_periods < 400  # type: ignore[attr-defined]
 
 
+def test_a_fused_step_the_cells_cannot_answer_goes_to_the_solver() -> None:
+    """With the cells' hot start and interior shortcut off, a fused period stops after
+    its first layer whenever the QP needs its back end (NEEDS_SOLVER), and the stack
+    finishes it in the Python layers: the torques are those of the layered stack at
+    every step, and OSQP answered the calls."""
+    v = VehicleParams.paper()
+    kw: dict[str, Any] = {"allocator_options": {"hot_start": False,
+                                                "interior_shortcut": False}}
+    a = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
+    b = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
+    b.fused_period = False  # type: ignore[attr-defined]
+    from qprover.measurement import Measurement
+
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        t = k * 1e-3
+        vx = 0.4 + 0.1 * rng.standard_normal()
+        w = np.full(4, vx / v.radius) + rng.standard_normal(4)
+        m = Measurement(t=t, x=0.3 * t, y=0.01 * rng.standard_normal(), psi=0.0, vx=vx,
+                        vy=0.0, yaw_rate=0.1 * rng.standard_normal(), wheel_speeds=w)
+        np.testing.assert_array_equal(a.step(t, m), b.step(t, m))
+    assert _counters(a) == _counters(b)
+    alloc = a.allocator  # type: ignore[attr-defined]
+    assert alloc.calls == 200 and alloc.hot_starts == 0 and alloc.interior == 0
+    if a.fused_period:  # type: ignore[attr-defined]  (numba on: the fused path ran)
+        assert a.fused_periods == 0  # type: ignore[attr-defined]  (none finished fused)
+
+
 def test_fused_period_hands_a_bad_request_to_the_layered_fallback() -> None:
     """A measurement that makes the request non-finite: the cells refuse it
     (BAD_REQUEST), the stack finishes the period layered and falls back, counted, as the

@@ -237,6 +237,41 @@ def test_an_allocator_failure_falls_back_to_the_clipped_pseudo_inverse(monkeypat
     assert c.fallback_count == 0
 
 
+def test_the_fallback_subtracts_the_lateral_forces_moment(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Eq. 19 in the fallback: with the lateral forces of a turning rover (not zero) and
+    the clip inactive on some wheel, the fallback's pulls are the clipped pseudo-inverse
+    of (F_X, M* - (A_l F_l)_psi), not of M* + (A_l F_l)_psi."""
+    monkeypatch.setitem(allocation.REGISTRY, RaisingAllocator.name, RaisingAllocator)
+    c = control.get(f"model-based/{RaisingAllocator.name}", V, SOIL, straight())
+    for k in range(30):
+        c.step(1.0 + k * 1e-3, meas(y=0.05, psi=0.05, vx=1.0, vy=0.05, r=0.3))
+    d = c.diagnostics
+    assert d["fallback"] and np.all(np.abs(d["F_l"]) > 0.1)
+    F = np.array([d["F_X"], d["M_psi"]])
+    moment = (V.A_l @ d["F_l"])[1]
+    assert abs(moment) > 0.1
+    ref = np.clip(np.linalg.pinv(V.A_t) @ (F - V.A_l @ d["F_l"]), d["lower"], d["upper"])
+    assert d["DP"] == pytest.approx(ref, abs=1e-12)
+    wrong = np.clip(np.linalg.pinv(V.A_t) @ (F + V.A_l @ d["F_l"]), d["lower"], d["upper"])
+    assert not np.allclose(ref, wrong, atol=1e-6)
+    assert d["alloc_time_s"] == 0.0  # an allocator that raised took no time to count
+
+
+def test_the_model_based_defaults_are_the_documented_ones() -> None:
+    """The slip PI's gains are Table I's (300, 1000), its torque limit the rover's, the
+    lateral cap 5, the static band 1 N, the low-speed threshold 0.15 m/s with no blend,
+    and a threshold below it (0.05 m/s) is accepted."""
+    from qprover.control.traction import DEFAULT_SLIP_CAP
+
+    c = control.get("model-based/qp")
+    assert (c.slip_servo.kp, c.slip_servo.ki, c.slip_servo.torque_limit) == (300.0, 1000.0,
+                                                                             5.0)
+    tc = c.traction
+    assert (tc.lateral_cap, tc.static_band, tc.s_max) == (5.0, 1.0, DEFAULT_SLIP_CAP)
+    assert c.low_speed == 0.15 and c.low_speed_allocator is None
+    assert control.get("model-based/qp", low_speed=0.05).low_speed == 0.05
+
+
 # ---------------------------------------------------------------------------------------
 # Reset, rate, determinism
 # ---------------------------------------------------------------------------------------
