@@ -117,26 +117,36 @@ def test_fused_period_hands_the_stall_to_the_low_speed_allocator(sets: tuple[str
     assert 0 < n_fused < len(fused.data)
 
 
-def test_fused_step_matches_layered_step_by_step() -> None:
-    """Two stacks fed the same measurements: equal torques at every step, through a
-    rest start, a stall (the low-speed allocator) and rolling again."""
+def _fused_against_layered(n: int, seed: int, stall: range = range(0),
+                           **kw: Any) -> tuple[Any, Any]:
+    """A fused and a layered model-based/qp stack (options ``kw``) fed the same noisy
+    measurements of a rover rolling at about 0.4 m/s (stopped over ``stall``): equal
+    torques at every step and equal counters; returns (fused, layered)."""
+    from qprover.measurement import Measurement
+
     v = VehicleParams.paper()
-    kw: dict[str, Any] = {"low_speed_allocator_options": {"weights": (3.0, 1.0 / v.b)}}
     a = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
     b = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
     b.fused_period = False  # type: ignore[attr-defined]
-    from qprover.measurement import Measurement
-
-    rng = np.random.default_rng(3)
-    for k in range(400):
+    rng = np.random.default_rng(seed)
+    for k in range(n):
         t = k * 1e-3
-        vx = 0.0 if 100 <= k < 200 else 0.4 + 0.1 * rng.standard_normal()
+        vx = 0.0 if k in stall else 0.4 + 0.1 * rng.standard_normal()
         w = np.full(4, vx / v.radius) + rng.standard_normal(4)
         m = Measurement(t=t, x=0.3 * t, y=0.01 * rng.standard_normal(), psi=0.0, vx=vx,
                         vy=0.0, yaw_rate=0.1 * rng.standard_normal(), wheel_speeds=w)
         np.testing.assert_array_equal(a.step(t, m), b.step(t, m))
     assert _counters(a) == _counters(b)
-    assert 0 < a.fused_periods < 400  # type: ignore[attr-defined]
+    return a, b
+
+
+def test_fused_step_matches_layered_step_by_step() -> None:
+    """Two stacks fed the same measurements: equal torques at every step, through a
+    rest start, a stall (the low-speed allocator) and rolling again."""
+    b = VehicleParams.paper().b
+    a, _ = _fused_against_layered(400, 3, range(100, 200),
+                                  low_speed_allocator_options={"weights": (3.0, 1.0 / b)})
+    assert 0 < a.fused_periods < 400
 
 
 def test_a_fused_step_the_cells_cannot_answer_goes_to_the_solver() -> None:
@@ -144,27 +154,12 @@ def test_a_fused_step_the_cells_cannot_answer_goes_to_the_solver() -> None:
     its first layer whenever the QP needs its back end (NEEDS_SOLVER), and the stack
     finishes it in the Python layers: the torques are those of the layered stack at
     every step, and OSQP answered the calls."""
-    v = VehicleParams.paper()
-    kw: dict[str, Any] = {"allocator_options": {"hot_start": False,
-                                                "interior_shortcut": False}}
-    a = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
-    b = control.get("model-based/qp", v, Soil.paper_dry_sand(), RightBend.paper(), **kw)
-    b.fused_period = False  # type: ignore[attr-defined]
-    from qprover.measurement import Measurement
-
-    rng = np.random.default_rng(5)
-    for k in range(200):
-        t = k * 1e-3
-        vx = 0.4 + 0.1 * rng.standard_normal()
-        w = np.full(4, vx / v.radius) + rng.standard_normal(4)
-        m = Measurement(t=t, x=0.3 * t, y=0.01 * rng.standard_normal(), psi=0.0, vx=vx,
-                        vy=0.0, yaw_rate=0.1 * rng.standard_normal(), wheel_speeds=w)
-        np.testing.assert_array_equal(a.step(t, m), b.step(t, m))
-    assert _counters(a) == _counters(b)
-    alloc = a.allocator  # type: ignore[attr-defined]
+    a, _ = _fused_against_layered(
+        200, 5, allocator_options={"hot_start": False, "interior_shortcut": False})
+    alloc = a.allocator
     assert alloc.calls == 200 and alloc.hot_starts == 0 and alloc.interior == 0
-    if a.fused_period:  # type: ignore[attr-defined]  (numba on: the fused path ran)
-        assert a.fused_periods == 0  # type: ignore[attr-defined]  (none finished fused)
+    if a.fused_period:  # numba on: the fused path ran, and no period finished in it
+        assert a.fused_periods == 0
 
 
 def test_fused_period_hands_a_bad_request_to_the_layered_fallback() -> None:
