@@ -79,6 +79,24 @@ def test_quantised_noisy_readings_are_on_the_grid() -> None:
         assert np.allclose(w / 0.25, np.round(w / 0.25), atol=1e-9)
 
 
+@pytest.mark.parametrize("quantum, value, level", [
+    (0.25, 0.3, 0.25), (0.25, 0.62, 0.5), (0.25, 0.375, 0.5), (0.25, -0.375, -0.25),
+    (0.25, -0.3, -0.25), (0.05, 0.12, 0.1), (2.0, 2.9, 2.0), (2.0, 3.0, 4.0)])
+def test_quantisation_is_to_the_nearest_level_with_halves_up(
+        quantum: float, value: float, level: float) -> None:
+    """``q floor(u / q + 1/2)``: the nearest multiple of q, a half rounded up (towards
+    +inf, so -0.375 goes to -0.25 on a 0.25 grid), for steps below and above 1."""
+    assert Noise(quantum=quantum).apply(value) == pytest.approx(level, abs=1e-12)
+
+
+def test_a_reading_is_the_quantised_sum_of_truth_bias_and_scaled_draw() -> None:
+    """u = value + bias + sigma draw, then quantised: 1.0 + 0.1 + 0.2 * 1.0 = 1.3 on a
+    0.25 grid reads 1.25; without a draw (its default 0) a reading has only the bias."""
+    n = Noise(sigma=0.2, bias=0.1, quantum=0.25)
+    assert n.apply(1.0, 1.0) == pytest.approx(1.25, abs=1e-12)
+    assert Noise(sigma=0.3, bias=0.1).apply(2.0) == pytest.approx(2.1, abs=1e-12)
+
+
 def test_noisy_model_without_a_generator_raises() -> None:
     with pytest.raises(ParameterError, match="rng"):
         _read(SensorModel(yaw_rate=Noise(sigma=0.1)), None)
