@@ -87,6 +87,21 @@ def test_straight_segment():
     assert (x, y, psi, k) == pytest.approx((1.0, 2.5, math.pi / 2, 0.0), abs=1e-15)
 
 
+@pytest.mark.parametrize("seg", [Straight(2.0), Arc(1.0, 0.5), Clothoid(0.5, 0.0, 1.0)])
+def test_a_segment_starts_at_the_origin_along_x_by_default(seg) -> None:  # type: ignore[no-untyped-def]
+    """Without a start, every segment starts at (0, 0) heading along +x."""
+    assert seg.pose(0.0)[:3] == (0.0, 0.0, 0.0)
+    assert (seg.x0, seg.y0, seg.psi0) == (0.0, 0.0, 0.0)
+
+
+def test_any_positive_length_is_a_segment() -> None:
+    """A length need only be above 0 (a 5 cm piece is one), and 0 is refused."""
+    for make in (Straight, lambda n: Arc(n, 1.0), lambda n: Clothoid(n, 0.0, 1.0)):
+        assert make(0.05).length == 0.05
+        with pytest.raises(ParameterError, match="length"):
+            make(0.0)
+
+
 @pytest.mark.parametrize(
     ("seg", "text"),
     [
