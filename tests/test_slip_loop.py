@@ -501,3 +501,53 @@ def test_floor_region_uses_the_regularised_slip() -> None:
     assert op.floored
     assert op.ds_domega == pytest.approx(VEH.radius / SLIP_SPEED_FLOOR)
     assert op.ds_dv == pytest.approx(-1.0 / SLIP_SPEED_FLOOR)
+
+
+def test_the_plant_and_pi_constants_by_their_definitions() -> None:
+    """The operating point's static gain b / p is the first-order plant's DC gain; the
+    PI zero is ki / kp (a pure integrator's at infinity); a hold's period, rate and
+    Nyquist frequency are 1 / rate, 1 / T and pi / T."""
+    op = operating_point(VEH, SAND, 1.0, 0.2)
+    assert abs(op.pole - 1.0) > 0.1  # so that b / p and b p differ
+    assert op.dc_gain == pytest.approx(op.gain / op.pole, rel=1e-15)
+    assert float(control.dcgain(minimal_plant(op))) == pytest.approx(op.dc_gain, rel=1e-12)
+    assert PIGains(kp=300.0, ki=1000.0).zero == pytest.approx(1000.0 / 300.0, rel=1e-15)
+    assert PIGains(kp=0.0, ki=5.0).zero == math.inf
+    assert PIGains(kp=0.05, ki=5.0).zero == pytest.approx(100.0, rel=1e-15)  # a small kp
+    h = SampleHold.at_rate(1000.0)
+    assert h.period == pytest.approx(1e-3, rel=1e-15)
+    slow = SampleHold(period=2e-3)
+    assert slow.rate_hz == pytest.approx(500.0, rel=1e-15)
+    assert slow.nyquist == pytest.approx(math.pi / 2e-3, rel=1e-15)
+
+
+def test_the_sampling_options_at_their_bounds() -> None:
+    """A period of up to 1 s and a Padé order from 1 are a hold; 1.2 s is not."""
+    assert SampleHold(period=1.0).period == 1.0
+    assert SampleHold(period=1e-3, method="pade", pade_order=1).pade_order == 1
+    with pytest.raises(ParameterError, match="period"):
+        SampleHold(period=1.2)
+
+
+def test_the_pade_plant_is_the_lag_with_half_a_period_of_delay() -> None:
+    """With ``method="pade"`` the plant is b / (s + p) times the Padé approximant of
+    exp(-s T / 2), the zero-order hold's delay: at 10 rad/s its frequency response is
+    b / (j w + p) exp(-j w T / 2) to 1e-9 (order 3, T = 1 ms)."""
+    op = operating_point(VEH, SAND, 1.0, 0.2)
+    T, w = 1e-3, 10.0
+    g = sampled_plant(op, SampleHold(period=T, method="pade", pade_order=3))
+    got = complex(g(1j * w))
+    want = op.gain / (1j * w + op.pole) * np.exp(-1j * w * T / 2.0)
+    assert abs(got - want) < 1e-9 * abs(want)
+
+
+def test_a_plant_without_a_positive_pole_is_refused_by_name() -> None:
+    """A pole of 0 (a pure integrator: no stable slip equilibrium to linearise about) is
+    refused with its value, by the first-order plant and by the PI's plant."""
+    import dataclasses
+
+    flat = dataclasses.replace(operating_point(VEH, SAND, 1.0, 0.2), pole=0.0)
+    with pytest.raises(ParameterError, match=r"pole p = 0\.0"):
+        minimal_plant(flat)
+    with pytest.raises(ParameterError, match=r"pole p = 0\.0"):
+        sampled_plant(flat)
