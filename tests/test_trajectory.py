@@ -151,8 +151,70 @@ def test_path_extends_along_its_end_tangents():
 
 
 def test_path_rejects_a_broken_chain():
-    with pytest.raises(ParameterError, match=r"segments\[1\]"):
+    with pytest.raises(ParameterError, match=r"segments\[1\].*not at the end of segment 0"):
         trajectory.Path([Straight(1.0), Straight(1.0, x0=5.0)])
+
+
+def test_a_chain_is_continuous_to_a_nanometre_and_a_nanoradian() -> None:
+    """A gap of 0.5e-9 m or 0.5e-9 rad is a chain; 1.2e-9 of either is a break; and a
+    chain need not start along x (the heading test compares headings, not their sum)."""
+    trajectory.Path([Straight(1.0), Straight(1.0, x0=1.0 + 0.5e-9)])
+    trajectory.Path([Straight(1.0), Straight(1.0, x0=1.0, psi0=0.5e-9)])
+    trajectory.Path([Straight(1.0, psi0=0.7), Straight(1.0, x0=math.cos(0.7),
+                                                      y0=math.sin(0.7), psi0=0.7)])
+    for second in (Straight(1.0, x0=1.0 + 1.2e-9), Straight(1.0, x0=1.0, psi0=1.2e-9)):
+        with pytest.raises(ParameterError, match=r"segments\[1\]"):
+            trajectory.Path([Straight(1.0), second])
+
+
+def test_segment_index_and_the_path_ends() -> None:
+    """Segments of 1, 2 and 3 m: s below 0 is the first, a segment's start is its own,
+    beyond the end the last; the start pose is the first segment's at 0; a path that
+    starts on an arc is on the arc just after s = 0, not on its tangent."""
+    b = PathBuilder()
+    path = b.arc(1.0, 1.0).straight(2.0).arc(3.0, -0.5).build()
+    got = [path.segment_index(s) for s in (-1.0, 0.0, 0.999, 1.0, 2.5, 3.0, 5.9, 7.0)]
+    assert got == [0, 0, 0, 1, 1, 2, 2, 2]
+    assert path.start_pose == (0.0, 0.0, 0.0, 1.0)
+    for first in (0.5, 2.0):  # the last segment used is the first one, or another one
+        path.pose(first)
+        x, y, _psi, k = path.pose(0.05)
+        assert (x, y) == pytest.approx((math.sin(0.05), 1.0 - math.cos(0.05)), abs=1e-14)
+        assert k == 1.0
+
+
+def test_path_sample_runs_from_start_to_end() -> None:
+    path = PathBuilder().straight(1.0).arc(1.0, 1.0).build()
+    two = path.sample(2)
+    np.testing.assert_allclose(two, [path.start_pose, path.end_pose], atol=1e-14)
+    assert path.sample(11)[0, 0] == 0.0 and path.sample(11)[-1] == pytest.approx(
+        path.end_pose, abs=1e-14)
+    with pytest.raises(ParameterError):
+        path.sample(1)
+
+
+def test_path_builder_starts_straight_and_turns_by_angle() -> None:
+    """The first clothoid starts from curvature 0; arc_angle takes any nonzero angle and
+    any positive radius."""
+    seg = PathBuilder().clothoid(1.0, 2.0).build().segments[0]
+    assert (seg.k0, seg.k1) == (0.0, 2.0)
+    small = PathBuilder().arc_angle(0.1, 1.0).build().segments[0]
+    assert small.length == pytest.approx(0.1, rel=1e-15)
+    tight = PathBuilder().arc_angle(math.pi / 2, 0.05).build().segments[0]
+    assert tight.curvature == pytest.approx(20.0, rel=1e-15)
+    with pytest.raises(ParameterError, match="nonzero turn"):
+        PathBuilder().arc_angle(0.0, 1.0)
+
+
+def test_figure_eight_bounds() -> None:
+    """radius >= 0.5 m and centre_distance > radius (1e-6 relative), at their edges."""
+    assert FigureEight(radius=0.5, centre_distance=0.6).params.radius == 0.5
+    r = 1.5
+    assert FigureEight(radius=r, centre_distance=r * (1.0 + 1.2e-6)).params.radius == r
+    assert FigureEight(radius=r, centre_distance=1.2 * r).params.radius == r
+    for centre in (r, r * (1.0 + 1e-6)):
+        with pytest.raises(ParameterError, match="centre_distance"):
+            FigureEight(radius=r, centre_distance=centre)
 
 
 # ---------------------------------------------------------------------------------------
@@ -169,6 +231,14 @@ def test_speed_profile_distance_is_the_integral_of_speed(v, a, t):
     assert p.distance(t) == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert p.time_at(p.distance(t)) == pytest.approx(t, rel=1e-9, abs=1e-9)
     assert 0.0 <= p.speed(t) <= v
+
+
+def test_speed_profile_acceleration_is_the_ramp_rate_then_zero() -> None:
+    """dv*/dt: 0 at rest, the ramp's rate from the first instant of the ramp, 0 in
+    cruise (1.7 m/s at 1 m/s^2: the ramp lasts 1.7 s)."""
+    p = SpeedProfile(1.7, 1.0)
+    assert [p.acceleration(t) for t in (-1.0, 0.0, 0.05, 1.0, 1.69, 1.71, 5.0)] == [
+        0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0]
 
 
 def test_speed_profile_validates():
@@ -199,6 +269,82 @@ def test_right_bend_is_the_documented_paper_manoeuvre():
     assert ref.sample(1.7).v == pytest.approx(1.7)
     assert ref.sample(5.0).v == pytest.approx(1.7)
     assert ref.time_at(p.lead_in) > p.cruise_speed / p.accel  # cruising before the bend
+
+
+#: The defaults of docs/control.md's table of reference families, typed from it.
+DOCUMENTED_DEFAULTS = {
+    "right-bend": dict(cruise_speed=1.7, accel=1.0, lead_in=2.0, clothoid_length=0.3,
+                       radius=0.54, angle=math.pi / 2, run_out=8.0),
+    "straight": dict(cruise_speed=1.0, accel=1.0, length=20.0, heading=0.0),
+    "circle": dict(cruise_speed=1.0, radius=2.0, laps=2.0, direction="left"),
+    "lane-change": dict(cruise_speed=1.0, offset=1.0, lead_in=3.0, transition=5.0,
+                        run_out=5.0),
+    "s-curve": dict(cruise_speed=1.0, radius=1.5, angle=math.pi / 2, clothoid_length=0.5),
+    "figure-eight": dict(cruise_speed=1.0, radius=1.5, centre_distance=3.0, laps=1),
+}
+
+
+@pytest.mark.parametrize("name", sorted(DOCUMENTED_DEFAULTS))
+def test_the_reference_families_have_the_documented_defaults(name: str) -> None:
+    p = trajectory.get(name).params
+    for field, value in DOCUMENTED_DEFAULTS[name].items():
+        assert getattr(p, field) == value, field
+
+
+def test_the_paper_bend_is_the_documented_timeline() -> None:
+    """docs/control.md: a 2 m straight, a 0.3 m clothoid, a 0.548 m arc, a 0.3 m
+    clothoid and 8 m of straight (11.148 m); the bend from t = 2.03 s to 2.70 s, the end
+    at t = 7.41 s."""
+    ref = RightBend.paper()
+    lengths = [seg.length for seg in ref.path.segments]
+    arc = (math.pi / 2 - 0.3 / 0.54) * 0.54
+    assert lengths == pytest.approx([2.0, 0.3, arc, 0.3, 8.0], rel=1e-12)
+    assert arc == pytest.approx(0.548, abs=5e-4)
+    assert ref.length == pytest.approx(2.0 + 0.3 + arc + 0.3 + 8.0, rel=1e-12)
+    assert ref.time_at(2.0) == pytest.approx(2.03, abs=5e-3)
+    assert ref.time_at(2.6 + arc) == pytest.approx(2.70, abs=5e-3)
+    assert ref.duration == pytest.approx(7.41, abs=5e-3)
+
+
+def test_a_right_bend_without_clothoids_steps_its_curvature() -> None:
+    """clothoid_length = 0 gives straight, arc, straight with the curvature stepping to
+    -1 / R at the lead-in's end; any positive length gives the two clothoids."""
+    ref = RightBend(clothoid_length=0.0, radius=0.5)
+    assert len(ref.path.segments) == 3
+    assert ref.path.pose(2.0 + 1e-9)[3] == pytest.approx(-2.0, rel=1e-12)
+    assert len(RightBend(clothoid_length=0.05).path.segments) == 5
+
+
+def test_the_bend_and_lane_change_bounds() -> None:
+    """Lengths need only be above 0; a right bend turns by less than a full turn; a
+    lane change's offset is 0 < |offset| < 0.6 transition and below 1 km."""
+    assert RightBend(lead_in=0.05, run_out=0.05).length > 0.1
+    assert RightBend(radius=0.05, clothoid_length=0.0).params.radius == 0.05
+    with pytest.raises(ParameterError, match="angle"):
+        RightBend(angle=6.4)
+    assert RightBend(angle=0.05, clothoid_length=0.0).params.angle == 0.05
+    assert LaneChange(offset=0.05).params.offset == 0.05
+    assert LaneChange(offset=-2.95).params.offset == -2.95
+    assert LaneChange(lead_in=0.05, run_out=0.05, offset=0.01, transition=0.05).length > 0.1
+    for bad in (dict(offset=3.0), dict(offset=0.0), dict(offset=1200.0, transition=2100.0),
+                dict(offset=-1200.0, transition=2100.0)):
+        with pytest.raises(ParameterError, match="offset"):
+            LaneChange(**bad)
+    with pytest.raises(ParameterError, match=r"0\.6 \* transition = 3 m"):
+        LaneChange(offset=3.0)
+
+
+@pytest.mark.parametrize("offset, transition", [(1.0, 5.0), (-0.4, 2.5), (2.9, 8.0)])
+def test_a_lane_change_reaches_its_offset_on_any_transition(offset: float,
+                                                           transition: float) -> None:
+    """The peak curvature found from the four clothoids' offset integral gives the path
+    (integrated by its own segments) that offset, parallel, for quarter lengths other
+    than 1 m too."""
+    ref = LaneChange(offset=offset, transition=transition)
+    _x, ye, pe, ke = ref.path.end_pose
+    assert ye == pytest.approx(offset, abs=1e-11)
+    assert (pe, ke) == (pytest.approx(0.0, abs=1e-12), pytest.approx(0.0, abs=1e-12))
+    assert math.copysign(1.0, ref.params.peak_curvature) == math.copysign(1.0, offset)
 
 
 def test_lane_change_reaches_its_offset_parallel():
