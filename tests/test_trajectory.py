@@ -560,3 +560,24 @@ def test_sample_many_and_project_many_equal_successive_calls(name):
     assert a.projector.arc_position == pytest.approx(b.projector.arc_position)
     with pytest.raises(ParameterError, match="expected as many"):
         a.project_many(xs, ys[:-1])
+
+
+def test_the_projector_starts_at_the_path_start_with_its_documented_window() -> None:
+    """A reference's projector searches 0.5 m behind and 1.5 m ahead of its last arc
+    position (the look-ahead the circle's minimum radius is sized against), starts at
+    s = 0, and a reset (of the projector, or of the reference) returns it there; any
+    positive window is one."""
+    ref = trajectory.get("right-bend")
+    proj = ref.projector
+    assert (proj.window_back, proj.window_ahead, proj.arc_position) == (0.5, 1.5, 0.0)
+    ref.project(1.0, 0.1)  # on the 2 m lead-in, along x
+    assert proj.arc_position == pytest.approx(1.0, abs=1e-12)
+    ref.reset()
+    assert proj.arc_position == 0.0
+    proj.arc_position = 3.0
+    proj.reset()
+    assert proj.arc_position == 0.0
+    own = LocalProjector(ref.path)  # built alone, the same window
+    assert (own.window_back, own.window_ahead) == (0.5, 1.5)
+    small = LocalProjector(ref.path, window_back=0.05, window_ahead=0.05)
+    assert (small.window_back, small.window_ahead, small.arc_position) == (0.05, 0.05, 0.0)
