@@ -293,10 +293,11 @@ def compare_job(
     "failed_at_start", "not_applicable"}``; after a Ctrl-C it lists what finished and the
     interrupted stack (``partial``).
 
-    Without ``stacks``, a stack that does not take some of the scenario's
-    ``[controller.options]`` (another family's option, such as the baseline and
-    ``low_speed``) is left out, said on stderr and listed in ``not_applicable`` with the
-    options; when no stack takes them, or a listed stack does not, it is an error.
+    Without ``stacks``, a stack that does not take some option the scenario sets
+    (:class:`~planar_sim.scenario.StackOptionError`: another family's option, such as
+    the baseline and ``low_speed``) is left out, said on stderr and listed in
+    ``not_applicable`` with the options; when no stack takes them, or a listed stack
+    does not, it is an error.
     """
     from .plots import save_comparison_figures
 

@@ -58,18 +58,20 @@ class ScenarioError(QproverError, ValueError):
 
 
 class StackOptionError(ScenarioError):
-    """The stack asked for does not take some of ``[controller.options]``.
+    """The stack asked for does not take some option the scenario sets.
 
-    The options of a scenario are given to every stack it runs; some are one family's
-    (``low_speed`` is the model-based, adaptive and predictive stacks', not the
-    baseline's). ``qprover compare`` leaves such a stack out and says so.
+    The options of ``[controller.options]`` and ``[controller.allocator]`` (and of the
+    tables inside them, such as ``low_speed_allocator_options``) are given to every
+    stack the scenario runs; some are one family's (``low_speed`` is the model-based,
+    adaptive and predictive stacks', not the baseline's). ``qprover compare`` leaves
+    such a stack out and says so.
 
     Attributes
     ----------
     stack : str
         The stack.
     names : tuple of str
-        The options of ``[controller.options]`` it does not take.
+        The options the scenario sets that it does not take.
     """
 
     def __init__(self, message: str, stack: str = "", names: Sequence[str] = ()) -> None:

@@ -358,6 +358,10 @@ def test_interior_shortcut_can_be_turned_off_and_is_validated() -> None:
 # -- the hot start of SaturatedQP (the previous call's active set, certified) ---------------
 
 
+#: A request whose moment is beyond the box: saturated, the back end's to answer.
+SATURATED: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)
+
+
 def _arrays(req: Request) -> tuple:
     """The request as the stacks pass it: a tuple wrench and float64 arrays."""
     return (tuple(req[0]), *(np.array(v, dtype=float) for v in req[1:]))
@@ -412,7 +416,7 @@ def test_cell_answers_from_a_fused_loop_are_counted() -> None:
 def test_a_solved_call_reports_its_own_time() -> None:
     """The time of a call the back end answers is the call's wall time (above 0, well
     below a second), not a clock reading."""
-    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)
+    sat = SATURATED
     alloc = get("qp", interior_shortcut=False, hot_start=False)
     res = alloc.allocate(*sat)
     assert res.status == SOLVED and not res.fallback
@@ -423,7 +427,7 @@ def test_hot_start_reuses_the_active_set_until_it_changes() -> None:
     """A saturated request reaches the back end once; the same active set then answers
     without it, on arrays and on lists; a request on another active set, a reset and
     hot_start=False each send it back to the back end."""
-    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)  # moment beyond the box
+    sat = SATURATED
     alloc = get("qp", backend=_Counting, interior_shortcut=False)
     backend = alloc.backend
     for k, req in enumerate((sat, sat, ([1.0, 29.0], *sat[1:]))):
@@ -448,7 +452,7 @@ def test_hot_start_reuses_the_active_set_until_it_changes() -> None:
 
 
 def test_a_fallback_forgets_the_hot_start_guess() -> None:
-    sat: Request = ([0.0, 30.0], [0.0] * 4, [-5.0] * 4, [5.0] * 4)
+    sat = SATURATED
     alloc = get("qp", backend=_Counting, interior_shortcut=False)
     alloc.allocate(*sat)
     alloc.backend = _Failing()  # type: ignore[assignment]

@@ -218,6 +218,15 @@ class NaNAllocator(RaisingAllocator):
         )
 
 
+def _eq19_clipped(d: dict, moment_sign: float = -1.0) -> np.ndarray:  # type: ignore[type-arg]
+    """The fallback's pulls by hand from a stack's diagnostics: the pseudo-inverse of
+    (F_X, M*) with the lateral forces' wrench added with ``moment_sign`` (Eq. 19: -1),
+    clipped to the bounds."""
+    F = np.array([d["F_X"], d["M_psi"]])
+    return np.clip(np.linalg.pinv(V.A_t) @ (F + moment_sign * (V.A_l @ d["F_l"])),
+                   d["lower"], d["upper"])
+
+
 @pytest.mark.parametrize("factory", [RaisingAllocator, FailedStatusAllocator, NaNAllocator])
 def test_an_allocator_failure_falls_back_to_the_clipped_pseudo_inverse(monkeypatch, factory):
     monkeypatch.setitem(allocation.REGISTRY, factory.name, factory)
@@ -229,8 +238,7 @@ def test_an_allocator_failure_falls_back_to_the_clipped_pseudo_inverse(monkeypat
     d = c.diagnostics
     assert d["fallback"] and c.fallback_count == 5 and d["fallback_count"] == 5
     assert d["saturated"]
-    F = np.array([d["F_X"], d["M_psi"]])
-    ref = np.clip(np.linalg.pinv(V.A_t) @ (F - V.A_l @ d["F_l"]), d["lower"], d["upper"])
+    ref = _eq19_clipped(d)
     assert d["DP"] == pytest.approx(ref, abs=1e-12)
     assert d["DP"] == pytest.approx(d["upper"])
     c.reset()
@@ -247,12 +255,11 @@ def test_the_fallback_subtracts_the_lateral_forces_moment(monkeypatch) -> None: 
         c.step(1.0 + k * 1e-3, meas(y=0.05, psi=0.05, vx=1.0, vy=0.05, r=0.3))
     d = c.diagnostics
     assert d["fallback"] and np.all(np.abs(d["F_l"]) > 0.1)
-    F = np.array([d["F_X"], d["M_psi"]])
     moment = (V.A_l @ d["F_l"])[1]
     assert abs(moment) > 0.1
-    ref = np.clip(np.linalg.pinv(V.A_t) @ (F - V.A_l @ d["F_l"]), d["lower"], d["upper"])
+    ref = _eq19_clipped(d)
     assert d["DP"] == pytest.approx(ref, abs=1e-12)
-    wrong = np.clip(np.linalg.pinv(V.A_t) @ (F + V.A_l @ d["F_l"]), d["lower"], d["upper"])
+    wrong = _eq19_clipped(d, moment_sign=1.0)
     assert not np.allclose(ref, wrong, atol=1e-6)
     assert d["alloc_time_s"] == 0.0  # an allocator that raised took no time to count
 
