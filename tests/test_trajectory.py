@@ -279,7 +279,8 @@ DOCUMENTED_DEFAULTS = {
     "circle": dict(cruise_speed=1.0, radius=2.0, laps=2.0, direction="left"),
     "lane-change": dict(cruise_speed=1.0, offset=1.0, lead_in=3.0, transition=5.0,
                         run_out=5.0),
-    "s-curve": dict(cruise_speed=1.0, radius=1.5, angle=math.pi / 2, clothoid_length=0.5),
+    "s-curve": dict(cruise_speed=1.0, radius=1.5, angle=math.pi / 2, clothoid_length=0.5,
+                    lead_in=3.0, middle=0.0, run_out=5.0),
     "figure-eight": dict(cruise_speed=1.0, radius=1.5, centre_distance=3.0, laps=1),
 }
 
@@ -304,6 +305,81 @@ def test_the_paper_bend_is_the_documented_timeline() -> None:
     assert ref.time_at(2.0) == pytest.approx(2.03, abs=5e-3)
     assert ref.time_at(2.6 + arc) == pytest.approx(2.70, abs=5e-3)
     assert ref.duration == pytest.approx(7.41, abs=5e-3)
+
+
+@pytest.mark.parametrize("middle", [0.0, 0.05, 0.7])
+def test_the_s_curve_turns_left_then_right_by_its_angle(middle: float) -> None:
+    """Each bend is a clothoid to +-1/radius, an arc and a clothoid back to 0, turning
+    by ``angle``: the heading is +angle between the bends and 0 after them, the arcs'
+    curvature +-1/radius, the straights' 0, and the length the sum of the parts."""
+    r, angle, cl, lead, out = 1.2, 1.1, 0.4, 2.5, 3.5
+    ref = trajectory.get("s-curve", radius=r, angle=angle, clothoid_length=cl,
+                         lead_in=lead, middle=middle, run_out=out)
+    arc = (angle - cl / r) * r
+    bend = 2 * cl + arc
+    lengths = [seg.length for seg in ref.path.segments]
+    expected = [lead, cl, arc, cl] + ([middle] if middle > 0 else []) + [cl, arc, cl, out]
+    assert lengths == pytest.approx(expected, rel=1e-12)
+    assert ref.length == pytest.approx(lead + 2 * bend + middle + out, rel=1e-12)
+    pose = ref.path.pose
+    assert pose(lead + cl + arc / 2)[3] == pytest.approx(1.0 / r, rel=1e-12)
+    assert pose(lead + bend)[2] == pytest.approx(angle, abs=1e-12)
+    assert pose(lead + bend + middle / 2)[3] == pytest.approx(0.0, abs=1e-12)
+    assert pose(lead + bend + middle + cl + arc / 2)[3] == pytest.approx(-1.0 / r, rel=1e-12)
+    end = pose(ref.length)
+    assert end[2] == pytest.approx(0.0, abs=1e-12) and end[3] == pytest.approx(0.0, abs=1e-12)
+    assert pose(ref.length - out / 2)[3] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_s_curve_bounds() -> None:
+    """Lengths need only be above 0 (the middle straight may be 0), the angle is at most
+    pi and above the clothoids' turn."""
+    tiny = dict(clothoid_length=0.01)
+    assert trajectory.get("s-curve", radius=0.05, angle=0.5, **tiny).params.radius == 0.05
+    assert trajectory.get("s-curve", angle=0.05, **tiny).params.angle == 0.05
+    assert trajectory.get("s-curve", angle=math.pi).params.angle == math.pi
+    assert trajectory.get("s-curve", **tiny).params.clothoid_length == 0.01
+    short = trajectory.get("s-curve", lead_in=0.05, middle=0.05, run_out=0.05)
+    assert (short.params.lead_in, short.params.middle, short.params.run_out) == (0.05,) * 3
+    for bad in (dict(angle=3.2), dict(angle=0.3), dict(middle=-0.1), dict(radius=0.0)):
+        with pytest.raises(ParameterError, match=next(iter(bad))):
+            trajectory.get("s-curve", **bad)
+
+
+@pytest.mark.parametrize(("direction", "sign"), [("left", 1.0), ("right", -1.0)])
+def test_a_circle_turns_its_way_round_its_centre(direction: str, sign: float) -> None:
+    """Left: counter-clockwise round (0, R); right: clockwise round (0, -R); ``laps``
+    turns of 2 pi R each."""
+    r, laps = 1.5, 1.25
+    ref = trajectory.get("circle", radius=r, laps=laps, direction=direction)
+    assert ref.length == pytest.approx(2 * math.pi * r * laps, rel=1e-12)
+    x, y, psi, k = ref.path.pose(math.pi * r / 2)  # a quarter lap
+    assert (x, y, psi, k) == pytest.approx((r, sign * r, sign * math.pi / 2, sign / r),
+                                           rel=1e-12, abs=1e-12)
+    for s in np.linspace(0.0, ref.length, 17):
+        x, y, _, _ = ref.path.pose(float(s))
+        assert math.hypot(x, y - sign * r) == pytest.approx(r, rel=1e-12)
+
+
+def test_the_circle_bounds() -> None:
+    """radius >= 0.5 m, 0 < laps <= 1000."""
+    assert trajectory.get("circle", radius=0.5).params.radius == 0.5
+    assert trajectory.get("circle", laps=0.05).params.laps == 0.05
+    assert trajectory.get("circle", laps=1000.0).params.laps == 1000.0
+    for bad in (dict(radius=0.49), dict(laps=0.0), dict(laps=1000.5)):
+        with pytest.raises(ParameterError, match=next(iter(bad))):
+            trajectory.get("circle", **bad)
+
+
+def test_a_straight_line_runs_its_length_at_its_heading() -> None:
+    """From the origin, ``length`` along ``heading``; 0 < length, -10 < heading < 10 rad."""
+    ref = trajectory.get("straight", length=0.05, heading=-9.9)
+    assert ref.path.pose(0.05) == pytest.approx(
+        (0.05 * math.cos(-9.9), 0.05 * math.sin(-9.9), -9.9, 0.0), rel=1e-12, abs=1e-15)
+    assert trajectory.get("straight", heading=9.9).params.heading == 9.9
+    for bad in (dict(length=0.0), dict(heading=10.0), dict(heading=-10.0)):
+        with pytest.raises(ParameterError, match=next(iter(bad))):
+            trajectory.get("straight", **bad)
 
 
 def test_a_right_bend_without_clothoids_steps_its_curvature() -> None:
