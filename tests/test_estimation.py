@@ -304,6 +304,56 @@ def test_the_offline_fit_is_an_oracle_without_noise(clean_run):
     assert fit.soil == soil_from_contact(PRIOR, V, fit.contact)
 
 
+def _resting_log(n: int = 200) -> dict[str, np.ndarray]:
+    """A log of a rover at rest: every column the fit reads, all zero but the time."""
+    log = {"t": np.arange(n) * 1e-3}
+    for c in ("meas_vx", "meas_vy", "meas_yaw_rate", *(f"meas_omega_{i}" for i in range(1, 5)),
+              *(f"torque_{i}" for i in range(1, 5))):
+        log[c] = np.zeros(n)
+    return log
+
+
+def test_the_offline_fit_of_a_log_without_excitation_returns_the_prior() -> None:
+    """No window is excited: no fit (``cost`` NaN, as documented), the prior's F_m and
+    l/K, and the prior's R_r with the prior's spread."""
+    fit = fit_log(_resting_log(), V, PRIOR)
+    c0 = contact_of(PRIOR, V)
+    assert fit.samples == 0 and math.isnan(fit.cost)
+    assert (fit.contact.F_m, fit.contact.l_over_K) == (c0.F_m, c0.l_over_K)
+    assert fit.contact.R_r == pytest.approx(c0.R_r, rel=1e-12)
+    assert fit.soil == soil_from_contact(PRIOR, V, fit.contact)
+
+
+@pytest.mark.parametrize(("column", "row", "value", "message"), [
+    ("torque_3", 5, math.nan, r"'torque_3' is nan at row 5: expected finite"),
+    ("meas_vx", 17, math.inf, r"'meas_vx' is inf at row 17"),
+    ("t", 9, 0.008, r"'t' goes from 0.008 to 0.008 s at row 9: expected strictly increasing"),
+])
+def test_the_offline_fit_names_a_bad_value(column: str, row: int, value: float,
+                                           message: str) -> None:
+    log = _resting_log()
+    log[column][row] = value
+    with pytest.raises(ParameterError, match=message):
+        fit_log(log, V, PRIOR)
+
+
+def test_the_offline_fit_names_a_missing_or_misshapen_column() -> None:
+    log = _resting_log()
+    del log["meas_omega_2"]
+    with pytest.raises(ParameterError, match="no column 'meas_omega_2'"):
+        fit_log(log, V, PRIOR)
+    log = _resting_log()
+    log["torque_1"] = np.zeros(150)
+    with pytest.raises(ParameterError, match=r"'torque_1' has shape \(150,\): expected \(200,\)"):
+        fit_log(log, V, PRIOR)
+    log = _resting_log()
+    log["meas_vy"] = ["a"] * 200
+    with pytest.raises(ParameterError, match="'meas_vy' is not numeric"):
+        fit_log(log, V, PRIOR)
+    with pytest.raises(ParameterError, match="fewer than two rows"):
+        fit_log(_resting_log(1), V, PRIOR)
+
+
 def test_recovers_the_contact_with_noise_over_seeds():
     errs = []
     for seed in (11, 12, 13):

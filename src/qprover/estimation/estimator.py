@@ -339,6 +339,12 @@ class SoilEstimator:
         """Windows in the horizon."""
         return int(self._acc[EstAcc.COUNT])
 
+    def stored_windows(self) -> NDArray[np.float64]:
+        """A copy of the windows in the horizon, one row each (columns:
+        :class:`~qprover.estimation.kernels.RingCol`), in storage order (once the
+        horizon is full, the ring's: the oldest row is not the first)."""
+        return self._ring[: self.windows].copy()
+
     def __repr__(self) -> str:
         c = self.contact
         return (f"SoilEstimator(F_m={c.F_m:.4g} N, l_over_K={c.l_over_K:.4g}, "

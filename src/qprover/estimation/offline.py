@@ -46,7 +46,9 @@ class FitResult:
     samples : int
         Traction samples (wheel-windows) fitted.
     cost : float
-        Final weighted cost (half the sum of squares).
+        Final weighted cost (half the sum of squares); NaN when no fit was made (fewer
+        than 3 traction samples: F_m and l/K are then the prior's, ``samples`` says
+        how many there were).
     """
 
     contact: Contact
@@ -57,11 +59,22 @@ class FitResult:
     cost: float
 
 
-def _column(log: Any, name: str) -> NDArray[np.float64]:
+def _column(log: Any, name: str, n: int | None = None) -> NDArray[np.float64]:
+    """The column ``name`` as floats: finite, one-dimensional, of ``n`` rows if given."""
     try:
-        return np.asarray(log[name], dtype=float)
+        col = np.asarray(log[name], dtype=float)
     except (KeyError, IndexError):
         raise ParameterError(f"fit_log: the log has no column {name!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"fit_log: column {name!r} is not numeric ({exc})") from None
+    if col.ndim != 1 or (n is not None and col.size != n):
+        raise ParameterError(f"fit_log: column {name!r} has shape {col.shape}: expected "
+                             f"({n if n is not None else 'n'},), one value per row")
+    bad = np.flatnonzero(~np.isfinite(col))
+    if bad.size:
+        raise ParameterError(f"fit_log: column {name!r} is {col[bad[0]]} at row "
+                             f"{int(bad[0])}: expected finite values")
+    return col
 
 
 def fit_log(
@@ -97,10 +110,15 @@ def fit_log(
     n = t.size
     if n < 2:
         raise ParameterError("fit_log: the log has fewer than two rows")
-    vx, vy, r = (_column(log, c) for c in ("meas_vx", "meas_vy", "meas_yaw_rate"))
-    w = np.column_stack([_column(log, f"meas_omega_{i}") for i in range(1, 5)])
-    tq = np.column_stack([_column(log, f"torque_{i}") for i in range(1, 5)])
-    rate = 1.0 / float(np.median(np.diff(t)))
+    steps = np.diff(t)
+    if np.any(steps <= 0.0):
+        k = int(np.flatnonzero(steps <= 0.0)[0])
+        raise ParameterError(f"fit_log: column 't' goes from {t[k]} to {t[k + 1]} s at row "
+                             f"{k + 1}: expected strictly increasing times")
+    vx, vy, r = (_column(log, c, n) for c in ("meas_vx", "meas_vy", "meas_yaw_rate"))
+    w = np.column_stack([_column(log, f"meas_omega_{i}", n) for i in range(1, 5)])
+    tq = np.column_stack([_column(log, f"torque_{i}", n) for i in range(1, 5)])
+    rate = 1.0 / float(np.median(steps))
     window = float(options.get("window_s", 0.05))
     horizon = (t[-1] - t[0]) + 2.0 * window
     est = SoilEstimator(vehicle, prior, rate_hz=rate, horizon_s=max(horizon, window),
@@ -109,7 +127,7 @@ def fit_log(
         m = Measurement(t=float(t[k]), x=0.0, y=0.0, psi=0.0, vx=float(vx[k]),
                         vy=float(vy[k]), yaw_rate=float(r[k]), wheel_speeds=w[k])
         est.update(float(t[k]), m, np.ascontiguousarray(tq[k]))
-    rows = est._ring[: est.windows]
+    rows = est.stored_windows()
     c0 = est.prior_contact
     Tc = 1.0 / rate
     R, J = vehicle.radius, vehicle.J
@@ -146,9 +164,8 @@ def fit_log(
 
     def model(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         fm, lam = math.exp(p[0]), math.exp(p[1])
-        f = np.array([janosi_traction(float(si), fm, lam)[0] for si in s])
-        d = np.array([janosi_traction(float(si), fm, lam)[1] for si in s])
-        return f, d
+        fd = np.array([janosi_traction(float(si), fm, lam) for si in s])  # Eq. 5, slope
+        return fd[:, 0], fd[:, 1]
 
     _, slope = model(p0)
     sw = 1.0 / np.sqrt(var_y + (slope * sig_s) ** 2)
