@@ -132,9 +132,13 @@ def test_moved_lists_every_stored_number_beyond_its_relative_change() -> None:
     assert found == {("energy_J", 50.0, 50.0 * (1 + 3 * MOVED_RTOL), None),
                      ("rms_cross_track_m", 0.02, 0.019, None)}
     tiny = _one(slip_saturated_fraction=0.0)
-    assert moved(tiny, _one(slip_saturated_fraction=5e-13)) == []
-    assert [f.metric for f in moved(tiny, _one(slip_saturated_fraction=2e-12))] == [
+    assert moved(tiny, _one(slip_saturated_fraction=1e-12)) == []  # at the floor: kept
+    assert [f.metric for f in moved(tiny, _one(slip_saturated_fraction=1.2e-12))] == [
         "slip_saturated_fraction"]
+    # at the relative bound exactly (a power of two, so the tie is exact): not moved
+    assert moved(_one(energy_J=1.0), _one(energy_J=1.0 - 2.0**-20), rtol=2.0**-20) == []
+    # a number that changed sign moved, however small its sum
+    assert [f.metric for f in moved(_one(energy_J=0.5), _one(energy_J=-0.5))] == ["energy_J"]
     assert moved(golden, {}) == []  # missing cases are compare's
     assert [f.metric for f in moved(golden, now, rtol=0.1)] == []
 
@@ -170,3 +174,24 @@ def test_check_reports_a_case_the_golden_file_lacks_and_judges_the_rest(
         ("straight", "baseline", "rms_cross_track_m", 0.02, 1.0)]
     assert {f.metric for f in drift} == {"rms_cross_track_m", "energy_J"}
     assert regression.check(path) == findings
+
+
+def test_update_rewrites_the_golden_file_with_every_case(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """update() runs CASES and writes sorted, indented JSON with a final newline, which
+    load_golden reads back; the old file is replaced whole."""
+    asked: list[Any] = []
+
+    def compute(cases: Any, progress: Any = None) -> Any:
+        asked.append(cases)
+        return {"straight": {"model-based/qp": _metrics(), "baseline": _metrics()}}
+
+    monkeypatch.setattr(regression, "compute", compute)
+    path = tmp_path / "golden.json"
+    path.write_text("stale")
+    data = regression.update(path)
+    assert asked == [regression.CASES]
+    text = path.read_text()
+    assert text == json.dumps(data, indent=2, sort_keys=True) + "\n"
+    assert text.index('"baseline"') < text.index('"model-based/qp"')
+    assert regression.load_golden(path) == data

@@ -71,6 +71,8 @@ def test_polygon_membership_matches_matplotlib(case) -> None:
     [
         [(0, 0), (1, 0)],
         [(0, 0), (1, 0), (2, 0)],  # collinear: no area
+        [(0, 0), (1, 1), (2, 2)],  # collinear off the axes (the shoelace's signs)
+        [(0, 0), (2, 1), (1, 1), (2, 1)],  # folds back on itself: no area
         [(0, 0), (1, 0), (float("nan"), 1)],
         [(0, 0), (1, 0), (1, math.inf)],
         [(0, 0), (1, 0), (1,)],
@@ -84,7 +86,8 @@ def test_bad_polygons_raise(verts) -> None:
 
 
 @pytest.mark.parametrize(
-    "args", [(1, 0, 0, 1), (0, 1, 1, 1), (0, 0, math.nan, 1), (0, 0, 1, math.inf)]
+    "args", [(1, 0, 0, 1), (1, 0, 1, 1), (0, 1, 1, 1), (0, 0, math.nan, 1),
+             (0, 0, 1, math.inf)]
 )
 def test_bad_rectangles_raise(args) -> None:
     with pytest.raises(ParameterError, match="Rectangle"):
