@@ -26,6 +26,7 @@ from qprover.estimation import (
 )
 from qprover.estimation.kernels import slip_table_knots
 from qprover.measurement import Measurement
+from qprover.physics import janosi_traction
 from qprover.terramechanics import ContactModel, Soil, get_preset, preset_names
 from qprover.vehicle import VehicleParams
 
@@ -352,6 +353,52 @@ def test_the_offline_fit_names_a_missing_or_misshapen_column() -> None:
         fit_log(log, V, PRIOR)
     with pytest.raises(ParameterError, match="fewer than two rows"):
         fit_log(_resting_log(1), V, PRIOR)
+
+
+def test_the_offline_fit_of_a_steady_log_by_hand() -> None:
+    """A rover at a steady 1 m/s with its wheels at four fixed slips and torques
+    R F_t(s_i) of a known contact: each window's traction is F_t(s_i) exactly, so the
+    fit returns the contact, R_r = mean F_t (the body equation with du = 0), and the
+    covariances of the hand derivation: R_r's from the telescoped Doppler end points,
+    the encoders and the model noise (docs/estimation.md); (ln F_m, ln l/K)'s as
+    inv(J^T W J) with the weights 1 / (var_y + (slope sigma_s)^2) at the prior's slope."""
+    truth = contact_of(get_preset(TRUTH), V)
+    slips = np.array([0.05, 0.12, 0.25, 0.45])
+    F = np.array([janosi_traction(float(s), truth.F_m, truth.l_over_K)[0] for s in slips])
+    R, u, rate, n = V.radius, 1.0, 1000.0, 1001
+    omega = u / (R * (1.0 - slips))  # Eq. 1, driving: s = 1 - v / (R omega)
+    log = {"t": np.arange(n) / rate, "meas_vx": np.full(n, u), "meas_vy": np.zeros(n),
+           "meas_yaw_rate": np.zeros(n)}
+    for i in range(4):
+        log[f"meas_omega_{i + 1}"] = np.full(n, omega[i])
+        log[f"torque_{i + 1}"] = np.full(n, R * F[i])
+    est = SoilEstimator(V, PRIOR)
+    fit = fit_log(log, V, PRIOR)
+    windows = fit.samples // 4
+    assert fit.samples == 4 * windows and windows >= 19
+    assert fit.contact.F_m == pytest.approx(truth.F_m, rel=1e-7)
+    assert fit.contact.l_over_K == pytest.approx(truth.l_over_K, rel=1e-7)
+    assert fit.contact.R_r == pytest.approx(F.mean(), rel=1e-9)
+    assert fit.cost == pytest.approx(0.0, abs=1e-12)
+    T, Tc = 0.05, 1.0 / rate
+    M, J = V.total_mass, V.J
+    sv, sw, sm = est.doppler_sigma, est.encoder_sigma, est.model_sigma
+    var_yb = 2 * (M * sv) ** 2 + 8 * (J * sw / R) ** 2 + 4 * sm**2 * windows * T**2
+    den = windows * T  # sum of sb^2 / T with sb = T (moving forward throughout)
+    assert fit.R_r_std == pytest.approx(math.sqrt(var_yb / (16 * den**2)), rel=1e-6)
+    c0 = est.prior_contact
+    slope0 = np.array([janosi_traction(float(s), c0.F_m, c0.l_over_K)[1] for s in slips])
+    sig_s = math.hypot(sv, R * sw) / (R * omega) / math.sqrt(T / Tc)
+    weight = 1.0 / (2 * (J * sw / (R * T)) ** 2 + sm**2 + (slope0 * sig_s) ** 2)
+    h = 1e-6
+    def f(a: float, b: float) -> np.ndarray:
+        return np.array([janosi_traction(float(s), math.exp(a), math.exp(b))[0]
+                         for s in slips])
+    a, b = math.log(truth.F_m), math.log(truth.l_over_K)
+    jac = np.column_stack([(f(a + h, b) - f(a - h, b)) / (2 * h),
+                           (f(a, b + h) - f(a, b - h)) / (2 * h)])
+    info = windows * jac.T @ (weight[:, None] * jac)
+    assert fit.covariance == pytest.approx(np.linalg.inv(info), rel=1e-4)
 
 
 def test_recovers_the_contact_with_noise_over_seeds():

@@ -339,11 +339,27 @@ class SoilEstimator:
         """Windows in the horizon."""
         return int(self._acc[EstAcc.COUNT])
 
-    def stored_windows(self) -> NDArray[np.float64]:
-        """A copy of the windows in the horizon, one row each (columns:
-        :class:`~qprover.estimation.kernels.RingCol`), in storage order (once the
-        horizon is full, the ring's: the oldest row is not the first)."""
-        return self._ring[: self.windows].copy()
+    def body_fit(self) -> tuple[float, float] | None:
+        """R_r from the body equation of the windows in the horizon alone (no prior):
+        ``(R_r [N], its variance [N^2])``, or None when no window moved.
+
+        The same least squares as the online fit's data term
+        (:func:`~qprover.estimation.kernels.body_fit`)."""
+        moving, r_r, var = kernels.body_fit(self._prm, self._ring, self.windows)
+        return (r_r, var) if moving else None
+
+    def traction_samples(
+        self, F_m: float, l_over_K: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The traction samples of the windows in the horizon, as the online fit uses
+        them: ``(traction [N], slip [-], weight [1/N^2])``, one per excited
+        (window, wheel), the slip noise weighted through the slope of Eq. 5 at
+        (``F_m`` [N], ``l_over_K``) (:func:`~qprover.estimation.kernels.traction_samples`)."""
+        n = 4 * self.windows
+        y, s, w = np.empty(n), np.empty(n), np.empty(n)
+        nd = kernels.traction_samples(self._prm, self._ring, self.windows, float(F_m),
+                                      float(l_over_K), y, s, w)
+        return y[:nd], s[:nd], w[:nd]
 
     def __repr__(self) -> str:
         c = self.contact

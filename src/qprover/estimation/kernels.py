@@ -217,31 +217,12 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
     count = int(acc[EstAcc.COUNT])
     if count == 0:
         return False
-    R = prm[EstPrm.R]
-    J = prm[EstPrm.J]
-    M = prm[EstPrm.M]
-    sw = prm[EstPrm.SIGMA_W]
-    sv = prm[EstPrm.SIGMA_V]
-    sm2 = prm[EstPrm.SIGMA_MODEL] ** 2
     # -- R_r: linear, the Doppler noise telescopes over consecutive windows ---------------
-    num = 0.0
-    den = 0.0
-    tsum2 = 0.0
-    for k in range(count):
-        sb = ring[k, RingCol.SB]
-        T = ring[k, RingCol.T]
-        if abs(sb) > BODY_MOVING * T:
-            num += ring[k, RingCol.YB] * sb / T
-            den += sb * sb / T
-            tsum2 += T * T
     rr = acc[EstAcc.RR]
     vrr = acc[EstAcc.VRR]
     updated = False
-    if den > 0.0:
-        # var of sum YB: the end-point speeds (2 M^2 sv^2), the encoders, the model
-        var_yb = 2.0 * (M * sv) ** 2 + 8.0 * (J * sw / R) ** 2 + 4.0 * sm2 * tsum2
-        var_d = var_yb / (16.0 * den * den)
-        rd = num / (4.0 * den)
+    moving, rd, var_d = body_fit(prm, ring, count)
+    if moving:
         s0 = prm[EstPrm.SIG_RR0]
         w0 = 1.0 / (s0 * s0)
         wd = 1.0 / var_d
@@ -258,17 +239,7 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
     yv = np.empty(nmax)
     sv_ = np.empty(nmax)
     wv = np.empty(nmax)
-    nd = 0
-    fm = math.exp(a)
-    lam = math.exp(b)
-    for k in range(count):
-        for i in range(4):
-            ok, y, s, w = _sample(prm, ring, k, i, fm, lam)
-            if ok:
-                yv[nd] = y
-                sv_[nd] = s
-                wv[nd] = w
-                nd += 1
+    nd = traction_samples(prm, ring, count, math.exp(a), math.exp(b), yv, sv_, wv)
     acc[EstAcc.NDATA] = float(nd)
     if nd < 3:
         return _commit(acc, updated, rr, vrr)
@@ -319,6 +290,54 @@ def solve(prm: Array, acc: Array, ring: Array) -> bool:
         updated = True
         break
     return _commit(acc, updated, rr, vrr)
+
+
+@jit
+def body_fit(prm: Array, ring: Array, count: int) -> tuple[bool, float, float]:
+    """R_r from the body equation of the first ``count`` ring rows, by linear least
+    squares over the windows that move: (any moved, R_r [N], its variance [N^2]).
+
+    The variance is that of the sum of the windows' YB: the Doppler noise of the
+    end-point speeds telescopes over consecutive windows (2 M^2 sigma_v^2), plus the
+    encoders' and the model noise."""
+    R = prm[EstPrm.R]
+    J = prm[EstPrm.J]
+    M = prm[EstPrm.M]
+    sw = prm[EstPrm.SIGMA_W]
+    sv = prm[EstPrm.SIGMA_V]
+    num = 0.0
+    den = 0.0
+    tsum2 = 0.0
+    for k in range(count):
+        sb = ring[k, RingCol.SB]
+        T = ring[k, RingCol.T]
+        if abs(sb) > BODY_MOVING * T:
+            num += ring[k, RingCol.YB] * sb / T
+            den += sb * sb / T
+            tsum2 += T * T
+    if not den > 0.0:
+        return False, 0.0, 0.0
+    var_yb = (2.0 * (M * sv) ** 2 + 8.0 * (J * sw / R) ** 2
+              + 4.0 * prm[EstPrm.SIGMA_MODEL] ** 2 * tsum2)
+    return True, num / (4.0 * den), var_yb / (16.0 * den * den)
+
+
+@jit
+def traction_samples(prm: Array, ring: Array, count: int, fm: float, lam: float,
+                     yv: Array, sv: Array, wv: Array) -> int:
+    """Fill ``yv``, ``sv``, ``wv`` (length >= 4 count) with the traction samples of the
+    first ``count`` ring rows (:func:`_sample`: mean traction [N], mean slip, weight
+    [1/N^2] with the slip noise through the slope at (fm, lam)); return how many."""
+    nd = 0
+    for k in range(count):
+        for i in range(4):
+            ok, y, s, w = _sample(prm, ring, k, i, fm, lam)
+            if ok:
+                yv[nd] = y
+                sv[nd] = s
+                wv[nd] = w
+                nd += 1
+    return nd
 
 
 @jit

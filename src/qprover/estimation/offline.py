@@ -4,7 +4,9 @@
 :class:`~qprover.estimation.SoilEstimator` (one horizon covering the whole log), then
 fits (ln F_m, ln l/K) with :func:`scipy.optimize.least_squares` (trust-region
 reflective, bounded, no prior unless ``prior_weight`` > 0) and R_r by linear least squares
-on the body equation.
+on the body equation. The samples, their weights and the body equation's least squares
+are the online estimator's own (:meth:`SoilEstimator.traction_samples`,
+:meth:`SoilEstimator.body_fit`): only the solver and the prior differ.
 """
 
 from __future__ import annotations
@@ -20,10 +22,9 @@ from scipy.optimize import least_squares
 from ..errors import ParameterError
 from ..measurement import Measurement
 from ..physics import janosi_traction
-from ..terramechanics import SLIP_SPEED_FLOOR, Soil
+from ..terramechanics import Soil
 from ..vehicle import VehicleParams
 from .estimator import SoilEstimator
-from .kernels import BODY_MOVING, RingCol
 from .mapping import Contact, soil_from_contact
 
 __all__ = ["FitResult", "fit_log"]
@@ -42,7 +43,9 @@ class FitResult:
     covariance : ndarray (2, 2)
         Covariance of (ln F_m, ln l/K).
     R_r_std : float
-        Standard deviation of R_r [N].
+        Standard deviation of R_r [N] from the data alone: the Doppler end points,
+        the encoders and the model noise, as in the online fit (the prior's, when no
+        window moved).
     samples : int
         Traction samples (wheel-windows) fitted.
     cost : float
@@ -127,52 +130,30 @@ def fit_log(
         m = Measurement(t=float(t[k]), x=0.0, y=0.0, psi=0.0, vx=float(vx[k]),
                         vy=float(vy[k]), yaw_rate=float(r[k]), wheel_speeds=w[k])
         est.update(float(t[k]), m, np.ascontiguousarray(tq[k]))
-    rows = est.stored_windows()
     c0 = est.prior_contact
-    Tc = 1.0 / rate
-    R, J = vehicle.radius, vehicle.J
-    # R_r: linear least squares on the body equation
-    sb = rows[:, RingCol.SB]
-    T = rows[:, RingCol.T]
-    move = np.abs(sb) > BODY_MOVING * T
-    if np.any(move):
-        num = float(np.sum(rows[move, RingCol.YB] * sb[move] / T[move]))
-        den = float(np.sum(sb[move] ** 2 / T[move]))
-        R_r = num / (4.0 * den)
-        var_yb = 2.0 * (vehicle.total_mass * est.doppler_sigma) ** 2
-        R_r_std = math.sqrt(var_yb) / (4.0 * den)
+    body = est.body_fit()  # R_r: linear least squares on the body equation
+    if body is not None:
+        R_r, R_r_std = body[0], math.sqrt(body[1])
     else:
         R_r, R_r_std = c0.R_r, est.prior_sigma * c0.R_r
     lo, hi = est.bounds["R_r"]
     R_r = min(max(R_r, lo), hi)
-    # traction: every (window, wheel) with excitation
-    s = rows[:, RingCol.S1:RingCol.S1 + 4].ravel()
-    v = rows[:, RingCol.V1:RingCol.V1 + 4].ravel()
-    y = rows[:, RingCol.Y1:RingCol.Y1 + 4].ravel()
-    Tw = np.repeat(T, 4)
-    ok = (v >= est.v_min) & (np.abs(s) >= est.s_min)
-    s, v, y, Tw = s[ok], v[ok], y[ok], Tw[ok]
+    # traction: every excited (window, wheel), weighted through the slope at the prior
+    y, s, weight = est.traction_samples(c0.F_m, c0.l_over_K)
+    sw = np.sqrt(weight)
     if s.size < 3:
         soil = soil_from_contact(prior, vehicle, Contact(c0.F_m, c0.l_over_K, R_r))
         return FitResult(Contact(c0.F_m, c0.l_over_K, R_r), soil,
                          np.diag([est.prior_sigma ** 2] * 2), R_r_std, int(s.size), math.nan)
-    sig_s = math.hypot(est.doppler_sigma, R * est.encoder_sigma) / np.maximum(
-        v, SLIP_SPEED_FLOOR) / np.sqrt(Tw / Tc)
-    var_y = 2.0 * (J * est.encoder_sigma / (R * Tw)) ** 2 + est.model_sigma ** 2
     p0 = np.array([math.log(c0.F_m), math.log(c0.l_over_K)])
     pw = math.sqrt(prior_weight) / est.prior_sigma
 
-    def model(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def model(p: NDArray[np.float64]) -> NDArray[np.float64]:
         fm, lam = math.exp(p[0]), math.exp(p[1])
-        fd = np.array([janosi_traction(float(si), fm, lam) for si in s])  # Eq. 5, slope
-        return fd[:, 0], fd[:, 1]
-
-    _, slope = model(p0)
-    sw = 1.0 / np.sqrt(var_y + (slope * sig_s) ** 2)
+        return np.array([janosi_traction(float(si), fm, lam)[0] for si in s])  # Eq. 5
 
     def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        f, _ = model(p)
-        out = (y - f) * sw
+        out = (y - model(p)) * sw
         if pw > 0.0:
             out = np.concatenate([out, pw * (p - p0)])
         return out
