@@ -322,6 +322,13 @@ def test_the_offline_fit_of_a_log_without_excitation_returns_the_prior() -> None
     assert fit.samples == 0 and math.isnan(fit.cost)
     assert (fit.contact.F_m, fit.contact.l_over_K) == (c0.F_m, c0.l_over_K)
     assert fit.contact.R_r == pytest.approx(c0.R_r, rel=1e-12)
+    sigma = SoilEstimator(V, PRIOR).prior_sigma
+    assert fit.R_r_std == pytest.approx(sigma * c0.R_r, rel=1e-12)
+    assert np.array_equal(fit.covariance, np.diag([sigma**2, sigma**2]))
+    # at another prior spread than the default 2 (where sigma^2 = 2 sigma)
+    other = fit_log(_resting_log(), V, PRIOR, prior_sigma=0.5)
+    assert np.array_equal(other.covariance, np.diag([0.25, 0.25]))
+    assert other.R_r_std == pytest.approx(0.5 * c0.R_r, rel=1e-12)
     assert fit.soil == soil_from_contact(PRIOR, V, fit.contact)
 
 
@@ -355,24 +362,59 @@ def test_the_offline_fit_names_a_missing_or_misshapen_column() -> None:
         fit_log(_resting_log(1), V, PRIOR)
 
 
-def test_the_offline_fit_of_a_steady_log_by_hand() -> None:
-    """A rover at a steady 1 m/s with its wheels at four fixed slips and torques
-    R F_t(s_i) of a known contact: each window's traction is F_t(s_i) exactly, so the
-    fit returns the contact, R_r = mean F_t (the body equation with du = 0), and the
-    covariances of the hand derivation: R_r's from the telescoped Doppler end points,
-    the encoders and the model noise (docs/estimation.md); (ln F_m, ln l/K)'s as
-    inv(J^T W J) with the weights 1 / (var_y + (slope sigma_s)^2) at the prior's slope."""
+_STEADY_SLIPS = np.array([0.05, 0.12, 0.25, 0.45])
+
+
+def _steady_log(slips: np.ndarray, n: int = 1001, error: np.ndarray | None = None,
+                u: float = 1.0, rate: float = 1000.0) -> tuple[dict[str, np.ndarray],
+                                                              np.ndarray]:
+    """A rover at a steady ``u`` [m/s] with its wheels at fixed slips and torques
+    R (F_t(s_i) + error_i) of the TRUTH contact: each window's traction is
+    F_t(s_i) + error_i exactly, whatever the windows' alignment. Returns the log and
+    the tractions F_t(s_i) + error_i [N]."""
     truth = contact_of(get_preset(TRUTH), V)
-    slips = np.array([0.05, 0.12, 0.25, 0.45])
     F = np.array([janosi_traction(float(s), truth.F_m, truth.l_over_K)[0] for s in slips])
-    R, u, rate, n = V.radius, 1.0, 1000.0, 1001
+    if error is not None:
+        F = F + error
+    R = V.radius
     omega = u / (R * (1.0 - slips))  # Eq. 1, driving: s = 1 - v / (R omega)
     log = {"t": np.arange(n) / rate, "meas_vx": np.full(n, u), "meas_vy": np.zeros(n),
            "meas_yaw_rate": np.zeros(n)}
     for i in range(4):
         log[f"meas_omega_{i + 1}"] = np.full(n, omega[i])
         log[f"torque_{i + 1}"] = np.full(n, R * F[i])
+    return log, F
+
+
+def _hand_weights(slips: np.ndarray, u: float = 1.0, rate: float = 1000.0) -> np.ndarray:
+    """docs/estimation.md's sample weights, 1 / (var_y + (slope sigma_s)^2), with the
+    slope of Eq. 5 at the prior, for 50 ms windows."""
     est = SoilEstimator(V, PRIOR)
+    R, J, T = V.radius, V.J, 0.05
+    sv, sw, sm = est.doppler_sigma, est.encoder_sigma, est.model_sigma
+    c0 = est.prior_contact
+    slope0 = np.array([janosi_traction(float(s), c0.F_m, c0.l_over_K)[1] for s in slips])
+    sig_s = math.hypot(sv, R * sw) / (u / (1.0 - slips)) / math.sqrt(T * rate)
+    return 1.0 / (2 * (J * sw / (R * T)) ** 2 + sm**2 + (slope0 * sig_s) ** 2)
+
+
+def _traction_jacobian(slips: np.ndarray, F_m: float, l_over_K: float) -> np.ndarray:
+    """dF_t(s_i) / d(ln F_m, ln l/K), by central differences of Eq. 5."""
+    def f(a: float, b: float) -> np.ndarray:
+        return np.array([janosi_traction(float(s), math.exp(a), math.exp(b))[0]
+                         for s in slips])
+    a, b, h = math.log(F_m), math.log(l_over_K), 1e-6
+    return np.column_stack([(f(a + h, b) - f(a - h, b)) / (2 * h),
+                            (f(a, b + h) - f(a, b - h)) / (2 * h)])
+
+
+def test_the_offline_fit_of_a_steady_log_by_hand() -> None:
+    """Exact tractions: the fit returns the contact, R_r = mean F_t (the body equation
+    with du = 0), and the covariances of the hand derivation: R_r's from the telescoped
+    Doppler end points, the encoders and the model noise (docs/estimation.md);
+    (ln F_m, ln l/K)'s as inv(J^T W J) with the weights at the prior's slope."""
+    truth = contact_of(get_preset(TRUTH), V)
+    log, F = _steady_log(_STEADY_SLIPS)
     fit = fit_log(log, V, PRIOR)
     windows = fit.samples // 4
     assert fit.samples == 4 * windows and windows >= 19
@@ -380,25 +422,83 @@ def test_the_offline_fit_of_a_steady_log_by_hand() -> None:
     assert fit.contact.l_over_K == pytest.approx(truth.l_over_K, rel=1e-7)
     assert fit.contact.R_r == pytest.approx(F.mean(), rel=1e-9)
     assert fit.cost == pytest.approx(0.0, abs=1e-12)
-    T, Tc = 0.05, 1.0 / rate
-    M, J = V.total_mass, V.J
+    est = SoilEstimator(V, PRIOR)
+    T, M, J, R = 0.05, V.total_mass, V.J, V.radius
     sv, sw, sm = est.doppler_sigma, est.encoder_sigma, est.model_sigma
     var_yb = 2 * (M * sv) ** 2 + 8 * (J * sw / R) ** 2 + 4 * sm**2 * windows * T**2
     den = windows * T  # sum of sb^2 / T with sb = T (moving forward throughout)
     assert fit.R_r_std == pytest.approx(math.sqrt(var_yb / (16 * den**2)), rel=1e-6)
-    c0 = est.prior_contact
-    slope0 = np.array([janosi_traction(float(s), c0.F_m, c0.l_over_K)[1] for s in slips])
-    sig_s = math.hypot(sv, R * sw) / (R * omega) / math.sqrt(T / Tc)
-    weight = 1.0 / (2 * (J * sw / (R * T)) ** 2 + sm**2 + (slope0 * sig_s) ** 2)
-    h = 1e-6
-    def f(a: float, b: float) -> np.ndarray:
-        return np.array([janosi_traction(float(s), math.exp(a), math.exp(b))[0]
-                         for s in slips])
-    a, b = math.log(truth.F_m), math.log(truth.l_over_K)
-    jac = np.column_stack([(f(a + h, b) - f(a - h, b)) / (2 * h),
-                           (f(a, b + h) - f(a, b - h)) / (2 * h)])
-    info = windows * jac.T @ (weight[:, None] * jac)
+    jac = _traction_jacobian(_STEADY_SLIPS, truth.F_m, truth.l_over_K)
+    info = windows * jac.T @ (_hand_weights(_STEADY_SLIPS)[:, None] * jac)
     assert fit.covariance == pytest.approx(np.linalg.inv(info), rel=1e-4)
+
+
+def test_the_offline_fit_scales_its_covariance_by_the_misfit() -> None:
+    """Tractions off Eq. 5 by a fixed error per wheel: the fit is the weighted least
+    squares optimum (zero gradient), its cost half the weighted sum of squares, and its
+    covariance inv(J^T W J) times chi^2 per degree of freedom (2 cost / (N - 2) > 1)."""
+    error = np.array([0.8, -0.6, 0.5, -0.7])
+    log, y = _steady_log(_STEADY_SLIPS, error=error)
+    fit = fit_log(log, V, PRIOR)
+    windows = fit.samples // 4
+    w = _hand_weights(_STEADY_SLIPS)
+    c = fit.contact
+    r = y - np.array([janosi_traction(float(s), c.F_m, c.l_over_K)[0] for s in _STEADY_SLIPS])
+    assert fit.cost == pytest.approx(0.5 * windows * float(np.sum(w * r**2)), rel=1e-6)
+    jac = _traction_jacobian(_STEADY_SLIPS, c.F_m, c.l_over_K)
+    size = np.abs(jac).T @ np.abs(w * r)  # the gradient's terms, added without sign
+    assert np.all(np.abs(jac.T @ (w * r)) <= 1e-7 * size)  # the optimum
+    scale = 2 * fit.cost / (fit.samples - 2)
+    assert scale > 1.5
+    info = windows * jac.T @ (w[:, None] * jac)
+    assert fit.covariance == pytest.approx(np.linalg.inv(info) * scale, rel=1e-4)
+    assert fit.contact.R_r == pytest.approx(y.mean(), rel=1e-9)
+
+
+@pytest.mark.parametrize("pw", [100.0, 1e-4])
+def test_the_offline_fit_with_a_prior_minimises_the_documented_cost(pw: float) -> None:
+    """``prior_weight`` w adds w / prior_sigma^2 |p - p0|^2 to the weighted squares
+    (p = (ln F_m, ln l/K), p0 the prior's): the fit moves from the data's optimum
+    towards the prior and is the minimum of that cost (scipy's Nelder-Mead from the
+    truth, an independent minimiser)."""
+    from scipy.optimize import minimize
+
+    log, y = _steady_log(_STEADY_SLIPS)
+    est = SoilEstimator(V, PRIOR)
+    c0 = est.prior_contact
+    p0 = np.array([math.log(c0.F_m), math.log(c0.l_over_K)])
+    fit = fit_log(log, V, PRIOR, prior_weight=pw)
+    windows = fit.samples // 4
+    w = _hand_weights(_STEADY_SLIPS)
+
+    def cost(p: np.ndarray) -> float:
+        f = np.array([janosi_traction(float(s), math.exp(p[0]), math.exp(p[1]))[0]
+                      for s in _STEADY_SLIPS])
+        prior = pw / est.prior_sigma**2 * float(np.sum((p - p0) ** 2))
+        return 0.5 * (windows * float(np.sum(w * (y - f) ** 2)) + prior)
+
+    truth = contact_of(get_preset(TRUTH), V)
+    ref = minimize(cost, [math.log(truth.F_m), math.log(truth.l_over_K)],
+                   method="Nelder-Mead", options=dict(xatol=1e-10, fatol=1e-14,
+                                                      maxiter=20000))
+    got = np.array([math.log(fit.contact.F_m), math.log(fit.contact.l_over_K)])
+    assert got == pytest.approx(ref.x, abs=1e-6)
+    assert fit.cost == pytest.approx(ref.fun, rel=1e-6)
+    assert fit.cost > 1e-6  # the prior's term: the data alone are fitted exactly
+    if pw > 1.0:  # the prior moved it: off the truth by more than the tolerance above
+        assert abs(got[0] - math.log(truth.F_m)) + abs(got[1] - math.log(truth.l_over_K)) > 1e-3
+
+
+def test_the_offline_fit_fits_three_samples_and_a_two_row_log() -> None:
+    """Three excited (window, wheel) samples are enough for the two parameters; a
+    two-row log is accepted (no window closes: the prior, with its spread)."""
+    slips = np.array([0.05, 0.12, 0.25, 0.0])  # the fourth wheel is not excited
+    fit = fit_log(_steady_log(slips, n=51)[0], V, PRIOR)
+    assert fit.samples == 3 and math.isfinite(fit.cost)
+    truth = contact_of(get_preset(TRUTH), V)
+    assert fit.contact.F_m == pytest.approx(truth.F_m, rel=1e-6)
+    few = fit_log(_steady_log(_STEADY_SLIPS, n=2)[0], V, PRIOR)
+    assert few.samples == 0 and math.isnan(few.cost)
 
 
 def test_recovers_the_contact_with_noise_over_seeds():
