@@ -91,6 +91,25 @@ def test_baseline_fused_period_is_its_layered_path_bit_for_bit(name: str) -> Non
     assert n_layered == 0 and n_fused == len(fused.data)
 
 
+def test_adaptive_fused_period_is_its_layered_path_bit_for_bit() -> None:
+    """The adaptive stack on a soil it must learn: its estimator's windows close and
+    the slip table is rebuilt (the rebuild clock's due period, in the fused tail as in
+    the layered one), with the same log, metrics and counters. At 7 Hz the rebuilds
+    fall between the estimator's 50 ms windows (every 143 periods), so the fused
+    period's own due check decides when the table changes."""
+    sc = _scenario("straight-soil-mismatch", "controller.options.rebuild_hz=7.0", duration=3.0)
+    runs = {}
+    for fused in (True, False):
+        loop = build_closed_loop(sc, "adaptive/qp")
+        loop.controller.fused_period = fused  # type: ignore[attr-defined]
+        runs[fused] = (loop.run(warm_up=False), loop.controller)
+    (a, ca), (b, cb) = runs[True], runs[False]
+    _same_log(a, b)
+    assert _counters(ca) == _counters(cb)
+    assert cb.fused_periods == 0 and ca.fused_periods > 0.5 * len(a.data)
+    assert ca.rebuilds == cb.rebuilds > 3  # the estimate moved: the table was rebuilt
+
+
 def test_fused_period_on_the_wong_reece_plant_with_a_wrong_soil() -> None:
     """A plant that is not the controller's model (the saturated, slipping branch)."""
     sc = _scenario("paper-right-bend-wong-reece", duration=4.0)
@@ -118,10 +137,11 @@ def test_fused_period_hands_the_stall_to_the_low_speed_allocator(sets: tuple[str
 
 
 def _fused_against_layered(n: int, seed: int, stall: range = range(0),
-                           **kw: Any) -> tuple[Any, Any]:
+                           stall_speed: float = 0.0, **kw: Any) -> tuple[Any, Any]:
     """A fused and a layered model-based/qp stack (options ``kw``) fed the same noisy
-    measurements of a rover rolling at about 0.4 m/s (stopped over ``stall``): equal
-    torques at every step and equal counters; returns (fused, layered)."""
+    measurements of a rover rolling at about 0.4 m/s (at ``stall_speed`` [m/s] over
+    ``stall``): equal torques at every step and equal counters; returns (fused,
+    layered)."""
     from qprover.measurement import Measurement
 
     v = VehicleParams.paper()
@@ -131,7 +151,7 @@ def _fused_against_layered(n: int, seed: int, stall: range = range(0),
     rng = np.random.default_rng(seed)
     for k in range(n):
         t = k * 1e-3
-        vx = 0.0 if k in stall else 0.4 + 0.1 * rng.standard_normal()
+        vx = stall_speed if k in stall else 0.4 + 0.1 * rng.standard_normal()
         w = np.full(4, vx / v.radius) + rng.standard_normal(4)
         m = Measurement(t=t, x=0.3 * t, y=0.01 * rng.standard_normal(), psi=0.0, vx=vx,
                         vy=0.0, yaw_rate=0.1 * rng.standard_normal(), wheel_speeds=w)
@@ -147,6 +167,29 @@ def test_fused_step_matches_layered_step_by_step() -> None:
     a, _ = _fused_against_layered(400, 3, range(100, 200),
                                   low_speed_allocator_options={"weights": (3.0, 1.0 / b)})
     assert 0 < a.fused_periods < 400
+
+
+def test_fused_step_at_the_low_speed_threshold_is_the_layered_step() -> None:
+    """At a measured speed of exactly ``low_speed`` (0.15 m/s) the rover is not stalled
+    (``|vx| < low_speed``), in the fused period as in the layered path, while the
+    reference moves faster."""
+    b = VehicleParams.paper().b
+    a, _ = _fused_against_layered(400, 4, range(250, 350), stall_speed=0.15,
+                                  low_speed_allocator_options={"weights": (3.0, 1.0 / b)})
+    assert a.low_speed == 0.15 and a.fused_periods == 400
+
+
+@pytest.mark.parametrize("stack", ["model-based/qp", "model-based/pinv", "baseline"])
+def test_fused_periods_log_the_time_of_their_allocation(stack: str) -> None:
+    """The allocation's wall time [s] that a fused period logs (the one column the
+    bit-for-bit comparisons leave out): at least 0, below 10 ms on every period, and
+    not 0 on all of them."""
+    sc = _scenario("paper-right-bend", duration=2.0)
+    res, _, n_fused = _run(sc, stack, True)
+    assert n_fused > 0.9 * len(res.data)
+    t_alloc = res.data[:, res.columns.index("ctrl_alloc_time_s")]
+    assert np.all(t_alloc >= 0.0) and np.all(t_alloc < 0.01), (t_alloc.min(), t_alloc.max())
+    assert np.count_nonzero(t_alloc) > 0.5 * len(t_alloc)
 
 
 def test_a_fused_step_the_cells_cannot_answer_goes_to_the_solver() -> None:
