@@ -24,7 +24,6 @@ from qprover.estimation import (
     sensitivity,
     soil_from_contact,
 )
-from qprover.estimation.kernels import slip_table_knots
 from qprover.measurement import Measurement
 from qprover.physics import janosi_traction
 from qprover.terramechanics import ContactModel, Soil, get_preset, preset_names
@@ -95,14 +94,29 @@ def test_soil_from_contact_keeps_the_priors_lateral_ratios(name):
                                   K=soil.K)
 
 
-def test_the_slip_table_kernel_equals_slip_table():
-    p = ContactModel(get_preset(TRUTH), V.wheel).patch(V.normal_load)
-    ref = SlipTable(p)
-    ks, kds = np.empty_like(ref.knots_s), np.empty_like(ref.knots_ds)
-    f_max = slip_table_knots(p.F_m, p.l_over_K, ks, kds)
-    assert f_max == p.F_tmax
-    assert np.allclose(ks, ref.knots_s, rtol=0, atol=1e-14)
-    assert np.allclose(kds, ref.knots_ds, rtol=1e-12, atol=1e-16)
+def test_a_retabulated_slip_table_is_a_new_table_bit_for_bit():
+    """The adaptive stack's rebuild (SlipTable.retabulate into arrays of its own piece
+    count) gives the table a SlipTable of that patch and piece count has, and
+    retabulating the first patch into the first arrays gives the first table back."""
+    p0 = ContactModel(PRIOR, V.wheel).patch(V.normal_load)
+    p1 = ContactModel(get_preset(TRUTH), V.wheel).patch(V.normal_load)
+    table = SlipTable(p0)
+    first = table.kernel_args()
+    saved = [a.copy() for a in first[2:]]
+    ks, kds = np.empty(257), np.empty(257)
+    table.retabulate(p1, ks, kds)
+    got, ref = table.kernel_args(), SlipTable(p1, pieces=256).kernel_args()
+    assert got[:2] == ref[:2] and got[2] is ks and got[3] is kds
+    for a, b in zip(got[2:], ref[2:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert table(0.5 * p1.F_tmax) == SlipTable(p1, pieces=256)(0.5 * p1.F_tmax)
+    table.retabulate(p0, first[2], first[3])
+    back = table.kernel_args()
+    assert back[:2] == first[:2]
+    for a, b in zip(back[2:], saved, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ParameterError, match="retabulate"):
+        table.retabulate(p1, np.empty(9), np.empty(8))
 
 
 def test_contact_errors_are_zero_at_the_truth():

@@ -260,3 +260,34 @@ def test_bad_arguments_raise():
         TractionControl(V, "sand")  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="rate_hz"):
         tc(rate_hz=-1.0)
+
+
+def test_use_patch_makes_the_parts_those_built_on_the_patch() -> None:
+    """A traction control built on one soil and given another's patch (the adaptive
+    stack's rebuild) has the kernel constants, force cap and slip table of one built on
+    the other soil, bit for bit; so has a slip servo given that patch."""
+    from qprover.control import SlipPI
+
+    v = VehicleParams.paper()
+    sand, loam = Soil.paper_dry_sand(), get_preset("rubicon-sandy-loam")
+    moved = TractionControl(v, sand)
+    built = TractionControl(v, loam)
+    moved.use_patch(built.patch, loam)
+    assert moved.patch is built.patch and moved.soil is loam
+    assert moved.force_cap == built.force_cap
+    np.testing.assert_array_equal(moved.kernel_args()[1], built.kernel_args()[1])
+    got, ref = moved.slip_table.kernel_args(), built.slip_table.kernel_args()
+    assert got[:2] == ref[:2]
+    for a, b in zip(got[2:], ref[2:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    keep = TractionControl(v, sand)
+    keep.use_patch(built.patch, loam, retabulate=False)  # the table is the caller's
+    assert keep.slip_table.kernel_args()[0] == TractionControl(v, sand).patch.F_tmax
+    servo = SlipPI(patch=TractionControl(v, sand).patch)
+    servo.use_patch(built.patch)
+    np.testing.assert_array_equal(servo.kernel_constants(),
+                                  SlipPI(patch=built.patch).kernel_constants())
+    servo.use_patch(None)
+    np.testing.assert_array_equal(servo.kernel_constants(), SlipPI().kernel_constants())
+    with pytest.raises(ParameterError, match=r"SlipPI\.patch"):
+        servo.use_patch("sand")  # type: ignore[arg-type]

@@ -41,10 +41,9 @@ from ..allocation.base import make_result
 from ..errors import ParameterError
 from ..estimation import SoilEstimator
 from ..estimation.kernels import accumulate as _accumulate
-from ..estimation.kernels import slip_table_knots
 from ..estimation.mapping import patch_from_contact
 from ..measurement import Measurement
-from ..terramechanics import Soil
+from ..terramechanics import ContactPatch, Soil
 from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
@@ -136,8 +135,7 @@ class AdaptiveStack(ModelBasedStack):
                                      "is not a SoilEstimator option: expected one of "
                                      f"{list(_ESTIMATOR_OPTIONS)}")
         self.estimator = SoilEstimator(self.vehicle, self.prior, rate_hz=self.rate_hz, **opts)
-        est = self.estimator
-        self._e_prm, self._e_acc, self._e_ring = est._prm, est._acc, est._ring
+        self._e_prm, self._e_acc, self._e_ring = self.estimator.kernel_args()
         self.rebuild_hz = check_range("AdaptiveStack", "rebuild_hz", rebuild_hz, gt=0.0,
                                       unit="Hz")
         self.rebuild_tol = check_range("AdaptiveStack", "rebuild_tol", rebuild_tol, ge=0.0,
@@ -148,12 +146,10 @@ class AdaptiveStack(ModelBasedStack):
                                  "integer >= 8")
         self.table_pieces = table_pieces
         self._knots = (np.zeros(table_pieces + 1), np.zeros(table_pieces + 1))
-        tc = self.traction
-        st = tc.slip_table
-        # What the prior built, to put back on reset (bit for bit the model-based stack).
-        self._initial = (tc._prm.copy(), st.knots_s, st.knots_ds,
-                         st._f_max, st._inv_h, tc.patch, tc.force_cap,
-                         self.slip_servo._prm.copy(), self.soil)
+        st = self.traction.slip_table
+        # What the prior built, to put back on reset (bit for bit the model-based stack):
+        # its patch and soil, and the model-based table's own knot arrays.
+        self._initial = (self.traction.patch, self.soil, st.knots_s, st.knots_ds)
         self.rebuilds = 0
         self._since = 0
         self._pending = False
@@ -167,17 +163,8 @@ class AdaptiveStack(ModelBasedStack):
     def reset(self) -> None:
         """:meth:`StackBase.reset`, the estimator's reset and the prior's contact."""
         super().reset()
-        prm, ks, kds, f_max, inv_h, patch, cap, servo_prm, soil = self._initial
-        tc = self.traction
-        st = tc.slip_table
-        tc._prm[:] = prm
-        st._f_max, st._inv_h = f_max, inv_h
-        st.knots_s, st.knots_ds = ks, kds
-        tc.patch, tc.force_cap, tc.soil = patch, cap, soil
-        self.slip_servo._prm[:] = servo_prm
-        self.slip_servo.patch = patch
-        self.soil = soil
-        self._wheel_consts = (patch.R_r, tc.s_max, *st.kernel_args())
+        patch, soil, ks, kds = self._initial
+        self._use_contact(patch, soil, ks, kds)
         self.estimator.reset()
         self.rebuilds = 0
         self._since = 0
@@ -192,32 +179,19 @@ class AdaptiveStack(ModelBasedStack):
         contact = est.contact
         self._applied = contact
         p = patch_from_contact(soil, self.vehicle, contact)
-        v = self.vehicle
-        tc = self.traction
-        st = tc.slip_table
-        ks, kds = self._knots
-        f_max = slip_table_knots(p.F_m, p.l_over_K, ks, kds)
-        st.knots_s, st.knots_ds = ks, kds
-        pieces = ks.shape[0] - 1
-        st._f_max = f_max
-        st._inv_h = 1.0 / (f_max / pieces) if f_max > 0.0 else 0.0
-        tc.patch = p
-        tc.soil = soil
-        tc.force_cap = min(p.F_tmax, v.torque_limit / v.radius)
-        prm = tc._prm
-        prm[_P.L] = p.l if p.l > 0.0 else math.inf
-        prm[_P.FORCE_CAP] = tc.force_cap
-        prm[_P.R_R] = p.R_r
-        prm[_P.MU_FN] = p.mu_ls * p.Fn
-        prm[_P.DL_MAX] = tc.lateral_cap * p.d_ls
-        prm[_P.D_LS] = p.d_ls
-        servo = self.slip_servo
-        servo.patch = p
-        servo._prm[_S.F_M] = p.F_m
-        servo._prm[_S.L_OVER_K] = p.l_over_K
-        self._wheel_consts = (p.R_r, tc.s_max, *st.kernel_args())
-        self.soil = soil
+        self._use_contact(p, soil, *self._knots)
         self.rebuilds += 1
+
+    def _use_contact(self, patch: ContactPatch, soil: Soil, knots_s: NDArray[np.float64],
+                     knots_ds: NDArray[np.float64]) -> None:
+        """Put ``patch`` (of ``soil``) in the traction control, its slip table (into the
+        given knot arrays) and the slip servo, in place."""
+        tc = self.traction
+        tc.use_patch(patch, soil, retabulate=False)
+        tc.slip_table.retabulate(patch, knots_s, knots_ds)
+        self.slip_servo.use_patch(patch)
+        self.soil = soil
+        self._wheel_consts = (patch.R_r, tc.s_max, *tc.slip_table.kernel_args())
 
     def step(self, t: float, measurement: Measurement) -> NDArray[np.float64]:
         """:meth:`ModelBasedStack.step`, then the estimator's update and, at most at

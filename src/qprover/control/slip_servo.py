@@ -58,6 +58,8 @@ DISCRETISATIONS = ("forward", "implicit")
 
 _KP = int(kernels.SlipPIPrm.KP)
 _KI_DT = int(kernels.SlipPIPrm.KI_DT)
+_F_M = int(kernels.SlipPIPrm.F_M)
+_L_OVER_K = int(kernels.SlipPIPrm.L_OVER_K)
 
 
 class SlipPI(Rebuilt):
@@ -154,6 +156,15 @@ class SlipPI(Rebuilt):
         self._integral, self.s = self.state[S.INTEGRAL], self.state[S.S]
         self.torque, self._sat = self.state[S.TORQUE], self.state[S.SATURATED]
         self.reset()
+
+    def use_patch(self, patch: ContactPatch | None) -> None:
+        """Take ``patch`` as the contact of the servo's model-based gain (its F_m [N]
+        and l/K; None: no model), in place."""
+        if patch is not None and not isinstance(patch, ContactPatch):
+            raise ParameterError(f"SlipPI.patch = {patch!r}: expected a ContactPatch or None")
+        self.patch = patch
+        self._prm[_F_M] = patch.F_m if patch is not None else 0.0
+        self._prm[_L_OVER_K] = patch.l_over_K if patch is not None else 0.0
 
     def kernel_constants(self) -> NDArray[np.float64]:
         """The constants of :func:`~qprover.control.kernels.slip_pi`, with the current

@@ -81,17 +81,31 @@ class SlipTable:
     """
 
     __slots__ = ("_f_max", "_inv_h", "knots_ds", "knots_s")
+    knots_s: NDArray[np.float64]  # slips at the knots
+    knots_ds: NDArray[np.float64]  # ds/dF_t * h at the knots
+    _f_max: float  # F_tmax [N]
+    _inv_h: float  # 1 / knot spacing [1/N]
 
     def __init__(self, patch: ContactPatch, pieces: int = 1024) -> None:
         if pieces < 1:
             raise ParameterError(f"SlipTable.pieces = {pieces!r}: expected pieces >= 1")
+        self.retabulate(patch, np.empty(pieces + 1), np.empty(pieces + 1))
+
+    def retabulate(self, patch: ContactPatch, knots_s: NDArray[np.float64] | None = None,
+                   knots_ds: NDArray[np.float64] | None = None) -> None:
+        """Tabulate ``patch`` in place (an adaptive stack's rebuild): into the table's own
+        knot arrays, or into ``knots_s`` and ``knots_ds`` (float64, of one length, at
+        least 2), which the table then uses; the number of pieces is their length - 1."""
+        ks = self.knots_s if knots_s is None else knots_s  # slips at the knots
+        kds = self.knots_ds if knots_ds is None else knots_ds  # ds/dF_t * h at the knots
+        if ks.shape != kds.shape or ks.ndim != 1 or ks.shape[0] < 2:
+            raise ParameterError(f"SlipTable.retabulate: knots of shapes {ks.shape} and "
+                                 f"{kds.shape}: expected two (pieces + 1,) arrays, pieces >= 1")
+        h = patch.F_tmax / (ks.shape[0] - 1)  # knot spacing [N]
+        kernels.slip_table_knots(patch.F_tmax, patch.F_m, patch.l_over_K, ks, kds)
         self._f_max = patch.F_tmax
-        h = patch.F_tmax / pieces  # knot spacing [N]
         self._inv_h = 1.0 / h if h > 0.0 else 0.0
-        self.knots_s = np.empty(pieces + 1)  # slips at the knots
-        self.knots_ds = np.empty(pieces + 1)  # ds/dF_t * h at the knots
-        kernels.slip_table_knots(patch.F_tmax, patch.F_m, patch.l_over_K, self.knots_s,
-                                 self.knots_ds)
+        self.knots_s, self.knots_ds = ks, kds
 
     def kernel_args(self) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]]:
         """``(F_tmax [N], 1 / knot spacing [1/N], knots_s, knots_ds)``: the table as
@@ -189,14 +203,9 @@ class TractionControl(Rebuilt):
                                        gt=0.0, unit="N")
         self.patch: ContactPatch = ContactModel(soil, vehicle.wheel).patch(vehicle.normal_load)
         self.slip_table = SlipTable(self.patch)
-        p = self.patch
-        self.force_cap = min(p.F_tmax, vehicle.torque_limit / vehicle.radius)
         self._geo = np.array(vehicle.wheel_positions, dtype=float).T.copy()  # (2, 4) [m]
-        self._prm = kernels.TractionPrm.pack(
-            dt=1.0 / self.rate_hz, r=vehicle.radius, l=p.l if p.l > 0.0 else math.inf,
-            force_cap=self.force_cap, r_r=p.R_r, sign_speed=self.sign_speed,
-            mu_fn=p.mu_ls * p.Fn, dl_max=self.lateral_cap * p.d_ls, d_ls=p.d_ls,
-            inv_band=1.0 / self.static_band)
+        self._prm = np.zeros(len(kernels.TractionPrm))
+        self.use_patch(self.patch, soil, retabulate=False)
         # The estimates and outputs: rows of one (8, 4) block (kernels.TRACTION_ROWS), so
         # that the fused kernels of the model-based stack take one array for all eight.
         self.state = np.zeros((len(kernels.TractionRow), 4))
@@ -206,6 +215,23 @@ class TractionControl(Rebuilt):
         self.v_x, self.s_ref = self.state[T.V_X], self.state[T.S_REF]
         self.dp_prev = self.state[T.DP_PREV]  # the last commanded DP* [N]
         self.reset()
+
+    def use_patch(self, patch: ContactPatch, soil: Soil, *, retabulate: bool = True
+                  ) -> None:
+        """Take ``patch`` (of ``soil``) as the contact, in place: the force cap, the
+        kernel constants that depend on it and, with ``retabulate``, the slip table
+        (:meth:`SlipTable.retabulate` into its own arrays). The bounds and estimates are
+        left as they are (the next update recomputes them)."""
+        v = self.vehicle
+        self.patch, self.soil = patch, soil
+        self.force_cap = min(patch.F_tmax, v.torque_limit / v.radius)
+        self._prm[:] = kernels.TractionPrm.pack(
+            dt=1.0 / self.rate_hz, r=v.radius, l=patch.l if patch.l > 0.0 else math.inf,
+            force_cap=self.force_cap, r_r=patch.R_r, sign_speed=self.sign_speed,
+            mu_fn=patch.mu_ls * patch.Fn, dl_max=self.lateral_cap * patch.d_ls,
+            d_ls=patch.d_ls, inv_band=1.0 / self.static_band)
+        if retabulate:
+            self.slip_table.retabulate(patch)
 
     def reset(self) -> None:
         """Zero the lateral displacement estimates."""

@@ -339,6 +339,15 @@ class SoilEstimator:
         """Windows in the horizon."""
         return int(self._acc[EstAcc.COUNT])
 
+    def kernel_args(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]:
+        """``(prm, acc, ring)`` of :func:`~qprover.estimation.kernels.accumulate`: the
+        constants (:class:`~qprover.estimation.kernels.EstPrm`), the state
+        (:class:`~qprover.estimation.kernels.EstAcc`) and the windows
+        (:class:`~qprover.estimation.kernels.RingCol`), updated in place by a caller
+        that samples through the kernel (a stack's fused period)."""
+        return self._prm, self._acc, self._ring
+
     def body_fit(self) -> tuple[float, float] | None:
         """R_r from the body equation of the windows in the horizon alone (no prior):
         ``(R_r [N], its variance [N^2])``, or None when no window moved.

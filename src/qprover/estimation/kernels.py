@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import Layout, jit, put
-from ..physics import invert_shear_fraction, janosi_traction, shear_fraction, slip
+from ..physics import janosi_traction, shear_fraction, slip
 
-__all__ = ["EstAcc", "EstPrm", "RingCol", "accumulate", "slip_table_knots", "solve"]
+__all__ = ["EstAcc", "EstPrm", "RingCol", "accumulate", "body_fit", "solve", "traction_samples"]
 
 Array = NDArray[np.float64]
 
@@ -541,24 +541,3 @@ def accumulate(prm: Array, acc: Array, ring: Array, t: float, vx: float, vy: flo
     acc[EstAcc.N] += 1.0
     acc[EstAcc.T_PREV] = t
     return code
-
-
-@jit
-def slip_table_knots(F_m: float, l_over_K: float, knots_s: Array, knots_ds: Array) -> float:
-    """Fill the knots of :class:`~qprover.control.traction.SlipTable` for the contact
-    (F_m [N], l/K) in place, as its constructor does; return F_tmax [N]."""
-    f_max = janosi_traction(1.0, F_m, l_over_K)[0]
-    pieces = knots_s.shape[0] - 1
-    h = f_max / pieces
-    for i in range(pieces + 1):
-        if i == pieces:
-            s = 1.0
-        else:
-            a = i * h
-            if a >= f_max:
-                s = 1.0
-            else:
-                s = invert_shear_fraction(a / F_m, l_over_K) / l_over_K
-        knots_s[i] = s
-        knots_ds[i] = h / janosi_traction(s, F_m, l_over_K)[1]
-    return f_max
