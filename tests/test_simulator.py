@@ -4,6 +4,7 @@ low-speed stability, load transfer, terrain look-up, determinism and bad input."
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -515,6 +516,115 @@ def test_load_transfer_in_a_left_turn_loads_the_right_wheels() -> None:
     assert n[0] + n[1] > n[2] + n[3]
 
 
+def test_load_transfer_is_the_documented_law_to_its_quantum() -> None:
+    """docs/simulator.md: F_n,i = F_n0 - M h (x_i a_x / (4 a^2) + y_i a_y / (4 b^2)),
+    from the body acceleration of the last sub-step (the wheel forces' resultant over
+    M, read one sub-step later here: within 2 quanta), rounded to LOAD_QUANTUM =
+    0.01 N: in an accelerating left turn, both axes (each moves a load by about 5 N)."""
+    from planar_sim.simulator import LOAD_QUANTUM
+
+    assert LOAD_QUANTUM == 0.01
+    h = 0.2
+    sim = rolling(1.0, load_transfer=True, cg_height=h)
+    run(sim, (2.0, 2.0, 0.6, 0.6), 1.5)
+    s = sim.state
+    M = VEH.total_mass
+    ax, ay = s.wheel_forces.sum(axis=0) / M
+    assert ax > 0.5 and ay > 0.5  # both transfers are large
+    xy = np.array(VEH.wheel_positions)
+    expected = VEH.normal_load - M * h * (xy[:, 0] * ax / (4 * VEH.a**2)
+                                          + xy[:, 1] * ay / (4 * VEH.b**2))
+    assert np.all(np.abs(s.normal_loads - expected) <= 2 * LOAD_QUANTUM)
+    steps = s.normal_loads / LOAD_QUANTUM
+    np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-6)
+
+
+def test_a_reset_starts_from_the_static_loads_and_the_given_body_velocity() -> None:
+    """After a reset (even from a run that moved the loads) the first sub-step carries
+    the static loads (no acceleration remembered), and a reset with a heading and a
+    lateral velocity puts the body-frame velocity back as given."""
+    from planar_sim.simulator import LOAD_QUANTUM
+
+    sim = rolling(1.0, load_transfer=True, cg_height=0.2)
+    run(sim, (2.0, 2.0, 0.6, 0.6), 0.5)
+    assert np.ptp(sim.state.normal_loads) > 1.0
+    sim.reset(psi=0.7, vx=1.0, vy=0.3, yaw_rate=0.2, wheel_speeds=(10.0,) * 4)
+    s = sim.state
+    assert (s.psi, s.vx, s.vy, s.yaw_rate) == pytest.approx((0.7, 1.0, 0.3, 0.2),
+                                                            rel=1e-12, abs=1e-12)
+    sim.step((0.0,) * 4)
+    static = round(VEH.normal_load / LOAD_QUANTUM) * LOAD_QUANTUM
+    np.testing.assert_allclose(sim.state.normal_loads, static, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(("scale", "model", "carries_four"), [
+    (0.2, "bekker-janosi", False),  # carries F_n0, sinks beyond its radius at 4 F_n0
+    (0.27, "wong-reece", False),  # Bekker carries 4 F_n0, Wong-Reece does not
+    (0.4, "wong-reece", True),  # both carry 4 F_n0 (Wong-Reece not 6 F_n0)
+])
+def test_load_transfer_asks_every_soil_to_carry_the_whole_rover(
+        scale: float, model: str, carries_four: bool) -> None:
+    """Under load transfer a wheel may carry up to 4 F_n0 (the whole rover): the plant
+    refuses at construction a soil that cannot, naming the load, and accepts it without
+    load transfer."""
+    soft = SAND.replace(k_phi=SAND.k_phi * scale, k_c=SAND.k_c * scale)
+    Simulator(VEH, soft, wheel_model=model)
+    if carries_four:
+        Simulator(VEH, soft, wheel_model=model, load_transfer=True)
+    else:
+        with pytest.raises(ParameterError, match=r"176\.58 N"):
+            Simulator(VEH, soft, wheel_model=model, load_transfer=True)
+
+
+@pytest.mark.parametrize("psi", [math.pi / 2, -2.5])
+def test_wheels_find_their_soil_at_any_heading(psi: float) -> None:
+    """The soil under each wheel comes from its world position, X + R(psi) (x_i, y_i):
+    with the rover turned, a patch that covers only the world points of wheels 2 and 3
+    (front) sinks those two alone."""
+    other = get_preset("lete-sand")
+    z_other = ContactModel(other, VEH.wheel).patch(VEH.normal_load).z
+    c, s = math.cos(psi), math.sin(psi)
+    pts = [(c * x - s * y, s * x + c * y) for x, y in VEH.wheel_positions]
+    shapes = [Rectangle(px - 0.05, py - 0.05, px + 0.05, py + 0.05) for px, py in pts[1:3]]
+    terrain = Terrain(SAND, [SoilPatch(shape, other) for shape in shapes])
+    sim = Simulator(VEH, terrain)
+    sim.reset(psi=psi)
+    sim.step((0.0,) * 4)
+    z = sim.state.sinkage
+    assert (z[1], z[2]) == (z_other, z_other) and (z[0], z[3]) == (PATCH.z, PATCH.z)
+
+
+def test_a_relaxation_length_need_only_be_positive() -> None:
+    assert Simulator(VEH, SAND, relaxation_length=0.05).relaxation_length == 0.05
+    with pytest.raises(ParameterError, match="relaxation_length"):
+        Simulator(VEH, SAND, relaxation_length=0.0)
+
+
+def test_a_stuck_rover_loses_the_documented_share_of_its_velocity_per_sub_step() -> None:
+    """docs/simulator.md: the stick mass m_s = 1/2 min(M/4, I_z/(4 b^2)) per wheel, so
+    that a stuck rover's surge speed shrinks by the factor 1 - 4 m_s / M per sub-step
+    (exactly: the wheels turn with the ground, no traction) and its yaw rate by about
+    1 - 4 m_s b^2 / I_z."""
+    M, Iz, b = VEH.total_mass, VEH.yaw_inertia, VEH.b
+    m_s = 0.5 * min(M / 4, Iz / (4 * b * b))
+    sim = Simulator(VEH, SAND)
+    v = 1e-3  # [m/s], far below the stick threshold
+    sim.reset(vx=v, wheel_speeds=(v / R,) * 4)
+    sim.step((0.0,) * 4)
+    assert sim.state.vx / v == pytest.approx(1 - 4 * m_s / M, rel=1e-9)
+    sim.reset(yaw_rate=v / b, wheel_speeds=(-v / R, -v / R, v / R, v / R))
+    sim.step((0.0,) * 4)
+    assert sim.state.yaw_rate / (v / b) == pytest.approx(1 - 4 * m_s * b * b / Iz, abs=2e-3)
+
+
+def test_the_simulator_has_the_documented_defaults() -> None:
+    """docs/simulator.md: G at 0.10 m above the ground (load transfer only), the lateral
+    patch's plastic cap at 5 d_ls, load transfer off, one sub-step."""
+    sim = Simulator(VEH, SAND)
+    assert (sim.cg_height, sim.lateral_cap, sim.load_transfer, sim.substeps) == (
+        0.10, 5.0, False, 1)
+
+
 # -- terrain ------------------------------------------------------------------------------
 
 
@@ -688,6 +798,8 @@ def test_divergence_raises_with_the_last_good_state() -> None:
             sim.step((5.0, 0.0, 0.0, 0.0))
     err = info.value
     assert isinstance(err, QproverError)
+    rim = float(re.search(r"wheel 1 rim speed \|R omega\| = ([-0-9.e+]+) m/s", str(err))[1])
+    assert 3.0 < rim < 3.1  # the sub-step ahead that would cross the bound
     last = err.last_state
     assert isinstance(last, SimState)
     assert R * abs(last.wheel_speeds[0]) < 3.0
@@ -712,6 +824,8 @@ def test_body_speed_bound_raises(access: str) -> None:
             sim.step((5.0,) * 4)
     assert info.value.last_state.speed < 0.5
     assert sim.body_access_used == access
+    ahead = float(re.search(r"body speed ([-0-9.e+]+) m/s", str(info.value))[1])
+    assert 0.5 < ahead < 0.51
 
 
 @pytest.mark.parametrize("access", ["memory", "functions", "api"])
@@ -722,6 +836,8 @@ def test_yaw_rate_bound_raises_one_sub_step_ahead(access: str) -> None:
         for _ in range(3000):
             sim.step((-5.0, -5.0, 5.0, 5.0))
     assert abs(info.value.last_state.yaw_rate) < 0.3
+    ahead = float(re.search(r"yaw rate ([-0-9.e+]+) rad/s", str(info.value))[1])
+    assert 0.3 < abs(ahead) < 0.31
 
 
 
