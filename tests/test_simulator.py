@@ -617,6 +617,22 @@ def test_a_stuck_rover_loses_the_documented_share_of_its_velocity_per_sub_step()
     assert sim.state.yaw_rate / (v / b) == pytest.approx(1 - 4 * m_s * b * b / Iz, abs=2e-3)
 
 
+def test_a_reset_clears_the_wheel_forces_and_the_plant_tolerance_is_documented() -> None:
+    """After a run and a reset the state carries no force from the run (the wheels'
+    traction, drawbar pull and lateral force are zero until the first sub-step); the
+    Wong-Reece plant's sinkage tolerance is docs/wong-reece.md's 1e-8."""
+    from planar_sim.wheel_set import WONG_REECE_TOL
+
+    assert WONG_REECE_TOL == 1e-8
+    sim = rolling(1.0)
+    run(sim, (2.0, 2.0, 0.6, 0.6), 0.2)
+    assert np.all(np.abs(sim.state.wheel_forces) > 0.0)
+    sim.reset(vx=1.0, wheel_speeds=(10.0,) * 4)
+    s = sim.state
+    assert np.all(s.wheel_forces == 0.0) and np.all(s.traction == 0.0)
+    assert np.all(s.d_l == 0.0)
+
+
 def test_the_simulator_has_the_documented_defaults() -> None:
     """docs/simulator.md: G at 0.10 m above the ground (load transfer only), the lateral
     patch's plastic cap at 5 d_ls, load transfer off, one sub-step."""
@@ -918,6 +934,8 @@ def test_one_wheel_bad_input_and_divergence() -> None:
         for _ in range(5000):
             one.step(5.0)
     assert R * info.value.last_state.omega < 2.0
+    rim = float(re.search(r"wheel 1 rim speed \|R omega\| = ([-0-9.e+]+) m/s", str(info.value))[1])
+    assert 2.0 < rim < 2.1  # the sub-step ahead that would cross the bound
     one.reset(v=0.0)
     for _ in range(100):
         one.step(0.0)
