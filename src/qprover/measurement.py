@@ -74,7 +74,9 @@ def checked_wheel_speeds(m: Measurement, owner: str) -> NDArray[np.float64]:
         return w
     bad = [f"{name} = {getattr(m, name)!r}" for name in _FIELDS
            if not math.isfinite(getattr(m, name))]
-    if not np.isfinite(w).all():
+    if not np.isfinite(w).all():  # (a float64 array passes four() as it is)
         bad.append(f"wheel_speeds = {w.tolist()!r}")
+    if not bad:  # finite numbers whose sum overflowed (positions near 1e308)
+        return w
     raise ParameterError(f"{owner}: measurement at t = {m.t!r} has {', '.join(bad)}: "
                          "expected finite values (a sensor's NaN or infinity)")

@@ -1,0 +1,81 @@
+"""The shared checks of inputs: a stack's measurement check and the bounds check of every
+parameter (qprover.measurement.checked_wheel_speeds, qprover.validation.check_range)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from qprover.errors import ParameterError
+from qprover.measurement import Measurement, checked_wheel_speeds
+from qprover.validation import check_range
+
+
+def _m(**over: object) -> Measurement:
+    values: dict[str, object] = dict(t=0.5, x=1.0, y=-2.0, psi=0.3, vx=0.4, vy=0.01,
+                                     yaw_rate=0.1, wheel_speeds=[4.0, 4.1, 3.9, 4.0])
+    values.update(over)
+    return Measurement(**values)  # type: ignore[arg-type]
+
+
+def test_a_finite_measurement_gives_its_wheel_speeds() -> None:
+    w = checked_wheel_speeds(_m(), "stack")
+    assert w.dtype == np.float64 and w.shape == (4,) and w.flags.c_contiguous
+    np.testing.assert_array_equal(w, [4.0, 4.1, 3.9, 4.0])
+
+
+def test_finite_values_whose_sum_overflows_are_accepted() -> None:
+    """The check sums the eleven numbers once; finite ones whose sum overflows (far
+    positions, say) are not a sensor's NaN and pass."""
+    w = checked_wheel_speeds(_m(x=1.5e308, y=1.5e308), "stack")
+    np.testing.assert_array_equal(w, [4.0, 4.1, 3.9, 4.0])
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("t", math.nan), ("x", math.inf), ("y", -math.inf), ("psi", math.nan),
+    ("vx", math.nan), ("vy", math.inf), ("yaw_rate", math.nan),
+])
+def test_a_non_finite_field_is_named(field: str, value: float) -> None:
+    with pytest.raises(ParameterError, match=rf"stack: measurement at t = .* has {field} = "
+                                             rf"{value!r}: expected finite values"):
+        checked_wheel_speeds(_m(**{field: value}), "stack")
+
+
+def test_non_finite_wheel_speeds_and_several_fields_are_named() -> None:
+    with pytest.raises(ParameterError, match=r"measurement\.wheel_speeds = \[4\.0, inf, "
+                                             r"3\.9, 4\.0\]: expected 4 finite"):
+        checked_wheel_speeds(_m(vx=math.nan, wheel_speeds=[4.0, math.inf, 3.9, 4.0]), "s")
+    with pytest.raises(ParameterError, match=r"has vx = nan, yaw_rate = inf: expected"):
+        checked_wheel_speeds(_m(vx=math.nan, yaw_rate=math.inf), "s")
+    # a float64 array of wheel speeds is checked here, with the fields
+    speeds = np.array([4.0, math.nan, 3.9, 4.0])
+    with pytest.raises(ParameterError, match=r"has vx = nan, wheel_speeds = \[4\.0, nan, "):
+        checked_wheel_speeds(_m(vx=math.nan, wheel_speeds=speeds), "s")
+    # two infinities of opposite sign, whose sum is NaN, are both named
+    with pytest.raises(ParameterError, match=r"has x = inf, y = -inf"):
+        checked_wheel_speeds(_m(x=math.inf, y=-math.inf), "s")
+
+
+@pytest.mark.parametrize(("bound", "at", "inside", "outside"), [
+    ("gt", 1.0, 1.0 + 1e-12, 1.0),
+    ("ge", 1.0, 1.0, 1.0 - 1e-12),
+    ("lt", 1.0, 1.0 - 1e-12, 1.0),
+    ("le", 1.0, 1.0, 1.0 + 1e-12),
+])
+def test_check_range_bounds_are_open_or_closed_as_named(bound: str, at: float,
+                                                        inside: float, outside: float) -> None:
+    """gt and lt are open (the bound itself is refused), ge and le closed."""
+    assert check_range("Part", "field", inside, **{bound: at}, unit="m") == inside
+    sign = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}[bound]
+    with pytest.raises(ParameterError, match=rf"Part\.field = {outside!r} is out of range: "
+                                             rf"expected field {sign} 1 \[m\]"):
+        check_range("Part", "field", outside, **{bound: at}, unit="m")
+
+
+def test_check_range_names_every_bound_and_refuses_non_finite_values() -> None:
+    with pytest.raises(ParameterError, match=r"expected x > 0 and x <= 2$"):
+        check_range("P", "x", 3.0, gt=0.0, le=2.0)
+    with pytest.raises(ParameterError, match=r"P\.x"):
+        check_range("P", "x", math.nan, gt=0.0)
