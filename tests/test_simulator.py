@@ -804,6 +804,14 @@ def test_bad_reset_raises(kw) -> None:
         sim.reset(**kw)
 
 
+def _reported(err: BaseException, pattern: str) -> float:
+    """The number that ``pattern`` (a regex, ``{}`` where the number stands) finds in
+    the message of ``err``."""
+    found = re.search(pattern.replace("{}", r"([-0-9.e+]+)"), str(err))
+    assert found is not None, str(err)
+    return float(found[1])
+
+
 def test_divergence_raises_with_the_last_good_state() -> None:
     """A wheel spinning up without bound (the torque limit on a low rim-speed bound)
     raises SimulationError before the bound is crossed; the plant keeps the last good
@@ -814,7 +822,7 @@ def test_divergence_raises_with_the_last_good_state() -> None:
             sim.step((5.0, 0.0, 0.0, 0.0))
     err = info.value
     assert isinstance(err, QproverError)
-    rim = float(re.search(r"wheel 1 rim speed \|R omega\| = ([-0-9.e+]+) m/s", str(err))[1])
+    rim = _reported(err, r"wheel 1 rim speed \|R omega\| = {} m/s")
     assert 3.0 < rim < 3.1  # the sub-step ahead that would cross the bound
     last = err.last_state
     assert isinstance(last, SimState)
@@ -840,7 +848,7 @@ def test_body_speed_bound_raises(access: str) -> None:
             sim.step((5.0,) * 4)
     assert info.value.last_state.speed < 0.5
     assert sim.body_access_used == access
-    ahead = float(re.search(r"body speed ([-0-9.e+]+) m/s", str(info.value))[1])
+    ahead = _reported(info.value, "body speed {} m/s")
     assert 0.5 < ahead < 0.51
 
 
@@ -852,7 +860,7 @@ def test_yaw_rate_bound_raises_one_sub_step_ahead(access: str) -> None:
         for _ in range(3000):
             sim.step((-5.0, -5.0, 5.0, 5.0))
     assert abs(info.value.last_state.yaw_rate) < 0.3
-    ahead = float(re.search(r"yaw rate ([-0-9.e+]+) rad/s", str(info.value))[1])
+    ahead = _reported(info.value, "yaw rate {} rad/s")
     assert 0.3 < abs(ahead) < 0.31
 
 
@@ -934,7 +942,7 @@ def test_one_wheel_bad_input_and_divergence() -> None:
         for _ in range(5000):
             one.step(5.0)
     assert R * info.value.last_state.omega < 2.0
-    rim = float(re.search(r"wheel 1 rim speed \|R omega\| = ([-0-9.e+]+) m/s", str(info.value))[1])
+    rim = _reported(info.value, r"wheel 1 rim speed \|R omega\| = {} m/s")
     assert 2.0 < rim < 2.1  # the sub-step ahead that would cross the bound
     one.reset(v=0.0)
     for _ in range(100):

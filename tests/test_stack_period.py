@@ -24,6 +24,8 @@ pytestmark = pytest.mark.skipif(not FUSED_PERIOD, reason="no fused period here (
 def _counters(ctrl: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"fallback_count": ctrl.fallback_count,
                            "projector_fallbacks": ctrl.reference.projector.fallbacks}
+    if hasattr(ctrl, "rebuilds"):  # an adaptive stack
+        out["rebuilds"] = ctrl.rebuilds
     for role in ("allocator", "low_speed_allocator"):
         alloc = getattr(ctrl, role, None)
         if alloc is None:
@@ -98,16 +100,12 @@ def test_adaptive_fused_period_is_its_layered_path_bit_for_bit() -> None:
     fall between the estimator's 50 ms windows (every 143 periods), so the fused
     period's own due check decides when the table changes."""
     sc = _scenario("straight-soil-mismatch", "controller.options.rebuild_hz=7.0", duration=3.0)
-    runs = {}
-    for fused in (True, False):
-        loop = build_closed_loop(sc, "adaptive/qp")
-        loop.controller.fused_period = fused  # type: ignore[attr-defined]
-        runs[fused] = (loop.run(warm_up=False), loop.controller)
-    (a, ca), (b, cb) = runs[True], runs[False]
-    _same_log(a, b)
-    assert _counters(ca) == _counters(cb)
-    assert cb.fused_periods == 0 and ca.fused_periods > 0.5 * len(a.data)
-    assert ca.rebuilds == cb.rebuilds > 3  # the estimate moved: the table was rebuilt
+    fused, c_fused, n_fused = _run(sc, "adaptive/qp", True)
+    layered, c_layered, n_layered = _run(sc, "adaptive/qp", False)
+    _same_log(fused, layered)
+    assert c_fused == c_layered
+    assert n_layered == 0 and n_fused > 0.5 * len(fused.data)
+    assert c_fused["rebuilds"] > 3  # the estimate moved: the table was rebuilt
 
 
 def test_fused_period_on_the_wong_reece_plant_with_a_wrong_soil() -> None:

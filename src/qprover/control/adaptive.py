@@ -47,7 +47,6 @@ from ..terramechanics import ContactPatch, Soil
 from ..trajectory.base import Reference
 from ..validation import check_range, four
 from ..vehicle import VehicleParams
-from . import kernels
 from .base import LoopPlan
 from .model_based import ModelBasedStack
 from .period import RebuildClock, adaptive_args
@@ -60,8 +59,6 @@ EST_FIELDS = ("est_F_m", "est_l_over_K", "est_R_r", "est_F_tmax", "est_F_tmax_st
 _N_BASE = len(ModelBasedStack.LOG_FIELDS)
 _N_EST = len(EST_FIELDS)
 _F64 = np.dtype(np.float64)
-_P = kernels.TractionPrm
-_S = kernels.SlipPIPrm
 
 
 #: The options ``estimator_options`` may give: SoilEstimator's keywords but the three the

@@ -135,9 +135,6 @@ class SlipPI(Rebuilt):
         self.radius = check_range(o, "radius", radius, gt=0.0, unit="m")
         self.inertia = check_range(o, "inertia", inertia, gt=0.0, unit="kg m^2")
         self.floor = check_range(o, "floor", floor, gt=0.0, unit="m/s")
-        if patch is not None and not isinstance(patch, ContactPatch):
-            raise ParameterError(f"SlipPI.patch = {patch!r}: expected a ContactPatch or None")
-        self.patch = patch
         self._dt = 1.0 / self.rate_hz
         self._implicit = discretisation == "implicit"
         # g = dt * (ds/domega) / J = _g0 * (ds/d(R omega)) with ds/domega = R ds/d(R omega).
@@ -147,9 +144,8 @@ class SlipPI(Rebuilt):
         self._prm = kernels.SlipPIPrm.pack(
             r=self.radius, kp=self.kp, ki_dt=self.ki * self._dt,
             torque_limit=self.torque_limit, floor=self.floor,
-            implicit=1.0 if self._implicit else 0.0, g0=self._g0,
-            f_m=patch.F_m if patch is not None else 0.0,
-            l_over_k=patch.l_over_K if patch is not None else 0.0)
+            implicit=1.0 if self._implicit else 0.0, g0=self._g0, f_m=0.0, l_over_k=0.0)
+        self.use_patch(patch)  # checks it; its F_m and l/K rows
         # Rows of one (4, 4) block (kernels.ServoRow), one array for the fused kernels.
         self.state = np.zeros((len(kernels.ServoRow), 4))
         S = kernels.ServoRow
