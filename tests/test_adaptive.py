@@ -184,7 +184,7 @@ def test_the_excitation_shift_by_hand(excitation, t, sign):
 
 
 @pytest.mark.parametrize("vx, options, shifted", [
-    (0.21, {}, True), (-0.8, {}, True), (0.19, {}, False), (-0.19, {}, False),
+    (0.21, {}, True), (-0.8, {}, True), (0.2, {}, False), (-0.19, {}, False),
     (0.8, {"estimator_options": {"frozen": True}}, False)])
 def test_the_excitation_acts_only_while_moving_and_learning(vx, options, shifted):
     """|vx| > 0.2 m/s and an estimator that is not frozen, or no shift at all."""
@@ -279,3 +279,15 @@ def test_a_flagged_rebuild_comes_as_soon_as_the_rebuild_period_allows():
     # allows) and one flagged after the clock ran out (it comes with the flag)
     gaps = np.diff([-1, *rebuilds])
     assert np.any(gaps == every) and np.any(gaps > every), rebuilds
+
+
+def test_an_excited_stack_runs_its_periods_in_python():
+    """The excitation's shift is applied in Python: an excited stack has no loop plan
+    (however small its amplitude), an unexcited one has the model-based stack's."""
+    soil = Soil.paper_dry_sand()
+    plain = AdaptiveStack(V, soil, RightBend.paper(), allocator="pinv")
+    base = ModelBasedStack(V, soil, RightBend.paper(), allocator="pinv")
+    assert (plain.loop_plan() is None) == (base.loop_plan() is None)
+    for e in (0.05, 1e-3):
+        assert AdaptiveStack(V, soil, RightBend.paper(), allocator="pinv",
+                             excitation=e).loop_plan() is None
