@@ -185,25 +185,30 @@ def test_compiled_loop_in_small_calls_and_with_progress(monkeypatch: pytest.Monk
     _same(results[True], results[False])
 
 
-def _diverging(sc: Any, stack: str) -> ClosedLoop:
-    """The loop of ``sc`` on a plant whose body-speed bound is 0.8 m/s: it diverges in
-    the acceleration."""
+def _diverging(sc: Any, stack: str, limits: SanityLimits) -> ClosedLoop:
+    """The loop of ``sc`` on a plant with these bounds."""
     loop = build_closed_loop(sc, stack)
     old = loop.simulator
-    sim = Simulator(old.vehicle, old.terrain, old.dt, limits=SanityLimits(body_speed=0.8))
+    sim = Simulator(old.vehicle, old.terrain, old.dt, limits=limits)
     return dataclasses.replace(loop, simulator=sim)
 
 
-@pytest.mark.parametrize("stack", ["model-based/qp", "baseline"])
-def test_compiled_loop_hands_a_divergence_to_the_plant_step(stack: str,
-                                                            phases: list[Phase]) -> None:
-    """The plant's step would leave its bounds: the loop stops with that period logged
-    (Phase.PLANT), the Python step raises the named error, the run is partial with the
-    same rows and the same message."""
+@pytest.mark.parametrize("stack, limits, what", [
+    ("model-based/qp", SanityLimits(body_speed=0.8), "body speed"),
+    ("baseline", SanityLimits(body_speed=0.8), "body speed"),
+    # the straight start spins all four wheels up alike: wheel 1, index 0, is the first
+    # to pass the rim-speed bound
+    ("model-based/pinv", SanityLimits(rim_speed=0.8), "wheel 1")])
+def test_compiled_loop_hands_a_divergence_to_the_plant_step(
+        stack: str, limits: SanityLimits, what: str, phases: list[Phase]) -> None:
+    """The plant's step would leave its bounds (the body speed in the acceleration, or
+    a wheel's rim speed): the loop stops with that period logged (Phase.PLANT), the
+    Python step raises the named error, the run is partial with the same rows and the
+    same message."""
     sc = load_scenario("paper-right-bend")
-    compiled = _run(_diverging(sc, stack), True)
-    python = _run(_diverging(sc, stack), False)
-    assert compiled[0].partial and "body speed" in (compiled[0].error or "")
+    compiled = _run(_diverging(sc, stack, limits), True)
+    python = _run(_diverging(sc, stack, limits), False)
+    assert compiled[0].partial and what in (compiled[0].error or ""), compiled[0].error
     _same(compiled, python)
     assert phases[-1] is Phase.PLANT
 
@@ -310,3 +315,26 @@ def test_compiled_loop_runs_the_adaptive_stack_bit_for_bit(name: str, stack: str
     assert phases.count(Phase.TAIL) >= len(compiled[0].data) // 100  # a window: 50 periods
     if name == "straight-soil-mismatch":
         assert compiled[1]["rebuilds"] > 0
+
+
+@pytest.mark.parametrize("stack", ["model-based/pinv", "baseline"])
+def test_compiled_loop_clips_at_the_plants_own_torque_limit(stack: str) -> None:
+    """A plant whose motors are weaker than the stack's model (2 N m against 5): the
+    stack asks for more than 2 N m either way, the plant applies +-2 N m, in the compiled
+    loop as in the Python one."""
+    sc = load_scenario("paper-right-bend", ["duration_s=3.0"])
+
+    def weak() -> ClosedLoop:
+        loop = build_closed_loop(sc, stack)
+        old = loop.simulator
+        v = dataclasses.replace(old.vehicle, torque_limit=2.0)
+        return dataclasses.replace(loop, simulator=Simulator(v, old.terrain, old.dt))
+
+    compiled = _run(weak(), True)
+    python = _run(weak(), False)
+    _same(compiled, python)
+    assert compiled[1]["fused_periods"] > 0.9 * len(compiled[0].data)
+    tau = np.column_stack([compiled[0][f"torque_{i}"] for i in range(1, 5)])
+    assert tau.max() > 2.1 and tau.min() < -2.1  # the clip acted both ways
+    strong = _run(build_closed_loop(sc, stack), True)
+    assert not np.array_equal(compiled[0]["x"], strong[0]["x"])  # and it mattered

@@ -327,3 +327,30 @@ def test_malformed_torques_get_the_named_error(bad) -> None:
     loop.controller.step = lambda t, m: bad(step(t, m))  # type: ignore[method-assign]
     with pytest.raises(ParameterError, match="torques"):
         loop.run()
+
+
+def test_log_io_writes_each_number_in_its_column() -> None:
+    """The log's measurement block: the pose and velocities at ``start``, the wheel
+    speeds and the torques at ``wheels``; nothing else in the row is touched."""
+    from planar_sim.compiled_loop import log_io
+
+    row = np.full(30, np.nan)
+    log_io(row, 2, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, np.array([7.0, 8.0, 9.0, 10.0]),
+           np.array([11.0, 12.0, 13.0, 14.0]), 17)
+    expected = np.full(30, np.nan)
+    expected[2:8] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    expected[17:25] = np.arange(7.0, 15.0)
+    np.testing.assert_array_equal(row, expected)  # NaN where nothing was written
+
+
+@pytest.mark.parametrize("stack", ["model-based/qp", "adaptive/pinv", "baseline"])
+def test_ideal_sensors_log_the_plant_as_measured(stack: str) -> None:
+    """With ideal sensors the measurement columns are the plant's, sample for sample
+    (both are the state at the period's start), and the torques are the stack's, finite."""
+    r = run_scenario(load_scenario("paper-right-bend", ["duration_s=2.0"]), stack)
+    for q in ("x", "y", "psi", "vx", "vy", "yaw_rate"):
+        np.testing.assert_array_equal(r[f"meas_{q}"], r[q])
+    for i in range(1, 5):
+        np.testing.assert_array_equal(r[f"meas_omega_{i}"], r[f"omega_{i}"])
+        tau = np.asarray(r[f"torque_{i}"])
+        assert np.all(np.isfinite(tau)) and np.ptp(tau) > 0.1, i
