@@ -291,3 +291,24 @@ def test_an_excited_stack_runs_its_periods_in_python():
     for e in (0.05, 1e-3):
         assert AdaptiveStack(V, soil, RightBend.paper(), allocator="pinv",
                              excitation=e).loop_plan() is None
+
+
+@pytest.mark.parametrize("t", [0.9, 1.1])
+def test_a_side_on_its_bound_gets_no_excitation_shift(t):
+    """Turning hard (heading error 0.5 rad), the allocation puts both left wheels on
+    their upper bound: that side has no room and keeps its drawbar pulls exactly, in
+    either phase of the square wave; the right side gets the whole shift."""
+    ad = AdaptiveStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp",
+                       excitation=0.2)
+    mb = ModelBasedStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp")
+    m = Measurement(t=t, x=0.5, y=0.3, psi=0.5, vx=0.8, vy=0.0, yaw_rate=0.0,
+                    wheel_speeds=np.full(4, 8.5))
+    ad.step(t, m)
+    mb.step(t, m)
+    da, db = ad.diagnostics["DP"], mb.diagnostics["DP"]
+    hi = ad.traction.upper
+    assert db[2] == pytest.approx(hi[2], abs=1e-9) and db[3] == pytest.approx(hi[3], abs=1e-9)
+    assert da[2] == db[2] and da[3] == db[3]  # no room: no shift, not even a small one
+    d = 0.2 * ad.traction.force_cap * (1.0 if t < 1.0 else -1.0)
+    assert da[1] - db[1] == pytest.approx(d, abs=1e-9)
+    assert db[0] - da[0] == pytest.approx(d, abs=1e-9)
