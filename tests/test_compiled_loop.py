@@ -319,10 +319,12 @@ def test_compiled_loop_runs_the_adaptive_stack_bit_for_bit(name: str, stack: str
 
 @pytest.mark.parametrize("stack", ["model-based/pinv", "baseline"])
 def test_compiled_loop_clips_at_the_plants_own_torque_limit(stack: str) -> None:
-    """A plant whose motors are weaker than the stack's model (2 N m against 5): the
-    stack asks for more than 2 N m either way, the plant applies +-2 N m, in the compiled
+    """A plant whose motors are weaker than the stack's model (2 N m against 5), started
+    at 1.5 m/s, faster than the reference: the stack asks for more than 2 N m either way
+    (with pinv, every wheel brakes beyond it), the plant applies +-2 N m, in the compiled
     loop as in the Python one."""
-    sc = load_scenario("paper-right-bend", ["duration_s=3.0"])
+    sc = load_scenario("paper-right-bend", ["duration_s=3.0", "initial.vx=1.5",
+                                            "initial.wheel_speeds=[15.0, 15.0, 15.0, 15.0]"])
 
     def weak() -> ClosedLoop:
         loop = build_closed_loop(sc, stack)
@@ -336,5 +338,7 @@ def test_compiled_loop_clips_at_the_plants_own_torque_limit(stack: str) -> None:
     assert compiled[1]["fused_periods"] > 0.9 * len(compiled[0].data)
     tau = np.column_stack([compiled[0][f"torque_{i}"] for i in range(1, 5)])
     assert tau.max() > 2.1 and tau.min() < -2.1  # the clip acted both ways
+    if stack == "model-based/pinv":
+        assert np.all(tau.min(axis=0) < -2.1)  # on every wheel
     strong = _run(build_closed_loop(sc, stack), True)
     assert not np.array_equal(compiled[0]["x"], strong[0]["x"])  # and it mattered
