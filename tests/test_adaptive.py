@@ -146,13 +146,15 @@ def test_the_default_six_iterations_track_the_converged_fit():
                                                         rel=1e-4)
 
 
-def _excited_step(excitation: float, t: float, vx: float = 0.8, **options):
-    """One step of an excited adaptive stack and of the model-based stack beside it:
-    (the adaptive stack, its drawbar pulls, the model-based stack's)."""
+def _excited_step(excitation: float, t: float, vx: float = 0.8, *, y: float = 0.0,
+                  psi: float = 0.0, **options):
+    """One step of an excited adaptive stack and of the model-based stack beside it, at
+    (0.5 m, y) heading psi: (the adaptive stack, its drawbar pulls, the model-based
+    stack's)."""
     ad = AdaptiveStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp",
                        excitation=excitation, **options)
     mb = ModelBasedStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp")
-    m = Measurement(t=t, x=0.5, y=0.0, psi=0.0, vx=vx, vy=0.0, yaw_rate=0.0,
+    m = Measurement(t=t, x=0.5, y=y, psi=psi, vx=vx, vy=0.0, yaw_rate=0.0,
                     wheel_speeds=np.full(4, 8.5 * np.sign(vx)))
     ad.step(t, m)
     mb.step(t, m)
@@ -298,14 +300,7 @@ def test_a_side_on_its_bound_gets_no_excitation_shift(t):
     """Turning hard (heading error 0.5 rad), the allocation puts both left wheels on
     their upper bound: that side has no room and keeps its drawbar pulls exactly, in
     either phase of the square wave; the right side gets the whole shift."""
-    ad = AdaptiveStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp",
-                       excitation=0.2)
-    mb = ModelBasedStack(V, Soil.paper_dry_sand(), RightBend.paper(), allocator="qp")
-    m = Measurement(t=t, x=0.5, y=0.3, psi=0.5, vx=0.8, vy=0.0, yaw_rate=0.0,
-                    wheel_speeds=np.full(4, 8.5))
-    ad.step(t, m)
-    mb.step(t, m)
-    da, db = ad.diagnostics["DP"], mb.diagnostics["DP"]
+    ad, da, db = _excited_step(0.2, t, y=0.3, psi=0.5)
     hi = ad.traction.upper
     assert db[2] == pytest.approx(hi[2], abs=1e-9) and db[3] == pytest.approx(hi[3], abs=1e-9)
     assert da[2] == db[2] and da[3] == db[3]  # no room: no shift, not even a small one
