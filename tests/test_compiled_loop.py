@@ -185,11 +185,15 @@ def test_compiled_loop_in_small_calls_and_with_progress(monkeypatch: pytest.Monk
     _same(results[True], results[False])
 
 
-def _diverging(sc: Any, stack: str, limits: SanityLimits) -> ClosedLoop:
-    """The loop of ``sc`` on a plant with these bounds."""
+def _on_plant(sc: Any, stack: str, *, limits: SanityLimits | None = None,
+              torque_limit: float | None = None) -> ClosedLoop:
+    """The loop of ``sc`` on a plant of its own: with these bounds, or motors of this
+    torque limit [N m] (the stack keeps the scenario's vehicle)."""
     loop = build_closed_loop(sc, stack)
     old = loop.simulator
-    sim = Simulator(old.vehicle, old.terrain, old.dt, limits=limits)
+    v = old.vehicle if torque_limit is None else dataclasses.replace(
+        old.vehicle, torque_limit=torque_limit)
+    sim = Simulator(v, old.terrain, old.dt, limits=limits)
     return dataclasses.replace(loop, simulator=sim)
 
 
@@ -206,8 +210,8 @@ def test_compiled_loop_hands_a_divergence_to_the_plant_step(
     Python step raises the named error, the run is partial with the same rows and the
     same message."""
     sc = load_scenario("paper-right-bend")
-    compiled = _run(_diverging(sc, stack, limits), True)
-    python = _run(_diverging(sc, stack, limits), False)
+    compiled = _run(_on_plant(sc, stack, limits=limits), True)
+    python = _run(_on_plant(sc, stack, limits=limits), False)
     assert compiled[0].partial and what in (compiled[0].error or ""), compiled[0].error
     _same(compiled, python)
     assert phases[-1] is Phase.PLANT
@@ -325,15 +329,8 @@ def test_compiled_loop_clips_at_the_plants_own_torque_limit(stack: str) -> None:
     loop as in the Python one."""
     sc = load_scenario("paper-right-bend", ["duration_s=3.0", "initial.vx=1.5",
                                             "initial.wheel_speeds=[15.0, 15.0, 15.0, 15.0]"])
-
-    def weak() -> ClosedLoop:
-        loop = build_closed_loop(sc, stack)
-        old = loop.simulator
-        v = dataclasses.replace(old.vehicle, torque_limit=2.0)
-        return dataclasses.replace(loop, simulator=Simulator(v, old.terrain, old.dt))
-
-    compiled = _run(weak(), True)
-    python = _run(weak(), False)
+    compiled = _run(_on_plant(sc, stack, torque_limit=2.0), True)
+    python = _run(_on_plant(sc, stack, torque_limit=2.0), False)
     _same(compiled, python)
     assert compiled[1]["fused_periods"] > 0.9 * len(compiled[0].data)
     tau = np.column_stack([compiled[0][f"torque_{i}"] for i in range(1, 5)])
