@@ -89,6 +89,11 @@ MIN_DT = 1e-5
 MAX_PHYSICS_STEPS = 10_000_000
 
 
+#: A number of a scenario: an integer or a float, never text (``"7"``) or a boolean
+#: (pydantic's lax mode would convert both silently).
+Real = Annotated[float, Strict()]
+
+
 class _Strict(BaseModel):
     # allow_inf_nan=False: every float of a scenario must be finite (nan, inf rejected)
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True,
@@ -99,15 +104,15 @@ class VehicleSpec(_Strict):
     """``[vehicle]``: the paper's rover (Table I) with optional field overrides (SI)."""
 
     preset: Literal["paper"] = "paper"
-    m_c: float | None = Field(None, gt=0, description="chassis mass [kg]")
-    m_r: float | None = Field(None, ge=0, description="wheel mass [kg]")
-    J: float | None = Field(None, gt=0, description="wheel spin inertia [kg m^2]")
-    radius: float | None = Field(None, gt=0, description="wheel radius [m]")
-    width: float | None = Field(None, gt=0, description="wheel width [m]")
-    a: float | None = Field(None, gt=0, description="half wheelbase [m]")
-    b: float | None = Field(None, gt=0, description="half track [m]")
-    yaw_inertia: float | None = Field(None, gt=0, description="yaw inertia [kg m^2]")
-    torque_limit: float | None = Field(None, gt=0, description="motor torque limit [N m]")
+    m_c: Real | None = Field(None, gt=0, description="chassis mass [kg]")
+    m_r: Real | None = Field(None, ge=0, description="wheel mass [kg]")
+    J: Real | None = Field(None, gt=0, description="wheel spin inertia [kg m^2]")
+    radius: Real | None = Field(None, gt=0, description="wheel radius [m]")
+    width: Real | None = Field(None, gt=0, description="wheel width [m]")
+    a: Real | None = Field(None, gt=0, description="half wheelbase [m]")
+    b: Real | None = Field(None, gt=0, description="half track [m]")
+    yaw_inertia: Real | None = Field(None, gt=0, description="yaw inertia [kg m^2]")
+    torque_limit: Real | None = Field(None, gt=0, description="motor torque limit [N m]")
 
     def overrides(self) -> dict[str, float]:
         return {k: v for k, v in self.model_dump(exclude={"preset"}).items() if v is not None}
@@ -117,14 +122,14 @@ class SoilSpec(_Strict):
     """A soil: a preset name plus optional field overrides (SI units, phi in radians)."""
 
     preset: str = "paper-dry-sand"
-    n: float | None = None
-    k_c: float | None = None
-    k_phi: float | None = None
-    c: float | None = None
-    phi: float | None = None
-    K: float | None = None
-    mu_ls: float | None = None
-    d_ls: float | None = None
+    n: Real | None = None
+    k_c: Real | None = None
+    k_phi: Real | None = None
+    c: Real | None = None
+    phi: Real | None = None
+    K: Real | None = None
+    mu_ls: Real | None = None
+    d_ls: Real | None = None
 
     @field_validator("preset")
     @classmethod
@@ -143,10 +148,10 @@ class PatchSpec(_Strict):
     """``[[terrain.patches]]``: a rectangle or polygon of another soil. Later patches win."""
 
     soil: SoilSpec
-    rectangle: tuple[float, float, float, float] | None = Field(
+    rectangle: tuple[Real, Real, Real, Real] | None = Field(
         None, description="(x_min, y_min, x_max, y_max) [m]"
     )
-    polygon: list[tuple[float, float]] | None = Field(None, description="vertices (x, y) [m]")
+    polygon: list[tuple[Real, Real]] | None = Field(None, description="vertices (x, y) [m]")
 
     def model_post_init(self, __context: Any) -> None:
         if (self.rectangle is None) == (self.polygon is None):
@@ -183,27 +188,27 @@ class ReferenceSpec(_Strict):
 class SlipGainsSpec(_Strict):
     """``[controller.slip_gains]``: fixed PI gains, or the loop-shaped design."""
 
-    kp: float = Field(300.0, ge=0, description="proportional gain [N m]")
-    ki: float = Field(1000.0, ge=0, description="integral gain [N m / s]")
+    kp: Real = Field(300.0, ge=0, description="proportional gain [N m]")
+    ki: Real = Field(1000.0, ge=0, description="integral gain [N m / s]")
 
 
 class LoopShapedSpec(_Strict):
     """``[controller.loopshaped]``: targets of the slip-PI loop-shaping design."""
 
-    crossover_rad_s: float = Field(5.0, gt=0)
-    min_phase_margin_deg: float = Field(45.0, gt=0, lt=90)
-    max_sensitivity: float = Field(2.0, gt=1)
+    crossover_rad_s: Real = Field(5.0, gt=0)
+    min_phase_margin_deg: Real = Field(45.0, gt=0, lt=90)
+    max_sensitivity: Real = Field(2.0, gt=1)
 
 
 class ControllerSpec(_Strict):
     """``[controller]``: the stack and its options."""
 
     stack: str = "model-based/qp"
-    rate_hz: float = Field(1000.0, gt=0, le=100000)
-    s_max: float = Field(0.9, gt=0, lt=1, description="cap on the desired slip |s*|")
+    rate_hz: Real = Field(1000.0, gt=0, le=100000)
+    s_max: Real = Field(0.9, gt=0, lt=1, description="cap on the desired slip |s*|")
     slip_gains: SlipGainsSpec | Literal["loopshaped"] = SlipGainsSpec()
     loopshaped: LoopShapedSpec = LoopShapedSpec()
-    gains: dict[str, float] = Field(default_factory=dict, description="TrackingGains fields")
+    gains: dict[str, Real] = Field(default_factory=dict, description="TrackingGains fields")
     allocator: dict[str, Any] = Field(default_factory=dict, description="allocator options")
     options: dict[str, Any] = Field(default_factory=dict, description="other stack options")
     estimator: dict[str, Any] = Field(
@@ -214,16 +219,16 @@ class ControllerSpec(_Strict):
 class SimulationSpec(_Strict):
     """``[simulation]``: plant rate and options."""
 
-    dt: float = Field(1e-3, ge=MIN_DT, le=0.05, description="physics step [s]")
+    dt: Real = Field(1e-3, ge=MIN_DT, le=0.05, description="physics step [s]")
     options: dict[str, Any] = Field(default_factory=dict, description="Simulator keywords")
 
 
 class SensorSpec(_Strict):
     """One sensor's noise: Gaussian sigma, constant bias, quantisation step (SI)."""
 
-    sigma: float = Field(0.0, ge=0)
-    bias: float = 0.0
-    quantum: float = Field(0.0, ge=0)
+    sigma: Real = Field(0.0, ge=0)
+    bias: Real = 0.0
+    quantum: Real = Field(0.0, ge=0)
 
 
 class SensorsSpec(_Strict):
@@ -242,13 +247,13 @@ class InitialSpec(_Strict):
     ``x``, ``y`` [m] and ``psi`` [rad] default to the reference's pose at t = 0.
     """
 
-    x: float | None = None
-    y: float | None = None
-    psi: float | None = None
-    vx: float = 0.0
-    vy: float = 0.0
-    yaw_rate: float = 0.0
-    wheel_speeds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    x: Real | None = None
+    y: Real | None = None
+    psi: Real | None = None
+    vx: Real = 0.0
+    vy: Real = 0.0
+    yaw_rate: Real = 0.0
+    wheel_speeds: tuple[Real, Real, Real, Real] = (0.0, 0.0, 0.0, 0.0)
 
 
 class Scenario(_Strict):
@@ -256,7 +261,7 @@ class Scenario(_Strict):
 
     name: str
     description: str = ""
-    duration_s: float = Field(gt=0, le=600, description="simulated time [s]")
+    duration_s: Real = Field(gt=0, le=600, description="simulated time [s]")
     seed: Annotated[int, Strict()] = Field(
         0, ge=0, description="seed of the sensor noise (an integer >= 0)")
     vehicle: VehicleSpec = VehicleSpec()

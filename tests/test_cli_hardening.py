@@ -122,6 +122,14 @@ def test_warm_up_runs_once_per_kind_and_keeps_the_run_identical(monkeypatch) -> 
     ("simulation.dt=1e-9", "simulation.dt"),
     ("initial.vx=200", "initial.vx"),
     ("initial.wheel_speeds=[2000.0, 0.0, 0.0, 0.0]", "initial.wheel_speeds.0"),
+    # a quoted number or a boolean is not read as a number (pydantic's lax mode, and
+    # float() in the library's checks, would convert both)
+    ('duration_s="7"', "duration_s = '7'"),
+    ("initial.vx=true", "initial.vx = True"),
+    ('controller.gains.k_f="2"', "controller.gains.k_f = '2'"),
+    ('initial.wheel_speeds=[0, 0, 0, "1"]', "initial.wheel_speeds.3 = '1'"),
+    ('reference.cruise_speed="1.0"', "reference.cruise_speed = '1.0'"),
+    ('simulation.options.lateral_cap="5"', "lateral_cap = '5'"),
 ])
 def test_bad_values_exit_2_naming_the_key(tmp_path: Path, override: str, key: str) -> None:
     out = tmp_path / "out"

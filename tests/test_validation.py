@@ -10,7 +10,7 @@ import pytest
 
 from qprover.errors import ParameterError
 from qprover.measurement import Measurement, checked_wheel_speeds
-from qprover.validation import check_range
+from qprover.validation import check_finite, check_range, four
 
 
 def _m(**over: object) -> Measurement:
@@ -79,3 +79,35 @@ def test_check_range_names_every_bound_and_refuses_non_finite_values() -> None:
         check_range("P", "x", 3.0, gt=0.0, le=2.0)
     with pytest.raises(ParameterError, match=r"P\.x"):
         check_range("P", "x", math.nan, gt=0.0)
+
+
+@pytest.mark.parametrize("value", ["1.0", b"1", "nan", True, False, np.bool_(True), None,
+                                   [1.0], "1e3"])
+def test_text_booleans_and_non_numbers_are_not_real_numbers(value: object) -> None:
+    """float() reads "1.0" and True as numbers; a parameter check must not, or a quoted
+    number in a scenario file or a flag where a number belongs passes silently."""
+    with pytest.raises(ParameterError, match=r"^Part\.field = .* is not a real number: "
+                                             r"expected a finite float$"):
+        check_finite("Part", "field", value)
+
+
+@pytest.mark.parametrize("value", [2, 2.5, np.float64(2.5), np.float32(2.5), np.int64(2),
+                                   np.array(2.5)])
+def test_python_and_numpy_numbers_are_real_numbers(value: object) -> None:
+    x = check_finite("Part", "field", value)
+    assert type(x) is float and x == float(value)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", [["1", "2", "3", "4"], [True, False, True, False],
+                                   np.array([1, 0, 1, 0], dtype=bool), [1.0, 2.0, 3.0, None],
+                                   [1.0, 2.0, 3.0], "1234"])
+def test_four_refuses_text_booleans_and_wrong_shapes(value: object) -> None:
+    with pytest.raises(ParameterError, match=r"^w = .*: expected 4 finite real numbers$"):
+        four(value, "w")
+
+
+def test_four_converts_integers_and_passes_a_float64_array_as_it_is() -> None:
+    np.testing.assert_array_equal(four([1, 2, 3, 4], "w"), [1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(four(np.arange(4, dtype=np.int32), "w"), [0, 1, 2, 3])
+    a = np.array([1.0, 2.0, 3.0, 4.0])
+    assert four(a, "w") is a

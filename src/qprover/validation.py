@@ -26,9 +26,21 @@ __all__ = [
 ]
 
 
+#: Values that ``float()`` would turn into a number but that are not one: text
+#: (``"1.0"``) and booleans (``True`` is 1.0). A quoted number in a scenario file or a
+#: flag given for a number is refused, not converted silently.
+_NOT_REAL = (str, bytes, bytearray, bool, np.bool_)
+
+
 def check_finite(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a float, or raise if it is not a finite real number."""
+    """Return ``value`` as a float, or raise if it is not a finite real number.
+
+    A real number is anything ``float()`` converts (Python and numpy numbers) except
+    text and booleans: ``"1.0"`` and ``True`` are refused rather than read as numbers.
+    """
     try:
+        if isinstance(value, _NOT_REAL):
+            raise TypeError
         x = float(value)
     except (TypeError, ValueError):
         raise ParameterError(
@@ -98,7 +110,7 @@ def four(x: object, what: str) -> NDArray[np.float64]:
 
     Such an array passes as it is (the hot path); anything else, a strided view included,
     is converted and must then be four finite numbers (so ``None`` does not become a
-    silent NaN).
+    silent NaN, nor text or booleans numbers).
 
     Raises
     ------
@@ -108,10 +120,13 @@ def four(x: object, what: str) -> NDArray[np.float64]:
     if (type(x) is _NDARRAY and x.dtype is _F64 and x.shape == (4,)  # type: ignore[attr-defined]
             and x.flags.c_contiguous):  # type: ignore[attr-defined]
         return x  # type: ignore[return-value]
+    a: NDArray[np.float64] | None = None
     try:
-        a = np.ascontiguousarray(x, dtype=np.float64)
+        raw = np.asarray(x)
+        if raw.dtype.kind in "iuf":  # numbers only: numpy also converts text and booleans
+            a = np.ascontiguousarray(raw, dtype=np.float64)
     except (TypeError, ValueError):
-        a = None
+        pass
     if a is None or a.shape != (4,) or not np.isfinite(a).all():
         raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
     return a
