@@ -128,8 +128,9 @@ def _scenario_job_command(name: str, summary: str, stacks: Any, job: str,
 _scenario_job_command(
     "run", "Run one controller stack on a scenario: log, metrics and figures.",
     typer.Option(None, "--controller", "-c",
-                 help="Stack: baseline, model-based/pinv, model-based/closed-form, "
-                      "model-based/qp, model-based/qp-exact (default: the scenario's)."),
+                 help="Stack (default: the scenario's): baseline, model-based/<allocator>, "
+                      "adaptive/<allocator> or predictive/<allocator>, e.g. model-based/qp; "
+                      "an unknown name lists them all."),
     "run_job", lambda text: text)
 _scenario_job_command(
     "compare",
@@ -290,7 +291,8 @@ def analyze_fig10(
 
 # The studies whose module parses its own arguments (also run as ``python -m
 # analysis.<module>``): subcommand -> (module, its entry point ``f(argv) -> int``, help).
-# Their options and --help are the module's own.
+# Their options and --help are the module's own; their parsers (``study_cli.study_parser``)
+# name the program ``qprover analyze <subcommand>``, which `_argv_study` sets.
 _ARGV_STUDIES = {
     "wong-reece-curves": ("wong_reece_curves", "main", "Wong-Reece against the paper's "
                           "model: DP, T and sinkage on three soils, convergence, limits."),
@@ -321,9 +323,27 @@ _ARGV_STUDIES = {
 }
 
 
-def _argv_study(module: str, entry: str, doc: str) -> Callable[[typer.Context], None]:
+def _argv_study(name: str, module: str, entry: str,
+                doc: str) -> Callable[[typer.Context], None]:
+    """The command ``qprover analyze NAME [ARGS...]``: ``analysis.<module>.<entry>(ARGS)``.
+
+    Parameters
+    ----------
+    name : str
+        The subcommand; the study's usage and error lines name ``qprover analyze NAME``.
+    module, entry : str
+        The study's module in ``analysis`` and its entry point (imported when the command
+        runs).
+    doc : str
+        The command's line in ``qprover analyze --help``.
+    """
+
     def command(ctx: typer.Context) -> None:
-        code = getattr(import_module(f"analysis.{module}"), entry)(list(ctx.args))
+        from .study_cli import command_name
+
+        study_main = getattr(import_module(f"analysis.{module}"), entry)
+        with command_name(f"qprover analyze {name}"):
+            code = study_main(list(ctx.args))
         raise typer.Exit(int(code or 0))
 
     command.__doc__ = doc
@@ -334,4 +354,4 @@ for _name, (_module, _entry, _doc) in _ARGV_STUDIES.items():
     analyze_app.command(
         _name, add_help_option=False,
         context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
-    )(_argv_study(_module, _entry, _doc))
+    )(_argv_study(_name, _module, _entry, _doc))

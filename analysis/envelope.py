@@ -53,7 +53,6 @@ points on which it is stable.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -436,7 +435,9 @@ def plot_bend_overlay(opt: EnvelopeResult, runs: dict[str, Any], path: Path) -> 
 
 def main(argv: list[str] | None = None) -> int:
     """Solve the paper's bend and the map's grid; write the records and the figures."""
-    ap = argparse.ArgumentParser(description="offline optimum over the small stability map")
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--map", type=Path, default=None, help="a stability map's output dir")
     ap.add_argument("--spec", type=Path, default=Path("docs/figures/predictive/map-small.toml"))
     ap.add_argument("--out", type=Path, default=Path("docs/figures/predictive"))

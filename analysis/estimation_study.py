@@ -13,7 +13,6 @@ Run: ``.venv/bin/python -m analysis.estimation_study [--out docs/figures/estimat
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
@@ -108,7 +107,9 @@ def figures(out: Path, soil_name: str = "lete-sand", seed: int = 1) -> list[Path
 
 def main(argv: list[str] | None = None) -> int:
     """The study's command line (``--out DIR``); returns the exit code."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--out", default="docs/figures/estimation")
     a = ap.parse_args(argv)
     out = Path(a.out)

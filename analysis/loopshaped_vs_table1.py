@@ -10,7 +10,6 @@ Prints the main job's metrics side by side and writes ``comparison.json``::
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -36,7 +35,9 @@ def main(out: Path) -> None:
 
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--out``)."""
-    ap = argparse.ArgumentParser(description=__doc__)
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__, whole=True)
     ap.add_argument("--out", type=Path, default=Path("results/loopshaped"))
     main(ap.parse_args(argv).out)
     return 0

@@ -20,7 +20,6 @@ run of that point, to the bit (``tests/test_map_cell.py``).
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -99,8 +98,9 @@ def cell_scenario(spec_path: str | Path, cruise_speed: float, radius: float,
 def cli(argv: list[str] | None = None) -> int:
     """``qprover analyze map-cell SPEC --speed V --radius R [--soil S] [--stack S]``: print
     the scenario; the exit code 0, or 2 (nothing printed on stdout) for a refused input."""
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__, whole=True)
     ap.add_argument("spec", type=Path, help="a stability-map SPEC TOML")
     ap.add_argument("--speed", type=float, required=True, help="the cruise speed [m/s]")
     ap.add_argument("--radius", type=float, required=True, help="the minimum radius [m]")

@@ -174,7 +174,9 @@ def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,
 
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--out``, ``--jobs``, ``--studies``, ``--set``)."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__, whole=True, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("results/sensitivity"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--studies", default=",".join(STUDIES),

@@ -1,5 +1,8 @@
 """The command line shared by the per-case studies (a scenario x stack grid of runs).
 
+- :func:`study_parser` is the parser of every study that parses its own arguments (named
+  ``qprover analyze NAME`` under :func:`command_name`, described by its docstring's
+  :func:`summary` or the whole docstring);
 - :func:`case_parser` gives the options every such study takes (``--scenario`` and
   ``--stack``, repeatable, with their defaults named; ``--set``; ``--out``);
 - :func:`refuse_owned_override` keeps ``--set`` off the key the study varies itself, and
@@ -16,8 +19,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -28,8 +34,77 @@ from numpy.typing import NDArray
 from planar_sim.runner import write_text_atomic
 from qprover.errors import ParameterError, QproverError
 
-__all__ = ["case_parser", "log_columns", "one_setting_study", "refuse_owned_override",
-           "refused", "report", "run_grid", "with_owned_speed"]
+__all__ = ["case_parser", "command_name", "log_columns", "one_setting_study",
+           "refuse_owned_override", "refused", "report", "run_grid", "study_parser", "summary",
+           "with_owned_speed"]
+
+#: The program name of the study parsers made now (None: argparse's default).
+_PROG: ContextVar[str | None] = ContextVar("analysis_study_prog", default=None)
+
+
+@contextmanager
+def command_name(prog: str) -> Iterator[None]:
+    """Name the program ``prog`` in the usage and error lines of the study parsers made
+    meanwhile (by :func:`study_parser`, hence :func:`case_parser`).
+
+    The ``qprover analyze`` dispatcher runs a study's entry point inside
+    ``command_name("qprover analyze NAME")``; outside it argparse's default stands (the
+    basename of ``sys.argv[0]``, e.g. under ``python -m analysis.NAME``).
+
+    Parameters
+    ----------
+    prog : str
+        The program name, e.g. ``"qprover analyze estimation"``.
+    """
+    token = _PROG.set(prog)
+    try:
+        yield
+    finally:
+        _PROG.reset(token)
+
+
+def summary(doc: str | None) -> str:
+    """The first paragraph of a docstring on one line: a study's short description.
+
+    Parameters
+    ----------
+    doc : str or None
+        A module docstring.
+
+    Returns
+    -------
+    str
+        Its lines up to the first blank one, joined by single spaces (a summary that wraps
+        over several lines stays whole); ``""`` for None.
+    """
+    first = re.split(r"\n[ \t]*\n", (doc or "").strip(), maxsplit=1)[0]
+    return " ".join(first.split())
+
+
+def study_parser(doc: str | None, *, whole: bool = False,
+                 **kwargs: Any) -> argparse.ArgumentParser:
+    """The argument parser of a study that parses its own arguments.
+
+    Parameters
+    ----------
+    doc : str or None
+        The study's module docstring.
+    whole : bool
+        False: the description is :func:`summary` of ``doc``; True: the whole of ``doc``,
+        laid out as written (``argparse.RawDescriptionHelpFormatter``).
+    **kwargs
+        Further keywords of ``argparse.ArgumentParser`` (``formatter_class``, ``prog``,
+        ...). Without ``prog``, the name :func:`command_name` gives, if any.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser, without arguments; the study adds its own.
+    """
+    kwargs.setdefault("prog", _PROG.get())
+    if whole:
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+    return argparse.ArgumentParser(description=doc if whole else summary(doc), **kwargs)
 
 
 def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str],
@@ -48,8 +123,7 @@ def case_parser(doc: str | None, scenarios: Sequence[str], stacks: Sequence[str]
     stack_kind : str
         How the help calls a stack (``"a predictive stack"``, say).
     """
-    ap = argparse.ArgumentParser(description=doc,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = study_parser(doc, whole=True)
     ap.add_argument("--scenario", action="append", help="a scenario (repeatable; "
                     f"default: {', '.join(scenarios)})")
     ap.add_argument("--stack", action="append",

@@ -14,7 +14,6 @@ Run: ``python -m analysis.wong_reece_curves --out docs/figures/wong_reece``. Wri
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -267,7 +266,9 @@ def plot_limits(bek: dict[str, Any], ish: dict[str, Any], path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/wong_reece"))
     args = ap.parse_args(argv)
     from planar_sim.runner import write_text_atomic

@@ -23,7 +23,6 @@ Writes ``estimation.json`` and ``estimation.png``::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from dataclasses import dataclass
@@ -271,7 +270,9 @@ def main(out: Path, scenario: str = SCENARIO) -> int:
 
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--out``, ``--scenario``)."""
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/wong_reece/estimation"))
     ap.add_argument("--scenario", default=SCENARIO)
     a = ap.parse_args(argv)

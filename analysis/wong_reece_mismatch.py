@@ -19,7 +19,6 @@ Writes ``mismatch.json`` and ``mismatch.png``::
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 from pathlib import Path
@@ -134,7 +133,9 @@ def main(out: Path, scenario: str, stack: str) -> None:
 
 def cli(argv: list[str] | None = None) -> int:
     """The study's command line (``--out``, ``--scenario``, ``--stack``)."""
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/wong_reece/mismatch"))
     ap.add_argument("--scenario", default="paper-right-bend")
     ap.add_argument("--stack", default="model-based/qp")

@@ -25,7 +25,6 @@ dense grid, and the errors), :func:`plot_published` draws it, :func:`main` write
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from collections.abc import Sequence
@@ -292,7 +291,9 @@ def plot_published(comp: PublishedComparison, path: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Write ``published.json`` and ``published.png`` into ``--out``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from .study_cli import study_parser
+
+    ap = study_parser(__doc__)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/wong_reece"))
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
