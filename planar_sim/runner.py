@@ -38,12 +38,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+import qprover.allocation as allocation
 import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover.compiled import entry_point
 from qprover.control.base import Controller, as_logged
 from qprover.errors import OptionError, ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
+from qprover.registry import did_you_mean
 from qprover.terramechanics import Soil, get_preset
 from qprover.trajectory.base import Reference
 from qprover.validation import four
@@ -194,10 +196,64 @@ def _written_options(c: Any) -> set[str]:
     return out
 
 
+def _and(names: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+def check_stack_options(sc: Scenario, stack: str) -> None:
+    """Check the keys of the scenario's ``[controller.options]`` and
+    ``[controller.allocator]`` against the options the stack and its allocator take
+    (:func:`qprover.control.options_of`, :func:`qprover.allocation.options_of`), before
+    anything is built.
+
+    The baseline has no allocator and leaves ``[controller.allocator]`` alone, but a key
+    there that no allocator takes is an error for it too.
+
+    Raises
+    ------
+    StackOptionError
+        For a key that another stack family or allocator takes but this stack does not
+        (``qprover compare`` leaves such a stack out).
+    ScenarioError
+        For a key that no stack (or no allocator) takes: a misspelt option most likely.
+        The message names the key path, the closest option, and the options this stack
+        takes.
+    """
+    c = sc.controller
+    allocator = stack.partition("/")[2]
+    families = {f: control.options_of(f"{f}/{allocation.available()[0]}" if e.per_allocator
+                                      else f) for f, e in control.REGISTRY.items()}
+    allocators = {a: allocation.options_of(a) for a in allocation.available()}
+    tables = [("controller.options", c.options, f"stack {stack!r}",
+               control.options_of(stack), families, "stacks"),
+              ("controller.allocator", c.allocator, f"allocator {allocator!r}",
+               allocation.options_of(allocator) if allocator else None, allocators,
+               "allocators")]
+    for table, given, who, takes, parts, kind in tables:
+        for key in given:
+            if takes is not None and key in takes:
+                continue
+            takers = [name for name, names in parts.items() if key in names]
+            if not takers:
+                hint = did_you_mean(key, set().union(*parts.values()))
+                can = (f"{who} takes some of {sorted(takes)}" if takes else
+                       f"{who} takes no options" if takes is not None else
+                       f"stack {stack!r} has no allocator")
+                raise ScenarioError(f"{table}.{key} is not an option of any of the {kind}"
+                                    f"{hint}: {can}")
+            if takes is not None:
+                raise StackOptionError(
+                    f"{table}.{key}: stack {stack!r} does not take this option (an option "
+                    f"of the {_and(takers)} {kind})", stack, (key,))
+
+
 def build_controller(
     sc: Scenario, stack: str, vehicle: VehicleParams, estimate: Soil, reference: Reference
 ) -> Controller:
-    """The controller stack ``stack`` with the scenario's options."""
+    """The controller stack ``stack`` with the scenario's options (checked first by
+    :func:`check_stack_options`)."""
+    check_stack_options(sc, stack)
     c = sc.controller
     known = [f.name for f in fields(control.TrackingGains)]
     for key in c.gains:

@@ -42,9 +42,11 @@ def test_get_builds_an_allocator_for_the_paper_vehicle(name: str) -> None:
 def test_unknown_allocator_and_option_raise_parameter_error() -> None:
     with pytest.raises(ParameterError, match=r"allocator 'lp' is unknown.*'qp-exact'"):
         get("lp")
-    with pytest.raises(ParameterError, match="bad option"):
+    with pytest.raises(ParameterError, match=r"^allocator 'pinv' takes no option 'weights': "
+                                             r"it takes no options$"):
         get("pinv", weights=(1.0, 1.0))
-    with pytest.raises(ParameterError, match="bad option"):
+    with pytest.raises(ParameterError, match=r"^allocator 'qp-exact' takes no option "
+                       r"'tolerance': expected some of \['regularization', 'weights'\]$"):
         get("qp-exact", tolerance=1e-3)
 
 
@@ -53,8 +55,18 @@ def test_unknown_backend_and_missing_qpsolvers_solver() -> None:
         get("qp", backend="gurobi")
     with pytest.raises(SolverNotFoundError, match=r"qpsolvers has no solver 'nosuch'.*pip install"):
         get("qp", backend="qpsolvers:nosuch")
-    with pytest.raises(ParameterError, match="bad OSQP setting"):
-        get("qp", backend_options={"not_a_setting": 1})
+    # a misspelt installed solver: the closest one, no advice to install the misspelling
+    with pytest.raises(SolverNotFoundError, match=r"no solver 'osqpp' installed \(did you "
+                       r"mean 'osqp'\?\) \(installed: \[[^]]*\]\)$"):
+        get("qp", backend="qpsolvers:osqpp")
+    # an unknown OSQP setting: named alone (not with the back end's own settings), with
+    # the option that holds it and the closest setting OSQP has
+    with pytest.raises(ParameterError, match=r"^OSQPBackend\.backend_options = "
+                       r"\{'eps_abss': 1e-05\}: OSQP has no setting 'eps_abss' \(did you "
+                       r"mean 'eps_abs'\?\)$"):
+        get("qp", backend_options={"eps_abss": 1e-5, "eps_rel": 1e-5})
+    with pytest.raises(ParameterError, match=r"OSQP has no setting 'zzz'$"):
+        get("qp", backend_options={"zzz": 1})
     # a known setting with a value OSQP's validation refuses: a ParameterError naming
     # the setting and OSQP's code, not a bare OSQPException(2)
     with pytest.raises(ParameterError,

@@ -160,16 +160,60 @@ def test_compare_of_a_named_stack_that_does_not_take_the_options_is_an_error(
     res = runner.invoke(app, ["compare", "paper-right-bend-stall-recovery", "--controllers",
                               "baseline,model-based/qp", "--out", str(tmp_path), "-q"])
     assert res.exit_code == 2, res.output
-    assert "stack 'baseline' does not take the scenario's option(s) ['low_speed']" \
-        in res.output
+    text = " ".join(res.output.split())
+    assert ("controller.options.low_speed: stack 'baseline' does not take this option (an "
+            "option of the model-based, adaptive and predictive stacks)") in text, text
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
 
 
 def test_an_option_no_stack_takes_is_an_error(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    """A misspelt option is refused by every stack: an error, not an empty comparison."""
+    """A misspelt option is taken by no stack: an error that names its key path and the
+    closest option, not a stack left out (nor an empty comparison)."""
     _three_stacks(monkeypatch)
     res = runner.invoke(app, ["compare", "straight", "--set", "controller.options.low_sped=0.3",
                               "--out", str(tmp_path), "-q"])
     assert res.exit_code == 2, res.output
-    assert "does not take the scenario's option(s) ['low_sped']" in res.output
+    text = " ".join(res.output.split())
+    assert ("controller.options.low_sped is not an option of any of the stacks (did you mean "
+            "'low_speed'?): stack 'baseline' takes some of ['gains', 'heading', "
+            "'integrator_hold', 'rate_hz']") in text, text
+    assert "not run" not in text
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(("stack", "override", "said"), [
+    ("model-based/qp", "controller.allocator.wieghts=[1.0, 4.0]",
+     "controller.allocator.wieghts is not an option of any of the allocators (did you mean "
+     "'weights'?): allocator 'qp' takes some of ['backend', 'backend_options', "),
+    ("model-based/pinv", "controller.allocator.wieghts=[1.0, 4.0]",
+     "(did you mean 'weights'?): allocator 'pinv' takes no options"),
+    ("baseline", "controller.allocator.wieghts=[1.0, 4.0]",
+     "(did you mean 'weights'?): stack 'baseline' has no allocator"),
+    ("model-based/pinv", "controller.allocator.weights=[1.0, 4.0]",
+     "controller.allocator.weights: stack 'model-based/pinv' does not take this option (an "
+     "option of the qp and qp-exact allocators)"),
+    ("predictive/qp", 'controller.options.plan_hld="ramp"',
+     "controller.options.plan_hld is not an option of any of the stacks (did you mean "
+     "'plan_hold'?): stack 'predictive/qp' takes some of ['allocator_options', "),
+])
+def test_a_run_names_the_option_it_refuses_by_its_key_path(tmp_path: Path, stack: str,
+                                                           override: str, said: str) -> None:
+    out = tmp_path / "o"
+    res = runner.invoke(app, ["run", "straight", "-c", stack, "--set", override,
+                              "--out", str(out), "-q"])
+    assert res.exit_code == 2, res.output
+    text = " ".join(res.output.split())
+    assert said in text, text
+    assert "TypeError" not in text and "__init__" not in text
+    assert not out.exists()
+
+
+def test_the_baseline_leaves_an_allocator_option_alone() -> None:
+    """An allocator option some allocator takes is not the baseline's concern: a scenario
+    with one runs the baseline (it did before the options were checked up front)."""
+    from planar_sim.runner import check_stack_options
+    from planar_sim.scenario import load_scenario
+
+    sc = load_scenario("straight", ["controller.allocator.weights=[1.0, 4.0]"])
+    check_stack_options(sc, "baseline")
+    check_stack_options(sc, "model-based/qp")

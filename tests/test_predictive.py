@@ -308,7 +308,8 @@ def test_a_failed_osqp_set_up_is_counted_named_and_silent(capfd) -> None:  # typ
 
 
 @pytest.mark.parametrize(("settings", "why"), [
-    ({"eps_ab": 1e-4}, r"Unrecognized settings \['eps_ab'\]"),  # a typo
+    ({"eps_ab": 1e-4}, r"OSQP has no setting 'eps_ab' \(did you mean 'eps_abs'\?\)$"),
+    ({"eps_abs": 1e-4, "zzz": 1}, r"\{'zzz': 1\}: OSQP has no setting 'zzz'$"),  # alone
     ({"rho": -1.0}, "OSQP_SETTINGS_VALIDATION_ERROR"),
     ({"max_iter": 0}, "OSQP_SETTINGS_VALIDATION_ERROR"),
     ({"eps_abs": "a"}, "a value of the wrong type"),

@@ -7,7 +7,7 @@ import pytest
 from qprover import allocation, control, trajectory
 from qprover.allocation.backends import BACKENDS
 from qprover.errors import ParameterError
-from qprover.registry import Registry
+from qprover.registry import Registry, did_you_mean, option_names
 
 
 def test_lookup_names_the_kind_and_the_choices() -> None:
@@ -26,13 +26,22 @@ def test_build_turns_a_bad_option_into_a_named_error() -> None:
 
 
 def test_the_bad_option_is_named_among_good_ones() -> None:
-    """Of several options, the one the factory does not take is named; when the error
-    does not name one of them (it came from deeper down), every option is listed."""
+    """Of several options, the one the stack does not take is named, with the closest one
+    it takes and the list of them; when the factory's signature cannot tell (it takes
+    ``**options``) and its error does not name an option given, every option is listed."""
     from qprover import control
 
-    with pytest.raises(ParameterError, match=r"stack 'model-based/qp': bad option\(s\) "
-                       r"\['colour'\]: .*unexpected keyword argument 'colour'"):
+    with pytest.raises(ParameterError, match=r"^stack 'model-based/qp' takes no option "
+                       r"'colour': expected some of \['allocator_options', 'gains', .*"
+                       r"'static_band'\]$"):
         control.get("model-based/qp", s_max=0.8, slip_kp=300.0, colour="red")
+    with pytest.raises(ParameterError, match=r"^stack 'predictive/qp' takes no option "
+                       r"'horizon' \(did you mean 'horizon_s'\?\), 'plan_hld' \(did you "
+                       r"mean 'plan_hold'\?\): expected"):
+        control.get("predictive/qp", horizon=1.0, plan_hld="ramp")
+    with pytest.raises(ParameterError, match=r"^allocator 'qp' takes no option 'wieghts' "
+                       r"\(did you mean 'weights'\?\): expected some of \['backend', "):
+        allocation.get("qp", wieghts=[1.0, 4.0])
 
     def deep(**kw: object) -> None:
         raise TypeError("inner() got an unexpected keyword argument 'x'")
@@ -40,6 +49,77 @@ def test_the_bad_option_is_named_among_good_ones() -> None:
     reg = Registry("widget", {"deep": deep})
     with pytest.raises(ParameterError, match=r"bad option\(s\) \['a', 'b'\]"):
         reg.build("deep", b=1, a=2)
+
+
+def test_a_type_error_inside_a_factory_whose_options_are_known_is_not_an_option_error(
+) -> None:
+    """Options are checked against the signature before the call; a TypeError from inside
+    a factory that takes the options given is a fault of its own and comes out as it is
+    (it used to be reported as a bad option, naming every option given)."""
+    def broken(vehicle: object, *, weights: object = None) -> None:
+        raise TypeError("unsupported operand type(s) for +: 'NoneType' and 'int'")
+
+    reg = Registry("widget", {"broken": broken})
+    with pytest.raises(TypeError, match="unsupported operand") as info:
+        reg.build("broken", None, weights=1)
+    assert not isinstance(info.value, ParameterError)
+    with pytest.raises(ParameterError, match=r"widget 'broken' takes no option 'vehicle'"):
+        reg.build("broken", None, vehicle=2)  # the positional argument is not an option
+
+
+def test_option_names_follow_a_constructor_that_passes_its_options_on() -> None:
+    """A class's options are its ``__init__``'s keywords, and, where it passes
+    ``**options`` on, its base's; a chain that ends in ``**options`` cannot tell."""
+    class Base:
+        def __init__(self, a: int, *, b: int = 0) -> None: ...
+
+    class Child(Base):
+        def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
+
+    class Sealed(Base):
+        def __init__(self, a: int, *, d: int = 0) -> None: ...
+
+    class Open:
+        def __init__(self, **options: object) -> None: ...
+
+    def fn(x: int, y: int = 0, *args: int, z: int = 0) -> None: ...
+
+    def loose(x: int, **options: object) -> None: ...
+
+    assert option_names(Base) == {"a", "b"}
+    assert option_names(Child) == {"a", "b", "c"}
+    assert option_names(Sealed) == {"a", "d"}  # does not pass on: Base's b is not its
+    assert option_names(Open) is None and option_names(loose) is None
+    assert option_names(fn) == {"x", "y", "z"}
+    assert option_names(int) is None  # no signature of its own to read
+
+
+def test_options_of_every_stack_and_allocator() -> None:
+    """The families built on the model-based stack take its options and their own; the
+    baseline only the trajectory controller's; the vehicle, soil, reference and allocator
+    are never options (get sets them)."""
+    base = control.options_of("baseline")
+    assert base == {"gains", "heading", "rate_hz", "integrator_hold"}
+    mb = control.options_of("model-based/qp")
+    assert base < mb and {"s_max", "slip_kp", "low_speed", "allocator_options"} <= mb
+    ad, pr = control.options_of("adaptive/pinv"), control.options_of("predictive/qp")
+    assert mb < ad and {"estimator_options", "rebuild_hz", "excitation"} <= ad
+    assert mb < pr and {"horizon_s", "plan_hold", "osqp_settings"} <= pr
+    assert not (ad - mb) & (pr - mb)
+    for name in control.available():
+        assert not {"vehicle", "soil", "reference", "allocator"} & control.options_of(name)
+    assert allocation.options_of("pinv") == allocation.options_of("closed-form") == set()
+    assert allocation.options_of("qp-exact") == {"weights", "regularization"}
+    assert {"weights", "backend", "backend_options"} <= allocation.options_of("qp")
+    with pytest.raises(ParameterError, match="stack 'model-based' is unknown"):
+        control.options_of("model-based")
+    with pytest.raises(ParameterError, match="allocator 'nope' is unknown"):
+        allocation.options_of("nope")
+
+
+def test_did_you_mean_offers_a_close_name_or_nothing() -> None:
+    assert did_you_mean("plan_hld", ["plan_hold", "horizon_s"]) == " (did you mean 'plan_hold'?)"
+    assert did_you_mean("colour", ["plan_hold", "horizon_s"]) == ""
 
 
 def test_a_refused_option_is_an_option_error_that_names_it_and_pickles() -> None:
@@ -80,5 +160,5 @@ def test_every_registry_of_the_package_is_one() -> None:
         allocation.get("nope")
     with pytest.raises(ParameterError, match="reference 'nope' is unknown"):
         trajectory.get("nope")
-    with pytest.raises(ParameterError, match=r"allocator 'qp': bad option\(s\) \['colour'\]"):
+    with pytest.raises(ParameterError, match=r"allocator 'qp' takes no option 'colour'"):
         allocation.get("qp", colour="red")

@@ -68,7 +68,7 @@ def test_unknown_stacks_and_options_raise():
         control.get("model-based")
     with pytest.raises(ParameterError, match="no allocator"):
         control.get("baseline/qp")
-    with pytest.raises(ParameterError, match="bad option"):
+    with pytest.raises(ParameterError, match="stack 'baseline' takes no option 's_maxx'"):
         control.get("baseline", s_maxx=0.9)
     with pytest.raises(ParameterError, match="s_max"):
         control.get("model-based/pinv", s_max=1.5)

@@ -9,13 +9,17 @@ Adding a part is one module and one line in its package's registry (or, from out
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, TypeVar
 
 from .errors import OptionError, ParameterError
 
-__all__ = ["Registry", "options_error"]
+__all__ = ["Registry", "did_you_mean", "option_names", "options_error",
+           "unknown_options_error"]
 
 _UNEXPECTED = re.compile(r"unexpected keyword argument '([^']+)'")
 
@@ -31,6 +35,65 @@ def options_error(what: str, options: Mapping[str, Any], exc: TypeError) -> Opti
     m = _UNEXPECTED.search(str(exc))
     names = [m.group(1)] if m is not None and m.group(1) in options else sorted(options)
     return OptionError(f"{what}: bad option(s) {names}: {exc}", names)
+
+
+_KEYWORD = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+
+
+def option_names(factory: Callable[..., Any]) -> frozenset[str] | None:
+    """The keywords ``factory`` takes, read from its signature: the contract of a
+    registry's entries.
+
+    For a class, the parameters of its ``__init__``; where that ``__init__`` passes
+    ``**options`` on, those of the next ``__init__`` up its method resolution order too
+    (a stack family built on another, such as the adaptive stack on the model-based
+    one). None when the chain ends in a ``**options`` whose names cannot be read (a
+    plain function that takes ``**options``, or one passed on to ``object``).
+    """
+    return _option_names(factory)
+
+
+def _init_chain(factory: Any) -> list[Callable[..., Any]]:
+    """The ``__init__`` functions of a class, most derived first; ``[factory]`` for any
+    other callable."""
+    if isinstance(factory, type):
+        return [vars(k)["__init__"] for k in factory.__mro__ if "__init__" in vars(k)]
+    return [factory]
+
+
+@functools.cache
+def _option_names(factory: Any) -> frozenset[str] | None:
+    names: set[str] = set()
+    for init in _init_chain(factory):
+        if init is object.__init__:
+            return None
+        try:
+            params = list(inspect.signature(init).parameters.values())
+        except (TypeError, ValueError):  # a builtin without a signature
+            return None
+        names.update(p.name for p in params if p.kind in _KEYWORD and p.name != "self")
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+            return frozenset(names)
+    return None
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the name of ``known`` closest to a misspelt
+    ``name`` (:func:`difflib.get_close_matches`), or ``""`` when none is close."""
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def unknown_options_error(what: str, unknown: Sequence[str],
+                          accepted: Iterable[str]) -> OptionError:
+    """The :class:`~qprover.errors.OptionError` for options that ``what`` does not take:
+    each named, with the closest accepted name where one is close
+    (:func:`did_you_mean`), and the accepted names listed."""
+    known = sorted(accepted)
+    said = [f"{name!r}{did_you_mean(name, known)}" for name in unknown]
+    expected = f"expected some of {known}" if known else "it takes no options"
+    return OptionError(f"{what} takes no option {', '.join(said)}: {expected}", unknown)
+
 
 T = TypeVar("T")
 
@@ -68,17 +131,41 @@ class Registry(dict[str, T]):
             raise ParameterError(
                 f"{self.kind} {name!r} is unknown: expected one of {self.names()}") from None
 
+    def options_of(self, name: str, n_args: int = 0) -> frozenset[str] | None:
+        """The keyword options of the entry ``name`` (:func:`option_names`), without
+        the first ``n_args`` parameters, which :meth:`build` is given by position.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name.
+        """
+        factory: Any = self.lookup(name)
+        names = option_names(factory)
+        if names is None or not n_args:
+            return names
+        params = [p for p in inspect.signature(_init_chain(factory)[0]).parameters.values()
+                  if p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and p.name != "self"]
+        return names - {p.name for p in params[:n_args]}
+
     def build(self, name: str, *args: Any, **options: Any) -> Any:
         """``lookup(name)(*args, **options)``.
 
         Raises
         ------
         ParameterError
-            For an unknown name; for options the factory does not take (its
-            ``TypeError``), the subclass :class:`~qprover.errors.OptionError`, with the
-            options named.
+            For an unknown name; for options the factory does not take, the subclass
+            :class:`~qprover.errors.OptionError`, with the options named. They are read
+            from the factory's signature (:func:`option_names`), before it is called;
+            where the signature cannot tell, from the factory's ``TypeError``.
         """
         factory: Any = self.lookup(name)
+        names = self.options_of(name, len(args))
+        if names is not None:
+            unknown = [k for k in options if k not in names]
+            if unknown:
+                raise unknown_options_error(f"{self.kind} {name!r}", unknown, names)
+            return factory(*args, **options)
         try:
             return factory(*args, **options)
         except TypeError as exc:

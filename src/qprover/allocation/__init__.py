@@ -33,6 +33,7 @@ __all__ = [
     "SaturatedQPExact",
     "available",
     "get",
+    "options_of",
 ]
 
 #: name -> factory(vehicle, **options) returning an Allocator.
@@ -47,6 +48,20 @@ REGISTRY: Registry[Callable[..., Allocator]] = Registry("allocator", {
 def available() -> list[str]:
     """Names of the registered allocators."""
     return REGISTRY.names()
+
+
+def options_of(name: str) -> frozenset[str]:
+    """The keyword options of the allocator ``name`` (:func:`get`'s ``**options``): its
+    constructor's keywords but the vehicle.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name.
+    """
+    names = REGISTRY.options_of(name, 1)
+    assert names is not None  # every allocator's constructor names its options
+    return names
 
 
 def get(name: str, vehicle: VehicleParams | None = None, **options: Any) -> Allocator:

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
-from ..registry import Registry, options_error
+from ..registry import Registry, option_names, unknown_options_error
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -51,6 +51,7 @@ __all__ = [
     "TrajectoryController",
     "available",
     "get",
+    "options_of",
     "wrap_angle",
 ]
 
@@ -85,15 +86,21 @@ class StackFamily(NamedTuple):
     #: True: the family's stacks are ``family/<allocator>`` for every allocator of
     #: :func:`qprover.allocation.available`; False: one stack named ``family``.
     per_allocator: bool
+    #: The class the factory builds: its constructor's keywords are the family's
+    #: options (:func:`options_of`).
+    stack_class: type[StackBase]
 
 
 #: family -> its entry. Adding a stack family is one module and one line here.
 REGISTRY: Registry[StackFamily] = Registry("stack family", {
-    "baseline": StackFamily(_baseline, per_allocator=False),
-    "model-based": StackFamily(_per_allocator(ModelBasedStack), per_allocator=True),
-    "adaptive": StackFamily(_per_allocator(AdaptiveStack), per_allocator=True),
-    "predictive": StackFamily(_per_allocator(PredictiveStack), per_allocator=True),
+    "baseline": StackFamily(_baseline, False, BaselineStack),
+    "model-based": StackFamily(_per_allocator(ModelBasedStack), True, ModelBasedStack),
+    "adaptive": StackFamily(_per_allocator(AdaptiveStack), True, AdaptiveStack),
+    "predictive": StackFamily(_per_allocator(PredictiveStack), True, PredictiveStack),
 })
+
+#: What :func:`get` sets itself: the three parts and the allocator (from the name).
+_NOT_OPTIONS = frozenset({"vehicle", "soil", "reference", "allocator"})
 
 
 def available() -> list[str]:
@@ -105,6 +112,37 @@ def available() -> list[str]:
         else:
             out.append(family)
     return out
+
+
+def _entry(name: str) -> StackFamily:
+    """The registry entry of the stack ``name``, its allocator's name checked."""
+    family, _, allocator = name.partition("/")
+    entry = REGISTRY.get(family)
+    if entry is None or (entry.per_allocator and not allocator):
+        raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
+    if entry.per_allocator and allocator not in allocation.available():
+        raise ParameterError(
+            f"stack {name!r}: allocator {allocator!r} is unknown: expected one of "
+            f"{allocation.available()}")
+    return entry
+
+
+def options_of(name: str) -> frozenset[str]:
+    """The keyword options the stack ``name`` takes (:func:`get`'s ``**options``).
+
+    They are its class's constructor keywords (:func:`qprover.registry.option_names`),
+    without the vehicle, the soil, the reference and the allocator, which :func:`get`
+    sets. A tool that gives one set of options to several stacks (``qprover compare``)
+    asks this which of them a stack takes, before it builds any.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown stack name.
+    """
+    names = option_names(_entry(name).stack_class)
+    assert names is not None  # every family's constructor names its options
+    return names - _NOT_OPTIONS
 
 
 def get(
@@ -127,26 +165,21 @@ def get(
     reference : Reference, optional
         The path (default: the paper's right bend, ``RightBend.paper()``).
     **options
-        Keyword options of :class:`BaselineStack` or :class:`ModelBasedStack`
-        (gains, heading, rate_hz, s_max, slip_kp, slip_ki, slip_discretisation,
-        allocator_options, sign_speed); unknown ones raise.
+        Keyword options of the stack's class (:class:`BaselineStack`,
+        :class:`ModelBasedStack`, ...; :func:`options_of` lists them); unknown ones
+        raise before anything is built.
 
     Raises
     ------
     ParameterError
         For an unknown name (the message lists the valid names); for an option the
         stack does not take, the subclass :class:`~qprover.errors.OptionError`, which
-        names it in ``names``.
+        names it in ``names`` (the message gives the closest option the stack takes,
+        where one is close, and lists them all).
     """
-    family, _, allocator = name.partition("/")
-    entry = REGISTRY.get(family)
-    if entry is None or (entry.per_allocator and not allocator):
-        raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
-    if entry.per_allocator and allocator not in allocation.available():
-        raise ParameterError(
-            f"stack {name!r}: allocator {allocator!r} is unknown: expected one of "
-            f"{allocation.available()}")
-    try:
-        return entry.factory(vehicle, soil, reference, allocator, **options)
-    except TypeError as exc:
-        raise options_error(f"stack {name!r}", options, exc) from exc
+    entry = _entry(name)
+    accepted = options_of(name)
+    unknown = [k for k in options if k not in accepted]
+    if unknown:
+        raise unknown_options_error(f"stack {name!r}", unknown, accepted)
+    return entry.factory(vehicle, soil, reference, name.partition("/")[2], **options)

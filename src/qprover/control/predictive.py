@@ -51,6 +51,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._osqp import describe as _describe
+from .._osqp import refused_settings
 from .._quiet import NULL_STREAM
 from ..errors import ParameterError
 from ..measurement import Measurement, checked_wheel_speeds
@@ -104,10 +105,7 @@ def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, An
         with contextlib.redirect_stdout(NULL_STREAM):  # type: ignore[type-var]  # OSQP prints its refusal
             osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **merged)
     except (ValueError, TypeError, AssertionError, osqp.OSQPException) as exc:
-        why = "a value of the wrong type" if isinstance(exc, TypeError) else _describe(exc)
-        raise ParameterError(
-            f"{owner}.osqp_settings = {given!r}: OSQP refuses them ({why}); expected "
-            "settings of osqp.OSQP.setup with valid values") from None
+        raise ParameterError(refused_settings(f"{owner}.osqp_settings", given, exc)) from None
 
 
 class PredictiveStack(ModelBasedStack):

@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._osqp import describe
+from ..._osqp import describe, refused_settings
 from ..._quiet import NULL_STREAM
 from ...compiled import jit
 from ...errors import ParameterError, SolverNotFoundError
@@ -169,9 +169,8 @@ class OSQPBackend(Rebuilt):
                 **self.settings,
             )
         except (ValueError, TypeError) as exc:
-            raise ParameterError(
-                f"OSQPBackend: bad OSQP setting(s) {sorted(settings)}: {exc}"
-            ) from exc
+            raise ParameterError(refused_settings("OSQPBackend.backend_options", settings,
+                                                  exc)) from exc
         except osqp.OSQPException as exc:  # a value OSQP's own validation refuses
             raise ParameterError(
                 f"OSQPBackend: OSQP refuses the setting(s) {settings!r} ({describe(exc)})"

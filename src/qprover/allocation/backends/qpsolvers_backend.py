@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from ..._quiet import NULL_STREAM, fd_stdout_silenced
 from ...errors import ParameterError, SolverNotFoundError
 from ...rebuild import Rebuilt
+from ...registry import did_you_mean
 from ..problem import AllocationQP
 from .base import SOLVED, BackendSolution
 
@@ -71,11 +72,13 @@ class QpsolversBackend(Rebuilt):
                 f'pip install "qprover[solvers]" ({exc})'
             ) from exc
         if solver not in qpsolvers.available_solvers:
+            installed = sorted(qpsolvers.available_solvers)
+            hint = did_you_mean(solver, installed)
             raise SolverNotFoundError(
-                f"backend 'qpsolvers:{solver}': qpsolvers has no solver {solver!r} installed "
-                f"(installed: {sorted(qpsolvers.available_solvers)}); install it with "
-                f"`pip install \"qprover[solvers]\"`, `pip install qpsolvers[{solver}]` "
-                "or the solver's own package"
+                f"backend 'qpsolvers:{solver}': qpsolvers has no solver {solver!r} installed"
+                f"{hint} (installed: {installed})" + ("" if hint else
+                "; install it with `pip install \"qprover[solvers]\"`, "
+                f"`pip install qpsolvers[{solver}]` or the solver's own package")
             )
         if "verbose" in options:
             raise ParameterError(f"QpsolversBackend({solver}): 'verbose' is not an option")
