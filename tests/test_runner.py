@@ -171,9 +171,9 @@ def test_a_stack_that_does_not_take_the_scenarios_options() -> None:
         build_closed_loop(sc, "baseline")
     e = info.value
     assert (e.stack, e.names) == ("baseline", ("low_speed",))
-    assert str(e).startswith("<builtin paper-right-bend-stall-recovery>: controller: "
-                             "stack 'baseline' does not take the scenario's option(s) "
-                             "['low_speed']")
+    assert str(e) == ("<builtin paper-right-bend-stall-recovery>: controller.options."
+                      "low_speed: stack 'baseline' does not take this option (an option of "
+                      "the model-based, adaptive and predictive stacks)")
     back = pickle.loads(pickle.dumps(e))
     assert type(back) is StackOptionError and (back.stack, back.names, str(back)) == (
         e.stack, e.names, str(e))

@@ -1,0 +1,152 @@
+"""The shipped records of three studies are what their code computes today.
+
+``docs/wong-reece.md`` and ``docs/results.md`` quote their numbers from JSON files under
+``docs/figures``; a study whose code moved on while its record stayed would leave the
+docs quoting numbers nothing reproduces. These tests recompute each record (the parts
+that take seconds, without the figures) and compare it with the shipped file:
+
+* ``wong_reece/wong_reece.json`` (``analysis.wong_reece_curves``): the two wheel models
+  on three soils, the quadrature's convergence, Bekker's limit and Ishigami's set. Pure
+  model evaluations: relative 1e-9.
+* ``wong_reece/mismatch/mismatch.json`` (``analysis.wong_reece_mismatch``): a closed
+  loop on the Wong-Reece plant. Relative 1e-3 (with 1e-9 absolute): the docs quote these
+  numbers to three significant digits, and a closed loop's last digits may move with a
+  change that leaves every golden case in place.
+* the identifiability table of ``docs/estimation.md`` (``analysis.estimation_study``):
+  each singular value above the numerical noise, to the significant digits the table
+  gives it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+FIGURES = DOCS / "figures"
+
+
+def _differences(shipped: Any, now: Any, rtol: float, atol: float,
+                 path: str = "") -> list[str]:
+    """Where ``now`` differs from ``shipped`` (nested dicts and lists of numbers and text):
+    a missing key, another length, another value, or a number beyond the tolerance."""
+    if isinstance(shipped, dict):
+        if not isinstance(now, dict):
+            return [f"{path}: a table, now {now!r}"]
+        out = [f"{path}/{k}: missing now" for k in shipped if k not in now]
+        for k in shipped:
+            if k in now:
+                out += _differences(shipped[k], now[k], rtol, atol, f"{path}/{k}")
+        return out
+    if isinstance(shipped, list):
+        if not isinstance(now, list) or len(now) != len(shipped):
+            return [f"{path}: {len(shipped)} values, now {now!r:.80}"]
+        return [d for i, (a, b) in enumerate(zip(shipped, now, strict=True))
+                for d in _differences(a, b, rtol, atol, f"{path}[{i}]")]
+    if isinstance(shipped, float) and isinstance(now, int | float) \
+            and not isinstance(now, bool):
+        ok = math.isclose(shipped, now, rel_tol=rtol, abs_tol=atol)
+        return [] if ok else [f"{path}: {shipped!r} shipped, {now!r} now"]
+    return [] if shipped == now else [f"{path}: {shipped!r} shipped, {now!r} now"]
+
+
+def _as_json(value: Any) -> Any:
+    """``value`` as the JSON file holds it (tuples as lists, numpy numbers as floats)."""
+    return json.loads(json.dumps(value))
+
+
+def test_the_difference_finder_can_fail() -> None:
+    """The comparison sees a moved number, a missing key and another length."""
+    shipped = {"a": 1.0, "b": [1.0, 2.0], "c": {"d": "x"}}
+    assert _differences(shipped, _as_json(shipped), 1e-9, 0.0) == []
+    assert _differences(shipped, {"a": 1.0 + 1e-6, "b": [1.0, 2.0], "c": {"d": "x"}},
+                        1e-9, 0.0) == ["/a: 1.0 shipped, 1.000001 now"]
+    assert _differences(shipped, {"a": 1.0, "b": [1.0], "c": {}}, 1e-9, 0.0) == [
+        "/b: 2 values, now [1.0]", "/c/d: missing now"]
+
+
+def test_the_wong_reece_record_is_what_the_models_give() -> None:
+    from analysis import wong_reece_curves as study
+    from qprover.physics import wong_reece as kernels
+    from qprover.terramechanics import Wheel
+
+    shipped = json.loads((FIGURES / "wong_reece" / "wong_reece.json").read_text())
+    wheel = Wheel.paper()
+    assert shipped["wheel"] == {"radius": wheel.radius, "width": wheel.width}
+    assert shipped["Fn"] == study.FN
+    assert shipped["nodes_per_interval"] == kernels.WR_NODES
+    assert shipped["map_power"] == kernels.WR_MAP_POWER
+    slips = np.asarray(shipped["curves"]["paper-dry-sand"]["s"])
+    data = study.compare_models(wheel, slips)
+    now = {
+        "soils": {n: {k: v for k, v in d.items() if k != "curves"} for n, d in data.items()},
+        "curves": {n: d["curves"] for n, d in data.items()},
+        "convergence": study.convergence(wheel),
+        "bekker_limit": study.bekker_limit(wheel),
+        "ishigami_2007_parameters": study.ishigami_curve(),
+    }
+    assert list(now["soils"]) == list(shipped["soils"])
+    diffs = _differences({k: shipped[k] for k in now}, _as_json(now), 1e-9, 1e-12)
+    assert diffs == [], diffs[:10]
+
+
+@pytest.mark.slow
+def test_the_mismatch_record_is_what_the_closed_loop_gives() -> None:
+    from analysis import wong_reece_mismatch as study
+
+    shipped = json.loads((FIGURES / "wong_reece" / "mismatch" / "mismatch.json").read_text())
+    data = study.mismatch(shipped["scenario"], shipped["stack"])
+    now = _as_json({k: v for k, v in data.items() if not k.startswith("_")})
+    assert now["samples"] == shipped["samples"] and now["stable"] == shipped["stable"]
+    diffs = _differences(shipped, now, 1e-3, 1e-9)
+    assert diffs == [], diffs[:10]
+
+
+def _significant(text: str) -> int:
+    """The significant digits of a number as written (``9.7e-2``: 2, ``0.15``: 2,
+    ``1``: 1)."""
+    mantissa = text.lower().split("e")[0].replace(".", "").lstrip("0")
+    return max(len(mantissa), 1)
+
+
+def _as_written(value: float, text: str) -> bool:
+    """Whether ``value`` rounds to ``text`` at the digits ``text`` has."""
+    return float(f"{value:.{_significant(text)}g}") == float(text)
+
+
+def test_rounding_to_the_digits_written() -> None:
+    assert _significant("9.7e-2") == 2 and _significant("0.15") == 2
+    assert _significant("1") == 1 and _significant("7e-2") == 1
+    assert _as_written(0.0974, "9.7e-2") and not _as_written(0.0976, "9.7e-2")
+    assert _as_written(0.074, "7e-2") and not _as_written(0.076, "7e-2")
+
+
+def test_the_identifiability_table_is_what_the_study_computes() -> None:
+    from analysis.estimation_study import EXCITATIONS, identifiability
+    from qprover.terramechanics import get_preset
+
+    text = (DOCS / "estimation.md").read_text(encoding="utf-8")
+    head = text.index("| excitation | paper's sand | LETE sand | rank |")
+    rows = [line for line in text[head:].splitlines()[2:2 + len(EXCITATIONS)]]
+    assert len(rows) == len(EXCITATIONS) and all(r.startswith("| ") for r in rows), rows
+    computed = {name: identifiability(get_preset(name))
+                for name in ("paper-dry-sand", "lete-sand")}
+    checked = 0
+    for k, row in enumerate(rows):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        for column, name in ((1, "paper-dry-sand"), (2, "lete-sand")):
+            label, sv, _rank = computed[name][k]
+            written = re.findall(r"\d[\d.]*(?:e-?\d+)?", cells[column].replace("*", ""))
+            for i, w in enumerate(written):
+                if float(w) < 1e-9:  # numerical noise: the table gives its order only
+                    assert sv[i] < 1e-9, (label, name, i, sv[i])
+                    continue
+                assert _as_written(sv[i], w), (label, name, i, sv[i], w)
+                checked += 1
+    assert checked >= 24
