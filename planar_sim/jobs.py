@@ -183,7 +183,7 @@ def _load(err: Console, scenario: str, overrides: Sequence[str]) -> Any:
         return None
 
 
-def _build(err: Console, sc: Any, stack: str) -> ClosedLoop | None:
+def _build(err: Console, sc: Any, stack: str | None) -> ClosedLoop | None:
     try:
         return build_closed_loop(sc, stack)
     except (ScenarioError, QproverError) as exc:
@@ -255,7 +255,7 @@ def run_job(
     sc = _load(err, scenario, overrides)
     if sc is None:
         return 2
-    loop = _build(err, sc, stack or sc.controller.stack)
+    loop = _build(err, sc, stack)  # None: the scenario's own
     if loop is None:
         return 2
     try:

@@ -750,11 +750,12 @@ def build_closed_loop(sc: Scenario, stack: str | None = None) -> ClosedLoop:
         raise exc.at(sc.source) from None
 
 
-def _build_closed_loop(sc: Scenario, stack: str | None) -> ClosedLoop:
-    stack = stack or sc.controller.stack
-    if stack not in control.available():
-        raise ScenarioError(f"controller.stack = {stack!r}: expected one of "
-                            f"{control.available()}")
+def _build_closed_loop(sc: Scenario, asked: str | None) -> ClosedLoop:
+    stack = asked or sc.controller.stack
+    if stack not in control.available():  # the one asked for, or the scenario's own
+        what = f"stack {stack!r} is unknown" if asked else f"controller.stack = {stack!r}"
+        raise ScenarioError(f"{what}{did_you_mean(stack, control.available())}: expected "
+                            f"one of {control.available()}")
     vehicle = build_vehicle(sc)
     terrain = build_terrain(sc)
     true_soil = terrain if isinstance(terrain, Soil) else terrain.default

@@ -217,3 +217,20 @@ def test_the_baseline_leaves_an_allocator_option_alone() -> None:
     sc = load_scenario("straight", ["controller.allocator.weights=[1.0, 4.0]"])
     check_stack_options(sc, "baseline")
     check_stack_options(sc, "model-based/qp")
+
+
+@pytest.mark.parametrize(("args", "said"), [
+    (["-c", "model-based/qpp"], "<builtin straight>: stack 'model-based/qpp' is unknown (did "
+                                "you mean 'model-based/qp'?): expected one of ['baseline', "),
+    (["--set", "controller.stack='mb/qp'"], "controller.stack = 'mb/qp': expected one of "
+                                            "['baseline', "),
+])
+def test_an_unknown_stack_is_named_where_it_was_asked_for(tmp_path: Path, args: list[str],
+                                                          said: str) -> None:
+    """A stack asked for on the command line is named as such (with the closest name);
+    the scenario's own ``controller.stack`` by its key path."""
+    out = tmp_path / "o"
+    res = runner.invoke(app, ["run", "straight", *args, "--out", str(out), "-q"])
+    assert res.exit_code == 2, res.output
+    assert said in " ".join(res.output.split()), res.output
+    assert not out.exists()
