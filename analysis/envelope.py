@@ -1,4 +1,4 @@
-"""The achievable envelope (issue 16): the offline optimum of a bend on the controller's
+r"""The achievable envelope (issue 16): the offline optimum of a bend on the controller's
 planar model, and the achievable region over the small stability map.
 
 For one bend (a ``right-bend`` reference at a cruise speed and a minimum radius) and one

@@ -1,4 +1,4 @@
-"""One grid point of a stability map as a scenario file, to run, nudge or study alone.
+r"""One grid point of a stability map as a scenario file, to run, nudge or study alone.
 
 A stability map (:mod:`analysis.stability_map`) resolves each (soil, stack, cruise speed,
 radius) point of its SPEC into a scenario with the duration rule's lead-in, run-out and

@@ -1,4 +1,4 @@
-"""The predictive stacks' reading of the plan between solves: what each hold does.
+r"""The predictive stacks' reading of the plan between solves: what each hold does.
 
 A predictive stack solves its MPC at 50 Hz for a plan of 40 ms steps and asks the wheels,
 every 1 kHz period, for a pull read from that plan as ``plan_hold`` says

@@ -5,7 +5,9 @@
 from __future__ import annotations
 
 import inspect
+import re
 from importlib import import_module
+from pathlib import Path
 
 import pytest
 
@@ -78,3 +80,24 @@ def test_summary_is_the_first_paragraph_on_one_line() -> None:
     assert summary(None) == ""
     assert study_parser(doc).description == "The first sentence wraps over two lines."
     assert study_parser(doc, whole=True).description == doc
+
+
+def test_no_docstring_joins_its_example_lines() -> None:
+    """A backslash at the end of a line in a docstring that is not raw joins that line
+    with the next (a shell continuation in an example command ran the two lines into one
+    in ``--help``); every such docstring is raw."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1]
+    joined = []
+    for path in sorted([*(root / "analysis").rglob("*.py"), *(root / "planar_sim").rglob("*.py"),
+                        *(root / "src").rglob("*.py"), *(root / "tools").rglob("*.py")]):
+        src = path.read_text(encoding="utf-8")
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef
+                          | ast.AsyncFunctionDef) and ast.get_docstring(node, clean=False):
+                seg = ast.get_source_segment(src, node.body[0]) or ""
+                # an odd run of backslashes before a newline: the last one continues
+                if re.search(r"(?<!\\)(?:\\\\)*\\\n", seg) and not seg.lower().startswith("r"):
+                    joined.append(f"{path.relative_to(root)}:{node.body[0].lineno}")
+    assert joined == []
