@@ -155,7 +155,9 @@ def main(out: Path, jobs: int = 2, studies: tuple[str, ...] = STUDIES,
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with Pool(jobs) as pool:
-        for i, row in enumerate(pool.imap_unordered(run_task, todo), 1):
+        # in the tasks' order, so that runs.parquet and summary.json come out the same
+        # whichever run finishes first
+        for i, row in enumerate(pool.imap(run_task, todo), 1):
             rows.append(row)
             if i % 20 == 0:
                 print(f"  {i}/{len(todo)} done ({time.perf_counter() - t0:.0f} s)")

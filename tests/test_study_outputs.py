@@ -1,4 +1,4 @@
-"""The shipped records of three studies are what their code computes today.
+"""The shipped records of four studies are what their code computes today.
 
 ``docs/wong-reece.md`` and ``docs/results.md`` quote their numbers from JSON files under
 ``docs/figures``; a study whose code moved on while its record stayed would leave the
@@ -12,6 +12,11 @@ that take seconds, without the figures) and compare it with the shipped file:
   loop on the Wong-Reece plant. Relative 1e-3 (with 1e-9 absolute): the docs quote these
   numbers to three significant digits, and a closed loop's last digits may move with a
   change that leaves every golden case in place.
+* ``sensitivity/summary.json`` and ``low-speed/summary.json`` (``analysis.sensitivity``,
+  every study of it: 48 gain sets and their variants on the paper's bend), with the
+  README's counts (the claim on 18 of 48 gain sets, the model-based stacks stable on
+  33, the low-speed priority and every blend of it on 48). Counts exactly, medians at
+  relative 1e-3.
 * the identifiability table of ``docs/estimation.md`` (``analysis.estimation_study``):
   each singular value above the numerical noise, to the significant digits the table
   gives it.
@@ -150,3 +155,28 @@ def test_the_identifiability_table_is_what_the_study_computes() -> None:
                 assert _as_written(sv[i], w), (label, name, i, sv[i], w)
                 checked += 1
     assert checked >= 24
+
+
+@pytest.mark.slow
+def test_the_sensitivity_records_and_the_readmes_counts(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from analysis import sensitivity
+
+    def by_row(summary: dict[str, Any]) -> dict[str, Any]:
+        """A study's rows keyed by (label, stack): their order is not part of the record."""
+        return {study: {f"{r['label']} | {r['stack']}": r for r in rows}
+                if isinstance(rows, list) else rows for study, rows in summary.items()}
+
+    sensitivity.main(tmp_path, jobs=2)
+    capsys.readouterr()
+    now = json.loads((tmp_path / "summary.json").read_text())
+    for record in ("sensitivity", "low-speed"):
+        shipped = json.loads((FIGURES / record / "summary.json").read_text())
+        diffs = _differences(by_row(shipped), by_row(now), 1e-3, 1e-9)
+        assert diffs == [], (record, diffs[:10])
+    claim = {r["stack"]: r for r in now["claim"]}
+    assert now["claim_holds_on"] == {"gain_sets": 48, "holds": 18, "baseline_unstable": 32}
+    assert claim["model-based/pinv"]["stable"] == claim["model-based/qp"]["stable"] == 33
+    priority = {r["label"]: r["stable"] for r in now["low-speed-priority"]}
+    assert priority == {"off": 33, "force priority below 0.15 m/s": 36,
+                        "force priority below 0.3 m/s": 48}
+    assert [r["stable"] for r in now["recovery-blend"]] == [48] * 5
