@@ -68,18 +68,29 @@ def test_a_type_error_inside_a_factory_whose_options_are_known_is_not_an_option_
 
 
 def test_option_names_follow_a_constructor_that_passes_its_options_on() -> None:
-    """A class's options are its ``__init__``'s keywords, and, where it passes
-    ``**options`` on, its base's; a chain that ends in ``**options`` cannot tell."""
+    """A class's options are its ``__init__``'s keywords, and, where it marks its
+    ``**options`` as passed to its base (``PASSES_OPTIONS_TO_BASE``), its base's; an
+    unmarked ``**options`` cannot tell (it may go anywhere: a path family's go to its
+    parameter dataclass, not to its base); a class may declare its options itself."""
     class Base:
         def __init__(self, a: int, *, b: int = 0) -> None: ...
 
     class Child(Base):
+        PASSES_OPTIONS_TO_BASE = True
+
+        def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
+
+    class Unmarked(Base):
         def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
 
     class Sealed(Base):
         def __init__(self, a: int, *, d: int = 0) -> None: ...
 
-    class Open:
+    class Declared(Base):
+        @classmethod
+        def declared_options(cls) -> frozenset[str]:
+            return frozenset({"x"})
+
         def __init__(self, **options: object) -> None: ...
 
     def fn(x: int, y: int = 0, *args: int, z: int = 0) -> None: ...
@@ -88,10 +99,29 @@ def test_option_names_follow_a_constructor_that_passes_its_options_on() -> None:
 
     assert option_names(Base) == {"a", "b"}
     assert option_names(Child) == {"a", "b", "c"}
+    assert option_names(Unmarked) is None
     assert option_names(Sealed) == {"a", "d"}  # does not pass on: Base's b is not its
-    assert option_names(Open) is None and option_names(loose) is None
+    assert option_names(Declared) == {"x"}
     assert option_names(fn) == {"x", "y", "z"}
+    assert option_names(loose) is None
     assert option_names(int) is None  # no signature of its own to read
+
+
+def test_a_path_family_takes_its_parameters_fields() -> None:
+    """A family's ``**params`` are its parameter dataclass's fields (not its base
+    ``PathReference``'s path, profile and windows), through the registry too."""
+    from dataclasses import fields
+
+    for name in trajectory.available():
+        cls = trajectory.REGISTRY[name]
+        assert trajectory.REGISTRY.options_of(name) == {f.name for f in fields(cls.PARAMS)}
+    assert trajectory.REGISTRY.build("circle", radius=3.0).params.radius == 3.0
+    with pytest.raises(ParameterError, match=r"^reference 'circle' takes no option 'radiuss' "
+                                             r"\(did you mean 'radius'\?\)"):
+        trajectory.REGISTRY.build("circle", radiuss=3.0)
+    with pytest.raises(ParameterError, match=r"^CircleParams has no parameter 'radiuss' "
+                                             r"\(did you mean 'radius'\?\): expected some"):
+        trajectory.get("circle", radiuss=3.0)
 
 
 def test_options_of_every_stack_and_allocator() -> None:

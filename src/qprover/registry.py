@@ -41,30 +41,39 @@ _KEYWORD = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_O
 
 
 def option_names(factory: Callable[..., Any]) -> frozenset[str] | None:
-    """The keywords ``factory`` takes, read from its signature: the contract of a
-    registry's entries.
+    """The keywords ``factory`` takes: the contract of a registry's entries.
 
-    For a class, the parameters of its ``__init__``; where that ``__init__`` passes
-    ``**options`` on, those of the next ``__init__`` up its method resolution order too
-    (a stack family built on another, such as the adaptive stack on the model-based
-    one). None when the chain ends in a ``**options`` whose names cannot be read (a
-    plain function that takes ``**options``, or one passed on to ``object``).
+    In order:
+
+    * a class that declares them (a classmethod ``declared_options()``, such as a path
+      family, whose keywords are its parameter dataclass's fields) gives those;
+    * otherwise they are read from the signature: for a class, the parameters of its
+      ``__init__``, and where that ``__init__`` takes ``**options`` and its class sets
+      ``PASSES_OPTIONS_TO_BASE = True`` (it hands them to ``super().__init__``), those of
+      the next ``__init__`` up its method resolution order too (a stack family built on
+      another, such as the adaptive stack on the model-based one).
+
+    None when the names cannot be read: a ``**options`` not marked as passed on, or a
+    callable without a signature.
     """
     return _option_names(factory)
 
 
-def _init_chain(factory: Any) -> list[Callable[..., Any]]:
-    """The ``__init__`` functions of a class, most derived first; ``[factory]`` for any
-    other callable."""
+def _init_chain(factory: Any) -> list[tuple[Any, Callable[..., Any]]]:
+    """``(owner, __init__)`` of a class's constructors, most derived first;
+    ``[(None, factory)]`` for any other callable."""
     if isinstance(factory, type):
-        return [vars(k)["__init__"] for k in factory.__mro__ if "__init__" in vars(k)]
-    return [factory]
+        return [(k, vars(k)["__init__"]) for k in factory.__mro__ if "__init__" in vars(k)]
+    return [(None, factory)]
 
 
 @functools.cache
 def _option_names(factory: Any) -> frozenset[str] | None:
+    declared = getattr(factory, "declared_options", None)
+    if isinstance(factory, type) and callable(declared):
+        return frozenset(declared())
     names: set[str] = set()
-    for init in _init_chain(factory):
+    for owner, init in _init_chain(factory):
         if init is object.__init__:
             return None
         try:
@@ -74,6 +83,8 @@ def _option_names(factory: Any) -> frozenset[str] | None:
         names.update(p.name for p in params if p.kind in _KEYWORD and p.name != "self")
         if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
             return frozenset(names)
+        if owner is None or not vars(owner).get("PASSES_OPTIONS_TO_BASE", False):
+            return None
     return None
 
 
@@ -144,7 +155,7 @@ class Registry(dict[str, T]):
         names = option_names(factory)
         if names is None or not n_args:
             return names
-        params = [p for p in inspect.signature(_init_chain(factory)[0]).parameters.values()
+        params = [p for p in inspect.signature(_init_chain(factory)[0][1]).parameters.values()
                   if p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and p.name != "self"]
         return names - {p.name for p in params[:n_args]}
 

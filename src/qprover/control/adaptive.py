@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import inspect
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,6 +95,8 @@ class AdaptiveStack(ModelBasedStack):
     """
 
     LOG_FIELDS = (*ModelBasedStack.LOG_FIELDS, *EST_FIELDS)
+    #: Its ``**options`` are the model-based stack's (:func:`qprover.registry.option_names`).
+    PASSES_OPTIONS_TO_BASE: ClassVar[bool] = True
 
     def __init__(
         self,

@@ -43,7 +43,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import osqp
@@ -170,6 +170,9 @@ class PredictiveStack(ModelBasedStack):
         m/s (the model-based stack's stall recovery; pass None, or False from a scenario
         file, to turn it off).
     """
+
+    #: Its ``**options`` are the model-based stack's (:func:`qprover.registry.option_names`).
+    PASSES_OPTIONS_TO_BASE: ClassVar[bool] = True
 
     def __init__(
         self,

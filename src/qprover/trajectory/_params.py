@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 from typing import Any, ClassVar, TypeVar
 
 from ..errors import ParameterError
+from ..registry import did_you_mean
 from ..validation import FieldSpec, check_fields
 
 T = TypeVar("T")
@@ -17,9 +18,8 @@ def make_params(cls: type[T], options: dict[str, Any]) -> T:
     names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
     unknown = sorted(set(options) - set(names))
     if unknown:
-        raise ParameterError(
-            f"{cls.__name__} has no parameter(s) {unknown}: expected some of {names}"
-        )
+        said = ", ".join(f"{n!r}{did_you_mean(n, names)}" for n in unknown)
+        raise ParameterError(f"{cls.__name__} has no parameter {said}: expected some of {names}")
     return cls(**options)
 
 

@@ -12,6 +12,7 @@ from it.
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Any, ClassVar, Generic, NamedTuple, TypeVar, cast
 
 import numpy as np
@@ -187,6 +188,12 @@ class ParametricReference(PathReference, Generic[P]):
     PARAMS: ClassVar[type[SpeedLawParams]] = SpeedLawParams
     #: The reference's name in logs and plots (the registry key).
     NAME: ClassVar[str] = "path"
+
+    @classmethod
+    def declared_options(cls) -> frozenset[str]:
+        """The keywords the family takes: the fields of its :attr:`PARAMS`
+        (:func:`qprover.registry.option_names`)."""
+        return frozenset(f.name for f in fields(cls.PARAMS))
 
     def __init__(self, **params: Any) -> None:
         #: The validated parameters (an instance of :attr:`PARAMS`).
