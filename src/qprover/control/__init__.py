@@ -11,7 +11,8 @@ Stacks are built by name::
   :func:`qprover.allocation.available` (``pinv``, ``closed-form``, ``qp``, ...).
 
 Adding a stack is one module with a class satisfying
-:class:`~qprover.control.base.Controller` and one line in :data:`REGISTRY`.
+:class:`~qprover.control.base.Controller` and one line in :data:`REGISTRY`; the class's
+constructor keywords are its options (:func:`options_of`).
 """
 
 from __future__ import annotations
