@@ -35,6 +35,7 @@ from qprover.errors import QproverError
 __all__ = [
     "MAX_PHYSICS_STEPS",
     "MIN_DT",
+    "OWN_STACK_OPTIONS",
     "Scenario",
     "ScenarioError",
     "StackOptionError",
@@ -200,6 +201,19 @@ class LoopShapedSpec(_Strict):
     max_sensitivity: Real = Field(2.0, gt=1)
 
 
+#: The stack options that a scenario sets from keys of its own, and those keys.
+OWN_STACK_OPTIONS = {
+    "gains": "[controller.gains]",
+    "rate_hz": "controller.rate_hz",
+    "s_max": "controller.s_max",
+    "slip_kp": "[controller.slip_gains]",
+    "slip_ki": "[controller.slip_gains]",
+    "slip_schedule": 'controller.slip_gains = "loopshaped"',
+    "allocator_options": "[controller.allocator]",
+    "estimator_options": "[controller.estimator]",
+}
+
+
 class ControllerSpec(_Strict):
     """``[controller]``: the stack and its options."""
 
@@ -214,6 +228,17 @@ class ControllerSpec(_Strict):
     estimator: dict[str, Any] = Field(
         default_factory=dict,
         description="SoilEstimator options of the adaptive stacks (ignored by the others)")
+
+    @field_validator("options")
+    @classmethod
+    def _not_the_scenarios_own(cls, v: dict[str, Any]) -> dict[str, Any]:
+        """A stack option that the scenario sets from a key of its own is refused in
+        ``[controller.options]``: it would clash with that key or be overridden by it."""
+        for key in v:
+            if key in OWN_STACK_OPTIONS:
+                raise ValueError(f"{key!r} is the scenario's own {OWN_STACK_OPTIONS[key]}: "
+                                 "set it there, not in [controller.options]")
+        return v
 
 
 class SimulationSpec(_Strict):

@@ -163,6 +163,17 @@ def test_number_of_steps_is_bounded() -> None:
      ["terrain.patches.0.rectangle = [1.0, 2.0]", "expected 4 values"],
      ["rectangle.2", "Field required"]),
     ("duration_s=nan", ["duration_s = nan", "not finite"], ["600"]),
+    # a stack option the scenario sets from a key of its own: that key, not a clash
+    # (rate_hz, gains: a TypeError) or an option silently overridden (s_max, slip_kp)
+    ("controller.options.rate_hz=500", ["'rate_hz' is the scenario's own controller.rate_hz"],
+     ["TypeError"]),
+    ("controller.options.gains={k_f=1.0}", ["'gains' is the scenario's own [controller.gains]"],
+     ["TypeError"]),
+    ("controller.options.s_max=0.5", ["'s_max' is the scenario's own controller.s_max"], []),
+    ("controller.options.slip_kp=100", ["'slip_kp' is the scenario's own [controller.slip_gains]"],
+     []),
+    ("controller.options.allocator_options={weights=[1.0, 4.0]}",
+     ["'allocator_options' is the scenario's own [controller.allocator]"], []),
 ])
 def test_error_wording(tmp_path: Path, override: str, present: list[str],
                        absent: list[str]) -> None:
