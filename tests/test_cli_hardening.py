@@ -246,6 +246,24 @@ def test_compare_exits_1_when_a_stack_diverges_like_run(tmp_path: Path, monkeypa
     _ok(res, 1)
 
 
+def test_compare_lists_a_stack_that_fails_at_its_first_step_and_runs_the_rest(
+        tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A stack whose run diverges before two control steps leaves no log: the comparison
+    names it in ``failed_at_start``, runs the stacks after it, and exits 1."""
+    from planar_sim.errors import SimulationError
+
+    _patch_step(monkeypatch, 1, SimulationError, after=0)
+    res = cli.invoke(app, ["compare", "straight", "--controllers", "baseline,model-based/pinv",
+                           *SHORT, "--out", str(tmp_path), "-q", "--no-figures"])
+    _ok(res, 1)
+    assert "error: baseline: " in " ".join(res.output.split())
+    record = json.loads((tmp_path / "comparison.json").read_text())
+    assert record["failed_at_start"] == ["baseline"]
+    assert list(record["stacks"]) == ["model-based/pinv"] and record["not_run"] == []
+    assert record["complete"] is True and record["interrupted"] is False
+    assert not (tmp_path / "baseline").exists() and (tmp_path / "model-based_pinv").is_dir()
+
+
 # -- 11. qprover regress ----------------------------------------------------------------
 
 
