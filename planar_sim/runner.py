@@ -43,7 +43,7 @@ import qprover.control as control
 import qprover.trajectory as trajectory
 from qprover.compiled import entry_point
 from qprover.control.base import Controller, as_logged
-from qprover.errors import OptionError, ParameterError, QproverError
+from qprover.errors import ParameterError, QproverError
 from qprover.metrics import RunMetrics, StabilityCriterion, compute_metrics
 from qprover.registry import did_you_mean
 from qprover.terramechanics import Soil, get_preset
@@ -184,18 +184,6 @@ def slip_gains_for(sc: Scenario, vehicle: VehicleParams, soil: Soil) -> dict[str
     return {"slip_kp": g.kp, "slip_ki": g.ki}
 
 
-def _written_options(c: Any) -> set[str]:
-    """The option names a scenario's ``[controller.options]`` and ``[controller.allocator]``
-    set, with those of the tables inside them (``low_speed_allocator_options``)."""
-    out: set[str] = set()
-    for table in (c.options, c.allocator):
-        out.update(table)
-        for value in table.values():
-            if isinstance(value, dict):
-                out.update(value)
-    return out
-
-
 def _and(names: list[str]) -> str:
     """``a``, ``a and b``, ``a, b and c``."""
     return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
@@ -207,8 +195,11 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
     (:func:`qprover.control.options_of`, :func:`qprover.allocation.options_of`), before
     anything is built.
 
-    The baseline has no allocator and leaves ``[controller.allocator]`` alone, but a key
-    there that no allocator takes is an error for it too.
+    The tables inside ``[controller.options]`` that hold allocator options (the stack
+    class's ``ALLOCATOR_OPTION_TABLES``, such as ``low_speed_allocator_options``) are
+    checked as ``[controller.allocator]`` is. The baseline has no allocator and leaves
+    ``[controller.allocator]`` alone, but a key there that no allocator takes is an error
+    for it too.
 
     Raises
     ------
@@ -221,15 +212,21 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
         takes.
     """
     c = sc.controller
-    allocator = stack.partition("/")[2]
+    family, _, allocator = stack.partition("/")
     families = {f: control.options_of(f"{f}/{allocation.available()[0]}" if e.per_allocator
                                       else f) for f, e in control.REGISTRY.items()}
     allocators = {a: allocation.options_of(a) for a in allocation.available()}
+    own = allocation.options_of(allocator) if allocator else None
     tables = [("controller.options", c.options, f"stack {stack!r}",
                control.options_of(stack), families, "stacks"),
-              ("controller.allocator", c.allocator, f"allocator {allocator!r}",
-               allocation.options_of(allocator) if allocator else None, allocators,
-               "allocators")]
+              ("controller.allocator", c.allocator, f"allocator {allocator!r}", own,
+               allocators, "allocators")]
+    # the tables inside [controller.options] that hold allocator options (a stack that
+    # does not take such an option at all is refused above, before these are read)
+    nested = getattr(control.REGISTRY[family].stack_class, "ALLOCATOR_OPTION_TABLES", ())
+    tables += [(f"controller.options.{name}", c.options[name], f"allocator {allocator!r}",
+                own, allocators, "allocators")
+               for name in nested if isinstance(c.options.get(name), dict)]
     for table, given, who, takes, parts, kind in tables:
         for key in given:
             if takes is not None and key in takes:
@@ -271,14 +268,7 @@ def build_controller(
              **{k: "controller.options" for k in c.options}}
 
     def build() -> Controller:
-        try:
-            return control.get(stack, vehicle, estimate, reference, **opts)
-        except OptionError as exc:
-            if not exc.names or not set(exc.names) <= _written_options(c):
-                raise
-            raise StackOptionError(
-                f"controller: stack {stack!r} does not take the scenario's option(s) "
-                f"{list(exc.names)} ({exc})", stack, exc.names) from None
+        return control.get(stack, vehicle, estimate, reference, **opts)
 
     try:
         return _at("controller", build, where)

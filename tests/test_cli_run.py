@@ -192,6 +192,9 @@ def test_an_option_no_stack_takes_is_an_error(tmp_path: Path, monkeypatch) -> No
     ("model-based/pinv", "controller.allocator.weights=[1.0, 4.0]",
      "controller.allocator.weights: stack 'model-based/pinv' does not take this option (an "
      "option of the qp and qp-exact allocators)"),
+    ("model-based/qp", "controller.options.low_speed_allocator_options={wieghts=[3.0, 4.0]}",
+     "controller.options.low_speed_allocator_options.wieghts is not an option of any of the "
+     "allocators (did you mean 'weights'?): allocator 'qp' takes some of ['backend', "),
     ("predictive/qp", 'controller.options.plan_hld="ramp"',
      "controller.options.plan_hld is not an option of any of the stacks (did you mean "
      "'plan_hold'?): stack 'predictive/qp' takes some of ['allocator_options', "),

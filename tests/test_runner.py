@@ -177,8 +177,12 @@ def test_a_stack_that_does_not_take_the_scenarios_options() -> None:
     back = pickle.loads(pickle.dumps(e))
     assert type(back) is StackOptionError and (back.stack, back.names, str(back)) == (
         e.stack, e.names, str(e))
-    with pytest.raises(StackOptionError, match=r"model-based/pinv.*\['weights'\]"):
+    with pytest.raises(StackOptionError, match=r"controller\.options\."
+                       r"low_speed_allocator_options\.weights: stack 'model-based/pinv' does "
+                       r"not take this option \(an option of the qp and qp-exact allocators\)"
+                       ) as nested:
         build_closed_loop(sc, "model-based/pinv")
+    assert nested.value.names == ("weights",)
     # an option the stack takes, with a bad value: a ScenarioError of another kind
     bad = load_scenario("paper-right-bend-stall-recovery", ["controller.options.low_speed=-1"])
     with pytest.raises(ScenarioError, match="low_speed") as other:

@@ -20,7 +20,7 @@ counts it in :attr:`StackBase.fallback_count` and flags
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -137,6 +137,11 @@ class ModelBasedStack(StackBase):
     fused_periods : int
         Periods since the last reset that ran as one compiled call.
     """
+
+    #: The options that hold an allocator's options (of the stack's own allocator kind),
+    #: beside ``allocator_options``: what a tool checks against
+    #: :func:`qprover.allocation.options_of` before it builds the stack.
+    ALLOCATOR_OPTION_TABLES: ClassVar[tuple[str, ...]] = ("low_speed_allocator_options",)
 
     def __init__(
         self,
