@@ -357,3 +357,17 @@ def test_a_non_finite_measurement_is_refused(name: str, field: str, value: float
         named = rf"{field} = {value!r}"
     with pytest.raises(ParameterError, match=rf"^{name}: measurement at t = .* has {named}"):
         stack.step(0.001, bad)
+
+
+@pytest.mark.parametrize("value", ["weights", 1.0, [1.0, 4.0], True])
+@pytest.mark.parametrize(("stack", "option", "owner"), [
+    ("model-based/qp", "allocator_options", "ModelBasedStack"),
+    ("predictive/pinv", "allocator_options", "ModelBasedStack"),
+    ("adaptive/qp", "estimator_options", "AdaptiveStack"),
+])
+def test_an_options_table_that_is_not_a_dict_is_named(stack, option, owner, value):
+    """A table of options that is not one (a string, a number, a list) is refused by name;
+    it used to escape as a TypeError from ``**`` or ``dict()``."""
+    with pytest.raises(ParameterError, match=rf"^{owner}\.{option} = .*: expected a dict of "
+                                             r"options \(or None\)$"):
+        control.get(stack, **{option: value})

@@ -111,3 +111,19 @@ def test_four_converts_integers_and_passes_a_float64_array_as_it_is() -> None:
     np.testing.assert_array_equal(four(np.arange(4, dtype=np.int32), "w"), [0, 1, 2, 3])
     a = np.array([1.0, 2.0, 3.0, 4.0])
     assert four(a, "w") is a
+
+
+def test_an_options_table_is_a_new_dict_or_a_named_error() -> None:
+    from types import MappingProxyType
+
+    from qprover.validation import options_table
+
+    given = {"weights": (1.0, 4.0)}
+    out = options_table("Part", "table", given)
+    assert out == given and out is not given
+    assert options_table("Part", "table", None) == {}
+    assert options_table("Part", "table", MappingProxyType(given)) == given
+    for bad in ("weights", 3, [("weights", 1.0)]):
+        with pytest.raises(ParameterError, match=r"^Part\.table = .*: expected a dict of "
+                                                 r"options \(or None\)$"):
+            options_table("Part", "table", bad)

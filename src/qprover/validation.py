@@ -8,6 +8,7 @@ the value and the allowed range, e.g. ``Soil.phi = 2.0 is out of range: expected
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ __all__ = [
     "check_instance",
     "check_range",
     "four",
+    "options_table",
     "replace_fields",
 ]
 
@@ -55,6 +57,23 @@ def check_instance(owner: str, name: str, value: Any, cls: type, expected: str) 
     """Raise unless ``value`` is a ``cls`` (``expected`` names it in the message)."""
     if not isinstance(value, cls):
         raise ParameterError(f"{owner}.{name} = {value!r}: expected {expected}")
+
+
+def options_table(owner: str, name: str, value: Any) -> dict[str, Any]:
+    """A table of options given to a part (``allocator_options``, say) as a new dict:
+    ``{}`` for None.
+
+    Raises
+    ------
+    ParameterError
+        When ``value`` is neither a mapping nor None.
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{owner}.{name} = {value!r}: expected a dict of options "
+                             "(or None)")
+    return dict(value)
 
 
 def check_range(

@@ -45,7 +45,7 @@ from ..estimation.mapping import patch_from_contact
 from ..measurement import Measurement
 from ..terramechanics import ContactPatch, Soil
 from ..trajectory.base import Reference
-from ..validation import check_range, four
+from ..validation import check_range, four, options_table
 from ..vehicle import VehicleParams
 from .base import LoopPlan
 from .model_based import ModelBasedStack
@@ -124,7 +124,7 @@ class AdaptiveStack(ModelBasedStack):
                 self.low_speed_allocator = _Excited(self.low_speed_allocator, self)
         self.name = "adaptive/" + self.name.partition("/")[2]
         self.prior = self.soil
-        opts = dict(estimator_options or {})
+        opts = options_table("AdaptiveStack", "estimator_options", estimator_options)
         if "rate_hz" in opts:
             raise ParameterError("estimator_options.rate_hz: the estimator runs at the "
                                  "stack's rate_hz")

@@ -34,7 +34,7 @@ from ..measurement import Measurement, checked_wheel_speeds
 from ..physics import lateral_moment
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
-from ..validation import check_range
+from ..validation import check_range, options_table
 from ..vehicle import VehicleParams
 from . import kernels
 from .base import LoopPlan
@@ -171,7 +171,9 @@ class ModelBasedStack(StackBase):
                          integrator_hold=integrator_hold)
         v = self.vehicle
         self.soil = soil if soil is not None else Soil.paper_dry_sand()
-        self.allocator = allocation.get(allocator, v, **(allocator_options or {}))
+        self.allocator = allocation.get(
+            allocator, v, **options_table("ModelBasedStack", "allocator_options",
+                                          allocator_options))
         slow_options = None if low_speed_allocator_options is False \
             else low_speed_allocator_options
         if slow_options is not None and not isinstance(slow_options, dict):
