@@ -78,7 +78,7 @@ def check_int(owner: str, name: str, value: Any, lo: int) -> int:
 
 def check_relaxation(owner: str, value: Any) -> RelaxationLaw:
     """The ``lateral_relaxation`` option: one of ``RELAXATION_CODES``."""
-    if value not in RELAXATION_CODES:
+    if not isinstance(value, str) or value not in RELAXATION_CODES:
         raise ParameterError(
             f"{owner}.lateral_relaxation = {value!r}: expected 'max' (V_roll = "
             "max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' (V_roll = "

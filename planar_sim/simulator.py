@@ -333,7 +333,7 @@ class Simulator:
         check_instance(o, "limits", limits, SanityLimits, "a SanityLimits")
         self.limits = limits
         self.body_access = check_body_access(o, body_access)
-        if wheel_model not in WHEEL_MODELS:
+        if not isinstance(wheel_model, str) or wheel_model not in WHEEL_MODELS:
             raise ParameterError(
                 f"{o}.wheel_model = {wheel_model!r}: expected one of {sorted(WHEEL_MODELS)}")
         self.wheel_model = wheel_model

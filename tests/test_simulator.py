@@ -948,3 +948,13 @@ def test_one_wheel_bad_input_and_divergence() -> None:
     for _ in range(100):
         one.step(0.0)
     assert one.state.v == 0.0 and one.state.x == 0.0
+
+
+@pytest.mark.parametrize("value", ["abc", [1.0], {"a": 1}, math.nan])
+@pytest.mark.parametrize("option", Simulator._OPTIONS)
+def test_every_option_refuses_a_wrong_kind_of_value_by_name(option: str, value: object) -> None:
+    """Each keyword of the simulator, given text, a list, a table or a NaN where it
+    takes none of them, is refused with an error that names it (a list or a table for
+    ``lateral_relaxation`` or ``wheel_model`` escaped as "unhashable type")."""
+    with pytest.raises(QproverError, match=re.escape(option)):
+        Simulator(VehicleParams.paper(), Soil.paper_dry_sand(), **{option: value})
