@@ -84,7 +84,7 @@ def check_relaxation(owner: str, value: Any) -> RelaxationLaw:
             "max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' (V_roll = "
             "max(|R omega|, hypot(v_x, v_y)))"
         )
-    return value  # type: ignore[no-any-return]
+    return value  # type: ignore[return-value]
 
 
 def check_cap(owner: str, value: Any) -> float:

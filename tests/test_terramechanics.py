@@ -492,3 +492,14 @@ def test_override_keeps_the_lateral_ratios(soil: Soil, phi: float, K: float, rm:
 def test_override_names_a_bad_field(changes: dict[str, float], field: str) -> None:
     with pytest.raises(ParameterError, match=field):
         Soil.paper_dry_sand().override(**changes)
+
+
+@pytest.mark.parametrize("load", ["44.145", None, True, [44.145], math.nan, -1.0])
+def test_a_patch_of_a_load_that_is_not_one_is_refused(load: object) -> None:
+    """ContactModel.patch reads a float as it is (the cached fast path); anything else
+    must be a finite real number: text, None, a boolean or a list used to escape as a
+    TypeError, or pass as a number ("44.145")."""
+    cm = ContactModel(Soil.paper_dry_sand(), Wheel.paper())
+    with pytest.raises(ParameterError, match=r"Fn"):
+        cm.patch(load)  # type: ignore[arg-type]
+    assert cm.patch(44) is cm.patch(44.0)  # an int is a load, cached as its float

@@ -127,3 +127,23 @@ def test_an_options_table_is_a_new_dict_or_a_named_error() -> None:
         with pytest.raises(ParameterError, match=r"^Part\.table = .*: expected a dict of "
                                                  r"options \(or None\)$"):
             options_table("Part", "table", bad)
+
+
+@pytest.mark.parametrize("value", ["abc", ["1.0", "2.0"], [True, False], None, [[1.0], [1.0, 2.0]],
+                                   {"a": 1}])
+def test_as_finite_array_refuses_what_is_not_real_numbers(value: object) -> None:
+    """numpy converts text of digits and booleans to floats, and raises a bare ValueError
+    on other text: the check names the input instead."""
+    from qprover.validation import as_finite_array
+
+    with pytest.raises(ParameterError, match=r"^x = .*: expected real numbers$"):
+        as_finite_array("x", value)
+
+
+def test_as_finite_array_takes_numbers() -> None:
+    from qprover.validation import as_finite_array
+
+    np.testing.assert_array_equal(as_finite_array("x", [1, 2.5]), [1.0, 2.5])
+    a = np.array([0.5, 1.5])
+    assert as_finite_array("x", a) is a  # a float64 array passes as it is
+    assert as_finite_array("x", 3).dtype == np.float64

@@ -46,7 +46,7 @@ from .physics import (
     slip,
 )
 from .soil import Soil, SoilPreset, Wheel, get_preset, preset_names, presets
-from .validation import as_finite_array, check_instance, check_range
+from .validation import as_finite_array, check_finite, check_instance, check_range
 from .wong_reece import WongReece, WongReeceSolution
 
 __all__ = [
@@ -273,7 +273,7 @@ class ContactModel:
 
     def patch(self, Fn: float) -> ContactPatch:
         """The contact at normal load Fn [N], computed once per load and cached."""
-        key = float(Fn)
+        key = Fn if type(Fn) is float else check_finite("ContactModel", "patch.Fn", Fn)
         p = self._cache.get(key)
         if p is not None:
             return p

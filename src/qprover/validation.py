@@ -112,8 +112,15 @@ def check_range(
 
 
 def as_finite_array(name: str, value: Any) -> np.ndarray:
-    """Return ``value`` as a float ndarray, or raise if any element is NaN or infinite."""
-    arr = np.asarray(value, dtype=float)
+    """Return ``value`` as a float ndarray, or raise if it is not real numbers (text,
+    booleans, None, a ragged list) or any element is NaN or infinite."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # a ragged list
+        raw = np.asarray(None)
+    if raw.dtype.kind not in "iuf":
+        raise ParameterError(f"{name} = {value!r}: expected real numbers")
+    arr = np.asarray(raw, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} = {value!r} contains NaN or inf: expected finite values")
     return arr
