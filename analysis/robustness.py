@@ -46,7 +46,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from planar_sim.runner import write_text_atomic
-from planar_sim.scenario import ScenarioError, apply_overrides, parse_scenario
+from planar_sim.scenario import ScenarioError, Whole, apply_overrides, parse_scenario
 from qprover import control
 
 from .sweep import (
@@ -118,8 +118,8 @@ class RobustnessSpec(BaseModel):
     base: str = Field("paper-right-bend", description="built-in scenario or TOML path")
     overrides: list[str] = Field(default_factory=list, description="key.path=value")
     stacks: list[str] = Field(min_length=1)
-    samples: int = Field(ge=2, le=1_000_000)
-    seed: int = Field(0, ge=0)
+    samples: Whole = Field(ge=2, le=1_000_000)
+    seed: Whole = Field(0, ge=0)
     sampler: Literal["random", "sobol", "lhs"] = "random"
     parameters: dict[str, Any] = Field(min_length=1)
 

@@ -46,8 +46,10 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from planar_sim.runner import write_atomic, write_text_atomic
 from planar_sim.scenario import (
+    Real,
     Scenario,
     ScenarioError,
+    Whole,
     parse_scenario,
 )
 from qprover import control
@@ -138,9 +140,9 @@ class _Strict(BaseModel):
 class LinspaceSpec(_Strict):
     """An axis of ``num`` evenly spaced values from ``start`` to ``stop`` (inclusive)."""
 
-    start: float
-    stop: float
-    num: int = Field(ge=1, le=200)
+    start: Real
+    stop: Real
+    num: Whole = Field(ge=1, le=200)
 
     def values(self) -> list[float]:
         if self.num == 1:
@@ -152,8 +154,8 @@ class LinspaceSpec(_Strict):
 class GridSpec(_Strict):
     """``[grid]``: the cruise speeds [m/s] and minimum radii [m] (lists or linspaces)."""
 
-    cruise_speed: list[float] | LinspaceSpec
-    radius: list[float] | LinspaceSpec
+    cruise_speed: list[Real] | LinspaceSpec
+    radius: list[Real] | LinspaceSpec
 
     def axis(self, name: str) -> list[float]:
         a = getattr(self, name)
@@ -177,10 +179,10 @@ class GridSpec(_Strict):
 class DurationRule(_Strict):
     """``[duration]``: lead-in, run-out and duration of each point (module docstring)."""
 
-    after_bend_s: float = Field(4.0, gt=0, le=300, description="simulated after the bend [s]")
-    cruise_before_bend_s: float | None = Field(
+    after_bend_s: Real = Field(4.0, gt=0, le=300, description="simulated after the bend [s]")
+    cruise_before_bend_s: Real | None = Field(
         0.33, ge=0, le=60, description="cruise before the bend [s]; None: the base's lead-in")
-    run_out_margin_m: float = Field(1.0, gt=0, le=100, description="path beyond the run [m]")
+    run_out_margin_m: Real = Field(1.0, gt=0, le=100, description="path beyond the run [m]")
 
 
 class MapSpec(_Strict):

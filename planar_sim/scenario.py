@@ -36,9 +36,11 @@ __all__ = [
     "MAX_PHYSICS_STEPS",
     "MIN_DT",
     "OWN_STACK_OPTIONS",
+    "Real",
     "Scenario",
     "ScenarioError",
     "StackOptionError",
+    "Whole",
     "apply_overrides",
     "builtin_names",
     "builtin_text",
@@ -93,6 +95,8 @@ MAX_PHYSICS_STEPS = 10_000_000
 #: A number of a scenario: an integer or a float, never text (``"7"``) or a boolean
 #: (pydantic's lax mode would convert both silently).
 Real = Annotated[float, Strict()]
+#: A whole number of a scenario or a study's SPEC: never text, a boolean or a float.
+Whole = Annotated[int, Strict()]
 
 
 class _Strict(BaseModel):
@@ -287,7 +291,7 @@ class Scenario(_Strict):
     name: str
     description: str = ""
     duration_s: Real = Field(gt=0, le=600, description="simulated time [s]")
-    seed: Annotated[int, Strict()] = Field(
+    seed: Whole = Field(
         0, ge=0, description="seed of the sensor noise (an integer >= 0)")
     vehicle: VehicleSpec = VehicleSpec()
     terrain: TerrainSpec = TerrainSpec()

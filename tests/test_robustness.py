@@ -178,6 +178,10 @@ def test_sobol_spec_draws_the_saltelli_design(tmp_path: Path) -> None:
         ('stacks = ["baseline", "model-based/pinv"]', 'stacks = ["nope"]', "stacks"),
         ('sampler = "lhs"', 'sampler = "grid"', "sampler"),
         ("seed = 4", "seed = 4\ncolour = 1", "colour"),
+        ("seed = 4", 'seed = "4"', "seed"),  # a quoted number is not one
+        ("seed = 4", "seed = true", "seed"),
+        ("{ uniform = [500.0, 5000.0] }", '{ uniform = ["500.0", 5000.0] }',
+         '"terrain.soil.c".uniform'),
         ('"vehicle.m_c"      = { normal = [14.0, 1.0] }',
          '"vehicle.colour"   = { uniform = [1.0, 2.0] }', "vehicle.colour"),
         ('"vehicle.m_c"      = { normal = [14.0, 1.0] }',

@@ -52,6 +52,9 @@ def test_linspace_axis(tmp_path):
         ("radius = [0.5, 1.0, 1.5]", "radius = []", "empty"),
         ('name = "cheap"', 'name = "cheap"\ncolour = "red"', "colour"),
         ("after_bend_s = 1.0", "after_bend_s = -1.0", "after_bend_s"),
+        # a quoted number or a boolean is not one (pydantic's lax mode converted both)
+        ("after_bend_s = 1.0", 'after_bend_s = "1.0"', "after_bend_s = '1.0'"),
+        ("radius = [0.5, 1.0, 1.5]", 'radius = [0.5, "1.0"]', "radius"),
         ('base = "paper-right-bend"', 'base = "missing.toml"', "no such scenario file"),
         ('"reference.accel=2.0"', '"reference.accel=2.0", "reference.path=\\"circle\\""',
          "right-bend"),
