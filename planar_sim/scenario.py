@@ -31,6 +31,7 @@ from pydantic import (
 )
 
 from qprover.errors import QproverError
+from qprover.registry import did_you_mean
 
 __all__ = [
     "MAX_PHYSICS_STEPS",
@@ -142,7 +143,8 @@ class SoilSpec(_Strict):
         from qprover.terramechanics import preset_names
 
         if v not in preset_names():
-            raise ValueError(f"unknown soil preset {v!r}: expected one of {preset_names()}")
+            raise ValueError(f"unknown soil preset {v!r}{did_you_mean(v, preset_names())}: "
+                             f"expected one of {preset_names()}")
         return v
 
     def overrides(self) -> dict[str, float]:
@@ -524,8 +526,8 @@ def builtin_text(name: str) -> str:
     root = resources.files("planar_sim") / "scenarios"
     f = root / f"{name}.toml"
     if not f.is_file():
-        raise ScenarioError(f"scenario {name!r} is unknown: expected a file or one of "
-                            f"{builtin_names()}")
+        raise ScenarioError(f"scenario {name!r} is unknown{did_you_mean(name, builtin_names())}"
+                            f": expected a file or one of {builtin_names()}")
     return f.read_text(encoding="utf-8")
 
 

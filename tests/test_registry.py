@@ -18,6 +18,35 @@ def test_lookup_names_the_kind_and_the_choices() -> None:
         reg.lookup("c")
 
 
+@pytest.mark.parametrize(("call", "said"), [
+    (lambda: trajectory.get("cirle"), "reference 'cirle' is unknown (did you mean 'circle'?)"),
+    (lambda: allocation.get("qpp"), "allocator 'qpp' is unknown (did you mean 'qp'?)"),
+    (lambda: control.get("model-basd/qp"),
+     "stack 'model-basd/qp' is unknown (did you mean 'model-based/qp'?)"),
+    (lambda: control.get("model-based/pniv"),
+     "allocator 'pniv' is unknown (did you mean 'pinv'?)"),
+])
+def test_a_misspelt_name_gets_the_closest_one(call, said) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert said in str(info.value) and "expected one of [" in str(info.value)
+
+
+def test_a_misspelt_soil_or_scenario_gets_the_closest_one() -> None:
+    from planar_sim.scenario import ScenarioError, load_scenario
+    from qprover.terramechanics import get_preset
+
+    with pytest.raises(ParameterError, match=r"'lete-snd' is unknown \(did you mean "
+                                             r"'lete-sand'\?\): expected one of"):
+        get_preset("lete-snd")
+    with pytest.raises(ScenarioError, match=r"scenario 'paper-right-bnd' is unknown \(did you "
+                                            r"mean 'paper-right-bend'\?\): expected a file"):
+        load_scenario("paper-right-bnd")
+    with pytest.raises(ScenarioError, match=r"unknown soil preset 'lete-snd' \(did you mean "
+                                            r"'lete-sand'\?\)"):
+        load_scenario("straight", ['terrain.soil.preset="lete-snd"'])
+
+
 def test_build_turns_a_bad_option_into_a_named_error() -> None:
     reg = Registry("widget", {"int": int})
     assert reg.build("int", "7") == 7

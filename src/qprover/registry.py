@@ -140,7 +140,8 @@ class Registry(dict[str, T]):
             return self[name]
         except KeyError:
             raise ParameterError(
-                f"{self.kind} {name!r} is unknown: expected one of {self.names()}") from None
+                f"{self.kind} {name!r} is unknown{did_you_mean(str(name), self.names())}: "
+                f"expected one of {self.names()}") from None
 
     def options_of(self, name: str, n_args: int = 0) -> frozenset[str] | None:
         """The keyword options of the entry ``name`` (:func:`option_names`), without

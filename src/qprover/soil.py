@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .errors import ParameterError
+from .registry import did_you_mean
 from .validation import FieldSpec, check_fields, check_range, replace_fields
 
 __all__ = ["Soil", "SoilPreset", "Wheel", "get_preset", "preset_names", "presets"]
@@ -293,5 +294,6 @@ def get_preset(name: str) -> Soil:
         return _PRESETS[name].soil
     except KeyError:
         raise ParameterError(
-            f"soil preset {name!r} is unknown: expected one of {preset_names()}"
+            f"soil preset {name!r} is unknown{did_you_mean(str(name), preset_names())}: "
+            f"expected one of {preset_names()}"
         ) from None

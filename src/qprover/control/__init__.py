@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
-from ..registry import Registry, option_names, unknown_options_error
+from ..registry import Registry, did_you_mean, option_names, unknown_options_error
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -120,10 +120,12 @@ def _entry(name: str) -> StackFamily:
     family, _, allocator = name.partition("/")
     entry = REGISTRY.get(family)
     if entry is None or (entry.per_allocator and not allocator):
-        raise ParameterError(f"stack {name!r} is unknown: expected one of {available()}")
+        raise ParameterError(f"stack {name!r} is unknown{did_you_mean(name, available())}: "
+                             f"expected one of {available()}")
     if entry.per_allocator and allocator not in allocation.available():
         raise ParameterError(
-            f"stack {name!r}: allocator {allocator!r} is unknown: expected one of "
+            f"stack {name!r}: allocator {allocator!r} is unknown"
+            f"{did_you_mean(allocator, allocation.available())}: expected one of "
             f"{allocation.available()}")
     return entry
 
