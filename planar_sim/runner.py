@@ -63,6 +63,7 @@ __all__ = [
     "ClosedLoop",
     "RunResult",
     "build_closed_loop",
+    "check_stack_options",
     "run_scenario",
     "write_atomic",
     "write_text_atomic",
