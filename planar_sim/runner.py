@@ -214,10 +214,12 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
     """
     c = sc.controller
     family, _, allocator = stack.partition("/")
-    families = {f: control.options_of(f"{f}/{allocation.available()[0]}" if e.per_allocator
-                                      else f) for f, e in control.REGISTRY.items()}
-    allocators = {a: allocation.options_of(a) for a in allocation.available()}
-    own = allocation.options_of(allocator) if allocator else None
+    # the parts that say what they take (one added from outside may not: its own
+    # constructor then refuses what it does not take, when it is built)
+    families = {f: n for f, n in control.family_options().items() if n is not None}
+    allocators = {a: n for a in allocation.available()
+                  if (n := allocation.options_of(a)) is not None}
+    own = allocation.options_of(allocator) if allocator else frozenset()
     tables = [("controller.options", c.options, f"stack {stack!r}",
                control.options_of(stack), families, "stacks"),
               ("controller.allocator", c.allocator, f"allocator {allocator!r}", own,
@@ -229,18 +231,20 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
                 own, allocators, "allocators")
                for name in nested if isinstance(c.options.get(name), dict)]
     for table, given, who, takes, parts, kind in tables:
+        if takes is None:  # a part that does not say
+            continue
         for key in given:
-            if takes is not None and key in takes:
+            if key in takes:
                 continue
             takers = [name for name, names in parts.items() if key in names]
             if not takers:
                 hint = did_you_mean(key, set().union(*parts.values()))
                 can = (f"{who} takes some of {sorted(takes)}" if takes else
-                       f"{who} takes no options" if takes is not None else
+                       f"{who} takes no options" if allocator or kind == "stacks" else
                        f"stack {stack!r} has no allocator")
                 raise ScenarioError(f"{table}.{key} is not an option of any of the {kind}"
                                     f"{hint}: {can}")
-            if takes is not None:
+            if allocator or kind == "stacks":  # the baseline leaves allocator options alone
                 raise StackOptionError(
                     f"{table}.{key}: stack {stack!r} does not take this option (an option "
                     f"of the {_and(takers)} {kind})", stack, (key,))

@@ -6,7 +6,7 @@ import pytest
 
 from qprover import allocation, control, trajectory
 from qprover.allocation.backends import BACKENDS
-from qprover.errors import ParameterError
+from qprover.errors import ParameterError, QproverError
 from qprover.registry import Registry, did_you_mean, option_names
 
 
@@ -221,3 +221,36 @@ def test_every_registry_of_the_package_is_one() -> None:
         trajectory.get("nope")
     with pytest.raises(ParameterError, match=r"allocator 'qp' takes no option 'colour'"):
         allocation.get("qp", colour="red")
+
+
+def test_a_family_added_from_outside_that_does_not_say_its_options_still_builds(
+        monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A stack family registered from outside, whose class takes ``**options`` without
+    saying where they go, has no readable options (None); ``get`` then passes its options
+    on unchecked, its own TypeError naming a bad one, and the scenario runner leaves its
+    ``[controller.options]`` to it."""
+    from planar_sim.runner import check_stack_options
+    from planar_sim.scenario import load_scenario
+    from qprover.control import BaselineStack, StackFamily
+    from qprover.errors import OptionError
+
+    class Loose(BaselineStack):
+        def __init__(self, vehicle=None, reference=None, **options):  # type: ignore[no-untyped-def]
+            extra = options.pop("extra", None)
+            super().__init__(vehicle, reference, **options)
+            self.extra = extra
+
+    def factory(vehicle, soil, reference, allocator, **options):  # type: ignore[no-untyped-def]
+        return Loose(vehicle, reference, **options)
+
+    monkeypatch.setitem(control.REGISTRY, "loose", StackFamily(factory, False, Loose))
+    assert "loose" in control.available()
+    assert control.options_of("loose") is None and control.family_options()["loose"] is None
+    assert control.get("loose", extra=3, rate_hz=500.0).extra == 3
+    with pytest.raises(OptionError) as info:
+        control.get("loose", colour="red")
+    assert info.value.names == ("colour",)
+    sc = load_scenario("straight", ["controller.options.extra=3"])
+    check_stack_options(sc, "loose")  # not checked: the family does not say
+    with pytest.raises(QproverError, match=r"controller\.options\.extra is not an option of"):
+        check_stack_options(sc, "model-based/qp")  # no family that says takes it

@@ -50,18 +50,17 @@ def available() -> list[str]:
     return REGISTRY.names()
 
 
-def options_of(name: str) -> frozenset[str]:
+def options_of(name: str) -> frozenset[str] | None:
     """The keyword options of the allocator ``name`` (:func:`get`'s ``**options``): its
-    constructor's keywords but the vehicle.
+    constructor's keywords but the vehicle; None for an allocator added from outside
+    whose constructor takes ``**options`` without saying where they go.
 
     Raises
     ------
     ParameterError
         For an unknown name.
     """
-    names = REGISTRY.options_of(name, 1)
-    assert names is not None  # every allocator's constructor names its options
-    return names
+    return REGISTRY.options_of(name, 1)
 
 
 def get(name: str, vehicle: VehicleParams | None = None, **options: Any) -> Allocator:

@@ -22,7 +22,13 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
-from ..registry import Registry, did_you_mean, option_names, unknown_options_error
+from ..registry import (
+    Registry,
+    did_you_mean,
+    option_names,
+    options_error,
+    unknown_options_error,
+)
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -51,6 +57,7 @@ __all__ = [
     "TractionControl",
     "TrajectoryController",
     "available",
+    "family_options",
     "get",
     "options_of",
     "wrap_angle",
@@ -130,22 +137,33 @@ def _entry(name: str) -> StackFamily:
     return entry
 
 
-def options_of(name: str) -> frozenset[str]:
+def family_options() -> dict[str, frozenset[str] | None]:
+    """Each stack family's options (:func:`options_of`), by family name; None for a
+    family whose class does not say what it takes."""
+    out: dict[str, frozenset[str] | None] = {}
+    for family, entry in REGISTRY.items():
+        names = option_names(entry.stack_class)
+        out[family] = None if names is None else names - _NOT_OPTIONS
+    return out
+
+
+def options_of(name: str) -> frozenset[str] | None:
     """The keyword options the stack ``name`` takes (:func:`get`'s ``**options``).
 
     They are its class's constructor keywords (:func:`qprover.registry.option_names`),
     without the vehicle, the soil, the reference and the allocator, which :func:`get`
     sets. A tool that gives one set of options to several stacks (``qprover compare``)
-    asks this which of them a stack takes, before it builds any.
+    asks this which of them a stack takes, before it builds any. None for a family added
+    from outside whose class takes ``**options`` without saying where they go (then
+    :func:`get` passes the options on unchecked).
 
     Raises
     ------
     ParameterError
         For an unknown stack name.
     """
-    names = option_names(_entry(name).stack_class)
-    assert names is not None  # every family's constructor names its options
-    return names - _NOT_OPTIONS
+    _entry(name)  # an unknown name, or allocator, raises
+    return family_options()[name.partition("/")[0]]
 
 
 def get(
@@ -182,7 +200,13 @@ def get(
     """
     entry = _entry(name)
     accepted = options_of(name)
+    allocator = name.partition("/")[2]
+    if accepted is None:  # a family that does not say: its own TypeError tells
+        try:
+            return entry.factory(vehicle, soil, reference, allocator, **options)
+        except TypeError as exc:
+            raise options_error(f"stack {name!r}", options, exc) from exc
     unknown = [k for k in options if k not in accepted]
     if unknown:
         raise unknown_options_error(f"stack {name!r}", unknown, accepted)
-    return entry.factory(vehicle, soil, reference, name.partition("/")[2], **options)
+    return entry.factory(vehicle, soil, reference, allocator, **options)
