@@ -273,7 +273,8 @@ class ContactModel:
 
     def patch(self, Fn: float) -> ContactPatch:
         """The contact at normal load Fn [N], computed once per load and cached."""
-        key = Fn if type(Fn) is float else check_finite("ContactModel", "patch.Fn", Fn)
+        key = float(Fn) if isinstance(Fn, float) else check_finite("ContactModel",
+                                                                  "patch.Fn", Fn)
         p = self._cache.get(key)
         if p is not None:
             return p
