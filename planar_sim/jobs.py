@@ -34,7 +34,7 @@ from qprover import control
 from qprover.errors import QproverError
 
 from .errors import SimulationError
-from .runner import ClosedLoop, RunResult, build_closed_loop, write_text_atomic
+from .runner import ClosedLoop, RunResult, build_closed_loop, unused_tables, write_text_atomic
 from .scenario import (
     ScenarioError,
     StackOptionError,
@@ -258,6 +258,9 @@ def run_job(
     loop = _build(err, sc, stack)  # None: the scenario's own
     if loop is None:
         return 2
+    for table in unused_tables(sc, loop.stack):
+        err.print(f"note: {loop.stack} does not use the scenario's {table} (it is for "
+                  "other stacks)", markup=False, highlight=False, soft_wrap=True)
     try:
         res = _run_one(err, loop, show_progress)
         if isinstance(res, int):

@@ -65,6 +65,7 @@ __all__ = [
     "build_closed_loop",
     "check_stack_options",
     "run_scenario",
+    "unused_tables",
     "write_atomic",
     "write_text_atomic",
 ]
@@ -250,6 +251,25 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
                     f"of the {_and(takers)} {kind})", stack, (key,))
 
 
+def _uses_estimator(stack: str) -> bool:
+    """Whether the stack ``stack`` takes the scenario's ``[controller.estimator]``."""
+    return stack.startswith("adaptive/")
+
+
+def unused_tables(sc: Scenario, stack: str) -> list[str]:
+    """The scenario's tables that the stack ``stack`` does not use, for a note: the
+    ``[controller.allocator]`` of a stack without an allocator (the baseline), the
+    ``[controller.estimator]`` of a stack without an estimator. A scenario may set them
+    for the other stacks it runs (``qprover compare``), so they are not errors."""
+    c = sc.controller
+    out = []
+    if c.allocator and not stack.partition("/")[2]:
+        out.append("[controller.allocator]")
+    if c.estimator and not _uses_estimator(stack):
+        out.append("[controller.estimator]")
+    return out
+
+
 def build_controller(
     sc: Scenario, stack: str, vehicle: VehicleParams, estimate: Soil, reference: Reference
 ) -> Controller:
@@ -266,7 +286,7 @@ def build_controller(
     if stack != "baseline":
         opts.update(s_max=c.s_max, allocator_options=dict(c.allocator))
         opts.update(slip_gains_for(sc, vehicle, estimate))
-    if stack.startswith("adaptive/"):
+    if _uses_estimator(stack):
         opts["estimator_options"] = dict(c.estimator)
     where = {**{k: "controller.allocator" for k in c.allocator},
              **{k: "controller.estimator" for k in c.estimator},

@@ -237,3 +237,25 @@ def test_an_unknown_stack_is_named_where_it_was_asked_for(tmp_path: Path, args: 
     assert res.exit_code == 2, res.output
     assert said in " ".join(res.output.split()), res.output
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("stack", "sets", "notes"), [
+    ("baseline", ["controller.allocator.weights=[1.0, 4.0]"], ["[controller.allocator]"]),
+    ("model-based/qp", ["controller.estimator.frozen=true"], ["[controller.estimator]"]),
+    ("adaptive/qp", ["controller.estimator.frozen=true",
+                     "controller.allocator.weights=[1.0, 4.0]"], []),
+])
+def test_run_notes_a_table_its_stack_does_not_use(tmp_path: Path, stack: str,
+                                                  sets: list[str], notes: list[str]) -> None:
+    """A scenario may set a table for other stacks than the one run (the baseline has no
+    allocator, only the adaptive stacks an estimator); ``run`` says so rather than
+    leaving it unsaid."""
+    args = ["run", "straight", "-c", stack, "--set", "duration_s=0.05",
+            "--out", str(tmp_path / "o"), "--no-figures"]
+    for s in sets:
+        args += ["--set", s]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    said = [line for line in res.output.splitlines() if line.startswith("note:")]
+    assert said == [f"note: {stack} does not use the scenario's {t} (it is for other stacks)"
+                    for t in notes]
