@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from qprover.errors import ParameterError
-from qprover.validation import check_fields, check_range, four
+from qprover.validation import check_choice, check_fields, check_range, four
 
 from .body import BODY_ACCESS, BodyAccess
 from .wheel_set import RELAXATION_CODES, RelaxationLaw
@@ -78,13 +78,10 @@ def check_int(owner: str, name: str, value: Any, lo: int) -> int:
 
 def check_relaxation(owner: str, value: Any) -> RelaxationLaw:
     """The ``lateral_relaxation`` option: one of ``RELAXATION_CODES``."""
-    if not isinstance(value, str) or value not in RELAXATION_CODES:
-        raise ParameterError(
-            f"{owner}.lateral_relaxation = {value!r}: expected 'max' (V_roll = "
-            "max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' (V_roll = "
-            "max(|R omega|, hypot(v_x, v_y)))"
-        )
-    return value  # type: ignore[return-value]
+    return check_choice(  # type: ignore[return-value]
+        owner, "lateral_relaxation", value, tuple(RELAXATION_CODES),
+        "'max' (V_roll = max(|R omega|, |v_x|)), 'rim' (V_roll = |R omega|) or 'ground' "
+        "(V_roll = max(|R omega|, hypot(v_x, v_y)))")
 
 
 def check_cap(owner: str, value: Any) -> float:
@@ -96,13 +93,10 @@ def check_cap(owner: str, value: Any) -> float:
 
 def check_body_access(owner: str, value: Any) -> BodyAccess:
     """The ``body_access`` option: one of :data:`planar_sim.body.BODY_ACCESS`."""
-    if not isinstance(value, str) or value not in BODY_ACCESS:
-        raise ParameterError(
-            f"{owner}.body_access = {value!r}: expected 'memory' (the cpBody struct's "
-            "memory, once its layout is verified), 'functions' (Chipmunk's C functions) "
-            "or 'api' (pymunk's public API)"
-        )
-    return value  # type: ignore[return-value]
+    return check_choice(  # type: ignore[return-value]
+        owner, "body_access", value, tuple(BODY_ACCESS),
+        "'memory' (the cpBody struct's memory, once its layout is verified), 'functions' "
+        "(Chipmunk's C functions) or 'api' (pymunk's public API)")
 
 
 def make_rng(seed: Any) -> tuple[np.random.Generator, Any]:

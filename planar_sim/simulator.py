@@ -45,10 +45,9 @@ import pymunk
 from numpy.typing import NDArray
 
 from qprover.compiled import entry_point
-from qprover.errors import ParameterError
 from qprover.measurement import Measurement
 from qprover.terramechanics import SLIP_SPEED_FLOOR, ContactModel, Soil, WongReece, slip_scalar
-from qprover.validation import check_finite, check_instance, check_range
+from qprover.validation import check_choice, check_finite, check_instance, check_range
 from qprover.vehicle import VehicleParams
 
 from .body import BodyAccess, ChipmunkMemoryBody, chipmunk_lib, open_body
@@ -333,10 +332,7 @@ class Simulator:
         check_instance(o, "limits", limits, SanityLimits, "a SanityLimits")
         self.limits = limits
         self.body_access = check_body_access(o, body_access)
-        if not isinstance(wheel_model, str) or wheel_model not in WHEEL_MODELS:
-            raise ParameterError(
-                f"{o}.wheel_model = {wheel_model!r}: expected one of {sorted(WHEEL_MODELS)}")
-        self.wheel_model = wheel_model
+        self.wheel_model = check_choice(o, "wheel_model", wheel_model, sorted(WHEEL_MODELS))
         self._v2_max = limits.body_speed**2  # [m^2/s^2]
         self._r_max = limits.yaw_rate  # [rad/s]
 

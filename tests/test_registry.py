@@ -7,7 +7,7 @@ import pytest
 from qprover import allocation, control, trajectory
 from qprover.allocation.backends import BACKENDS
 from qprover.errors import ParameterError, QproverError
-from qprover.registry import Registry, did_you_mean, option_names
+from qprover.registry import Registry, did_you_mean, option_names, passes_options_to_base
 
 
 def test_lookup_names_the_kind_and_the_choices() -> None:
@@ -104,10 +104,14 @@ def test_option_names_follow_a_constructor_that_passes_its_options_on() -> None:
     class Base:
         def __init__(self, a: int, *, b: int = 0) -> None: ...
 
+    @passes_options_to_base
     class Child(Base):
+        def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
+
+    class Marked(Base):  # the decorator's attribute, set by hand
         PASSES_OPTIONS_TO_BASE = True
 
-        def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
+        def __init__(self, a: int, *, e: int = 0, **options: object) -> None: ...
 
     class Unmarked(Base):
         def __init__(self, a: int, *, c: int = 0, **options: object) -> None: ...
@@ -127,7 +131,8 @@ def test_option_names_follow_a_constructor_that_passes_its_options_on() -> None:
     def loose(x: int, **options: object) -> None: ...
 
     assert option_names(Base) == {"a", "b"}
-    assert option_names(Child) == {"a", "b", "c"}
+    assert option_names(Child) == {"a", "b", "c"} and Child.PASSES_OPTIONS_TO_BASE is True
+    assert option_names(Marked) == {"a", "b", "e"}
     assert option_names(Unmarked) is None
     assert option_names(Sealed) == {"a", "d"}  # does not pass on: Base's b is not its
     assert option_names(Declared) == {"x"}

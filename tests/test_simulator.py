@@ -777,8 +777,8 @@ def test_bad_options_raise_value_error_naming_them(kw) -> None:
 
 def test_body_access_error_names_the_field_the_value_and_the_choices() -> None:
     with pytest.raises(
-        ParameterError, match=r"Simulator\.body_access = 'mem': expected 'memory' .*'functions'"
-        r" .*or 'api'"
+        ParameterError, match=r"Simulator\.body_access = 'mem' \(did you mean 'memory'\?\): "
+        r"expected 'memory' .*'functions' .*or 'api'"
     ):
         Simulator(VEH, SAND, body_access="mem")  # type: ignore[arg-type]
     for access in ("memory", "functions", "api"):

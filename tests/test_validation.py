@@ -147,3 +147,16 @@ def test_as_finite_array_takes_numbers() -> None:
     a = np.array([0.5, 1.5])
     assert as_finite_array("x", a) is a  # a float64 array passes as it is
     assert as_finite_array("x", 3).dtype == np.float64
+
+
+def test_check_choice_takes_a_choice_and_names_anything_else() -> None:
+    from qprover.validation import check_choice
+
+    assert check_choice("Part", "mode", "fast", ("fast", "slow")) == "fast"
+    with pytest.raises(ParameterError, match=r"^Part\.mode = 'fsat' \(did you mean 'fast'\?\): "
+                                             r"expected one of \('fast', 'slow'\)$"):
+        check_choice("Part", "mode", "fsat", ("fast", "slow"))
+    for bad in (["fast"], {"fast": 1}, None, 1.0):  # a list or a table cannot be hashed
+        with pytest.raises(ParameterError, match=r"^Part\.mode = .*: expected 'fast' or "
+                                                 r"'slow'$"):
+            check_choice("Part", "mode", bad, ("fast", "slow"), "'fast' or 'slow'")

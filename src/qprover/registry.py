@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 from .errors import OptionError, ParameterError
 
 __all__ = ["Registry", "did_you_mean", "option_names", "options_error",
-           "unknown_options_error"]
+           "passes_options_to_base", "unknown_options_error"]
 
 _UNEXPECTED = re.compile(r"unexpected keyword argument '([^']+)'")
 
@@ -48,8 +48,8 @@ def option_names(factory: Callable[..., Any]) -> frozenset[str] | None:
     * a class that declares them (a classmethod ``declared_options()``, such as a path
       family, whose keywords are its parameter dataclass's fields) gives those;
     * otherwise they are read from the signature: for a class, the parameters of its
-      ``__init__``, and where that ``__init__`` takes ``**options`` and its class sets
-      ``PASSES_OPTIONS_TO_BASE = True`` (it hands them to ``super().__init__``), those of
+      ``__init__``, and where that ``__init__`` takes ``**options`` and its class is
+      marked :func:`passes_options_to_base` (it hands them to ``super().__init__``), those of
       the next ``__init__`` up its method resolution order too (a stack family built on
       another, such as the adaptive stack on the model-based one).
 
@@ -86,6 +86,17 @@ def _option_names(factory: Any) -> frozenset[str] | None:
         if owner is None or not vars(owner).get("PASSES_OPTIONS_TO_BASE", False):
             return None
     return None
+
+
+C = TypeVar("C", bound=type)
+
+
+def passes_options_to_base(cls: C) -> C:
+    """Class decorator: ``cls.__init__`` hands its ``**options`` to its base's, so that
+    :func:`option_names` counts the base's options as its own (sets
+    ``PASSES_OPTIONS_TO_BASE = True``)."""
+    setattr(cls, "PASSES_OPTIONS_TO_BASE", True)  # noqa: B010  (a class attribute)
+    return cls
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:

@@ -8,16 +8,18 @@ the value and the allowed range, e.g. ``Soil.phi = 2.0 is out of range: expected
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ParameterError
+from .registry import did_you_mean
 
 __all__ = [
     "as_finite_array",
+    "check_choice",
     "check_fields",
     "check_finite",
     "check_instance",
@@ -57,6 +59,24 @@ def check_instance(owner: str, name: str, value: Any, cls: type, expected: str) 
     """Raise unless ``value`` is a ``cls`` (``expected`` names it in the message)."""
     if not isinstance(value, cls):
         raise ParameterError(f"{owner}.{name} = {value!r}: expected {expected}")
+
+
+def check_choice(owner: str, name: str, value: Any, choices: Sequence[str],
+                 expected: str | None = None) -> str:
+    """``value`` when it is one of the strings ``choices`` (a mode, a law, a model).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``<owner>.<name>``, the value and ``expected`` (default: ``one of
+        <choices>``), with the closest choice for a misspelt one. Anything but a string
+        is refused, a list or a table too (it cannot even be looked up in a dict).
+    """
+    if isinstance(value, str) and value in choices:
+        return value
+    hint = did_you_mean(value, choices) if isinstance(value, str) else ""
+    raise ParameterError(f"{owner}.{name} = {value!r}{hint}: expected "
+                         f"{expected or f'one of {choices}'}")
 
 
 def options_table(owner: str, name: str, value: Any) -> dict[str, Any]:

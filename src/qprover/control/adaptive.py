@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import inspect
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +43,7 @@ from ..estimation import SoilEstimator
 from ..estimation.kernels import accumulate as _accumulate
 from ..estimation.mapping import patch_from_contact
 from ..measurement import Measurement
+from ..registry import passes_options_to_base
 from ..terramechanics import ContactPatch, Soil
 from ..trajectory.base import Reference
 from ..validation import check_range, four, options_table
@@ -67,6 +68,7 @@ _ESTIMATOR_OPTIONS = tuple(p for p in inspect.signature(SoilEstimator).parameter
                            if p not in ("vehicle", "prior", "rate_hz"))
 
 
+@passes_options_to_base  # its **options are the model-based stack's
 class AdaptiveStack(ModelBasedStack):
     """The model-based stack whose contact model follows an online soil estimate.
 
@@ -95,9 +97,6 @@ class AdaptiveStack(ModelBasedStack):
     """
 
     LOG_FIELDS = (*ModelBasedStack.LOG_FIELDS, *EST_FIELDS)
-    #: Its ``**options`` are the model-based stack's (:func:`qprover.registry.option_names`).
-    PASSES_OPTIONS_TO_BASE: ClassVar[bool] = True
-
     def __init__(
         self,
         vehicle: VehicleParams | None = None,

@@ -43,7 +43,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import osqp
@@ -58,9 +58,10 @@ from ..measurement import Measurement, checked_wheel_speeds
 from ..physics import lateral_moment
 from ..predictive import mpc
 from ..predictive.model import IX_Q, IX_WL, IX_WR, NU, NX, pack_prm
+from ..registry import passes_options_to_base
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
 from ..trajectory.base import Reference
-from ..validation import check_range
+from ..validation import check_choice, check_range
 from ..vehicle import VehicleParams
 from . import kernels
 from .model_based import ModelBasedStack
@@ -108,6 +109,7 @@ def _check_osqp_settings(owner: str, given: dict[str, Any], merged: dict[str, An
         raise ParameterError(refused_settings(f"{owner}.osqp_settings", given, exc)) from None
 
 
+@passes_options_to_base  # its **options are the model-based stack's
 class PredictiveStack(ModelBasedStack):
     """LTV-MPC on OSQP above the allocation, traction control and slip servo.
 
@@ -170,9 +172,6 @@ class PredictiveStack(ModelBasedStack):
         m/s (the model-based stack's stall recovery; pass None, or False from a scenario
         file, to turn it off).
     """
-
-    #: Its ``**options`` are the model-based stack's (:func:`qprover.registry.option_names`).
-    PASSES_OPTIONS_TO_BASE: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -260,10 +259,7 @@ class PredictiveStack(ModelBasedStack):
             raise ParameterError(f"{owner}.osqp_settings = {osqp_settings!r}: expected a dict")
         self.osqp_settings = {**mpc.DEFAULT_OSQP, **(osqp_settings or {})}
         _check_osqp_settings(owner, osqp_settings or {}, self.osqp_settings)
-        if formulation not in mpc.FORMULATIONS:
-            raise ParameterError(f"{owner}.formulation = {formulation!r}: expected one of "
-                                 f"{mpc.FORMULATIONS}")
-        self.formulation = formulation
+        self.formulation = check_choice(owner, "formulation", formulation, mpc.FORMULATIONS)
         if isinstance(iterations, bool) or not isinstance(iterations, int) or not (
                 1 <= iterations <= 10):
             raise ParameterError(f"{owner}.iterations = {iterations!r}: expected an int in "
@@ -276,10 +272,7 @@ class PredictiveStack(ModelBasedStack):
         self.stall_guard_release = check_range(owner, "stall_guard_release", release,
                                                ge=self.stall_guard, le=10.0, unit="m/s")
         self.servo_tau = check_range(owner, "servo_tau", servo_tau, gt=0.0, le=1.0, unit="s")
-        if plan_hold not in PLAN_HOLDS:
-            raise ParameterError(f"{owner}.plan_hold = {plan_hold!r}: expected one of "
-                                 f"{PLAN_HOLDS}")
-        self.plan_hold = plan_hold
+        self.plan_hold = check_choice(owner, "plan_hold", plan_hold, PLAN_HOLDS)
         c = getattr(self.reference, "compiled", None)
         if c is None:
             raise ParameterError(

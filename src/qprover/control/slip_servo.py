@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ParameterError
 from ..rebuild import Rebuilt
 from ..terramechanics import SLIP_SPEED_FLOOR, ContactPatch
-from ..validation import check_range, four
+from ..validation import check_choice, check_range, four
 from . import kernels
 
 __all__ = ["SlipPI"]
@@ -127,11 +127,8 @@ class SlipPI(Rebuilt):
         self.ki = check_range(o, "ki", ki, ge=0.0, unit="N m/s")
         self.torque_limit = check_range(o, "torque_limit", torque_limit, gt=0.0, unit="N m")
         self.rate_hz = check_range(o, "rate_hz", rate_hz, gt=0.0, le=1e7, unit="Hz")
-        if discretisation not in DISCRETISATIONS:
-            raise ParameterError(
-                f"SlipPI.discretisation = {discretisation!r}: expected one of {DISCRETISATIONS}"
-            )
-        self.discretisation = discretisation
+        self.discretisation = check_choice(o, "discretisation", discretisation,
+                                           DISCRETISATIONS)
         self.radius = check_range(o, "radius", radius, gt=0.0, unit="m")
         self.inertia = check_range(o, "inertia", inertia, gt=0.0, unit="kg m^2")
         self.floor = check_range(o, "floor", floor, gt=0.0, unit="m/s")
