@@ -47,7 +47,7 @@ from qprover.physics import slip
 from qprover.slip_loop import PIGains, SampleHold, operating_point
 from qprover.slip_loop.loop import pi_controller, sampled_plant
 from qprover.terramechanics import SLIP_SPEED_FLOOR, Soil, get_preset
-from qprover.validation import check_range
+from qprover.validation import check_choice, check_range
 from qprover.vehicle import VehicleParams
 
 __all__ = [
@@ -213,9 +213,7 @@ def simulate_step(
     duration_s = check_range(o, "duration_s", duration_s, gt=0.0, le=60.0, unit="s")
     rate_hz = check_range(o, "rate_hz", rate_hz, gt=0.0, le=1e6, unit="Hz")
     dt = check_range(o, "dt", dt, gt=0.0, le=0.05, unit="s")
-    if discretisation not in _DISCRETISATIONS:
-        raise ParameterError(
-            f"{o}.discretisation = {discretisation!r}: expected one of {_DISCRETISATIONS}")
+    check_choice(o, "discretisation", discretisation, _DISCRETISATIONS)
     ratio = 1.0 / (rate_hz * dt)
     nsub = round(ratio)
     if nsub < 1 or abs(ratio - nsub) > 1e-9 * ratio:

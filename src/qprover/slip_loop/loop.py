@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
-from ..validation import check_range
+from ..validation import check_choice, check_range
 from .plant import OperatingPoint
 
 __all__ = [
@@ -118,15 +118,8 @@ class SampleHold:
             self, "period",
             check_range("SampleHold", "period", self.period, gt=0.0, le=1.0, unit="s"),
         )
-        if self.method not in ("c2d", "pade"):
-            raise ParameterError(
-                f"SampleHold.method = {self.method!r}: expected 'c2d' or 'pade'"
-            )
-        if self.discretisation not in DISCRETISATIONS:
-            raise ParameterError(
-                f"SampleHold.discretisation = {self.discretisation!r}: expected one of "
-                f"{DISCRETISATIONS}"
-            )
+        check_choice("SampleHold", "method", self.method, ("c2d", "pade"), "'c2d' or 'pade'")
+        check_choice("SampleHold", "discretisation", self.discretisation, DISCRETISATIONS)
         if not isinstance(self.pade_order, int) or not 1 <= self.pade_order <= 10:
             raise ParameterError(
                 f"SampleHold.pade_order = {self.pade_order!r}: expected an int from 1 to 10"
