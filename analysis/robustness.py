@@ -235,6 +235,12 @@ def build_tasks(spec: RobustnessSpec, base: dict[str, Any], params: Sequence[Par
                 design: Design, source: str = "<spec>") -> list[Task]:
     """One task per (sample, stack), sample-major (the stacks of a sample together).
 
+    A task's key is :func:`~analysis.sweep.tasks.run_key` of its scenario and stack, so
+    that a resumed study keeps the rows it has. A sample whose values repeat an earlier
+    one's (a Saltelli design's two matrices can draw the same row when a parameter is a
+    ``choice``, and so can any sampler over choices alone) gets that key with ``~i``
+    appended: every sample keeps a row of its own, as the estimators need.
+
     Raises
     ------
     ScenarioError
@@ -242,6 +248,7 @@ def build_tasks(spec: RobustnessSpec, base: dict[str, Any], params: Sequence[Par
         values and the key.
     """
     tasks: list[Task] = []
+    seen: set[str] = set()
     for i, vals in enumerate(design.values):
         sets = [to_override(k, v) for k, v in vals.items()]
         where = f"{source}: sample {i} ({', '.join(sets)})"
@@ -252,8 +259,11 @@ def build_tasks(spec: RobustnessSpec, base: dict[str, Any], params: Sequence[Par
             meta["block"] = design.blocks[i]
         meta.update(vals)
         for stack in spec.stacks:
-            tasks.append(Task(key=run_key(sc, stack, ROW_VERSION), stack=stack,
-                              scenario=data, meta=meta))
+            key = run_key(sc, stack, ROW_VERSION)
+            if key in seen:  # a sample that repeats another: its own row all the same
+                key = f"{key}~{i}"
+            seen.add(key)
+            tasks.append(Task(key=key, stack=stack, scenario=data, meta=meta))
     return tasks
 
 

@@ -168,6 +168,29 @@ def test_sobol_spec_draws_the_saltelli_design(tmp_path: Path) -> None:
         rb.load_spec(_spec(tmp_path, samples=6, sampler="sobol"))
 
 
+def test_a_sample_that_repeats_another_gets_a_row_of_its_own(tmp_path: Path) -> None:
+    """With a ``choice`` parameter a Saltelli design's matrices draw the same row now and
+    then (docs/robustness.md's own SPEC did, and stopped with "two tasks share a key"):
+    each such sample gets a key of its own, and the study runs every sample."""
+    text = TINY.format(samples=8, sampler="sobol", duration=1.2)
+    text = text.replace('stacks = ["baseline", "model-based/pinv"]', 'stacks = ["baseline"]')
+    text += '"terrain.model" = { choice = ["bekker-janosi", "wong-reece"] }\n'
+    spec, base, src, params = rb.load_spec(_spec(tmp_path, text=text))
+    design = rb.draw_design(spec, params)
+    plain = [tuple(sorted(v.items())) for v in design.values]
+    assert len(set(plain)) < len(plain)  # the design repeats samples
+    tasks = rb.build_tasks(spec, base, params, design, src)
+    keys = [t.key for t in tasks]
+    assert len(set(keys)) == len(keys) == len(design)
+    first: dict[tuple[Any, ...], str] = {}
+    for t, values in zip(tasks, plain, strict=True):
+        if values in first:  # a repeat: the first one's key and its own sample index
+            assert t.key == f"{first[values]}~{t.meta['sample']}"
+        else:
+            first[values] = t.key
+            assert "~" not in t.key
+
+
 @pytest.mark.parametrize(
     "old, new, key",
     [
