@@ -33,7 +33,9 @@ def write_study(study: SlipLoopStudy, out: str | Path, *, figures: bool = True,
 
     files = [write_text_atomic(outp / "margins.json", json.dumps(study.margins_record(), indent=1)),
              write_text_atomic(outp / "loopshaped.json",
-                               json.dumps(study.loopshaped_record(), indent=1))]
+                               json.dumps(study.loopshaped_record(), indent=1)),
+             write_text_atomic(outp / "critical_speeds.json",
+                               json.dumps(study.critical_speeds_record(), indent=1))]
     if figures:
         from planar_sim.plots import save_figure
 

@@ -180,3 +180,56 @@ def test_the_sensitivity_records_and_the_readmes_counts(tmp_path: Path, capsys) 
     assert priority == {"off": 33, "force priority below 0.15 m/s": 36,
                         "force priority below 0.3 m/s": 48}
     assert [r["stable"] for r in now["recovery-blend"]] == [48] * 5
+
+
+def test_the_critical_speed_table_is_what_the_study_computes() -> None:
+    """``docs/stability.md``'s critical speeds are the study's ``critical_speeds.json``
+    rows, to the digits the table gives: a row for ``s0`` from -0.9 to 0 gives one value
+    for the three slips, or the range from the first to the last."""
+    from qprover.slip_loop import SlipLoopStudy, paper_gain_sets
+    from qprover.terramechanics import Soil
+    from qprover.vehicle import VehicleParams
+
+    study = SlipLoopStudy(maps={}, designs={}, soil_name="paper-dry-sand", rate_hz=1000.0,
+                          gain_sets=paper_gain_sets(), vehicle=VehicleParams.paper(),
+                          soil=Soil.paper_dry_sand())
+    rec = {(r["gain_set"], r["sampling"], r["s0"]): r["critical_speed_mps"]
+           for r in study.critical_speeds_record()["rows"]}
+    text = (DOCS / "stability.md").read_text(encoding="utf-8")
+    head = text.index("| $s_0$ | Table I, c2d forward | Table I, Padé 3 |")
+    rows = text[head:].splitlines()[2:6]
+    columns = [("table-i", "c2d forward"), ("table-i", "pade 3"), ("fig10", "c2d forward"),
+               ("fig10", "pade 3")]
+    slips = {0: (-0.9, -0.5, 0.0), 1: (0.3,), 2: (0.6,), 3: (0.8,)}
+    checked = 0
+    for k, row in enumerate(rows):
+        cells = [c.strip() for c in row.strip("|").split("|")][1:]
+        assert len(cells) == 4, row
+        for (gains, sampling), cell in zip(columns, cells, strict=True):
+            values = [rec[(gains, sampling, s)] for s in slips[k]]
+            written = cell.split(" to ")
+            if len(written) == 2:  # the range over the braking slips, first to last
+                pairs = [(values[0], written[0]), (values[-1], written[1])]
+            else:
+                pairs = [(v, written[0]) for v in values]
+            for value, w in pairs:
+                assert value is not None and _as_written(value, w), (gains, sampling, k, value, w)
+                checked += 1
+    assert checked == 22  # 3 + 2 + 3 + 2 on the braking row, 4 on each other
+
+
+def test_critical_speed_says_when_there_is_no_change_in_its_bracket() -> None:
+    from qprover.errors import ParameterError
+    from qprover.slip_loop import PIGains, SampleHold, critical_speed
+    from qprover.terramechanics import Soil
+    from qprover.vehicle import VehicleParams
+
+    v, s, g = VehicleParams.paper(), Soil.paper_dry_sand(), PIGains.table_i()
+    implicit = SampleHold.at_rate(1000.0, method="c2d", discretisation="implicit")
+    assert critical_speed(v, s, 0.0, g, implicit) is None  # stable down to 0.01 m/s
+    forward = SampleHold.at_rate(1000.0, method="c2d", discretisation="forward")
+    assert critical_speed(v, s, 0.0, g, forward, hi=1.0) is None  # unstable up to 1 m/s
+    c = critical_speed(v, s, 0.0, g, forward, tol=1e-3)
+    assert c is not None and 1.4537 - 1e-3 <= c <= 1.4537 + 1e-3
+    with pytest.raises(ParameterError, match=r"critical_speed\.hi = 0\.005"):
+        critical_speed(v, s, 0.0, g, forward, hi=0.005)

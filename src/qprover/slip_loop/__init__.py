@@ -26,7 +26,15 @@ _require_all("slip-loop", "qprover.slip_loop (the linear analysis)", ("control",
 
 from .design import GainSchedule, LoopShapingResult, LoopTargets, TargetMiss, loopshape
 from .loop import PIGains, SampleHold, loop_transfer, pi_controller, sampled_plant
-from .margins import LoopMargins, MarginMap, MarginRow, analyze, loop_margins, margin_map
+from .margins import (
+    LoopMargins,
+    MarginMap,
+    MarginRow,
+    analyze,
+    critical_speed,
+    loop_margins,
+    margin_map,
+)
 from .plant import V0_RANGE, OperatingPoint, minimal_plant, operating_point, plant
 from .response import LoopResponse, loop_response, lti_response
 from .study import SlipLoopStudy, paper_gain_sets, slip_loop_study
@@ -46,6 +54,7 @@ __all__ = [
     "SlipLoopStudy",
     "TargetMiss",
     "analyze",
+    "critical_speed",
     "loop_margins",
     "loop_response",
     "loop_transfer",

@@ -31,7 +31,7 @@ from scipy.optimize import brentq, minimize_scalar
 from ..angles import wrap_angle
 from ..errors import ParameterError
 from ..terramechanics import SLIP_SPEED_FLOOR, Soil
-from ..validation import as_finite_array
+from ..validation import as_finite_array, check_range
 from ..vehicle import VehicleParams
 from ._freq import Rational, frequency_grid
 from .loop import PIGains, SampleHold, loop_transfer, sampling_label
@@ -42,6 +42,7 @@ __all__ = [
     "MarginMap",
     "MarginRow",
     "analyze",
+    "critical_speed",
     "loop_margins",
     "margin_map",
 ]
@@ -336,6 +337,48 @@ def analyze(
         v0=op.v0, s0=op.s0, kp=gains.kp, ki=gains.ki, sampling=sampling_label(sampling),
         gm=m.gm, pm_deg=m.pm_deg, wc=m.wc, ms=m.ms, bandwidth=m.bandwidth, stable=m.stable,
     )
+
+
+def critical_speed(
+    vehicle: VehicleParams,
+    soil: Soil,
+    s0: float,
+    gains: PIGains,
+    sampling: SampleHold | None = None,
+    *,
+    lo: float = 0.01,
+    hi: float = 5.0,
+    tol: float = 1e-4,
+    floor: float = SLIP_SPEED_FLOOR,
+) -> float | None:
+    """The speed [m/s] below which the slip loop at slip ``s0`` is unstable.
+
+    A bisection on the stability of :func:`analyze` between ``lo`` and ``hi`` [m/s],
+    to ``tol`` [m/s]; it assumes one change from unstable (below) to stable (above) in
+    that bracket.
+
+    Returns
+    -------
+    float or None
+        The lowest speed found stable, within ``tol`` of the change; None when there is no
+        change in the bracket (the loop is stable at ``lo``, or unstable at ``hi``).
+    """
+    lo = check_range("critical_speed", "lo", lo, gt=0.0, unit="m/s")
+    hi = check_range("critical_speed", "hi", hi, gt=lo, unit="m/s")
+    tol = check_range("critical_speed", "tol", tol, gt=0.0, unit="m/s")
+
+    def stable(v: float) -> bool:
+        return analyze(vehicle, soil, v, s0, gains, sampling, floor=floor).stable
+
+    if stable(lo) or not stable(hi):
+        return None
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if stable(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 #: Fields of :class:`MarginRow` that :meth:`MarginMap.field` can return.

@@ -28,9 +28,13 @@ from ..terramechanics import Soil, get_preset
 from ..vehicle import VehicleParams
 from .design import LoopShapingResult, LoopTargets, loopshape
 from .loop import PIGains, SampleHold, sampling_label
-from .margins import MarginMap, margin_map
+from .margins import MarginMap, critical_speed, margin_map
+
+#: The slips of :meth:`SlipLoopStudy.critical_speeds_record`.
+CRITICAL_S0 = (-0.9, -0.5, 0.0, 0.3, 0.6, 0.8)
 
 __all__ = [
+    "CRITICAL_S0",
     "DEFAULT_S0",
     "DEFAULT_TARGETS",
     "DEFAULT_V0",
@@ -118,6 +122,28 @@ class SlipLoopStudy:
                       "bandwidth": "rad/s"},
             "rows": rows,
         }
+
+    def critical_speeds_record(
+        self, s0: Sequence[float] = CRITICAL_S0,
+    ) -> dict[str, Any]:
+        """The content of ``critical_speeds.json``: for each gain set and each sampling
+        of the literal PI at :attr:`rate_hz` (``c2d``, forward, and Padé 3), the speed
+        [m/s] below which the loop at each slip ``s0`` is unstable
+        (:func:`~qprover.slip_loop.margins.critical_speed`, 0.01-5 m/s, to 1e-4 m/s;
+        None: no change in that bracket)."""
+        if self.vehicle is None or self.soil is None:
+            raise ParameterError("SlipLoopStudy.critical_speeds_record: the study has no "
+                                 "vehicle and soil (made by slip_loop_study, it has both)")
+        holds = {"c2d forward": SampleHold.at_rate(self.rate_hz, method="c2d",
+                                                   discretisation="forward"),
+                 "pade 3": SampleHold.at_rate(self.rate_hz, method="pade", pade_order=3)}
+        rows = [{"gain_set": name, "sampling": label, "s0": float(s),
+                 "critical_speed_mps": critical_speed(self.vehicle, self.soil, float(s), g,
+                                                      hold)}
+                for name, g in self.gain_sets.items() for label, hold in holds.items()
+                for s in s0]
+        return {"soil": self.soil_name, "rate_hz": self.rate_hz, "bracket_mps": [0.01, 5.0],
+                "tol_mps": 1e-4, "rows": rows}
 
     def loopshaped_record(self) -> dict[str, Any]:
         """The content of ``loopshaped.json``: every design (JSON-safe)."""
