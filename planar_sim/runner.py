@@ -252,8 +252,9 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
 
 
 def _uses_estimator(stack: str) -> bool:
-    """Whether the stack ``stack`` takes the scenario's ``[controller.estimator]``."""
-    return stack.startswith("adaptive/")
+    """Whether the stack ``stack`` takes the scenario's ``[controller.estimator]``: its
+    family's options name ``estimator_options`` (the adaptive stacks')."""
+    return "estimator_options" in (control.options_of(stack) or ())
 
 
 def unused_tables(sc: Scenario, stack: str) -> list[str]:
