@@ -116,7 +116,7 @@ def test_the_mismatch_record_is_what_the_closed_loop_gives() -> None:
 def _significant(text: str) -> int:
     """The significant digits of a number as written (``9.7e-2``: 2, ``0.15``: 2,
     ``1``: 1)."""
-    mantissa = text.lower().split("e")[0].replace(".", "").lstrip("0")
+    mantissa = text.lower().lstrip("+-").split("e")[0].replace(".", "").lstrip("0")
     return max(len(mantissa), 1)
 
 
@@ -128,6 +128,7 @@ def _as_written(value: float, text: str) -> bool:
 def test_rounding_to_the_digits_written() -> None:
     assert _significant("9.7e-2") == 2 and _significant("0.15") == 2
     assert _significant("1") == 1 and _significant("7e-2") == 1
+    assert _significant("-2.14") == 3 and _significant("0.097") == 2
     assert _as_written(0.0974, "9.7e-2") and not _as_written(0.0976, "9.7e-2")
     assert _as_written(0.074, "7e-2") and not _as_written(0.076, "7e-2")
 
@@ -233,3 +234,26 @@ def test_critical_speed_says_when_there_is_no_change_in_its_bracket() -> None:
     assert c is not None and 1.4537 - 1e-3 <= c <= 1.4537 + 1e-3
     with pytest.raises(ParameterError, match=r"critical_speed\.hi = 0\.005"):
         critical_speed(v, s, 0.0, g, forward, hi=0.005)
+
+
+def test_the_plant_table_is_what_the_linearisation_gives() -> None:
+    """``docs/stability.md``'s plant table at 1 m/s: k, p, b, b/p and Gamma_0 of
+    :func:`~qprover.slip_loop.operating_point`, each to the digits the table gives."""
+    from qprover.slip_loop import operating_point
+    from qprover.terramechanics import Soil
+    from qprover.vehicle import VehicleParams
+
+    v, s = VehicleParams.paper(), Soil.paper_dry_sand()
+    text = (DOCS / "stability.md").read_text(encoding="utf-8")
+    head = text.index("| $s_0$ | $k$ [N] | $p$ [rad/s] |")
+    rows = text[head:].splitlines()[2:8]
+    checked = 0
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        op = operating_point(v, s, 1.0, float(cells[0]))
+        b = op.ds_domega / op.J
+        for value, w in zip((op.slope, op.pole, b, b / op.pole, op.torque), cells[1:],
+                            strict=True):
+            assert _as_written(value, w), (cells[0], value, w)
+            checked += 1
+    assert checked == 30
