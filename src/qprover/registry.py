@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 from .errors import OptionError, ParameterError
 
-__all__ = ["Registry", "did_you_mean", "option_names", "options_error",
+__all__ = ["Registry", "build_checked", "did_you_mean", "option_names", "options_error",
            "passes_options_to_base", "unknown_options_error"]
 
 _UNEXPECTED = re.compile(r"unexpected keyword argument '([^']+)'")
@@ -117,6 +117,29 @@ def unknown_options_error(what: str, unknown: Sequence[str],
     return OptionError(f"{what} takes no option {', '.join(said)}: {expected}", unknown)
 
 
+def build_checked(what: str, factory: Callable[..., Any], accepted: frozenset[str] | None,
+                  *args: Any, **options: Any) -> Any:
+    """``factory(*args, **options)`` once ``options`` are known to be among ``accepted``.
+
+    Raises
+    ------
+    OptionError
+        For options not in ``accepted`` (:func:`unknown_options_error`), before the
+        call; when ``accepted`` is None (the factory does not say), from the factory's
+        own ``TypeError`` (:func:`options_error`). A ``TypeError`` of a factory whose
+        options are known is its own fault and comes out as it is.
+    """
+    if accepted is None:
+        try:
+            return factory(*args, **options)
+        except TypeError as exc:
+            raise options_error(what, options, exc) from exc
+    unknown = [k for k in options if k not in accepted]
+    if unknown:
+        raise unknown_options_error(what, unknown, accepted)
+    return factory(*args, **options)
+
+
 T = TypeVar("T")
 
 
@@ -183,13 +206,5 @@ class Registry(dict[str, T]):
             where the signature cannot tell, from the factory's ``TypeError``.
         """
         factory: Any = self.lookup(name)
-        names = self.options_of(name, len(args))
-        if names is not None:
-            unknown = [k for k in options if k not in names]
-            if unknown:
-                raise unknown_options_error(f"{self.kind} {name!r}", unknown, names)
-            return factory(*args, **options)
-        try:
-            return factory(*args, **options)
-        except TypeError as exc:
-            raise options_error(f"{self.kind} {name!r}", options, exc) from exc
+        return build_checked(f"{self.kind} {name!r}", factory,
+                             self.options_of(name, len(args)), *args, **options)

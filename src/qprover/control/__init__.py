@@ -22,13 +22,7 @@ from typing import Any, NamedTuple
 
 from .. import allocation
 from ..errors import ParameterError
-from ..registry import (
-    Registry,
-    did_you_mean,
-    option_names,
-    options_error,
-    unknown_options_error,
-)
+from ..registry import Registry, build_checked, did_you_mean, option_names
 from ..terramechanics import Soil
 from ..trajectory.base import Reference
 from ..vehicle import VehicleParams
@@ -198,15 +192,5 @@ def get(
         names it in ``names`` (the message gives the closest option the stack takes,
         where one is close, and lists them all).
     """
-    entry = _entry(name)
-    accepted = options_of(name)
-    allocator = name.partition("/")[2]
-    if accepted is None:  # a family that does not say: its own TypeError tells
-        try:
-            return entry.factory(vehicle, soil, reference, allocator, **options)
-        except TypeError as exc:
-            raise options_error(f"stack {name!r}", options, exc) from exc
-    unknown = [k for k in options if k not in accepted]
-    if unknown:
-        raise unknown_options_error(f"stack {name!r}", unknown, accepted)
-    return entry.factory(vehicle, soil, reference, allocator, **options)
+    return build_checked(f"stack {name!r}", _entry(name).factory, options_of(name), vehicle,
+                         soil, reference, name.partition("/")[2], **options)
