@@ -131,16 +131,23 @@ def check_range(
     return x
 
 
-def as_finite_array(name: str, value: Any) -> np.ndarray:
-    """Return ``value`` as a float ndarray, or raise if it is not real numbers (text,
-    booleans, None, a ragged list) or any element is NaN or infinite."""
+def _real_array(value: Any) -> NDArray[np.float64] | None:
+    """``value`` as a float64 array (its own shape; no copy of one already) when it holds
+    numbers only (integers or floats); None for text, booleans, None, objects or a
+    ragged list (numpy would read ``"1.0"`` and ``True`` as numbers)."""
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):  # a ragged list
-        raw = np.asarray(None)
-    if raw.dtype.kind not in "iuf":
+        return None
+    return np.asarray(raw, dtype=np.float64) if raw.dtype.kind in "iuf" else None
+
+
+def as_finite_array(name: str, value: Any) -> np.ndarray:
+    """Return ``value`` as a float ndarray, or raise if it is not real numbers (text,
+    booleans, None, a ragged list) or any element is NaN or infinite."""
+    arr = _real_array(value)
+    if arr is None:
         raise ParameterError(f"{name} = {value!r}: expected real numbers")
-    arr = np.asarray(raw, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} = {value!r} contains NaN or inf: expected finite values")
     return arr
@@ -166,13 +173,9 @@ def four(x: object, what: str) -> NDArray[np.float64]:
     if (type(x) is _NDARRAY and x.dtype is _F64 and x.shape == (4,)  # type: ignore[attr-defined]
             and x.flags.c_contiguous):  # type: ignore[attr-defined]
         return x  # type: ignore[return-value]
-    a: NDArray[np.float64] | None = None
-    try:
-        raw = np.asarray(x)
-        if raw.dtype.kind in "iuf":  # numbers only: numpy also converts text and booleans
-            a = np.ascontiguousarray(raw, dtype=np.float64)
-    except (TypeError, ValueError):
-        pass
+    a = _real_array(x)
+    if a is not None:
+        a = np.ascontiguousarray(a)
     if a is None or a.shape != (4,) or not np.isfinite(a).all():
         raise ParameterError(f"{what} = {x!r}: expected 4 finite real numbers")
     return a
