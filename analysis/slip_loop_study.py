@@ -35,7 +35,9 @@ def write_study(study: SlipLoopStudy, out: str | Path, *, figures: bool = True,
              write_text_atomic(outp / "loopshaped.json",
                                json.dumps(study.loopshaped_record(), indent=1)),
              write_text_atomic(outp / "critical_speeds.json",
-                               json.dumps(study.critical_speeds_record(), indent=1))]
+                               json.dumps(study.critical_speeds_record(), indent=1)),
+             write_text_atomic(outp / "point_margins.json",
+                               json.dumps(study.point_margins_record(), indent=1))]
     if figures:
         from planar_sim.plots import save_figure
 

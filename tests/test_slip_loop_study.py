@@ -51,7 +51,8 @@ def test_study_writes_figures(tmp_path) -> None:
 def test_study_writes_margins_and_loopshaped(tmp_path) -> None:
     v0, s0 = (0.5, 2.0), (-0.5, 0.5)
     study, files = write_slip_loop_study(tmp_path, v0=v0, s0=s0, figures=False)
-    assert {p.name for p in files} == {"margins.json", "loopshaped.json", "critical_speeds.json"}
+    assert {p.name for p in files} == {"margins.json", "loopshaped.json", "critical_speeds.json",
+                                      "point_margins.json"}
     m = _strict((tmp_path / "margins.json").read_text())
     rows = m["rows"]
     # 2 gain sets x 4 samplings x 4 points + 2 loop-shaped designs x 4 points

@@ -1,4 +1,4 @@
-"""The shipped records of four studies are what their code computes today.
+"""The shipped records of five studies are what their code computes today.
 
 ``docs/wong-reece.md`` and ``docs/results.md`` quote their numbers from JSON files under
 ``docs/figures``; a study whose code moved on while its record stayed would leave the
@@ -20,6 +20,10 @@ that take seconds, without the figures) and compare it with the shipped file:
 * the identifiability table of ``docs/estimation.md`` (``analysis.estimation_study``):
   each singular value above the numerical noise, to the significant digits the table
   gives it.
+* ``slip_loop/*.json`` (``analysis.slip_loop_study``: margins, loop-shaped gains,
+  critical speeds, the margins at named points) at relative 1e-6, and the numbers
+  ``docs/stability.md`` quotes from them: its tables and its named points, to the digits
+  it gives.
 """
 
 from __future__ import annotations
@@ -257,3 +261,109 @@ def test_the_plant_table_is_what_the_linearisation_gives() -> None:
             assert _as_written(value, w), (cells[0], value, w)
             checked += 1
     assert checked == 30
+
+
+def _slip_loop_records() -> dict[str, Any]:
+    """The four JSON records of the slip-loop study, computed now (no figures)."""
+    from qprover.slip_loop import slip_loop_study
+
+    study = slip_loop_study()
+    return {"margins": study.margins_record(), "loopshaped": study.loopshaped_record(),
+            "critical_speeds": study.critical_speeds_record(),
+            "point_margins": study.point_margins_record()}
+
+
+@pytest.fixture(scope="module")
+def slip_loop_records() -> dict[str, Any]:
+    return _slip_loop_records()
+
+
+def _shipped_slip_loop(name: str) -> Any:
+    return json.loads((FIGURES / "slip_loop" / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def test_the_slip_loop_records_are_what_the_study_computes(
+        slip_loop_records: dict[str, Any]) -> None:
+    """``docs/figures/slip_loop/*.json`` (``analysis.slip_loop_study``) are today's study,
+    at relative 1e-6: every value the docs quote has four digits or fewer. python-control's
+    gain margin at the points where it is numerically zero moves from run to run in its
+    last digits; it is held below 1e-9 instead."""
+    for name, now in slip_loop_records.items():
+        shipped = _shipped_slip_loop(name)
+        now = _as_json(now)
+        if name == "point_margins":
+            for a, b in zip(shipped["rows"], now["rows"], strict=True):
+                gm_a, gm_b = a["python_control"].pop("gm"), b["python_control"].pop("gm")
+                assert (gm_a is None) == (gm_b is None), (a, b)
+                if gm_a is not None and gm_a < 1e-9:
+                    assert gm_b < 1e-9, (a, b)
+                elif gm_a is not None:
+                    assert math.isclose(gm_a, gm_b, rel_tol=1e-6), (a, b)
+        diffs = _differences(shipped, now, 1e-6, 1e-9)
+        assert diffs == [], (name, diffs[:10])
+
+
+#: A number as the docs write it: digits, with or without decimals (a regex group).
+N = r"(\d+(?:\.\d+)?)"
+
+
+def _quoted(pattern: str, text: str) -> list[str]:
+    """The groups of the one match of ``pattern`` in ``text`` (commas dropped)."""
+    found = re.findall(pattern, text)
+    assert len(found) == 1, (pattern, found)
+    groups = found[0] if isinstance(found[0], tuple) else (found[0],)
+    return [g.replace(",", "") for g in groups]
+
+
+def test_stability_md_quotes_the_slip_loop_records() -> None:
+    """``docs/stability.md``'s stable-point table, continuous-loop bounds and named-point
+    margins are the shipped records (held to the study by the test above), to the digits
+    the page gives."""
+    text = " ".join((DOCS / "stability.md").read_text(encoding="utf-8").split())
+    rows = _shipped_slip_loop("margins")["rows"]
+
+    def of(gain_set: str, sampling: str) -> list[dict[str, Any]]:
+        out = [r for r in rows if r["gain_set"] == gain_set and r["sampling"] == sampling]
+        assert len(out) == 152, (gain_set, sampling)
+        return out
+
+    labels = ("continuous", "c2d-forward 1000 Hz", "c2d-implicit 1000 Hz", "pade3 1000 Hz")
+    for gain_set, head in (("table-i", "| Table I (300, 1000) |"),
+                           ("fig10", "| Fig. 10 (100, 100) |")):
+        cells = text[text.index(head) + len(head):].split("|")[:4]
+        stable = [sum(r["stable"] for r in of(gain_set, s)) for s in labels]
+        assert [int(c) for c in cells] == stable, (gain_set, cells, stable)
+    cont = {g: of(g, "continuous") for g in ("table-i", "fig10")}
+    pm = _quoted(r"phase margin is at least (\d+)° \(Table I\) and (\d+)° \(Fig\. 10\)", text)
+    assert [math.floor(min(r["pm_deg"] for r in cont[g])) for g in cont] == [int(p) for p in pm]
+    assert all(r["ms"] == 1.0 and r["stable"] for g in cont for r in cont[g])
+    lo, hi = _quoted(r"crossover frequencies run from ([\d,]+) to ([\d,]+) rad/s", text)
+    wc = [r["wc"] for r in cont["table-i"]]
+    assert _as_written(min(wc), lo) and float(f"{max(wc):.2g}") == float(hi), (lo, hi)
+    by_s0 = {r["s0"]: r["wc"] for r in cont["table-i"] if r["v0"] == 1.0}
+    at_08, at_0 = _quoted(r"at 1 m/s is ([\d,]+) rad/s at \$s_0\$ = 0\.8 and ([\d,]+) rad/s", text)
+    assert _as_written(by_s0[0.8], at_08)
+    assert all(float(f"{by_s0[s]:.2g}") == float(at_0) for s in by_s0 if s <= 0.0)
+
+    points = {(r["sampling"], r["v0"], r["s0"]): r
+              for r in _shipped_slip_loop("point_margins")["rows"]}
+    implicit, forward = points[("c2d implicit", 1.7, 0.3)], points[("c2d forward", 1.7, 0.3)]
+    quoted = {
+        "implicit": _quoted(rf"gain margin of {N} dB, a phase margin of {N}°, "
+                            rf"\$\\omega_c\$ = ([\d,]+) rad/s and \$M_s\$ = {N}", text),
+        "forward": _quoted(rf"The forward PI at the same point gives {N} dB, {N}°, "
+                           rf"([\d,]+) rad/s and {N}", text),
+    }
+    for key, row in (("implicit", implicit), ("forward", forward)):
+        ours = row["ours"]
+        for value, w in zip((ours["gm_db"], ours["pm_deg"], ours["wc"], ours["ms"]),
+                            quoted[key], strict=True):
+            assert _as_written(value, w), (key, value, w)
+    slow, fast = points[("c2d forward", 1.5, 0.0)], points[("c2d forward", 3.0, 0.0)]
+    assert _as_written(slow["ours"]["gm"], _quoted(rf"true gain margin of {N}", text)[0])
+    assert slow["python_control"]["gm"] < 1e-9 and slow["python_control"]["wg"] == 0.0
+    assert _as_written(fast["ours"]["gm"], _quoted(rf"where the true value is {N}", text)[0])
+    assert fast["python_control"]["gm"] is None  # `inf`
+    for row in points.values():  # "Its phase margins and crossovers agree with ours"
+        assert math.isclose(row["python_control"]["pm_deg"], row["ours"]["pm_deg"], abs_tol=1e-6)
+        assert math.isclose(row["python_control"]["wc"], row["ours"]["wc"], rel_tol=1e-9)

@@ -7,6 +7,9 @@
 * ``margins.json`` (:meth:`SlipLoopStudy.margins_record`): one row per operating point,
   gain set and sampling (v0, s0, kp, ki, gain margin, phase margin [deg], crossover
   [rad/s], Ms, bandwidth [rad/s], stable); infinite or undefined values are JSON null;
+* ``critical_speeds.json`` (:meth:`SlipLoopStudy.critical_speeds_record`) and
+  ``point_margins.json`` (:meth:`SlipLoopStudy.point_margins_record`): the critical
+  speeds of the literal PI, and the margins at the few points the docs name;
 * ``loopshaped.json`` (:meth:`SlipLoopStudy.loopshaped_record`): the loop-shaped gains
   (scheduled on speed and a single pair for the forward PI, scheduled for the implicit
   PI), their targets and every point where a target is missed;
@@ -32,12 +35,18 @@ from .margins import MarginMap, critical_speed, margin_map
 
 #: The slips of :meth:`SlipLoopStudy.critical_speeds_record`.
 CRITICAL_S0 = (-0.9, -0.5, 0.0, 0.3, 0.6, 0.8)
+#: The operating points of :meth:`SlipLoopStudy.point_margins_record`: (gain set,
+#: discretisation of the sampled PI, v0 [m/s], s0 [-]). The first two are the paper's
+#: cruise speed; the last two are where python-control's gain margin goes wrong.
+POINT_MARGINS = (("table-i", "implicit", 1.7, 0.3), ("table-i", "forward", 1.7, 0.3),
+                 ("table-i", "forward", 1.5, 0.0), ("table-i", "forward", 3.0, 0.0))
 
 __all__ = [
     "CRITICAL_S0",
     "DEFAULT_S0",
     "DEFAULT_TARGETS",
     "DEFAULT_V0",
+    "POINT_MARGINS",
     "SlipLoopStudy",
     "paper_gain_sets",
     "slip_loop_study",
@@ -144,6 +153,51 @@ class SlipLoopStudy:
                 for s in s0]
         return {"soil": self.soil_name, "rate_hz": self.rate_hz, "bracket_mps": [0.01, 5.0],
                 "tol_mps": 1e-4, "rows": rows}
+
+    def point_margins_record(
+        self, points: Sequence[tuple[str, str, float, float]] = POINT_MARGINS,
+    ) -> dict[str, Any]:
+        """The content of ``point_margins.json``: the margins at a few named points.
+
+        For each ``(gain set, discretisation, v0 [m/s], s0 [-])`` of ``points``, the loop
+        with the sampled PI at :attr:`rate_hz` (``c2d``): the margins of
+        :func:`~qprover.slip_loop.margins.analyze` (``ours``) and those of
+        python-control's ``stability_margins`` on the same loop (``python_control``:
+        gm, pm_deg, wc, the phase crossover wg [rad/s]). Infinite or undefined values
+        are JSON null. The docs quote these; python-control's gain margin is kept to
+        show where it differs from the loop's true one.
+        """
+        import control
+
+        from .loop import loop_transfer
+        from .margins import _json_float, analyze
+        from .plant import operating_point
+
+        if self.vehicle is None or self.soil is None:
+            raise ParameterError("SlipLoopStudy.point_margins_record: the study has no "
+                                 "vehicle and soil (made by slip_loop_study, it has both)")
+        rows = []
+        for name, disc, v0, s0 in points:
+            if name not in self.gain_sets:
+                raise ParameterError(f"SlipLoopStudy.point_margins_record: gain set "
+                                     f"{name!r} is not one of {sorted(self.gain_sets)}")
+            gains = self.gain_sets[name]
+            hold = SampleHold.at_rate(self.rate_hz, method="c2d", discretisation=disc)
+            ours = analyze(self.vehicle, self.soil, v0, s0, gains, hold).to_dict()
+            loop = loop_transfer(operating_point(self.vehicle, self.soil, v0, s0), gains,
+                                 hold)
+            gm, pm, _, wg, wc, _ = control.stability_margins(loop)
+            theirs = {"gm": _json_float(gm), "pm_deg": _json_float(pm),
+                      "wc": _json_float(wc), "wg": _json_float(wg)}
+            rows.append({"gain_set": name, "sampling": f"c2d {disc}", "v0": float(v0),
+                         "s0": float(s0),
+                         "ours": {k: ours[k] for k in ("gm", "gm_db", "pm_deg", "wc", "ms",
+                                                       "stable")},
+                         "python_control": theirs})
+        return {"soil": self.soil_name, "rate_hz": self.rate_hz,
+                "units": {"v0": "m/s", "s0": "-", "gm": "-", "gm_db": "dB",
+                          "pm_deg": "deg", "wc": "rad/s", "wg": "rad/s", "ms": "-"},
+                "null_means": "infinite or undefined (NaN)", "rows": rows}
 
     def loopshaped_record(self) -> dict[str, Any]:
         """The content of ``loopshaped.json``: every design (JSON-safe)."""
