@@ -110,7 +110,7 @@ def make_smooth_stream(n: int, seed: int = 1) -> list[Request]:
     return out
 
 
-def _accuracy(
+def accuracy(
     alloc: Any, oracle: SaturatedQPExact, stream: list[Request]
 ) -> tuple[float, float, float, int, float]:
     """Largest |dx| [N], wrench error, bound violation, fallbacks, saturated fraction."""
@@ -130,9 +130,9 @@ def _accuracy(
     return dx, dw, max(bv, 0.0), fallbacks, sat / len(stream)
 
 
-def main(n: int = 10_000, quick: bool = False) -> None:
-    stream = make_stream(n)
-    oracle = SaturatedQPExact(VEHICLE)
+def allocator_rows(n: int) -> list[tuple[str, Any, int]]:
+    """The rows of the table: ``(name, allocator, requests timed)``; the accuracy is
+    measured on the first ``min(requests, ACCURACY_REQUESTS)``."""
     small = min(n, 300)
     mid = min(n, 2000)
     rows: list[tuple[str, Any, int]] = [
@@ -151,6 +151,18 @@ def main(n: int = 10_000, quick: bool = False) -> None:
         rows.append((f"qp [qpsolvers:{s}]",
                      allocation.get("qp", backend=f"qpsolvers:{s}", **DIRECT),
                      count))
+    return rows
+
+
+#: At most this many requests of a row's stream are checked against ``qp-exact``.
+ACCURACY_REQUESTS = 3000
+
+
+def main(n: int = 10_000, quick: bool = False) -> None:
+    stream = make_stream(n)
+    oracle = SaturatedQPExact(VEHICLE)
+    mid = min(n, 2000)
+    rows = allocator_rows(n)
 
     print(f"stream: {n} requests, saturated fraction (qp-exact) measured below")
     results: dict[str, tuple[float, float]] = {}
@@ -162,8 +174,8 @@ def main(n: int = 10_000, quick: bool = False) -> None:
     for name, alloc, count in rows:
         med, p99 = per_call_us(alloc.allocate, stream[:count])
         results[name] = (med, p99)
-        acc_n = count if quick else min(count, 3000)
-        dx, dw, bv, fb, sat = _accuracy(alloc, oracle, stream[:acc_n])
+        acc_n = count if quick else min(count, ACCURACY_REQUESTS)
+        dx, dw, bv, fb, sat = accuracy(alloc, oracle, stream[:acc_n])
         lines.append((name, count, med, p99, dx, dw, bv, fb))
     ref_med = results["qp [cvxpy, Clarabel]"][0]
     for name, count, med, p99, dx, dw, bv, fb in lines:
@@ -171,7 +183,7 @@ def main(n: int = 10_000, quick: bool = False) -> None:
             f"{name:26s} {count:6d} {med:11.2f} {p99:9.2f} {ref_med / med:9.0f}"
             f" {dx:11.1e} {dw:11.1e} {bv:11.1e} {fb:6d}"
         )
-    _, _, _, _, sat = _accuracy(oracle, oracle, stream)
+    _, _, _, _, sat = accuracy(oracle, oracle, stream)
     print("(pinv/closed-form ignore the bounds: their |dx| is the cost of ignoring them)")
     print(f"saturated fraction of the stream (qp-exact): {sat:.3f}")
 
@@ -278,7 +290,7 @@ def _osqp_study(random: list[Request], smooth: list[Request]) -> None:
                 iters.append(info.iter)
             refines = getattr(alloc.backend, "refines", 0)
             alloc = make()
-            dx, dw, bv, fb, _ = _accuracy(alloc, ref, stream)
+            dx, dw, bv, fb, _ = accuracy(alloc, ref, stream)
             print(
                 f"{eps:7.0e} {wname:8s} {label:40s} {sname:7s} {med:10.2f} {np.median(iters):5.0f}"
                 f" {dx:11.1e} {dw:9.1e} {bv:9.1e} {fb:6d} {refines:7d}"

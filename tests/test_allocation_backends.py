@@ -3,10 +3,10 @@ rational oracle in test_allocation_exact.py), saturated or not.
 
 Accuracy targets (issue 4), for the iterative back ends: every wheel force within
 1e-3 N of the optimum, the delivered wrench ``A_t x`` within 1e-4 (N, N m) of the
-optimum's, bounds violated by at most 1e-6 N. Measured on the benchmark stream
-(benchmarks/bench_allocation.py) with the default settings: OSQP about 2e-6 N per wheel
-and 1e-6 on the wrench; cvxpy/Clarabel about 1e-6 N. The targets, not the measured
-values, are asserted, so the tests leave room for other platforms' rounding.
+optimum's, bounds violated by at most 1e-6 N. What each back end achieves on the
+benchmark stream (benchmarks/bench_allocation.py) is in docs/allocation.md's table,
+which tests/test_allocation_accuracy_table.py holds to the benchmark. Here the targets,
+not the measured values, are asserted, on requests hypothesis draws.
 """
 
 from __future__ import annotations
