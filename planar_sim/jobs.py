@@ -34,7 +34,14 @@ from qprover import control
 from qprover.errors import QproverError
 
 from .errors import SimulationError
-from .runner import ClosedLoop, RunResult, build_closed_loop, unused_tables, write_text_atomic
+from .runner import (
+    ClosedLoop,
+    RunResult,
+    build_closed_loop,
+    check_option_names,
+    unused_tables,
+    write_text_atomic,
+)
 from .scenario import (
     ScenarioError,
     StackOptionError,
@@ -314,6 +321,11 @@ def compare_job(
         err.print(f"[red]error:[/red] unknown stack(s) {unknown}: expected some of "
                   f"{control.available()}", highlight=False, soft_wrap=True)
         return 2
+    if not stacks:  # a misspelt option: said once, with what any of the stacks takes
+        try:
+            check_option_names(sc)
+        except ScenarioError as exc:
+            return _error(err, exc)
     loops = []
     refused: dict[str, StackOptionError] = {}
     for stack in names:  # every stack is built (validated) before anything runs

@@ -63,6 +63,7 @@ __all__ = [
     "ClosedLoop",
     "RunResult",
     "build_closed_loop",
+    "check_option_names",
     "check_stack_options",
     "run_scenario",
     "unused_tables",
@@ -191,6 +192,67 @@ def _and(names: list[str]) -> str:
     return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
 
 
+def _declared_parts() -> tuple[dict[str, frozenset[str]], dict[str, frozenset[str]]]:
+    """The options of the stack families and of the allocators that say what they take
+    (one added from outside may not: its own constructor then refuses what it does not
+    take, when it is built)."""
+    families = {f: n for f, n in control.family_options().items() if n is not None}
+    allocators = {a: n for a in allocation.available()
+                  if (n := allocation.options_of(a)) is not None}
+    return families, allocators
+
+
+def _option_tables(sc: Scenario, families: Sequence[str]) -> list[tuple[str, dict[str, Any], str]]:
+    """``(key path, table, kind)`` of the scenario's option tables: ``[controller.options]``
+    (kind ``"stacks"``), ``[controller.allocator]`` and the tables inside
+    ``[controller.options]`` that hold allocator options for a stack of one of
+    ``families`` (its class's ``ALLOCATOR_OPTION_TABLES``; kind ``"allocators"``)."""
+    c = sc.controller
+    tables = [("controller.options", c.options, "stacks"),
+              ("controller.allocator", c.allocator, "allocators")]
+    nested = {name for f in families
+              for name in getattr(control.REGISTRY[f].stack_class, "ALLOCATOR_OPTION_TABLES", ())}
+    tables += [(f"controller.options.{name}", c.options[name], "allocators")
+               for name in sorted(nested) if isinstance(c.options.get(name), dict)]
+    return tables
+
+
+def _misspelt(table: str, key: str, kind: str, parts: dict[str, frozenset[str]],
+              can: str) -> ScenarioError:
+    """The error for a key that none of the ``parts`` takes: its path, the closest
+    option of any of them, and ``can`` (what the part at hand takes)."""
+    hint = did_you_mean(key, set().union(*parts.values()))
+    return ScenarioError(f"{table}.{key} is not an option of any of the {kind}{hint}: {can}")
+
+
+def check_option_names(sc: Scenario) -> None:
+    """Refuse a key of the scenario's option tables that no stack (or no allocator)
+    takes: a misspelt option most likely. ``qprover compare`` checks this before it
+    asks which stacks take the scenario's options (:func:`check_stack_options`).
+
+    The message names the key path, the closest option of any stack (or allocator), and
+    every option the stacks (or the allocators) take. A table whose parts do not all
+    say what they take (one added from outside) is left to their constructors.
+
+    Raises
+    ------
+    ScenarioError
+        For a key that no stack (or no allocator) takes.
+    """
+    families, allocators = _declared_parts()
+    everyone = {"stacks": (families, len(families) == len(control.REGISTRY)),
+                "allocators": (allocators, len(allocators) == len(allocation.available()))}
+    for table, given, kind in _option_tables(sc, list(families)):
+        parts, complete = everyone[kind]
+        if not complete:
+            continue
+        known = set().union(*parts.values())
+        for key in given:
+            if key not in known:
+                raise _misspelt(table, key, kind, parts,
+                                f"the {kind} take some of {sorted(known)}")
+
+
 def check_stack_options(sc: Scenario, stack: str) -> None:
     """Check the keys of the scenario's ``[controller.options]`` and
     ``[controller.allocator]`` against the options the stack and its allocator take
@@ -213,38 +275,25 @@ def check_stack_options(sc: Scenario, stack: str) -> None:
         The message names the key path, the closest option, and the options this stack
         takes.
     """
-    c = sc.controller
     family, _, allocator = stack.partition("/")
-    # the parts that say what they take (one added from outside may not: its own
-    # constructor then refuses what it does not take, when it is built)
-    families = {f: n for f, n in control.family_options().items() if n is not None}
-    allocators = {a: n for a in allocation.available()
-                  if (n := allocation.options_of(a)) is not None}
+    families, allocators = _declared_parts()
     own = allocation.options_of(allocator) if allocator else frozenset()
-    tables = [("controller.options", c.options, f"stack {stack!r}",
-               control.options_of(stack), families, "stacks"),
-              ("controller.allocator", c.allocator, f"allocator {allocator!r}", own,
-               allocators, "allocators")]
-    # the tables inside [controller.options] that hold allocator options (a stack that
-    # does not take such an option at all is refused above, before these are read)
-    nested = getattr(control.REGISTRY[family].stack_class, "ALLOCATOR_OPTION_TABLES", ())
-    tables += [(f"controller.options.{name}", c.options[name], f"allocator {allocator!r}",
-                own, allocators, "allocators")
-               for name in nested if isinstance(c.options.get(name), dict)]
-    for table, given, who, takes, parts, kind in tables:
+    takes_of = {"controller.options": control.options_of(stack)}
+    for table, given, kind in _option_tables(sc, [family]):
+        takes = takes_of.get(table, own)
         if takes is None:  # a part that does not say
             continue
+        parts = families if kind == "stacks" else allocators
+        who = f"stack {stack!r}" if table == "controller.options" else f"allocator {allocator!r}"
         for key in given:
             if key in takes:
                 continue
             takers = [name for name, names in parts.items() if key in names]
             if not takers:
-                hint = did_you_mean(key, set().union(*parts.values()))
-                can = (f"{who} takes some of {sorted(takes)}" if takes else
-                       f"{who} takes no options" if allocator or kind == "stacks" else
-                       f"stack {stack!r} has no allocator")
-                raise ScenarioError(f"{table}.{key} is not an option of any of the {kind}"
-                                    f"{hint}: {can}")
+                raise _misspelt(table, key, kind, parts,
+                                f"{who} takes some of {sorted(takes)}" if takes else
+                                f"{who} takes no options" if allocator or kind == "stacks" else
+                                f"stack {stack!r} has no allocator")
             if allocator or kind == "stacks":  # the baseline leaves allocator options alone
                 raise StackOptionError(
                     f"{table}.{key}: stack {stack!r} does not take this option (an option "

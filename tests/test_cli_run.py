@@ -175,8 +175,13 @@ def test_an_option_no_stack_takes_is_an_error(tmp_path: Path, monkeypatch) -> No
     assert res.exit_code == 2, res.output
     text = " ".join(res.output.split())
     assert ("controller.options.low_sped is not an option of any of the stacks (did you mean "
-            "'low_speed'?): stack 'baseline' takes some of ['gains', 'heading', "
-            "'integrator_hold', 'rate_hz']") in text, text
+            "'low_speed'?): the stacks take some of ['allocator_options', ") in text, text
+    assert "stack 'baseline' takes" not in text  # not the first stack's list: every one's
+    from qprover import control
+
+    every = set().union(*(n for n in control.family_options().values() if n is not None))
+    listed = text[text.index("the stacks take some of ["):].split("]")[0]
+    assert {name.strip(" '") for name in listed.split("[")[1].split(",")} == every
     assert "not run" not in text
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
 

@@ -358,3 +358,29 @@ def test_ideal_sensors_log_the_plant_as_measured(stack: str) -> None:
         np.testing.assert_array_equal(r[f"meas_omega_{i}"], r[f"omega_{i}"])
         tau = np.asarray(r[f"torque_{i}"])
         assert np.all(np.isfinite(tau)) and np.ptp(tau) > 0.1, i
+
+
+def test_check_option_names_lists_what_every_part_takes(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A key no stack (or no allocator) takes is refused with the options any of them
+    takes; a key some stack takes passes (which stacks take it is
+    ``check_stack_options``'s question); a table whose parts do not all say what they
+    take is left to their constructors."""
+    from planar_sim.runner import check_option_names
+    from qprover import allocation, control
+
+    check_option_names(load_scenario("paper-right-bend-stall-recovery"))  # options some take
+    sc = load_scenario("straight", ["controller.allocator.wieghts=[1.0, 4.0]"])
+    with pytest.raises(ScenarioError) as info:
+        check_option_names(sc)
+    text = str(info.value)
+    assert text.startswith("controller.allocator.wieghts is not an option of any of the "
+                           "allocators (did you mean 'weights'?): the allocators take some of [")
+    every = set().union(*(n for a in allocation.available()
+                          if (n := allocation.options_of(a)) is not None))
+    assert all(repr(name) in text for name in every)
+    sc = load_scenario("straight", ["controller.options.low_sped=0.3"])
+    with pytest.raises(ScenarioError, match=r"controller\.options\.low_sped .*'low_speed'"):
+        check_option_names(sc)
+    undeclared = {**control.family_options(), "model-based": None}
+    monkeypatch.setattr(control, "family_options", lambda: undeclared)
+    check_option_names(sc)  # an outside family might take it: its constructor will say
