@@ -184,6 +184,15 @@ def test_options_of_every_stack_and_allocator() -> None:
 def test_did_you_mean_offers_a_close_name_or_nothing() -> None:
     assert did_you_mean("plan_hld", ["plan_hold", "horizon_s"]) == " (did you mean 'plan_hold'?)"
     assert did_you_mean("colour", ["plan_hold", "horizon_s"]) == ""
+    # one edit in five letters or more: offered; an unrelated name of a like shape: not
+    for typo, name in (("wieghts", "weights"), ("abcde", "abcdf"), ("abcd", "abcde"),
+                       ("bacde", "abcde"), ("rate", "rate_hz"), ("s_mx", "s_max")):
+        assert did_you_mean(typo, [name, "horizon_s"]) == f" (did you mean {name!r}?)"
+    assert did_you_mean("not_a_setting", ["warm_starting", "max_iter"]) == ""
+    # the one name a short form begins (three letters or more)
+    assert did_you_mean("mem", ["memory", "functions", "api"]) == " (did you mean 'memory'?)"
+    assert did_you_mean("me", ["memory", "functions", "api"]) == ""
+    assert did_you_mean("eps", ["eps_abs", "eps_rel"]) == ""  # two begin with it
 
 
 def test_a_refused_option_is_an_option_error_that_names_it_and_pickles() -> None:

@@ -99,10 +99,23 @@ def passes_options_to_base(cls: C) -> C:
     return cls
 
 
+#: How alike a name must be to be offered for a misspelt one (difflib's ratio, 0-1).
+#: One wrong, missing or swapped letter in a name of five letters or more scores at
+#: least 0.8 (``wieghts`` for ``weights``: 0.86), a dropped unit suffix about 0.73
+#: (``rate`` for ``rate_hz``); difflib's default, 0.6, also offered unrelated names
+#: (``warm_starting`` for ``not_a_setting``: 0.62).
+HINT_CUTOFF = 0.7
+
+
 def did_you_mean(name: str, known: Iterable[str]) -> str:
     """``" (did you mean 'x'?)"`` for the name of ``known`` closest to a misspelt
-    ``name`` (:func:`difflib.get_close_matches`), or ``""`` when none is close."""
-    close = difflib.get_close_matches(name, sorted(known), n=1)
+    ``name``, or ``""`` when none is close: the one name that ``name`` begins, when it
+    has three letters or more (``mem`` for ``memory``), else the closest at
+    :data:`HINT_CUTOFF` (:func:`difflib.get_close_matches`)."""
+    names = sorted(known)
+    begun = [k for k in names if k.startswith(name)] if len(name) >= 3 else []
+    close = begun if len(begun) == 1 else difflib.get_close_matches(
+        name, names, n=1, cutoff=HINT_CUTOFF)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
