@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint typecheck docs bench clean clean-cache
+.PHONY: run test lint typecheck docs bench coverage clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,15 @@ lint: $(STAMP)
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict
 
+# Line and branch coverage of the whole suite (settings: pyproject's [tool.coverage]);
+# `make coverage TESTS=tests/test_registry.py` for part of it.
+TESTS ?=
+coverage: $(STAMP)
+	$(BIN)/python -m coverage erase
+	$(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(TESTS)
+	$(BIN)/python -m coverage combine --quiet
+	$(BIN)/python -m coverage report
+
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
@@ -44,4 +53,4 @@ clean-cache:
 	find src planar_sim analysis -type d -path '*/__pycache__/numba' -prune -exec rm -rf {} +
 
 clean:
-	rm -rf $(VENV) site results .pytest_cache .hypothesis
+	rm -rf $(VENV) site results .pytest_cache .hypothesis .coverage .coverage.*
