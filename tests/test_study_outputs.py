@@ -1,4 +1,4 @@
-"""The shipped records of five studies are what their code computes today.
+"""The shipped records of six studies are what their code computes today.
 
 ``docs/wong-reece.md`` and ``docs/results.md`` quote their numbers from JSON files under
 ``docs/figures``; a study whose code moved on while its record stayed would leave the
@@ -24,6 +24,9 @@ that take seconds, without the figures) and compare it with the shipped file:
   critical speeds, the margins at named points) at relative 1e-6, and the numbers
   ``docs/stability.md`` quotes from them: its tables and its named points, to the digits
   it gives.
+* ``predictive/envelope.json`` and ``bend_pace.json`` (``analysis.envelope``): the
+  offline optimum of the paper's bend, and the map points and lag budgets whose shipped
+  solve took under 15 s (IPOPT; 6 of 17 and 1 of 4), at relative 1e-4.
 """
 
 from __future__ import annotations
@@ -367,3 +370,41 @@ def test_stability_md_quotes_the_slip_loop_records() -> None:
     for row in points.values():  # "Its phase margins and crossovers agree with ours"
         assert math.isclose(row["python_control"]["pm_deg"], row["ours"]["pm_deg"], abs_tol=1e-6)
         assert math.isclose(row["python_control"]["wc"], row["ours"]["wc"], rel_tol=1e-9)
+
+
+#: Shipped envelope records recomputed by the test below: the paper's bend, and the
+#: map points and lag budgets whose shipped solve took less than this [s] (the whole
+#: record takes about 25 minutes of IPOPT).
+CHEAP_SOLVE_S = 15.0
+
+
+def _envelope_cases() -> list[Any]:
+    pred = FIGURES / "predictive"
+    envelope = json.loads((pred / "envelope.json").read_text(encoding="utf-8"))["records"]
+    pace = json.loads((pred / "bend_pace.json").read_text(encoding="utf-8"))
+    cases = [(f"{r['case']} v={r['cruise_speed_mps']:g} R={r['radius_m']:g}", r)
+             for r in envelope if r["case"] == "paper-right-bend" or r["wall_s"] < CHEAP_SOLVE_S]
+    cases += [(f"pace lag={r['lag_max_m']:g}", r) for r in pace if r["wall_s"] < CHEAP_SOLVE_S]
+    return [pytest.param(name, r, id=name) for name, r in cases]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("case", "shipped"), _envelope_cases())
+def test_the_envelope_records_are_what_ipopt_gives(case: str, shipped: dict[str, Any]) -> None:
+    """``docs/figures/predictive/envelope.json`` and ``bend_pace.json``
+    (``analysis.envelope``): the offline optimum of a bend, solved again. IPOPT (MUMPS)
+    repeats itself to the last digit here; relative 1e-4 leaves room for another
+    platform's rounding, and the verdict, IPOPT's status and the grid must be equal. The
+    iteration count and the solve time are not compared."""
+    pytest.importorskip("casadi")
+    from analysis.envelope import solve_bend
+
+    options = {"lag_max": shipped["lag_max_m"]} if "lag_max_m" in shipped else {}
+    now = solve_bend(shipped["cruise_speed_mps"], shipped["radius_m"], **options)
+    for key in ("status", "solved", "achievable", "intervals", "soil"):
+        assert now[key] == shipped[key], (case, key, now[key], shipped[key])
+    numbers = {k: v for k, v in shipped.items()
+               if k not in ("wall_s", "iterations", "case", "lag_max_m")
+               and isinstance(v, int | float | list) and not isinstance(v, bool)}
+    diffs = _differences(numbers, _as_json({k: now[k] for k in numbers}), 1e-4, 1e-9)
+    assert diffs == [], (case, diffs)
