@@ -158,6 +158,8 @@ class WongReeceEstimation:
         The adaptive run's ``ctrl_est_F_m``, ``ctrl_est_l_over_K``, ``ctrl_est_F_tmax``.
     at_bound_s : float
         Time [s] the online estimate of F_m spent at its upper bound.
+    first_at_bound_s : float or None
+        When [s] the online estimate of F_m first reached its upper bound (None: never).
     """
 
     curve: dict[str, Any]
@@ -168,6 +170,7 @@ class WongReeceEstimation:
     t: NDArray[np.float64]
     estimate: dict[str, NDArray[np.float64]]
     at_bound_s: float
+    first_at_bound_s: float | None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the time series left out)."""
@@ -175,7 +178,8 @@ class WongReeceEstimation:
                 "prior": {"F_m": self.prior.F_m, "l_over_K": self.prior.l_over_K,
                           "R_r": self.prior.R_r, "F_tmax": self.prior.F_tmax},
                 "batch_fits": self.fits, "runs": self.runs,
-                "online_F_m_at_upper_bound_s": self.at_bound_s}
+                "online_F_m_at_upper_bound_s": self.at_bound_s,
+                "online_F_m_first_at_upper_bound_s": self.first_at_bound_s}
 
 
 def _run_summary(res: RunResult) -> dict[str, Any]:
@@ -208,12 +212,14 @@ def wong_reece_estimation(scenario: str = SCENARIO) -> WongReeceEstimation:
     est = {k: np.asarray(adaptive[f"ctrl_est_{k}"], dtype=float)
            for k in ("F_m", "l_over_K", "F_tmax")}
     dt = float(np.median(np.diff(t)))
-    at_bound = float(np.count_nonzero(est["F_m"] >= f_hi * (1.0 - 1e-9)) * dt)
+    at_upper = est["F_m"] >= f_hi * (1.0 - 1e-9)
+    at_bound = float(np.count_nonzero(at_upper) * dt)
+    first = float(t[np.argmax(at_upper)]) if at_upper.any() else None
     return WongReeceEstimation(
         curve=torque_curve(soil, v), shapes=shape_fits(soil, v), prior=contact_of(prior, v),
         fits=fits,
         runs={"model-based/qp": _run_summary(fixed), "adaptive/qp": _run_summary(adaptive)},
-        t=t, estimate=est, at_bound_s=at_bound)
+        t=t, estimate=est, at_bound_s=at_bound, first_at_bound_s=first)
 
 
 def estimation_plot(data: WongReeceEstimation) -> Any:

@@ -408,3 +408,19 @@ def test_the_envelope_records_are_what_ipopt_gives(case: str, shipped: dict[str,
                and isinstance(v, int | float | list) and not isinstance(v, bool)}
     diffs = _differences(numbers, _as_json({k: now[k] for k in numbers}), 1e-4, 1e-9)
     assert diffs == [], (case, diffs)
+
+
+def test_wong_reece_md_sinkage_summary_is_the_record() -> None:
+    """``docs/wong-reece.md``'s summary of the sinkage (its ratio to the paper's static
+    sinkage over three soils, and how much it varies with slip on LETE sand) is
+    ``wong_reece.json``'s curves, to the digits written."""
+    curves = json.loads((FIGURES / "wong_reece" / "wong_reece.json").read_text())["curves"]
+    ratio = [np.asarray(c["wr_z"]) / np.asarray(c["bj_z"]) for c in curves.values()]
+    lo, hi = min(float(r.min()) for r in ratio), max(float(r.max()) for r in ratio)
+    lete = np.asarray(curves["lete-sand"]["wr_z"])
+    spread = float((lete.max() - lete.min()) / lete.min())
+    s = curves["lete-sand"]["s"]
+    text = " ".join((DOCS / "wong-reece.md").read_text(encoding="utf-8").split())
+    assert (f"**Sinkage** is {lo:.1f}–{hi:.1f} times the paper's static value" in text), (lo, hi)
+    assert f"by up to {100 * spread:.0f} % of its smallest value" in text, spread
+    assert f"slips, −1 to {s[-1]:g} (LETE sand)" in text and s[0] == -1.0

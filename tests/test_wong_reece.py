@@ -151,7 +151,7 @@ def test_deep_sinkage_skid_resolves_the_shear_layer_at_the_reversal(
     phi: float, K: float, s: float
 ) -> None:
     """The cases hypothesis found against one panel per interval side (R = 0.5 m,
-    z/R = 0.63-0.75, K = 5 and 7.8 mm: tau mobilises within 0.01-0.05 rad of the shear
+    z/R = 0.63-0.75, K = 5 and 7.8 mm: tau mobilises within 0.02-0.05 rad of the shear
     reversal theta0). One panel left 1.4e-4 on the sinkage and 4.7e-4 on DP at s = -0.5;
     at s = -0.3125, where theta0 lies 0.04 rad below theta_m, 1.5e-4 on DP from the
     front interval. The graded panels (LAYER_PANELS) give 1e-8 or better. The first

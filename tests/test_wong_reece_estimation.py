@@ -72,7 +72,7 @@ def study():
 def test_the_bend_exit_puts_the_effective_contact_at_a_bound(study):
     """Golden, this commit: the batch fit of 4.5-6.5 s has F_m at its upper bound
     (5 F_n) and l/K near 0.24, a nearly linear curve; the whole run's fit does not.
-    The online estimate sits at the bound for more than a second (1.65 s)."""
+    The online estimate sits at the bound for more than a second (1.65 s), from 4.40 s."""
     f_hi = SoilEstimator(V, Soil.paper_dry_sand()).bounds["F_m"][1]
     by = {(f["t0"], f["t1"]): f for f in study.fits}
     assert set(by) == set(SEGMENTS)
@@ -84,6 +84,7 @@ def test_the_bend_exit_puts_the_effective_contact_at_a_bound(study):
     assert by[(0.0, 8.0)]["R_r_N"] == pytest.approx(10.54, rel=0.01)
     assert study.prior.R_r == pytest.approx(6.951, rel=1e-3)
     assert study.at_bound_s == pytest.approx(1.65, abs=0.1)
+    assert study.first_at_bound_s == pytest.approx(4.40, abs=0.01)  # docs/estimation.md
 
 
 def test_the_adaptive_stack_leaves_the_corridor_earlier(study):
@@ -113,3 +114,21 @@ def test_the_subcommand_writes_the_json_and_the_figure(tmp_path):
     assert len(data["batch_fits"]) == len(SEGMENTS)
     assert (tmp_path / "estimation.png").stat().st_size > 10_000
     assert runner.invoke(app, ["analyze", "wong-reece-estimation", "--bogus"]).exit_code == 2
+
+
+def test_the_shipped_record_is_what_the_study_gives(study) -> None:  # type: ignore[no-untyped-def]
+    """``docs/figures/wong_reece/estimation/estimation.json``, which
+    ``docs/estimation.md`` and ``docs/results.md`` quote, is today's study: the same
+    keys and verdicts, numbers at relative 1e-3 (two closed loops and batch fits, whose
+    last digits may move; the docs quote three digits at most)."""
+    from pathlib import Path
+
+    from test_study_outputs import _as_json, _differences
+
+    path = (Path(__file__).resolve().parents[1] / "docs" / "figures" / "wong_reece"
+            / "estimation" / "estimation.json")
+    shipped = json.loads(path.read_text(encoding="utf-8"))
+    now = _as_json(study.to_dict())
+    assert sorted(now) == sorted(shipped)
+    diffs = _differences(shipped, now, 1e-3, 1e-9)
+    assert diffs == [], diffs[:10]
