@@ -39,7 +39,7 @@ def _strict(text: str):
 def test_study_writes_figures(tmp_path) -> None:
     _, files = write_slip_loop_study(tmp_path, v0=(0.5, 2.0), s0=(-0.5, 0.5))
     names = {p.name for p in files}
-    assert len(names) == 3 + 2 * 4 + 2 * 2  # JSON, maps, Bode and Nyquist per gain set
+    assert len(names) == 4 + 2 * 4 + 2 * 2  # JSON, maps, Bode and Nyquist per gain set
     assert "margin_map_table-i_c2d-forward-1000-hz.png" in names
     assert {"bode_table-i.png", "nyquist_fig10.png"} <= names
     for p in files:
