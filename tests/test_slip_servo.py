@@ -205,7 +205,7 @@ def _tail_stats(s, n=300):
 
 
 def test_forward_pi_limit_cycles_at_low_speed_and_the_implicit_form_does_not():
-    v = 0.5  # loop gain R^2 K_p dt / (J v) = 5.8 > 2
+    v = 0.5  # loop gain R K_p dt / (J v) = 5.8 > 2
     _, s_fwd, _ = treadmill(servo(discretisation="forward"), lambda t: 0.1, v, 1.5)
     _, s_imp, _ = treadmill(servo(discretisation="implicit"), lambda t: 0.1, v, 1.5)
     ptp_fwd, _ = _tail_stats(s_fwd)
