@@ -42,3 +42,6 @@ nav:
   - Metrics: metrics.md
   - Results: results.md
   - API: api.md
+validation:
+  links:
+    anchors: warn
