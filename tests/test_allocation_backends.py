@@ -67,7 +67,7 @@ def check_backend(backend: str, weights: tuple | None, req: Request) -> None:
     assert np.all(x >= lo - TOL_BOUND) and np.all(x <= hi + TOL_BOUND)
     # At a tie a wheel may sit within the accuracy tolerance of its bound on either side
     # of it, so the flags may differ there. (Hypothesis found OSQP under the moment
-    # priority leaving a wheel 2.1e-4 N inside the bound the optimum has it on: within
+    # priority leaving a wheel 1.7e-4 N inside the bound the optimum has it on: within
     # the KKT certificate's bound, 1e-9 (1 + |q|) / (2 eps), about 5e-4 N there.)
     tol_x = TOL_WHEEL_BY_BACKEND.get(backend, TOL_WHEEL)
     assert res.saturated == ref.saturated or np.min(np.abs(np.r_[x - lo, hi - x])) < tol_x
@@ -82,7 +82,7 @@ def test_osqp_matches_the_exact_optimum(weights: str, req: Request) -> None:
 
 def test_osqp_at_a_tie_under_the_moment_priority() -> None:
     """The request hypothesis found: wheel 3's optimum is on its upper bound, and OSQP's
-    strict workspace leaves it 2.1e-4 N inside (1.7e-4 N off in all, flagged not
+    strict workspace leaves it 1.7e-4 N inside (1.7e-4 N off in all, flagged not
     saturated). Within the certificate's bound; checked on every run."""
     req: Request = (
         [-5.103696725655022, -6.816525127696664],
