@@ -24,14 +24,16 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import control
 import numpy as np
 
 from ..errors import ParameterError
 from ..terramechanics import Soil, get_preset
 from ..vehicle import VehicleParams
 from .design import LoopShapingResult, LoopTargets, loopshape
-from .loop import PIGains, SampleHold, sampling_label
-from .margins import MarginMap, critical_speed, margin_map
+from .loop import PIGains, SampleHold, loop_transfer, sampling_label
+from .margins import MarginMap, _json_float, analyze, critical_speed, margin_map
+from .plant import operating_point
 
 #: The slips of :meth:`SlipLoopStudy.critical_speeds_record`.
 CRITICAL_S0 = (-0.9, -0.5, 0.0, 0.3, 0.6, 0.8)
@@ -167,12 +169,6 @@ class SlipLoopStudy:
         are JSON null. The docs quote these; python-control's gain margin is kept to
         show where it differs from the loop's true one.
         """
-        import control
-
-        from .loop import loop_transfer
-        from .margins import _json_float, analyze
-        from .plant import operating_point
-
         if self.vehicle is None or self.soil is None:
             raise ParameterError("SlipLoopStudy.point_margins_record: the study has no "
                                  "vehicle and soil (made by slip_loop_study, it has both)")
