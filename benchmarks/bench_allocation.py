@@ -95,6 +95,45 @@ def make_stream(n: int, seed: int = 0) -> list[Request]:
     return out
 
 
+def make_wide_stream(n: int, seed: int = 2) -> list[Request]:
+    """``n`` requests far from the vehicle's: each wheel's box has its centre in
+    [-50, 50] N and its half-width in [0.5, 50] N (so lower < upper, boxes of one side
+    that need not overlap), lateral forces in [-20, 20] N, wrenches in [-300, 300] N and
+    [-100, 100] N m. What :func:`enumeration_study` walks."""
+    rng = np.random.default_rng(seed)
+    out: list[Request] = []
+    for _ in range(n):
+        centre = rng.uniform(-50.0, 50.0, 4)
+        half = rng.uniform(0.5, 50.0, 4)
+        lat = rng.uniform(-20.0, 20.0, 4)
+        w = [float(rng.uniform(-300.0, 300.0)), float(rng.uniform(-100.0, 100.0))]
+        out.append((w, lat.tolist(), (centre - half).tolist(), (centre + half).tolist()))
+    return out
+
+
+#: The weight sets of :func:`enumeration_study`: (force, moment) weights.
+ENUMERATION_WEIGHTS = {"neutral": None, "moment (1, 4/b)": (1.0, 4.0 / B),
+                       "force (3, 1/b)": (3.0, 1.0 / B)}
+
+
+def enumeration_study(stream: list[Request]) -> dict[str, tuple[float, int]]:
+    """``qp-exact``'s walk on ``stream`` per weight set: the share of requests on which
+    it cycles and the 81-cell enumeration answers, and the most cells it visited when
+    it did not."""
+    out = {}
+    for name, weights in ENUMERATION_WEIGHTS.items():
+        p = SaturatedQPExact(VEHICLE, weights=weights).problem
+        visits = []
+        for req in stream:
+            t_psi = req[0][1] - A * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
+            c_r, c_l = p.side_targets(req[0][0], t_psi)
+            visits.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l,
+                                       req[2], req[3])[1])
+        enumerated = sum(v == -1 for v in visits)
+        out[name] = (enumerated / len(stream), max(v for v in visits if v != -1))
+    return out
+
+
 def make_smooth_stream(n: int, seed: int = 1) -> list[Request]:
     """``n`` slowly varying requests (a 1 kHz control loop through a saturating bend)."""
     rng = np.random.default_rng(seed)
@@ -197,6 +236,10 @@ def main(n: int = 10_000, quick: bool = False) -> None:
         its.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l, req[2], req[3])[1])
     hist = {k: its.count(k) for k in sorted(set(its))}
     print(f"qp-exact cells visited per call (-1 = exhaustive): {hist}")
+    wide = make_wide_stream(3 * n)
+    for name, (share, most) in enumeration_study(wide).items():
+        print(f"qp-exact on {len(wide)} wide requests, {name} weights: enumeration on "
+              f"{100 * share:.1f} %, the walk visited at most {most} cells")
 
     # ndarray inputs (what a numpy-based controller passes)
     arr_stream = [tuple(np.array(v) for v in req) for req in stream[:mid]]

@@ -1,5 +1,6 @@
-"""``docs/allocation.md``'s accuracy columns are what ``benchmarks/bench_allocation.py``
-measures today.
+"""``docs/allocation.md``'s accuracy columns, and its shares of requests that need the
+exact allocator's enumeration, are what ``benchmarks/bench_allocation.py`` measures
+today.
 
 The benchmark's table gives, per allocator and back end, the largest wheel-force error
 against ``qp-exact`` [N], the largest delivered-wrench error and the largest bound
@@ -95,3 +96,18 @@ def test_the_accuracy_columns_are_what_the_benchmark_measures() -> None:
             assert math.isfinite(value) and _agrees(value, cell), (name, what, value, cell)
             checked += 1
     assert checked >= 3 * (len(rows) - 3) + 3, checked
+
+
+@pytest.mark.slow
+def test_the_enumeration_shares_are_what_the_benchmark_measures() -> None:
+    """``docs/allocation.md``'s shares of wide requests on which ``qp-exact``'s walk
+    cycles and the enumeration answers, per weight set, and the most cells the walk
+    took: ``bench_allocation.enumeration_study`` on ``make_wide_stream(30_000)``."""
+    bench = _bench()
+    text = " ".join((ROOT / "docs" / "allocation.md").read_text(encoding="utf-8").split())
+    shares = bench.enumeration_study(bench.make_wide_stream(30_000))
+    (neutral, n_most), (moment, m_most), (force, f_most) = shares.values()
+    assert (f"the enumeration was needed on {100 * neutral:.1f} % at the neutral weights, "
+            f"{100 * moment:.1f} % under the moment priority (1, 4/b) and {100 * force:.1f} "
+            "% under a force priority (3, 1/b); the walk itself took up to "
+            f"{n_most}, {m_most} and {f_most} cells") in text, shares
