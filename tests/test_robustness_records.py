@@ -1,10 +1,12 @@
-"""The committed lateral-law robustness study: its summary is what its runs say, and the
-per-sample statements of ``docs/results.md`` and ``docs/robustness.md`` are in its runs.
+"""The committed bend and lateral-law robustness studies: each summary is what its runs
+say, and the per-sample statements of ``docs/results.md`` and ``docs/robustness.md`` are
+in the runs.
 
-``docs/figures/robustness/bend-lateral/`` keeps the study's ``runs.parquet`` (one row per
-sample and stack; the SPEC beside it). This test recomputes from it what the summary
-holds (passes per stack on the A and B blocks, the failures by mode, the paired counts)
-and the statements the docs make about particular samples, exactly.
+``docs/figures/robustness/bend/`` and ``.../bend-lateral/`` keep their study's
+``runs.parquet`` (one row per sample and stack; the SPEC beside it). These tests
+recompute from it what the summary holds (passes per stack on the A and B blocks, the
+failures by mode, the paired counts) and the statements the docs make about particular
+samples, exactly.
 """
 
 from __future__ import annotations
@@ -15,13 +17,18 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "robustness" / "bend-lateral"
+FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures" / "robustness"
+STUDY = FIGURES / "bend-lateral"
+
+
+def _runs(study: Path) -> pd.DataFrame:
+    frame = pd.read_parquet(study / "runs.parquet")
+    return frame[frame["block"].isin(["A", "B"])]  # the pass rates' points
 
 
 @pytest.fixture(scope="module")
 def runs() -> pd.DataFrame:
-    frame = pd.read_parquet(STUDY / "runs.parquet")
-    return frame[frame["block"].isin(["A", "B"])]  # the pass rates' points
+    return _runs(STUDY)
 
 
 def _passed(runs: pd.DataFrame, stack: str) -> pd.Series:
@@ -29,8 +36,10 @@ def _passed(runs: pd.DataFrame, stack: str) -> pd.Series:
     return (rows["stable"].astype(bool)) & (rows["status"] == "ok")
 
 
-def test_the_summary_is_what_the_runs_give(runs: pd.DataFrame) -> None:
-    summary = json.loads((STUDY / "summary.json").read_text(encoding="utf-8"))
+@pytest.mark.parametrize("name", ["bend", "bend-lateral"])
+def test_the_summary_is_what_the_runs_give(name: str) -> None:
+    runs = _runs(FIGURES / name)
+    summary = json.loads((FIGURES / name / "summary.json").read_text(encoding="utf-8"))
     assert summary["complete"]
     for stack, row in summary["stacks"].items():
         passed = _passed(runs, stack)
@@ -62,3 +71,31 @@ def test_the_docs_per_sample_statements(runs: pd.DataFrame) -> None:
     failed = ~pred
     assert int(failed.sum()) == 46
     assert d_ls[failed].max() <= 0.0112 and mu[failed].min() >= 0.458
+
+
+def test_the_bend_studys_per_sample_statements() -> None:
+    """results.md (*Robustness to soil uncertainty*, the bend) and robustness.md: the
+    baseline's 26 passes all have c > 2,750 Pa (7 of the 64 samples in (2750, 3875] Pa,
+    19 of the 64 above) and none K > 0.016 m; every failure of a model-based or adaptive
+    run, over the whole design, has K > 0.023 m and c < 1,900 Pa; the one sample every
+    stack but the predictive one fails is sample 551 of the B block (c = 859 Pa,
+    phi = 0.48 rad, K = 0.0299 m)."""
+    runs = _runs(FIGURES / "bend")
+    samples = runs[runs["stack"] == "baseline"].set_index("sample")
+    c, phi, K = (samples[f"terrain.soil.{k}"] for k in ("c", "phi", "K"))
+    base = _passed(runs, "baseline")
+    assert int(base.sum()) == 26 and c[base].min() > 2750.0 and K[base].max() <= 0.016
+    middle, above = (c > 2750.0) & (c <= 3875.0), c > 3875.0
+    assert (int((base & middle).sum()), int(middle.sum())) == (7, 64)
+    assert (int((base & above).sum()), int(above.sum())) == (19, 64)
+    design = pd.read_parquet(FIGURES / "bend" / "runs.parquet")
+    fixed = ("model-based/qp", "model-based/pinv", "adaptive/qp")
+    failed = design[design["stack"].isin(fixed) & ~design["stable"].astype(bool)]
+    assert len(failed) > 0
+    assert failed["terrain.soil.K"].min() > 0.023 and failed["terrain.soil.c"].max() < 1900.0
+    every = ~base
+    for stack in fixed:
+        every &= ~_passed(runs, stack)
+    assert list(every[every].index) == [551] and bool(_passed(runs, "predictive/qp")[551])
+    assert samples.loc[551, "block"] == "B"
+    assert (round(c[551]), round(phi[551], 2), round(K[551], 4)) == (859, 0.48, 0.0299)
