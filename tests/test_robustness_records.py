@@ -1,12 +1,11 @@
-"""The committed bend and lateral-law robustness studies: each summary is what its runs
-say, and the per-sample statements of ``docs/results.md`` and ``docs/robustness.md`` are
-in the runs.
+"""The committed robustness studies that keep their runs (the bend, the lateral law, the
+Wong-Reece plant, the lane change): each summary is what its runs say, and the
+per-sample statements of ``docs/results.md`` and ``docs/robustness.md`` are in the runs.
 
-``docs/figures/robustness/bend/`` and ``.../bend-lateral/`` keep their study's
-``runs.parquet`` (one row per sample and stack; the SPEC beside it). These tests
-recompute from it what the summary holds (passes per stack on the A and B blocks, the
-failures by mode, the paired counts) and the statements the docs make about particular
-samples, exactly.
+``docs/figures/robustness/<study>/`` keeps the study's ``runs.parquet`` (one row per
+sample and stack; the SPEC beside it). These tests recompute from it what the summary
+holds (passes per stack on the pass rates' points, the failures by mode, the paired
+counts) and the statements the docs make about particular samples, exactly.
 """
 
 from __future__ import annotations
@@ -22,8 +21,12 @@ STUDY = FIGURES / "bend-lateral"
 
 
 def _runs(study: Path) -> pd.DataFrame:
+    """The runs of the pass rates: the A and B blocks of a Saltelli design, or all of a
+    Latin hypercube's."""
     frame = pd.read_parquet(study / "runs.parquet")
-    return frame[frame["block"].isin(["A", "B"])]  # the pass rates' points
+    if "block" not in frame.columns:
+        return frame
+    return frame[frame["block"].isin(["A", "B"])]
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +39,7 @@ def _passed(runs: pd.DataFrame, stack: str) -> pd.Series:
     return (rows["stable"].astype(bool)) & (rows["status"] == "ok")
 
 
-@pytest.mark.parametrize("name", ["bend", "bend-lateral"])
+@pytest.mark.parametrize("name", ["bend", "bend-lateral", "bend-wong-reece", "lane-change"])
 def test_the_summary_is_what_the_runs_give(name: str) -> None:
     runs = _runs(FIGURES / name)
     summary = json.loads((FIGURES / name / "summary.json").read_text(encoding="utf-8"))
@@ -99,3 +102,26 @@ def test_the_bend_studys_per_sample_statements() -> None:
     assert list(every[every].index) == [551] and bool(_passed(runs, "predictive/qp")[551])
     assert samples.loc[551, "block"] == "B"
     assert (round(c[551]), round(phi[551], 2), round(K[551], 4)) == (859, 0.48, 0.0299)
+
+
+def test_the_wong_reece_and_lane_change_per_sample_statements() -> None:
+    """results.md: on the Wong-Reece plant `model-based/qp` passes 0/65 samples with
+    K <= 0.009 m, 7/45 in (0.009, 0.012], 26/46 in (0.012, 0.016] and 60/100 above;
+    `adaptive/qp` none up to 0.012 m and 64/100 above 0.016 m; with c > 3,875 Pa 42/64
+    and 28/64 pass. On the lane change `adaptive/qp`'s rms is lower than
+    `model-based/qp`'s on 57 % of the samples, with a median ratio of 0.82."""
+    runs = _runs(FIGURES / "bend-wong-reece")
+    samples = runs[runs["stack"] == "model-based/qp"].set_index("sample")
+    K, c = samples["terrain.soil.K"], samples["terrain.soil.c"]
+    mb, ad = _passed(runs, "model-based/qp"), _passed(runs, "adaptive/qp")
+    bins = [(K <= 0.009), (K > 0.009) & (K <= 0.012), (K > 0.012) & (K <= 0.016), K > 0.016]
+    assert [(int(mb[b].sum()), int(b.sum())) for b in bins] == [(0, 65), (7, 45), (26, 46),
+                                                               (60, 100)]
+    assert int(ad[K <= 0.012].sum()) == 0 and int(ad[K > 0.016].sum()) == 64
+    cohesive = c > 3875.0
+    assert (int(mb[cohesive].sum()), int(ad[cohesive].sum()), int(cohesive.sum())) == (42, 28, 64)
+    lane = _runs(FIGURES / "lane-change")
+    rms = {s: lane[lane["stack"] == s].set_index("sample")["rms_cross_track_m"]
+           for s in ("adaptive/qp", "model-based/qp")}
+    ratio = rms["adaptive/qp"] / rms["model-based/qp"]
+    assert round(100 * float((ratio < 1).mean())) == 57 and round(float(ratio.median()), 2) == 0.82
