@@ -125,3 +125,53 @@ def test_the_wong_reece_and_lane_change_per_sample_statements() -> None:
            for s in ("adaptive/qp", "model-based/qp")}
     ratio = rms["adaptive/qp"] / rms["model-based/qp"]
     assert round(100 * float((ratio < 1).mean())) == 57 and round(float(ratio.median()), 2) == 0.82
+
+
+PREDICTIVE = FIGURES.parent / "predictive" / "robustness"
+
+
+@pytest.mark.parametrize("name", ["wong-reece-predictive-release", "wong-reece-predictive"])
+def test_the_predictive_wong_reece_summaries_are_what_the_runs_give(name: str) -> None:
+    runs = _runs(PREDICTIVE / name)
+    summary = json.loads((PREDICTIVE / name / "summary.json").read_text(encoding="utf-8"))
+    passed = _passed(runs, "predictive/qp")
+    row = summary["stacks"]["predictive/qp"]
+    assert summary["complete"] and (row["runs"], row["stable"]) == (256, int(passed.sum()))
+
+
+def test_the_predictive_wong_reece_statements() -> None:
+    """robustness.md and results.md (*Structural mismatch*): on the soils of the
+    Wong-Reece study, `predictive/qp` passes 242/256 with the stall guard's release
+    (the default), 228 without its hysteresis; the pairs against `model-based/qp` are
+    93 / 0 / 149 / 14 (93 / 0 / 135 / 28 without), and between the two rules
+    228 / 0 / 14 / 14; its median rms cross-track is 0.189 m (0.188 without; a median
+    paired ratio of 0.995 over the 228 samples both pass); every
+    failure has K <= 0.0075 m; it passes 51 of the 65 samples with K <= 0.009 m (37
+    without) and all 191 above; the plan drove 96 of the 242 passed runs."""
+    release = _runs(PREDICTIVE / "wong-reece-predictive-release").set_index("sample")
+    before = _runs(PREDICTIVE / "wong-reece-predictive").set_index("sample")
+    fixed = _runs(FIGURES / "bend-wong-reece")
+    mb = _passed(fixed, "model-based/qp")
+    assert (release["terrain.soil.K"] == mb.index.map(
+        fixed[fixed["stack"] == "model-based/qp"].set_index("sample")["terrain.soil.K"])).all()
+    now, then = release["stable"].astype(bool), before["stable"].astype(bool)
+    assert (int(now.sum()), int(then.sum())) == (242, 228)
+
+    def pairs(a: pd.Series, b: pd.Series) -> tuple[int, int, int, int]:
+        return (int((a & b).sum()), int((a & ~b).sum()), int((~a & b).sum()),
+                int((~a & ~b).sum()))
+
+    assert pairs(mb, now) == (93, 0, 149, 14) and pairs(mb, then) == (93, 0, 135, 28)
+    assert pairs(then, now) == (228, 0, 14, 14)
+    assert round(float(release["rms_cross_track_m"].median()), 3) == 0.189
+    assert round(float(before["rms_cross_track_m"].median()), 3) == 0.188
+    ratio = release["rms_cross_track_m"] / before["rms_cross_track_m"]
+    assert round(float(ratio[now & then].median()), 3) == 0.995
+    K = release["terrain.soil.K"]
+    assert K[~now].max() <= 0.0075
+    stiff = K <= 0.009
+    assert (int(now[stiff].sum()), int(then[stiff].sum()), int(stiff.sum())) == (51, 37, 65)
+    assert (int(now[~stiff].sum()), int((~stiff).sum())) == (191, 191)
+    summary = json.loads((PREDICTIVE / "wong-reece-predictive-release" / "summary.json")
+                         .read_text(encoding="utf-8"))
+    assert summary["stacks"]["predictive/qp"]["stable_plan_driven"] == 96
