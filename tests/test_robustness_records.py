@@ -175,3 +175,20 @@ def test_the_predictive_wong_reece_statements() -> None:
     summary = json.loads((PREDICTIVE / "wong-reece-predictive-release" / "summary.json")
                          .read_text(encoding="utf-8"))
     assert summary["stacks"]["predictive/qp"]["stable_plan_driven"] == 96
+
+
+def test_how_much_of_the_predictive_wong_reece_run_is_the_mpc() -> None:
+    """results.md (*How much of that is the MPC*): over the 242 passed runs of the
+    default stack the plan's share of the periods has a median of 0.87, a 10th
+    percentile of 0.58 and a minimum of 0.43, below 0.5 in 11 and at least 0.9 in 96;
+    the 14 failures have shares of 0.46-0.60; no solve failed."""
+    runs = _runs(PREDICTIVE / "wong-reece-predictive-release")
+    passed = runs["stable"].astype(bool)
+    share = runs["mpc_active_fraction"]
+    ok = share[passed]
+    assert (round(float(ok.median()), 2), round(float(ok.quantile(0.1)), 2),
+            round(float(ok.min()), 2)) == (0.87, 0.58, 0.43)
+    assert (int((ok < 0.5).sum()), int((ok >= 0.9).sum())) == (11, 96)
+    assert (round(float(share[~passed].min()), 2), round(float(share[~passed].max()), 2)) == (
+        0.46, 0.60)
+    assert int(runs["mpc_fallback_count"].max()) == 0
