@@ -36,6 +36,7 @@ from _timing import per_call_us
 from qprover import allocation
 from qprover.allocation.exact import SaturatedQPExact, solve_levels
 from qprover.allocation.qp import SaturatedQP
+from qprover.physics import lateral_moment
 from qprover.vehicle import VehicleParams
 
 #: qp options that send every request to the back end.
@@ -77,7 +78,7 @@ def make_stream(n: int, seed: int = 0) -> list[Request]:
     for _ in range(n):
         lo, hi = _bounds(rng)
         lat = rng.uniform(-20.0, 20.0, 4)
-        m_lat = A * (-lat[0] + lat[1] + lat[2] - lat[3])  # A_l F_l, Eq. 18
+        m_lat = lateral_moment(A, *lat)  # A_l F_l, Eq. 18
         if rng.random() < 1.0 / 3.0:
             while True:
                 w = np.array([rng.uniform(-100.0, 100.0), rng.uniform(-30.0, 30.0)])
@@ -111,6 +112,18 @@ def make_wide_stream(n: int, seed: int = 2) -> list[Request]:
     return out
 
 
+def cells_visited(alloc: SaturatedQPExact, stream: list[Request]) -> list[int]:
+    """The cells ``alloc``'s walk visits on each request of ``stream`` (-1: it cycled
+    and the enumeration answered)."""
+    p = alloc.problem
+    visits = []
+    for wrench, lat, lo, hi in stream:
+        t_psi = wrench[1] - lateral_moment(A, *lat)  # Eq. 19: M* - A_l F_l
+        c_r, c_l = p.side_targets(wrench[0], t_psi)
+        visits.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l, lo, hi)[1])
+    return visits
+
+
 #: The weight sets of :func:`enumeration_study`: (force, moment) weights.
 ENUMERATION_WEIGHTS = {"neutral": None, "moment (1, 4/b)": (1.0, 4.0 / B),
                        "force (3, 1/b)": (3.0, 1.0 / B)}
@@ -122,13 +135,7 @@ def enumeration_study(stream: list[Request]) -> dict[str, tuple[float, int]]:
     it did not."""
     out = {}
     for name, weights in ENUMERATION_WEIGHTS.items():
-        p = SaturatedQPExact(VEHICLE, weights=weights).problem
-        visits = []
-        for req in stream:
-            t_psi = req[0][1] - A * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
-            c_r, c_l = p.side_targets(req[0][0], t_psi)
-            visits.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l,
-                                       req[2], req[3])[1])
+        visits = cells_visited(SaturatedQPExact(VEHICLE, weights=weights), stream)
         enumerated = sum(v == -1 for v in visits)
         out[name] = (enumerated / len(stream), max(v for v in visits if v != -1))
     return out
@@ -228,12 +235,7 @@ def main(n: int = 10_000, quick: bool = False) -> None:
 
     # qp-exact: cells visited per call
     ex = SaturatedQPExact(VEHICLE)
-    p = ex.problem
-    its = []
-    for req in stream:
-        t_psi = req[0][1] - A * (req[1][1] + req[1][2] - req[1][0] - req[1][3])
-        c_r, c_l = p.side_targets(req[0][0], t_psi)
-        its.append(solve_levels(p.alpha, p.beta, p.regularization, c_r, c_l, req[2], req[3])[1])
+    its = cells_visited(ex, stream)
     hist = {k: its.count(k) for k in sorted(set(its))}
     print(f"qp-exact cells visited per call (-1 = exhaustive): {hist}")
     wide = make_wide_stream(3 * n)
